@@ -1,0 +1,88 @@
+"""Argument checks shared by every layer: clear messages naming value, valid range and fix."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import numpy as np
+
+from .errors import NonFiniteError, ParameterError, ShapeError
+
+
+def as_vector(name: str, x, n: int | None = None) -> np.ndarray:
+    """Return ``x`` as a finite 1-D float array of length ``n`` (any length if ``n`` is None).
+
+    Raises :class:`ShapeError` for a wrong shape and :class:`NonFiniteError` for NaN/inf,
+    naming the argument.
+    """
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0 and n == 1:
+        a = a.reshape(1)
+    if a.ndim != 1 or (n is not None and a.shape[0] != n):
+        want = f"({n},)" if n is not None else "(k,)"
+        raise ShapeError(f"{name} must have shape {want}, got shape {a.shape}; "
+                         f"pass one value per {'coordinate' if n is None else 'degree of freedom'}")
+    if not np.all(np.isfinite(a)):
+        bad = int(np.flatnonzero(~np.isfinite(a))[0])
+        raise NonFiniteError(f"{name}[{bad}] = {a[bad]} is not finite; "
+                             f"all entries of {name} must be finite numbers")
+    return a
+
+
+def as_matrix(name: str, x, shape: tuple[int, int]) -> np.ndarray:
+    """Return ``x`` as a finite float matrix of the given shape."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape:
+        raise ShapeError(f"{name} must have shape {shape}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise NonFiniteError(f"{name} contains NaN or infinity; all entries must be finite")
+    return a
+
+
+def check_finite_scalar(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{name} = {v} is not finite; give a finite number")
+    return v
+
+
+def check_positive(name: str, value, unit: str = "", hint: str = "") -> float:
+    """``value`` must be a finite number > 0."""
+    v = check_finite_scalar(name, value)
+    if v <= 0.0:
+        u = f" {unit}" if unit else ""
+        raise ParameterError(f"{name} = {v}{u} is not valid: it must be > 0{u}."
+                             + (f" {hint}" if hint else ""))
+    return v
+
+
+def check_nonnegative(name: str, value, unit: str = "", hint: str = "") -> float:
+    """``value`` must be a finite number >= 0."""
+    v = check_finite_scalar(name, value)
+    if v < 0.0:
+        u = f" {unit}" if unit else ""
+        raise ParameterError(f"{name} = {v}{u} is not valid: it must be >= 0{u}."
+                             + (f" {hint}" if hint else ""))
+    return v
+
+
+def check_range(name: str, value, lo: float, hi: float, unit: str = "", hint: str = "") -> float:
+    """``value`` must lie in the closed interval [lo, hi]."""
+    v = check_finite_scalar(name, value)
+    if not (lo <= v <= hi):
+        u = f" {unit}" if unit else ""
+        raise ParameterError(f"{name} = {v:g}{u} is outside the valid range [{lo:g}, {hi:g}]{u}."
+                             + (f" {hint}" if hint else ""))
+    return v
+
+
+def check_positive_array(name: str, values: Iterable[float], unit: str = "") -> np.ndarray:
+    a = np.atleast_1d(np.asarray(values, dtype=float))
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        u = f" {unit}" if unit else ""
+        raise ParameterError(f"{name} = {a.tolist()}{u}: every entry must be a finite number > 0{u}")
+    return a

@@ -1,0 +1,1 @@
+"""hydrobs.actuators"""

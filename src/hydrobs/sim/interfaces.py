@@ -1,0 +1,100 @@
+"""The two contracts the simulator drives: a continuous :class:`Plant` and a sampled
+:class:`Controller`.
+
+Time and state live outside both (the simulator owns them, see :func:`hydrobs.sim.simulate`):
+
+* a plant is a continuous system ``x_dot = deriv(t, x, u)`` over a flat float state with
+  labels; it never sees the step size. ``measure(t, x)`` gives what the sensors read, as a dict
+  of named arrays (for example ``{"q": ..., "P1": ..., "P2": ..., "F": ...}``); ``truth(t, x, u)``
+  gives true internal signals the report compares estimates with (true disturbance, contact
+  force, leakage coefficient); controllers never see it.
+* a controller is sampled: ``reset(t0, y0)`` once from the first measurement, then one call per
+  controller period ``step(t, y) -> (u, logs)`` returning the input to hold until the next call
+  and a dict of named internal signals (estimates, flags, virtual controls) to record.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+
+class Plant:
+    """Base class of the "true" systems. Subclasses set the label tuples and implement
+    :meth:`deriv` and :meth:`measure`; the other methods have working defaults.
+
+    Attributes
+    ----------
+    state_labels : tuple[str, ...]
+        One label per entry of the flat state ``x`` (for example ``("q1", "q2", "v1", ...)``).
+    input_labels : tuple[str, ...]
+        One label per entry of the input ``u``.
+    """
+
+    state_labels: tuple[str, ...] = ()
+    input_labels: tuple[str, ...] = ()
+
+    @property
+    def nx(self) -> int:
+        return len(self.state_labels)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_labels)
+
+    def deriv(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Time derivative of the state; must not modify ``x`` or ``u``."""
+        raise NotImplementedError
+
+    def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """What the sensors read at time ``t`` (named arrays, copies)."""
+        raise NotImplementedError
+
+    def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
+        """True internal signals to record beside the estimates (default: none)."""
+        return {}
+
+    def saturate(self, u: np.ndarray) -> tuple[np.ndarray, int]:
+        """Apply the actuator limits to a commanded input; return it and how many entries
+        were clipped (the simulator counts them). Default: no limits."""
+        return np.asarray(u, dtype=float), 0
+
+    def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
+        """Physical divergence check beyond NaN/inf (for example chamber pressures far outside
+        [0, P_s]). Return ``(index, reason)`` for the first bad entry, or None."""
+        return None
+
+    def post_step(self, x: np.ndarray) -> int:
+        """Project the state after an integration step (for example clamp pressures to their
+        physical range) in place; return the number of entries clamped (counted). Default:
+        nothing."""
+        return 0
+
+    def params(self) -> Mapping[str, object]:
+        """The parameters used, JSON-serialisable, recorded in the result."""
+        return {}
+
+
+class Controller:
+    """Base class of sampled controllers (and of observers run as the controller runs them).
+
+    Attributes
+    ----------
+    dt : float
+        The controller period [s]; the simulator checks it equals its ``dt_ctrl``.
+    """
+
+    dt: float
+
+    def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
+        """Initialise the internal state from the first measurement."""
+        raise NotImplementedError
+
+    def step(self, t: float, y: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """One controller period: return the input to hold and the signals to log."""
+        raise NotImplementedError
+
+    def params(self) -> Mapping[str, object]:
+        """The gains and settings used, JSON-serialisable, recorded in the result."""
+        return {}
