@@ -1,1 +1,23 @@
-"""hydrobs.actuators"""
+"""Hydraulic actuator layer: cylinders, mounting kinematics, servo valves, leakage, friction,
+pressure dynamics and the control-oriented terms f_1, f_2, f_3 (thesis eqs. 3.5-3.11, 4.3-4.4,
+5.7), plus the parameter presets of the thesis's robots."""
+
+from __future__ import annotations
+
+from . import presets
+from .cylinder import Cylinder
+from .friction import SimscapeFriction, TanhViscousFriction
+from .hydraulics import Fluid, HydraulicActuators, control_terms, pressure_rates
+from .leakage import LeakageFault, internal_leakage
+from .mounting import ExcavatorLinkage, HyQLegMounting, TriangleMount
+from .presets import (EXCAVATOR_FORCE_LIMITS, HYQ_C0, excavator_linkage, hyl_rough_friction,
+                      hyq_actuators, hyq_cylinder, hyq_cylinder_friction, hyq_fluid,
+                      hyq_joint_friction, hyq_mounting, hyq_valve)
+from .valve import ServoValve, signed_sqrt
+
+__all__ = ["Cylinder", "TanhViscousFriction", "SimscapeFriction", "Fluid", "HydraulicActuators",
+           "control_terms", "pressure_rates", "LeakageFault", "internal_leakage",
+           "ExcavatorLinkage", "HyQLegMounting", "TriangleMount", "ServoValve", "signed_sqrt",
+           "presets", "EXCAVATOR_FORCE_LIMITS", "HYQ_C0", "excavator_linkage",
+           "hyl_rough_friction", "hyq_actuators", "hyq_cylinder", "hyq_cylinder_friction",
+           "hyq_fluid", "hyq_joint_friction", "hyq_mounting", "hyq_valve"]

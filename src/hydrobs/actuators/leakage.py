@@ -1,0 +1,104 @@
+"""Internal (cross-piston) leakage, eq. 3.7, and fault-coefficient profiles C_t(t).
+
+Equations
+---------
+    q_L = C_0 (P_1 - P_2) + C_t sqrt(|P_1 - P_2|) sgn(P_1 - P_2)            (3.7)
+
+q_L [m^3/s] flows from chamber 1 to chamber 2 (it leaves chamber 1 in eq. 3.6 and enters
+chamber 2). C_0 [m^3/(s Pa)] is the known laminar coefficient, C_t [m^3/(s sqrt(Pa))] the
+unknown fault coefficient. The root is taken of |P_1 - P_2| so it never sees a negative
+number (the thesis writes sqrt(P_1 - P_2) sgn(P_1 - P_2), the same law for P_1 >= P_2).
+
+Chapter 4's matched uncertainty (eq. 4.21) is the same turbulent leakage with C_t = C_l =
+1.5e-10: its contribution to x_3_dot is -f_3 C_l. Eq. 4.21 prints it with a + sign, which
+would be a leakage that *increases* the pressure difference (an energy source); the plants
+model the physical leakage of eq. 3.7 (flow from high to low pressure). The matched
+observers estimate whatever sign it has.
+
+Fault profile (chapter 3, sec. 3.5.1):
+    C_t(t) = 0                                          t < t_onset
+    C_t(t) = C_final (1 - exp(-rate (t - t_onset)))     t >= t_onset
+
+Symbols
+-------
+======  ========  ====================================================
+thesis  code      meaning [unit]
+======  ========  ====================================================
+C_0     C0        nominal laminar leakage coefficient [m^3/(s Pa)]
+C_t     C_t       turbulent fault coefficient [m^3/(s sqrt(Pa))]
+q_L     q_L       internal leakage flow, chamber 1 -> 2 [m^3/s]
+======  ========  ====================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import check_finite_scalar, check_nonnegative
+from ..errors import ParameterError
+
+
+def internal_leakage(C_t, P1, P2, C0=0.0):
+    """Leakage flow q_L [m^3/s] from chamber 1 to chamber 2 (eq. 3.7) for coefficients
+    C_t [m^3/(s sqrt(Pa))], C0 [m^3/(s Pa)] and pressures P1, P2 [Pa] (broadcastable)."""
+    dP = np.asarray(P1, dtype=float) - np.asarray(P2, dtype=float)
+    return C0 * dP + np.asarray(C_t, dtype=float) * np.sign(dP) * np.sqrt(np.abs(dP))
+
+
+def check_leakage_coefficient(name: str, value) -> float:
+    """A turbulent leakage coefficient [m^3/(s sqrt(Pa))] in [0, 1e-5]."""
+    v = check_nonnegative(name, value, "m^3/(s sqrt(Pa))")
+    if v > 1e-5:
+        raise ParameterError(f"{name} = {v:g} m^3/(s sqrt(Pa)) is outside the plausible range "
+                             f"[0, 1e-5]: at 100 bar it would leak {v * 1e3:g} m^3/s. The thesis "
+                             f"uses 0.7e-9 to 1.5e-9 (chapter 3) and 1.5e-10 (chapter 4).")
+    return v
+
+
+@dataclass(frozen=True)
+class LeakageFault:
+    """Slowly growing internal-leakage fault C_t(t) (sec. 3.5.1); call it with t [s].
+
+    Parameters
+    ----------
+    onset : float
+        Fault onset time t_onset [s] (>= 0).
+    C_final : float
+        Final coefficient C_final [m^3/(s sqrt(Pa))] (chapter 3: 1.5e-9 and 0.7e-9).
+    rate : float
+        Growth rate [1/s] (chapter 3: 0.5); math.inf gives a step at the onset.
+    """
+
+    onset: float
+    C_final: float
+    rate: float = 0.5
+
+    def __post_init__(self) -> None:
+        onset = check_finite_scalar("onset", self.onset)
+        if onset < 0.0:
+            raise ParameterError(f"onset = {onset:g} s must be >= 0 s")
+        check_leakage_coefficient("C_final", self.C_final)
+        try:
+            rate = float(self.rate)
+        except (TypeError, ValueError):
+            raise ParameterError(f"rate must be a number, got {self.rate!r}") from None
+        if not rate > 0.0:
+            raise ParameterError(f"rate = {rate} 1/s must be > 0 (math.inf for a step)")
+
+    def __call__(self, t: float) -> float:
+        s = t - self.onset
+        if s < 0.0:
+            return 0.0
+        if math.isinf(self.rate):
+            return self.C_final
+        return self.C_final * (1.0 - math.exp(-self.rate * s))
+
+    def to_dict(self) -> dict:
+        return {"type": "LeakageFault", "onset": self.onset, "C_final": self.C_final,
+                "rate": self.rate}
+
+
+__all__ = ["internal_leakage", "LeakageFault", "check_leakage_coefficient"]
