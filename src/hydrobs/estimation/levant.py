@@ -1,0 +1,214 @@
+"""Levant's robust exact differentiator of arbitrary order n (the differentiator the thesis uses
+for x2_bar and x3_bar, Remark 1 of chapter 3, eq. 3.19 / 3.22 inputs).
+
+Reference: A. Levant, "Higher-order sliding modes, differentiation and output-feedback control",
+Int. J. Control 76(9/10), 924-941, 2003 (recursive form, eq. 6 there); first order: A. Levant,
+"Robust exact differentiation via sliding mode technique", Automatica 34(3), 379-384, 1998.
+
+Given samples of f(t) with ``|f^(n+1)(t)| <= L`` (the Lipschitz constant of f^(n)), the states
+z_i estimate f^(i), i = 0..n::
+
+    z_0' = v_0,  v_0 = -lambda_n L^(1/(n+1)) |z_0 - f|^(n/(n+1)) sign(z_0 - f) + z_1
+    z_i' = v_i,  v_i = -lambda_{n-i} L^(1/(n-i+1)) |z_i - v_{i-1}|^((n-i)/(n-i+1))
+                        sign(z_i - v_{i-1}) + z_{i+1}                    (1 <= i <= n-1)
+    z_n' = -lambda_0 L sign(z_n - v_{n-1})
+
+First order (n = 1): ``z_0' = -1.5 sqrt(L) |z_0 - f|^(1/2) sign(z_0 - f) + z_1``,
+``z_1' = -1.1 L sign(z_0 - f)``.
+
+Standard gains (Levant 2003, sufficient for n <= 5; the recursion makes them independent of n):
+``lambda_0 = 1.1, lambda_1 = 1.5, lambda_2 = 2, lambda_3 = 3, lambda_4 = 5, lambda_5 = 8``
+(:data:`LEVANT_LAMBDAS`). For n > 5 pass your own ``lambdas``.
+
+Discretization at the sample period tau = dt, f sampled (``method``):
+
+``"taylor"`` (default)
+    the "proper" discretization of M. Livne and A. Levant, "Proper discretization of homogeneous
+    differentiators", Automatica 50(8), 2007-2014, 2014: explicit Euler plus the Taylor terms of
+    the higher states, ``z_i+ = z_i + tau v_i + sum_{j=2}^{n-i} tau^j / j! z_{i+j}``. It keeps the
+    accuracy asymptotics below. For n = 1 it is identical to Euler.
+``"euler"``
+    plain explicit Euler. For n >= 2 it loses one order: the measured first-derivative error of
+    the second-order differentiator is O(L dt), not O(L dt^2) (tests/test_levant.py shows both).
+
+Accuracy after the finite-time transient (Levant 2003, Theorem 7 and its discrete-sampling
+corollary; with ``"taylor"`` for n >= 2):
+
+* no noise: ``|z_i - f^(i)| <= mu_i L tau^(n-i+1)``; for the first-order differentiator the
+  derivative error is O(L dt) (halves with dt) and the value error O(L dt^2);
+* noise bounded by eps: ``|z_i - f^(i)| <= mu_i L^(i/(n+1)) eps^((n-i+1)/(n+1))``; first order:
+  derivative error O(sqrt(eps L)).
+
+Symbols
+-------
+==========  ===============  ===============================================
+symbol      code             meaning
+==========  ===============  ===============================================
+f           ``f``            sampled input signal (e.g. joint angle [rad])
+z_i         ``z[i]``         estimate of the i-th derivative f^(i)
+n           ``order``        differentiator order (number of derivatives)
+L           ``L``            bound of |f^(n+1)| [unit of f / s^(n+1)]
+lambda_i    ``lambdas[i]``   gains, :data:`LEVANT_LAMBDAS`
+tau         ``dt``           sample period [s]
+==========  ===============  ===============================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import as_vector, check_positive
+from ..errors import ParameterError, ShapeError
+from .discretization import check_dt, check_method
+
+__all__ = ["LEVANT_LAMBDAS", "LevantParams", "LevantDifferentiator", "levant_deriv",
+           "levant_step"]
+
+#: Levant (2003) gains lambda_0..lambda_5
+LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
+#: discretizations of the differentiator
+LEVANT_METHODS = ("taylor", "euler")
+
+
+def levant_deriv(z: tuple, f, L, lambdas=LEVANT_LAMBDAS) -> tuple:
+    """Right-hand side (z_0', ..., z_n') of the recursive differentiator; ``n = len(z) - 1``.
+
+    ``z`` entries, ``f`` and ``L`` broadcast elementwise (one channel per entry).
+    """
+    n = len(z) - 1
+    f = np.asarray(f, dtype=float)
+    out = []
+    prev = f              # the signal the i-th stage differentiates: f, then v_0, v_1, ...
+    for i in range(n):
+        k = n - i         # lambda_k, L^(1/(k+1)), power k/(k+1)
+        s = z[i] - prev
+        v = -lambdas[k] * np.power(L, 1.0 / (k + 1)) * np.power(np.abs(s), k / (k + 1.0)) \
+            * np.sign(s) + z[i + 1]
+        out.append(v)
+        prev = v
+    out.append(-lambdas[0] * L * np.sign(z[n] - prev))
+    return tuple(out)
+
+
+def levant_step(z: tuple, f, L, dt: float, lambdas=LEVANT_LAMBDAS,
+                method: str = "taylor") -> tuple:
+    """One sample period of the differentiator (pure function); ``method`` "taylor" (Livne and
+    Levant 2014, default) or "euler"."""
+    dz = levant_deriv(z, f, L, lambdas)
+    n = len(z) - 1
+    out = []
+    for i in range(n + 1):
+        zi = z[i] + dt * dz[i]
+        if method == "taylor":
+            c = dt
+            for j in range(2, n - i + 1):
+                c = c * dt / j
+                zi = zi + c * z[i + j]
+        out.append(zi)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class LevantParams:
+    """Parameters of Levant's differentiator.
+
+    Attributes
+    ----------
+    L : float | tuple
+        bound of |f^(n+1)| per channel [unit of f / s^(n+1)], > 0 (scalar: all channels).
+    dt : float
+        sample period [s], > 0.
+    order : int
+        number n of derivatives estimated, >= 1.
+    lambdas : tuple
+        gains lambda_0..lambda_n (default Levant 2003, :data:`LEVANT_LAMBDAS`), each > 0.
+    """
+
+    L: object
+    dt: float
+    order: int = 1
+    lambdas: tuple | None = None
+
+    def __post_init__(self) -> None:
+        L = np.asarray(self.L, dtype=float)
+        if L.ndim > 1 or not np.all(np.isfinite(L)) or np.any(L <= 0):
+            raise ParameterError(f"L = {self.L!r} is not valid: it must be a number > 0 (or one "
+                                 "per channel), the bound of |f^(n+1)| of the signal")
+        object.__setattr__(self, "L", float(L) if L.ndim == 0 else tuple(L.tolist()))
+        object.__setattr__(self, "dt", check_dt(self.dt))
+        if not isinstance(self.order, (int, np.integer)) or isinstance(self.order, bool) \
+                or self.order < 1:
+            raise ParameterError(f"order = {self.order!r} is not valid: it must be an integer "
+                                 ">= 1 (1 estimates the first derivative)")
+        if self.lambdas is None:
+            if self.order > len(LEVANT_LAMBDAS) - 1:
+                raise ParameterError(
+                    f"order = {self.order}: Levant's standard gains are tabulated for orders "
+                    f"<= {len(LEVANT_LAMBDAS) - 1}; pass lambdas (order + 1 values) yourself")
+            lam = LEVANT_LAMBDAS[: self.order + 1]
+        else:
+            lam = tuple(float(x) for x in self.lambdas)
+            if len(lam) != self.order + 1:
+                raise ParameterError(f"lambdas has {len(lam)} values; order = {self.order} "
+                                     f"needs {self.order + 1} (lambda_0..lambda_n)")
+            for i, x in enumerate(lam):
+                check_positive(f"lambdas[{i}]", x)
+        object.__setattr__(self, "lambdas", lam)
+
+
+class LevantDifferentiator:
+    """Levant's arbitrary-order differentiator on a vector signal.
+
+    ``LevantDifferentiator(L, dt, order=1, lambdas=None, n=None, method="taylor")``; ``reset(f0, derivatives=None)``;
+    ``update(f) -> z`` with ``z`` an array of shape (order + 1, n): row i estimates f^(i) at the
+    next sample time (timing as the observers, see :mod:`hydrobs.estimation.base`).
+    ``n`` fixes the number of channels (otherwise set by ``reset``).
+    """
+
+    law = "Levant differentiator"
+
+    def __init__(self, L, dt: float, order: int = 1, lambdas=None, n: int | None = None,
+                 method: str = "taylor") -> None:
+        check_method(method, LEVANT_METHODS, self.law)
+        self.method = method
+        self.params = LevantParams(L=L, dt=dt, order=order, lambdas=lambdas)
+        self.n = n
+        L_arr = np.asarray(self.params.L, dtype=float)
+        if L_arr.ndim == 1:
+            if n is not None and L_arr.shape[0] != n:
+                raise ShapeError(f"L has {L_arr.shape[0]} entries but n = {n} channels")
+            self.n = L_arr.shape[0]
+        self._L = L_arr
+        self.dt = self.params.dt
+        self.state = None
+
+    def reset(self, f0, derivatives=None) -> np.ndarray:
+        """z_0 = f0, z_i = derivatives[i-1] (default 0)."""
+        f0 = as_vector("f0", f0, self.n)
+        self.n = f0.shape[0]
+        z = [f0.copy()]
+        order = self.params.order
+        if derivatives is None:
+            z += [np.zeros(self.n) for _ in range(order)]
+        else:
+            d = np.asarray(derivatives, dtype=float)
+            if d.shape != (order, self.n):
+                raise ShapeError(f"derivatives must have shape ({order}, {self.n}), got {d.shape}")
+            z += [as_vector(f"derivatives[{i}]", d[i], self.n) for i in range(order)]
+        self.state = tuple(z)
+        return self.estimate
+
+    def update(self, f) -> np.ndarray:
+        """Advance one sample period with the sample ``f``; return z (order + 1, n)."""
+        if self.state is None:
+            raise RuntimeError("Levant differentiator: call reset(f0) before update()")
+        f = as_vector("f", f, self.n)
+        self.state = levant_step(self.state, f, self._L, self.dt, self.params.lambdas,
+                                 self.method)
+        return self.estimate
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return np.array(self.state)
