@@ -39,6 +39,11 @@ def load_urdf_description(path: str | Path):
     if not path.is_file():
         raise ModelError(f"URDF file {str(path)!r} does not exist; give the path of a .urdf file "
                          "or one of the robot names of hydrobs.robot.available_robots()")
+    import xml.etree.ElementTree as ET
+    try:  # yourdfpy silently "recovers" broken XML; refuse it instead
+        ET.parse(str(path))
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}; fix the XML") from exc
     try:
         urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
                                   build_collision_scene_graph=False, load_collision_meshes=False)
