@@ -1,0 +1,591 @@
+"""The hydraulically actuated reduced HyQ leg (chapters 3 and 4): the "true" plant.
+
+Model
+-----
+Mechanics (eqs. 3.1-3.4, 4.1), through Pinocchio's ABA on the robot model (one ``pin.aba``
+per call):
+
+    M(q) q_ddot + C(q, q_dot) q_dot + G(q) = tau
+    tau = J_a^T (x_3 - F_a(c_dot) + F_stop) - tau_f(q_dot) + J^T(q) F_ext(t, q, q_dot)
+
+with x_3 = A_1 P_1 - A_2 P_2 the hydraulic force of each cylinder (eq. 3.5), c_dot = J_a q_dot,
+F_a the cylinder friction (eq. 3.3 tanh + viscous, or the Simscape law of chapter 4), F_stop
+the optional end-stop force (cylinder.py), tau_f the joint friction (B_v q_dot + B_c tanh q_dot
+of eq. 3.2), J the foot (task) Jacobian and F_ext = F_d(t) + F_c the force acting *on the foot*
+(thesis plane, x forward, y up): the given foot load F_d(t) (eq. 3.2 enters it as -J^T F_d in
+tau_d, i.e. +J^T F_d on the right) plus the contact force of the optional spring wall
+(contact.py; eq. 4.1 +J^T F_c).
+
+Hydraulics per cylinder (eqs. 3.6-3.8): chamber pressures P_1 (cap side) and P_2 (rod side),
+
+    P1_dot = beta_e / V_1 (-A_1 c_dot - q_L + Q_1) + w_1
+    P2_dot = beta_e / V_2 ( A_2 c_dot + q_L - Q_2) + w_2
+
+valve flows Q_1, Q_2 of eq. 3.8 with the signed root (valve.py), internal leakage
+q_L = C_0 dP + C_t(t) sgn(dP) sqrt|dP| (eq. 3.7; leakage faults C_t(t), e.g.
+:class:`~hydrobs.actuators.LeakageFault`; chapter 4's eq. 4.21 is C_t = C_l constant), and
+the matched pressure-rate disturbances w_1(t), w_2(t) [Pa/s] (x3_dot then carries
+f = A_1 w_1 - A_2 w_2). The plant's actuator parameters are the *true* ones; controllers get
+their own (nominal) :class:`~hydrobs.actuators.HydraulicActuators`.
+
+State, input, measurements
+--------------------------
+- state x = [q1, q2, v1, v2, P1_hfe, P1_kfe, P2_hfe, P2_kfe] (rad, rad/s, Pa);
+- input u = valve voltages [V] (2,), saturated at +-u_max (12 V, eq. 3.46) by
+  :meth:`saturate` (which counts the clipped entries; ``deriv`` clips again, silently, so it
+  never sees more than the valve can take);
+- ``measure`` -> {"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N}, where F is the
+  load-cell force of chapter 4, eq. 4.2: F = x_3 - F_a (hydraulic force minus cylinder
+  friction, "the term -F + x_3 is the actuator friction measured by the load cell"), plus the
+  end-stop force when a stop is hit (the load cell sits in the rod and sees whatever the
+  piston transmits).
+
+Hot path: ``deriv`` is called 40 000 times per simulated second (RK4 at 1e-4 s). It works on
+plain floats with the math module (two joints written out), one ``pin.aba`` on its own
+``pin.Data``, and closed-form planar foot kinematics identified from the robot at construction
+(and checked against ``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a
+planar two-link chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the
+reference: tests prove the hot path equal to them.
+
+Pressure clamps (``post_step``, optional, counted): after each step pressures are clipped to
+[p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
+and the supply relief valve a real circuit has [assumption; the thesis's flow law is only
+defined inside this range]. ``check_state`` flags a pressure outside
+[-margin P_s, (1 + margin) P_s] (margin 0.5) or a piston more than half a stroke beyond its
+stops as divergence.
+
+Symbols
+-------
+=========  ================  ==========================================
+thesis     code              meaning [unit]
+=========  ================  ==========================================
+q, q_dot   q1, q2, v1, v2    joint angles [rad], velocities [rad/s]
+P_1, P_2   P1_*, P2_*        chamber pressures [Pa]
+x_3        x3                hydraulic force A_1 P_1 - A_2 P_2 [N]
+F          F                 load-cell force x_3 - F_a [N]
+F_a        F_a               cylinder friction [N]
+F_d, F_c   F_d, F_contact    foot load, contact force on the foot [N]
+C_t        C_t               leakage fault coefficients [m^3/(s sqrt(Pa))]
+w_1, w_2   w1, w2            matched pressure-rate disturbances [Pa/s]
+d          d                 lumped mismatched disturbance (eq. 3.4) [N m]
+=========  ================  ==========================================
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import as_vector, check_range
+from ..actuators.hydraulics import HydraulicActuators
+from ..actuators.leakage import check_leakage_coefficient
+from ..actuators.mounting import HyQLegMounting
+from ..actuators.presets import hyq_actuators
+from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
+from ..sim.interfaces import Plant
+
+_sqrt = math.sqrt
+_sin = math.sin
+_cos = math.cos
+
+
+def _root(d: float, dl2: float) -> float:
+    """Signed (optionally regularised) square root of valve.py, on one float."""
+    if dl2 > 0.0:
+        return d / _sqrt(_sqrt(d * d + dl2))
+    return _sqrt(d) if d >= 0.0 else -_sqrt(-d)
+
+
+def _friction_pair(name: str, value):
+    """None, one friction law (used for both joints) or two of them -> two scalar callables."""
+    if value is None:
+        return (None, None), None
+    laws = tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+    if len(laws) != 2:
+        raise ParameterError(f"{name} must be one friction law or two (one per joint), got "
+                             f"{len(laws)}")
+    fns = []
+    for law in laws:
+        if law is None:
+            fns.append(None)
+            continue
+        if not hasattr(law, "force_scalar"):
+            raise ParameterError(f"{name}: {type(law).__name__} has no force_scalar(v); use "
+                                 f"TanhViscousFriction or SimscapeFriction")
+        fns.append(law.force_scalar)
+    desc = [law.to_dict() if hasattr(law, "to_dict") else repr(law) for law in laws]
+    return tuple(fns), desc
+
+
+class HydraulicLeg(Plant):
+    """Two-joint hydraulic leg (HyQ HFE/KFE), state [q, v, P1, P2], input valve voltages.
+
+    Parameters
+    ----------
+    robot : Manipulator
+        The rigid body, a planar two-joint chain with a 2-D task point (``load_robot("hyq_leg")``).
+        The plant uses its model with its own ``pin.Data``.
+    actuators : HydraulicActuators, optional
+        The true actuator parameters (default :func:`~hydrobs.actuators.hyq_actuators`); the
+        mounting must be a :class:`~hydrobs.actuators.HyQLegMounting`.
+    cylinder_friction : friction law or (law, law), optional
+        Cylinder friction F_a(c_dot) [N] (e.g. ``hyq_cylinder_friction(3)``); None = none.
+    joint_friction : friction law or (law, law), optional
+        Joint friction tau_f(q_dot) [N m] (e.g. ``hyq_joint_friction()``); None = none.
+    foot_force : callable t -> (2,) or array (2,), optional
+        Force F_d acting on the foot [N], thesis plane (x, y).
+    matched_disturbance : callable t -> (w1 (2,), w2 (2,)), optional
+        Pressure-rate disturbances of the two chambers [Pa/s] per cylinder.
+    leakage : (C_t1, C_t2), optional
+        Leakage fault coefficient per cylinder [m^3/(s sqrt(Pa))]: None, a float, or a callable
+        t -> float (e.g. :class:`~hydrobs.actuators.LeakageFault`).
+    contact : SpringWall, optional
+        Contact environment at the foot.
+    end_stops : bool
+        Model the cylinder end stops (spring-damper beyond [0, stroke]).
+    clamp_pressures : bool
+        Clamp pressures to ``pressure_limits`` in :meth:`post_step` (counted).
+    pressure_limits : (p_lo, p_hi), optional
+        Clamp range [Pa]; default (max P_r, min P_s) of the two valves.
+    """
+
+    state_labels = ("q1", "q2", "v1", "v2", "P1_hfe", "P1_kfe", "P2_hfe", "P2_kfe")
+    input_labels = ("u_hfe", "u_kfe")
+
+    def __init__(self, robot, actuators: HydraulicActuators | None = None, *,
+                 cylinder_friction=None, joint_friction=None,
+                 foot_force: Callable[[float], np.ndarray] | np.ndarray | None = None,
+                 matched_disturbance: Callable[[float], tuple] | None = None,
+                 leakage=None, contact=None, end_stops: bool = True,
+                 clamp_pressures: bool = True, pressure_limits=None,
+                 pressure_margin: float = 0.5) -> None:
+        self.robot = robot
+        if getattr(robot, "nq", None) != 2 or getattr(robot, "nv", None) != 2:
+            raise ModelError(f"HydraulicLeg needs a two-joint robot (nq = nv = 2), got "
+                             f"nq = {getattr(robot, 'nq', None)}, nv = {getattr(robot, 'nv', None)}")
+        if getattr(robot, "task_dim", None) != 2:
+            raise ModelError(f"HydraulicLeg needs a robot with a 2-D task point (the foot), got "
+                             f"task_dim = {getattr(robot, 'task_dim', None)}")
+        self.actuators = hyq_actuators() if actuators is None else actuators
+        act = self.actuators
+        if not isinstance(act, HydraulicActuators) or act.n != 2:
+            raise ParameterError("actuators must be a HydraulicActuators with n = 2")
+        if not isinstance(act.mounting, HyQLegMounting):
+            raise ParameterError(f"actuators.mounting must be a HyQLegMounting, got "
+                                 f"{type(act.mounting).__name__}")
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._qb = np.zeros(2)
+        self._vb = np.zeros(2)
+        self._tb = np.zeros(2)
+
+        # --- constants for the hot path ---------------------------------------------------
+        m = act.mounting
+        self._mc = (m.hfe.a ** 2 + m.hfe.b ** 2, m.hfe.a * m.hfe.b, m.hfe.theta0,
+                    float(m.hfe.sign), m.hfe.c_min,
+                    m.kfe.a ** 2 + m.kfe.b ** 2, m.kfe.a * m.kfe.b, m.kfe.theta0,
+                    float(m.kfe.sign), m.kfe.c_min)
+        c1, c2 = act.cylinders
+        v1, v2 = act.valves
+        self._cyl = (c1.A1, c1.A2, c1.V01, c1.V02, c1.x_ref, c1.stroke,
+                     c2.A1, c2.A2, c2.V01, c2.V02, c2.x_ref, c2.stroke)
+        self._stops = ((c1.k_stop, c1.d_stop, c2.k_stop, c2.d_stop) if end_stops else None)
+        self._val = (v1.k, v1.P_s, v1.P_r, v1.dp_smooth ** 2,
+                     v2.k, v2.P_s, v2.P_r, v2.dp_smooth ** 2)
+        self._umax = (v1.u_max, v2.u_max)
+        self._beta = act.beta_e
+        self._C0 = tuple(act.C0)
+
+        self._cf, cf_desc = _friction_pair("cylinder_friction", cylinder_friction)
+        self._jf, jf_desc = _friction_pair("joint_friction", joint_friction)
+
+        # foot force
+        self._Fd_fn, self._Fd_const = None, (0.0, 0.0)
+        if foot_force is not None:
+            if callable(foot_force):
+                f0 = self._check_vec2("foot_force(0)", foot_force(0.0))
+                self._Fd_fn = foot_force
+                del f0
+            else:
+                f = as_vector("foot_force", foot_force, 2)
+                self._Fd_const = (float(f[0]), float(f[1]))
+        # matched disturbance
+        self._w_fn = None
+        if matched_disturbance is not None:
+            if not callable(matched_disturbance):
+                raise ParameterError("matched_disturbance must be a callable t -> (w1, w2), each "
+                                     "of shape (2,) in Pa/s")
+            w = np.asarray(matched_disturbance(0.0), dtype=float)
+            if w.shape != (2, 2):
+                raise ShapeError(f"matched_disturbance(t) must return (w1, w2), each of shape (2,)"
+                                 f" [Pa/s], got an array of shape {w.shape}")
+            if not np.all(np.isfinite(w)):
+                raise NonFiniteError("matched_disturbance(0) is not finite")
+            self._w_fn = matched_disturbance
+        # leakage
+        self._lk = self._leakage(leakage)
+        # contact
+        if contact is not None and not hasattr(contact, "force_scalar"):
+            raise ParameterError(f"contact must be a contact environment such as SpringWall, got "
+                                 f"{type(contact).__name__}")
+        self.contact = contact
+        self._has_foot = (foot_force is not None) or (contact is not None)
+
+        # planar foot kinematics, identified from the robot and checked
+        self._leg = self._identify_leg(robot)
+
+        # pressure limits
+        self.clamp_pressures = bool(clamp_pressures)
+        if pressure_limits is None:
+            lo, hi = max(v1.P_r, v2.P_r), min(v1.P_s, v2.P_s)
+        else:
+            lo, hi = (float(p) for p in pressure_limits)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ParameterError(f"pressure_limits = ({lo}, {hi}) Pa must be finite with "
+                                     f"p_lo < p_hi")
+        self._plim = (lo, hi)
+        margin = check_range("pressure_margin", pressure_margin, 0.0, 10.0)
+        ps = max(v1.P_s, v2.P_s)
+        self._pbad = (-margin * ps, (1.0 + margin) * ps)
+        self._desc = {"cylinder_friction": cf_desc, "joint_friction": jf_desc,
+                      "foot_force": None if foot_force is None else
+                      (repr(foot_force) if callable(foot_force) else list(self._Fd_const)),
+                      "matched_disturbance": None if matched_disturbance is None
+                      else repr(matched_disturbance),
+                      "leakage": self._leak_desc,
+                      "contact": contact.to_dict() if hasattr(contact, "to_dict") else
+                      (None if contact is None else repr(contact)),
+                      "end_stops": bool(end_stops), "clamp_pressures": self.clamp_pressures,
+                      "pressure_limits": [lo, hi]}
+
+    # ------------------------------------------------------------------ construction helpers
+    @staticmethod
+    def _check_vec2(name, value) -> np.ndarray:
+        return as_vector(name, value, 2)
+
+    def _leakage(self, leakage):
+        if leakage is None:
+            self._leak_desc = None
+            return (None, 0.0, None, 0.0)
+        items = tuple(leakage)
+        if len(items) != 2:
+            raise ParameterError(f"leakage must give one entry per cylinder (2), got {len(items)}")
+        out, desc = [], []
+        for i, item in enumerate(items):
+            name = f"leakage[{i}]"
+            if item is None:
+                out += [None, 0.0]
+                desc.append(None)
+            elif callable(item):
+                check_leakage_coefficient(f"{name}(0)", item(0.0))
+                out += [item, 0.0]
+                desc.append(item.to_dict() if hasattr(item, "to_dict") else repr(item))
+            else:
+                out += [None, check_leakage_coefficient(name, item)]
+                desc.append(float(item))
+        self._leak_desc = desc
+        return tuple(out)
+
+    @staticmethod
+    def _identify_leg(robot):
+        """Planar 2R foot kinematics p = p_h + R(s q1) (u1 + R(s q2) u2) from task_pose."""
+        tp = robot.task_pose
+        p00 = np.asarray(tp(np.array([0.0, 0.0])), dtype=float)
+        p0pi = np.asarray(tp(np.array([0.0, math.pi])), dtype=float)
+        ppi0 = np.asarray(tp(np.array([math.pi, 0.0])), dtype=float)
+        ph = 0.5 * (p00 + ppi0)
+        u1 = 0.5 * (p00 + p0pi) - ph
+        u2 = 0.5 * (p00 - p0pi)
+        p0h = np.asarray(tp(np.array([0.0, 0.5 * math.pi])), dtype=float) - ph - u1
+        cross = u2[0] * p0h[1] - u2[1] * p0h[0]
+        s = 1.0 if cross > 0 else -1.0
+        leg = (float(u1[0]), float(u1[1]), float(u2[0]), float(u2[1]), s,
+               float(ph[0]), float(ph[1]))
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            q = rng.uniform(-math.pi, math.pi, 2)
+            p, J = HydraulicLeg._leg_kinematics(leg, q[0], q[1])
+            p_ref = np.asarray(tp(q), dtype=float)
+            J_ref = np.asarray(robot.task_jacobian(q), dtype=float)
+            if (np.max(np.abs(np.asarray(p) - p_ref)) > 1e-9
+                    or np.max(np.abs(np.asarray(J) - J_ref)) > 1e-9):
+                raise ModelError("HydraulicLeg needs a planar two-link leg (both joint axes "
+                                 "normal to the thesis plane); the robot's task_pose does not "
+                                 "match a planar 2R chain")
+        return leg
+
+    @staticmethod
+    def _leg_kinematics(leg, q1, q2):
+        """Foot position (2,) and task Jacobian (2, 2) from the identified planar chain."""
+        u1x, u1y, u2x, u2y, s, phx, phy = leg
+        c, sn = math.cos(s * q1), math.sin(s * q1)
+        r1x, r1y = c * u1x - sn * u1y, sn * u1x + c * u1y
+        c, sn = math.cos(s * (q1 + q2)), math.sin(s * (q1 + q2))
+        r2x, r2y = c * u2x - sn * u2y, sn * u2x + c * u2y
+        p = (phx + r1x + r2x, phy + r1y + r2y)
+        J = ((-s * (r1y + r2y), -s * r2y), (s * (r1x + r2x), s * r2x))
+        return p, J
+
+    # ------------------------------------------------------------------------- the hot path
+    def deriv(self, t: float, x: np.ndarray, u: np.ndarray, _detail: dict | None = None
+              ) -> np.ndarray:
+        """x_dot (8,) at time t [s], state x (8,), valve voltages u (2,) [V]."""
+        q1, q2, v1, v2, p11, p12, p21, p22 = x.tolist()
+        u1, u2 = u[0], u[1]
+        um1, um2 = self._umax
+        u1 = um1 if u1 > um1 else (-um1 if u1 < -um1 else float(u1))
+        u2 = um2 if u2 > um2 else (-um2 if u2 < -um2 else float(u2))
+
+        # mounting kinematics: c = sqrt(a^2 + b^2 - 2ab cos th), J_a = sign ab sin th / c
+        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
+        th = th01 + sg1 * q1
+        c1 = _sqrt(sa1 - 2.0 * ab1 * _cos(th))
+        J1 = sg1 * ab1 * _sin(th) / c1
+        th = th02 + sg2 * q2
+        c2 = _sqrt(sa2 - 2.0 * ab2 * _cos(th))
+        J2 = sg2 * ab2 * _sin(th) / c2
+        cd1 = J1 * v1
+        cd2 = J2 * v2
+
+        # chamber volumes (cylinder.py)
+        A11, A21, V011, V021, xr1, L1, A12, A22, V012, V022, xr2, L2 = self._cyl
+        xp1 = c1 - cm1
+        xp2 = c2 - cm2
+        V11 = V011 + A11 * (xp1 - xr1)
+        V21 = V021 - A21 * (xp1 - xr1)
+        V12 = V012 + A12 * (xp2 - xr2)
+        V22 = V022 - A22 * (xp2 - xr2)
+
+        # valve flows, eq. 3.8 (signed root)
+        k1, Ps1, Pr1, dl1, k2, Ps2, Pr2, dl2 = self._val
+        if u1 >= 0.0:
+            Q11 = k1 * u1 * _root(Ps1 - p11, dl1)
+            Q21 = k1 * u1 * _root(p21 - Pr1, dl1)
+        else:
+            Q11 = k1 * u1 * _root(p11 - Pr1, dl1)
+            Q21 = k1 * u1 * _root(Ps1 - p21, dl1)
+        if u2 >= 0.0:
+            Q12 = k2 * u2 * _root(Ps2 - p12, dl2)
+            Q22 = k2 * u2 * _root(p22 - Pr2, dl2)
+        else:
+            Q12 = k2 * u2 * _root(p12 - Pr2, dl2)
+            Q22 = k2 * u2 * _root(Ps2 - p22, dl2)
+
+        # internal leakage, eq. 3.7
+        f_c1, Ct1, f_c2, Ct2 = self._lk
+        if f_c1 is not None:
+            Ct1 = f_c1(t)
+        if f_c2 is not None:
+            Ct2 = f_c2(t)
+        C01, C02 = self._C0
+        dP1 = p11 - p21
+        dP2 = p12 - p22
+        qL1 = C01 * dP1 + (Ct1 * _sqrt(dP1) if dP1 >= 0.0 else -Ct1 * _sqrt(-dP1))
+        qL2 = C02 * dP2 + (Ct2 * _sqrt(dP2) if dP2 >= 0.0 else -Ct2 * _sqrt(-dP2))
+
+        # matched disturbances [Pa/s]
+        if self._w_fn is not None:
+            w = self._w_fn(t)
+            w11, w12 = w[0]
+            w21, w22 = w[1]
+        else:
+            w11 = w12 = w21 = w22 = 0.0
+
+        # pressure dynamics, eq. 3.6
+        beta = self._beta
+        P11d = beta / V11 * (-A11 * cd1 - qL1 + Q11) + w11
+        P21d = beta / V21 * (A21 * cd1 + qL1 - Q21) + w21
+        P12d = beta / V12 * (-A12 * cd2 - qL2 + Q12) + w12
+        P22d = beta / V22 * (A22 * cd2 + qL2 - Q22) + w22
+
+        # cylinder forces: hydraulic - friction + end stop
+        x31 = A11 * p11 - A21 * p21
+        x32 = A12 * p12 - A22 * p22
+        fc1, fc2 = self._cf
+        Fa1 = fc1(cd1) if fc1 is not None else 0.0
+        Fa2 = fc2(cd2) if fc2 is not None else 0.0
+        Fs1 = Fs2 = 0.0
+        st = self._stops
+        if st is not None:
+            if xp1 < 0.0:
+                Fs1 = max(-st[0] * xp1 - st[1] * cd1, 0.0)
+            elif xp1 > L1:
+                Fs1 = min(-st[0] * (xp1 - L1) - st[1] * cd1, 0.0)
+            if xp2 < 0.0:
+                Fs2 = max(-st[2] * xp2 - st[3] * cd2, 0.0)
+            elif xp2 > L2:
+                Fs2 = min(-st[2] * (xp2 - L2) - st[3] * cd2, 0.0)
+        jf1, jf2 = self._jf
+        tf1 = jf1(v1) if jf1 is not None else 0.0
+        tf2 = jf2(v2) if jf2 is not None else 0.0
+        tau1 = J1 * (x31 - Fa1 + Fs1) - tf1
+        tau2 = J2 * (x32 - Fa2 + Fs2) - tf2
+
+        # force on the foot through the task Jacobian (closed-form planar chain)
+        Fdx = Fdy = Fcx = Fcy = 0.0
+        pen = 0.0
+        if self._has_foot:
+            u1x, u1y, u2x, u2y, s, phx, phy = self._leg
+            a = s * q1
+            cs, sn = _cos(a), _sin(a)
+            r1x = cs * u1x - sn * u1y
+            r1y = sn * u1x + cs * u1y
+            a = s * (q1 + q2)
+            cs, sn = _cos(a), _sin(a)
+            r2x = cs * u2x - sn * u2y
+            r2y = sn * u2x + cs * u2y
+            j11 = -s * (r1y + r2y)
+            j12 = -s * r2y
+            j21 = s * (r1x + r2x)
+            j22 = s * r2x
+            if self._Fd_fn is not None:
+                fd = self._Fd_fn(t)
+                Fdx, Fdy = float(fd[0]), float(fd[1])
+            else:
+                Fdx, Fdy = self._Fd_const
+            if self.contact is not None:
+                Fcx, Fcy, pen = self.contact.force_scalar(
+                    phx + r1x + r2x, phy + r1y + r2y, j11 * v1 + j12 * v2, j21 * v1 + j22 * v2)
+            Fx = Fdx + Fcx
+            Fy = Fdy + Fcy
+            tau1 += j11 * Fx + j21 * Fy
+            tau2 += j12 * Fx + j22 * Fy
+
+        qb, vb, tb = self._qb, self._vb, self._tb
+        qb[0] = q1
+        qb[1] = q2
+        vb[0] = v1
+        vb[1] = v2
+        tb[0] = tau1
+        tb[1] = tau2
+        a0, a1 = pin.aba(self._model, self._data, qb, vb, tb).tolist()
+        if _detail is not None:
+            _detail.update(
+                c=(c1, c2), J_a=(J1, J2), c_dot=(cd1, cd2), V1=(V11, V12), V2=(V21, V22),
+                Q1=(Q11, Q12), Q2=(Q21, Q22), q_L=(qL1, qL2), C_t=(Ct1, Ct2),
+                w1=(w11, w12), w2=(w21, w22), x3=(x31, x32), F_a=(Fa1, Fa2),
+                F_stop=(Fs1, Fs2), tau_f=(tf1, tf2), tau=(tau1, tau2), F_d=(Fdx, Fdy),
+                F_contact=(Fcx, Fcy), penetration=pen, u=(u1, u2))
+        return np.array((v1, v2, a0, a1, P11d, P12d, P21d, P22d))
+
+    # --------------------------------------------------------------------------- interface
+    def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}."""
+        det: dict = {}
+        self.deriv(t, x, np.zeros(2), det)
+        F = [det["x3"][i] - det["F_a"][i] + det["F_stop"][i] for i in range(2)]
+        return {"q": np.array(x[0:2], dtype=float), "P1": np.array(x[4:6], dtype=float),
+                "P2": np.array(x[6:8], dtype=float), "F": np.array(F)}
+
+    def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
+        """True internal signals (arrays):
+
+        - "F_d" (2,) [N]: the given foot load; "F_contact" (2,) [N]: spring-wall force;
+          "F_ext" (2,) [N]: their sum, the total force on the foot; "penetration" (1,) [m];
+        - "C_t" (2,) [m^3/(s sqrt(Pa))]: leakage fault coefficients; "w1", "w2" (2,) [Pa/s];
+        - "x3" (2,) [N] hydraulic force; "F_a" (2,) [N] cylinder friction; "F_stop" (2,) [N];
+        - "tau_ext" (2,) [N m] = J^T F_ext; "d" (2,) [N m]: the lumped mismatched disturbance
+          of eq. 3.4 for this plant's own rigid-body model, d = J_a^T (F_a - F_stop) + tau_f
+          - J^T F_ext, so that M q_ddot + C q_dot + G + d = J_a^T x3 holds exactly;
+        - "x3_dot" (2,) [N/s] and "f" (2,) [N/s]: the lumped matched disturbance of eq. 3.10
+          for this plant's own actuator parameters, f = x3_dot - (f_1 u - f_2) (leakage
+          fault, w and orifice effects together); "f_w" (2,) = A_1 w_1 - A_2 w_2 [N/s].
+        """
+        det: dict = {}
+        xd = self.deriv(t, x, u, det)
+        J1, J2 = det["J_a"]
+        leg = self._leg
+        _, J = self._leg_kinematics(leg, float(x[0]), float(x[1]))
+        Fx = det["F_d"][0] + det["F_contact"][0]
+        Fy = det["F_d"][1] + det["F_contact"][1]
+        tau_ext = np.array([J[0][0] * Fx + J[1][0] * Fy, J[0][1] * Fx + J[1][1] * Fy])
+        Ja = np.array([J1, J2])
+        d = (Ja * (np.array(det["F_a"]) - np.array(det["F_stop"])) + np.array(det["tau_f"])
+             - tau_ext)
+        act = self.actuators
+        x3_dot = act.A1 * xd[4:6] - act.A2 * xd[6:8]
+        f1, f2, _ = act.control_terms(x[0:2], x[2:4], x[4:6], x[6:8], det["u"])
+        w1, w2 = np.array(det["w1"]), np.array(det["w2"])
+        return {"F_d": np.array(det["F_d"]), "F_contact": np.array(det["F_contact"]),
+                "F_ext": np.array([Fx, Fy]), "penetration": np.array([det["penetration"]]),
+                "C_t": np.array(det["C_t"]), "w1": w1, "w2": w2,
+                "x3": np.array(det["x3"]), "F_a": np.array(det["F_a"]),
+                "F_stop": np.array(det["F_stop"]), "tau_ext": tau_ext, "d": d,
+                "x3_dot": x3_dot, "f": x3_dot - (f1 * np.array(det["u"]) - f2),
+                "f_w": act.A1 * w1 - act.A2 * w2}
+
+    def saturate(self, u: np.ndarray) -> tuple[np.ndarray, int]:
+        """Clip valve voltages to +-u_max [V] (eq. 3.46); return them and the clipped count."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (2,):
+            raise ShapeError(f"u must have shape (2,) (one valve voltage per joint), got "
+                             f"{u.shape}")
+        um = np.array(self._umax)
+        n = int(np.count_nonzero(np.abs(u) > um))
+        return np.clip(u, -um, um), n
+
+    def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
+        """First pressure outside [-margin P_s, (1 + margin) P_s] or piston more than half a
+        stroke beyond its end stops, as (index, reason); None if fine."""
+        lo, hi = self._pbad
+        for i in range(4, 8):
+            p = x[i]
+            if not (lo <= p <= hi):
+                return i, (f"pressure {self.state_labels[i]} = {p:.4g} Pa is far outside "
+                           f"[0, P_s] (limit [{lo:.3g}, {hi:.3g}] Pa)")
+        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
+        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th01 + sg1 * x[0])) - cm1,
+              _sqrt(sa2 - 2.0 * ab2 * _cos(th02 + sg2 * x[1])) - cm2)
+        for i in range(2):
+            L = self._cyl[5 + 6 * i]
+            if not (-0.5 * L <= xp[i] <= 1.5 * L):
+                return i, (f"piston {i + 1} at x_p = {xp[i]:.4g} m is far beyond its end stops "
+                           f"[0, {L:g}] m (joint {self.state_labels[i]} = {x[i]:.4g} rad)")
+        return None
+
+    def post_step(self, x: np.ndarray) -> int:
+        """Clip the pressures to the clamp range in place (if enabled); return how many."""
+        if not self.clamp_pressures:
+            return 0
+        lo, hi = self._plim
+        n = 0
+        for i in (4, 5, 6, 7):
+            p = x[i]
+            if p < lo:
+                x[i] = lo
+                n += 1
+            elif p > hi:
+                x[i] = hi
+                n += 1
+        return n
+
+    def params(self) -> dict:
+        return {"plant": "HydraulicLeg", "robot": getattr(self.robot, "name", None),
+                "actuators": self.actuators.to_dict(), **self._desc}
+
+    # ---------------------------------------------------------------------------- helpers
+    def static_state(self, q, t: float = 0.0, P2=None) -> np.ndarray:
+        """A state at rest at joint angles q [rad] whose hydraulic forces hold gravity and the
+        foot load at time t (u = 0, no friction at rest): J_a x3 = G(q) - J^T F_ext(t).
+        P2 [Pa] defaults to the mid pressure (P_s + P_r) / 2; P1 follows from x3."""
+        q = as_vector("q", q, 2)
+        act = self.actuators
+        G = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
+        x0 = np.concatenate([q, np.zeros(2), np.zeros(4)])
+        det: dict = {}
+        self.deriv(t, x0, np.zeros(2), det)
+        _, J = self._leg_kinematics(self._leg, q[0], q[1])
+        Fx = det["F_d"][0] + det["F_contact"][0]
+        Fy = det["F_d"][1] + det["F_contact"][1]
+        tau_ext = np.array([J[0][0] * Fx + J[1][0] * Fy, J[0][1] * Fx + J[1][1] * Fy])
+        x3 = (G - tau_ext) / act.jacobian(q)
+        P2v = (0.5 * (act.P_s + act.P_r) if P2 is None
+               else np.broadcast_to(np.asarray(P2, dtype=float), (2,)))
+        P1v = (x3 + act.A2 * P2v) / act.A1
+        return np.concatenate([q, np.zeros(2), P1v, P2v])
+
+
+__all__ = ["HydraulicLeg"]
