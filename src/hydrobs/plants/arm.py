@@ -1,0 +1,289 @@
+"""Torque-driven rigid manipulator with a lumped disturbance, the "true" system of chapter 2.
+
+Dynamics (thesis eq. 2.1 and 2.2)::
+
+    M(q) q_ddot + C(q, q_dot) q_dot + G(q) = u + tau_d(t, q, q_dot)          (2.1)
+    x_1 = q, x_2 = q_dot, x_2_dot = M^-1 u - M^-1 (C x_2 + G) + d,
+    d = M(q)^-1 tau_d                                                          (2.2)
+
+solved by one Pinocchio ABA call per derivative (``q_ddot = aba(q, q_dot, u + tau_d)``, never a
+matrix inverse). The lumped disturbance is a sum of terms, each a function of (t, q, q_dot):
+
+=================== ====================================================================
+term                torque [N m] (per joint unless said)
+=================== ====================================================================
+JointFriction       -(F_c tanh(q_dot / v_s) + b q_dot)   (smooth Coulomb + viscous)
+TaskForce           J(q)^T F(t)  (force at the task point in task coordinates, see
+                    :meth:`hydrobs.robot.Manipulator.task_jacobian`), from ``t_on``
+JointTorqueSignal   tau(t) from ``t_on`` (any time signal)
+FunctionDisturbance f(t, q, q_dot), any callable
+=================== ====================================================================
+
+Symbols: q (joint angles, state ``q1..qn``), q_dot (``v1..vn``), u (input torque ``tau1..``),
+tau_d (lumped disturbance torque), d (its acceleration form M^-1 tau_d), F_c (Coulomb level),
+b (viscous coefficient), v_s (tanh velocity scale).
+
+Measurements: ``{"q"}`` only (the thesis's setting: unmeasured velocities), optionally
+``"v"``. Truth: ``tau_d`` and ``d`` (what the observers of chapter 2 estimate).
+The plant keeps its own ``pinocchio.Data``, so a controller may share the same
+:class:`~hydrobs.robot.Manipulator` as its nominal model without interference.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Iterable, Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import as_vector, check_nonnegative, check_positive
+from ..errors import ModelError, ParameterError, ShapeError
+from ..sim.interfaces import Plant
+
+
+class DisturbanceTerm:
+    """One additive part of tau_d: ``torque(t, q, v, robot) -> (nv,)`` [N m]."""
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray, robot) -> np.ndarray:
+        raise NotImplementedError
+
+    def params(self) -> dict:
+        return {"type": type(self).__name__}
+
+
+class JointFriction(DisturbanceTerm):
+    """Smooth Coulomb plus viscous joint friction, -(F_c tanh(v / v_s) + b v); dissipative
+    (v . tau <= 0 for every v).
+
+    Parameters
+    ----------
+    coulomb : float or array (nv,)
+        Coulomb level F_c [N m] (>= 0).
+    viscous : float or array (nv,)
+        Viscous coefficient b [N m s/rad] (>= 0).
+    v_s : float
+        Velocity scale of the tanh [rad/s] (> 0).
+    """
+
+    def __init__(self, coulomb=0.0, viscous=0.0, v_s: float = 0.01) -> None:
+        self.coulomb = np.atleast_1d(np.asarray(coulomb, dtype=float))
+        self.viscous = np.atleast_1d(np.asarray(viscous, dtype=float))
+        for nm, a in (("coulomb", self.coulomb), ("viscous", self.viscous)):
+            if not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ParameterError(f"JointFriction {nm} = {a.tolist()} must be finite and >= 0")
+        self.v_s = check_positive("v_s", v_s, "rad/s")
+
+    def torque(self, t, q, v, robot):
+        return -(self.coulomb * np.tanh(v / self.v_s) + self.viscous * v)
+
+    def params(self):
+        return {"type": "JointFriction", "coulomb": self.coulomb, "viscous": self.viscous,
+                "v_s": self.v_s}
+
+
+def _signal(name: str, value) -> Callable[[float], np.ndarray]:
+    if callable(value):
+        return value
+    const = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(const)):
+        raise ParameterError(f"{name} = {const.tolist()} must be finite")
+    return lambda t: const
+
+
+class TaskForce(DisturbanceTerm):
+    """External force at the task point, mapped to joint torques by J(q)^T F.
+
+    Parameters
+    ----------
+    force : array (task_dim,) or callable t -> (task_dim,)
+        Force in task coordinates [N] (and [N m] for an orientation row).
+    t_on : float
+        Time [s] from which the force acts (zero before).
+    """
+
+    def __init__(self, force, t_on: float = 0.0) -> None:
+        self._force = _signal("force", force)
+        self.force_repr = force if not callable(force) else repr(force)
+        self.t_on = check_nonnegative("t_on", t_on, "s")
+
+    def force(self, t: float) -> np.ndarray:
+        return np.asarray(self._force(t), dtype=float)
+
+    def torque(self, t, q, v, robot):
+        if t < self.t_on:
+            return np.zeros(robot.nv)
+        return robot.task_jacobian(q).T @ self.force(t)
+
+    def params(self):
+        return {"type": "TaskForce", "force": self.force_repr, "t_on": self.t_on}
+
+
+class JointTorqueSignal(DisturbanceTerm):
+    """A joint-torque time signal tau(t) [N m] (constant or callable), zero before ``t_on``."""
+
+    def __init__(self, signal, t_on: float = 0.0) -> None:
+        self._signal = _signal("signal", signal)
+        self.signal_repr = signal if not callable(signal) else repr(signal)
+        self.t_on = check_nonnegative("t_on", t_on, "s")
+
+    def torque(self, t, q, v, robot):
+        if t < self.t_on:
+            return np.zeros(robot.nv)
+        return np.asarray(self._signal(t), dtype=float)
+
+    def params(self):
+        return {"type": "JointTorqueSignal", "signal": self.signal_repr, "t_on": self.t_on}
+
+
+class FunctionDisturbance(DisturbanceTerm):
+    """Any callable ``f(t, q, v) -> (nv,)`` [N m] as a term."""
+
+    def __init__(self, f: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
+                 label: str = "") -> None:
+        if not callable(f):
+            raise ParameterError(f"FunctionDisturbance needs a callable f(t, q, v), got {f!r}")
+        self.f = f
+        self.label = label or repr(f)
+
+    def torque(self, t, q, v, robot):
+        return np.asarray(self.f(t, q, v), dtype=float)
+
+    def params(self):
+        return {"type": "FunctionDisturbance", "label": self.label}
+
+
+def _as_terms(disturbance) -> tuple[DisturbanceTerm, ...]:
+    if disturbance is None:
+        return ()
+    if isinstance(disturbance, DisturbanceTerm):
+        return (disturbance,)
+    if callable(disturbance):
+        return (FunctionDisturbance(disturbance),)
+    terms = []
+    for d in disturbance:
+        if isinstance(d, DisturbanceTerm):
+            terms.append(d)
+        elif callable(d):
+            terms.append(FunctionDisturbance(d))
+        else:
+            raise ParameterError(f"disturbance term {d!r} is neither a DisturbanceTerm nor a "
+                                 "callable f(t, q, v)")
+    return tuple(terms)
+
+
+class TorqueDrivenArm(Plant):
+    """Any :class:`~hydrobs.robot.Manipulator` driven by joint torques, with a lumped
+    disturbance (module docstring).
+
+    Parameters
+    ----------
+    robot : Manipulator
+        The true rigid body (nq must equal nv: revolute/prismatic joints).
+    disturbance : DisturbanceTerm, callable, or iterable of them
+        Terms of tau_d, summed. None or () for none.
+    tau_limit : None, "urdf" or array (nv,)
+        Input saturation |u_i| <= tau_limit_i [N m]; "urdf" uses ``robot.tau_max``; None: none.
+    measure_velocity : bool
+        Also measure ``"v"`` (default False: the thesis's observers estimate velocities).
+    """
+
+    def __init__(self, robot, disturbance=None, *, tau_limit=None,
+                 measure_velocity: bool = False) -> None:
+        for attr in ("model", "nq", "nv", "name"):
+            if not hasattr(robot, attr):
+                raise ParameterError(f"robot must be a hydrobs Manipulator (load_robot(...)); "
+                                     f"{robot!r} has no {attr!r}")
+        if robot.nq != robot.nv:
+            raise ModelError(f"TorqueDrivenArm needs nq == nv, but {robot.name!r} has nq = "
+                             f"{robot.nq}, nv = {robot.nv} (continuous or free joints); lock or "
+                             "replace those joints")
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        n = self.n = int(robot.nv)
+        self.state_labels = tuple(f"q{i + 1}" for i in range(n)) + tuple(
+            f"v{i + 1}" for i in range(n))
+        self.input_labels = tuple(f"tau{i + 1}" for i in range(n))
+        self.terms = _as_terms(disturbance)
+        self.measure_velocity = bool(measure_velocity)
+        if tau_limit is None:
+            self.tau_limit = None
+        else:
+            lim = robot.tau_max if (isinstance(tau_limit, str) and tau_limit == "urdf") \
+                else tau_limit
+            lim = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
+            if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+                raise ParameterError(f"tau_limit = {lim.tolist()} N m: every entry must be finite "
+                                     "and > 0 (or pass tau_limit=None for no saturation)")
+            self.tau_limit = lim
+        # check every term once, before any integration
+        q0 = np.zeros(n)
+        for term in self.terms:
+            tau = np.asarray(term.torque(0.0, q0, q0, robot), dtype=float)
+            if tau.shape != (n,):
+                raise ShapeError(f"disturbance term {term.params()} returns shape {tau.shape}; "
+                                 f"it must return ({n},) joint torques")
+            if not np.all(np.isfinite(tau)):
+                raise ParameterError(f"disturbance term {term.params()} is not finite at t = 0")
+
+    # ------------------------------------------------------------------ the true system
+    def tau_d(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Lumped disturbance torque tau_d(t, q, v) (n,) [N m]."""
+        tau = np.zeros(self.n)
+        for term in self.terms:
+            tau = tau + term.torque(t, q, v, self.robot)
+        return tau
+
+    def deriv(self, t, x, u):
+        n = self.n
+        q = x[:n]
+        v = x[n:]
+        if self.terms:
+            tau = u + self.tau_d(t, q, v)
+        else:
+            tau = u
+        return np.concatenate((v, pin.aba(self.model, self.data, q, v, tau)))
+
+    def measure(self, t, x):
+        n = self.n
+        y = {"q": x[:n].copy()}
+        if self.measure_velocity:
+            y["v"] = x[n:].copy()
+        return y
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (symmetric, CRBA with the lower triangle filled)."""
+        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def truth(self, t, x, u):
+        n = self.n
+        q, v = x[:n], x[n:]
+        tau_d = self.tau_d(t, q, v)
+        return {"tau_d": tau_d, "d": np.linalg.solve(self.mass_matrix(q), tau_d)}
+
+    def saturate(self, u):
+        u = np.asarray(u, dtype=float)
+        if self.tau_limit is None:
+            return u, 0
+        us = np.clip(u, -self.tau_limit, self.tau_limit)
+        return us, int(np.count_nonzero(us != u))
+
+    def energy(self, x) -> float:
+        """Mechanical energy 1/2 v^T M v + potential (gravity) [J]."""
+        x = as_vector("x", x, 2 * self.n)
+        q, v = x[:self.n], x[self.n:]
+        kin = pin.computeKineticEnergy(self.model, self.data, q, v)
+        pot = pin.computePotentialEnergy(self.model, self.data, q)
+        return float(kin + pot)
+
+    def params(self) -> Mapping[str, object]:
+        return {"robot": self.robot.name, "nv": self.n,
+                "joint_names": list(getattr(self.robot, "joint_names", [])),
+                "disturbance": [t.params() for t in self.terms],
+                "tau_limit": None if self.tau_limit is None else self.tau_limit.tolist(),
+                "measure_velocity": self.measure_velocity}
+
+
+__all__ = ["TorqueDrivenArm", "DisturbanceTerm", "JointFriction", "TaskForce",
+           "JointTorqueSignal", "FunctionDisturbance"]

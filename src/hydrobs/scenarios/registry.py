@@ -1,0 +1,118 @@
+"""Chapter registry: every module ``hydrobs.scenarios.ch<N>`` that defines a module-level
+``CHAPTER = Chapter(id=..., title=..., run=...)`` is found automatically; nobody edits a shared
+list.
+
+``run(out_dir: Path, *, quick: bool, progress: bool) -> dict`` writes ``out_dir/metrics.json``,
+``tables.md``, ``figures/*.png`` and ``runs/*.npz`` and returns the metrics dict (the schema of
+:func:`hydrobs.report.tables.write_metrics_json`).
+
+A chapter module that fails to import does not hide the others: :func:`chapters` skips it and
+:func:`import_errors` reports why (``hydrobs list`` prints it, ``hydrobs reproduce`` counts it as
+a failure).
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import re
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from ..errors import ParameterError
+
+_MODULE_RE = re.compile(r"ch\d+\w*")
+
+
+@dataclass(frozen=True)
+class Chapter:
+    """One reproducible chapter.
+
+    Attributes
+    ----------
+    id : str
+        Short id used on the command line ("ch3").
+    title : str
+        Human title ("Chapter 3: fault-tolerant backstepping control of the HyQ leg").
+    run : callable
+        ``run(out_dir: Path, *, quick: bool, progress: bool) -> dict``.
+    description : str
+        One or two lines for ``hydrobs list``.
+    """
+
+    id: str
+    title: str
+    run: Callable[..., dict]
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not re.fullmatch(r"[A-Za-z0-9_\-]+", self.id):
+            raise ParameterError(f"Chapter id {self.id!r} must be a short word like 'ch3'")
+        if not callable(self.run):
+            raise ParameterError(f"Chapter {self.id!r}: run must be callable "
+                                 "run(out_dir, *, quick, progress) -> dict")
+
+
+def _sort_key(cid: str):
+    m = re.match(r"([A-Za-z_]*)(\d+)(.*)", cid)
+    return (m.group(1), int(m.group(2)), m.group(3)) if m else (cid, 0, "")
+
+
+def _discover() -> tuple[dict[str, Chapter], dict[str, str]]:
+    from .. import scenarios
+    found: dict[str, Chapter] = {}
+    errors: dict[str, str] = {}
+    for info in pkgutil.iter_modules(scenarios.__path__):
+        if not _MODULE_RE.fullmatch(info.name):
+            continue
+        modname = f"{scenarios.__name__}.{info.name}"
+        try:
+            mod = importlib.import_module(modname)
+        except Exception:
+            errors[info.name] = traceback.format_exc(limit=5)
+            continue
+        ch = getattr(mod, "CHAPTER", None)
+        if ch is None:
+            continue
+        if not isinstance(ch, Chapter):
+            errors[info.name] = f"{modname}.CHAPTER is a {type(ch).__name__}, not a Chapter"
+            continue
+        if ch.id in found:
+            errors[info.name] = f"duplicate chapter id {ch.id!r} (also in another module)"
+            continue
+        found[ch.id] = ch
+    return dict(sorted(found.items(), key=lambda kv: _sort_key(kv[0]))), errors
+
+
+def chapters() -> dict[str, Chapter]:
+    """All importable chapters, ``{id: Chapter}`` sorted by chapter number."""
+    return _discover()[0]
+
+
+def import_errors() -> dict[str, str]:
+    """``{module name: traceback}`` of chapter modules that failed to import."""
+    return _discover()[1]
+
+
+def get(chapter_id: str) -> Chapter:
+    """The chapter with this id; ParameterError naming the available ones otherwise."""
+    chs = chapters()
+    if chapter_id not in chs:
+        raise ParameterError(f"no chapter {chapter_id!r}; available: {sorted(chs) or 'none'} "
+                             "(see `hydrobs list`)")
+    return chs[chapter_id]
+
+
+def run_chapter(chapter: Chapter, out_root: Path, *, quick: bool = False,
+                progress: bool = False) -> dict:
+    """Run one chapter into ``out_root/<id>/`` and check it wrote ``metrics.json``."""
+    out_dir = Path(out_root) / chapter.id
+    for sub in ("figures", "runs"):
+        (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    result = chapter.run(out_dir, quick=quick, progress=progress)
+    if not (out_dir / "metrics.json").is_file():
+        raise RuntimeError(f"chapter {chapter.id!r} finished without writing "
+                           f"{out_dir / 'metrics.json'}")
+    return result
