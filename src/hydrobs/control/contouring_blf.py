@@ -268,6 +268,7 @@ class TaskFrameContouringController(Controller):
         if np.any(self.force_limits <= 0):
             raise ParameterError(f"force_limits = {self.force_limits.tolist()} N must be > 0")
         self._eso = None
+        self._q_hat = None
         self._q_prev = None
         self._v_f = None
 
@@ -292,7 +293,9 @@ class TaskFrameContouringController(Controller):
 
     def _estimates(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.velocity == "eso":
+            self._q_hat = self._eso.x1_hat
             return self._eso.x2_hat, self._eso.x3_hat
+        self._q_hat = q
         v_raw = (q - self._q_prev) / self.dt
         if math.isinf(self.velocity_filter):
             self._v_f = v_raw
@@ -327,7 +330,8 @@ class TaskFrameContouringController(Controller):
             a_known = np.linalg.solve(M, J_a.T @ u_sat - nle)
             self._eso = eso_step(self._eso, q, a_known, self.omega_e, self.dt)
         k_n = float(self.bound.value(t))
-        logs = {"eps": eps, "eps_dot": eps_dot, "u3": u3, "v_hat": np.array(v_hat),
+        logs = {"eps": eps, "eps_dot": eps_dot, "u3": u3, "q_hat": np.array(self._q_hat),
+                "v_hat": np.array(v_hat),
                 "x3_hat": np.array(x3_hat), "tau_f_hat": tau_f_hat, "r_d": ref.r, "q_d": ref.q,
                 "k_n": k_n, "margin": k_n - abs(eps[0])}
         logs.update(nlog)

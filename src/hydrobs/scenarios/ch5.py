@@ -158,3 +158,259 @@ def make_controller(setup: Ch5Setup, name: str, *, dt: float = 1e-3, omega_e: fl
     if name == "PD-CCC":
         return PDCCCController(*args, dt=dt, bound=setup.bound)
     raise ParameterError(f"unknown controller {name!r}; choose one of {CONTROLLERS}")
+
+
+# ============================================================================ running
+#: Windows of the statistics [s]: whole run, working mode (after the arm-speed step), and
+#: after the load step.
+WINDOWS = {"0-5 s": (0.0, None), "1-5 s": (1.0, None), "2.5-5 s": (2.5, None)}
+
+#: Named variants of the proposed controller run beside the thesis configuration (full mode).
+VARIANTS = {
+    "Proposed [omega_e = 400]": {"omega_e": 400.0},
+    "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
+}
+
+#: What the thesis says about the results [T 5.5.3] (it gives figures only, no numbers).
+THESIS_CLAIMS = [
+    "Fig. 5-8a / 5-12a: the proposed controller has the highest contouring accuracy and keeps "
+    "the prescribed bound through the load step at 2.5 s; PD-CCC is worst (largest overshoot at "
+    "2.5 s and largest steady-state error before and after the load).",
+    "Fig. 5-8b-c: tangential and orientation errors of ESO-DCC and the proposed controller are "
+    "almost the same (decoupling).",
+    "Fig. 5-9/5-13: the ESO converges within a few milliseconds; overshoot at 2.5 s.",
+    "Fig. 5-10/5-14: forces rise abruptly at 1 s (arm-speed step) and at 2.5 s (load).",
+]
+
+
+def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bool = False,
+            omega_e: float = 200.0, barrier=None, dt_ctrl: float = 1e-3, label: str | None = None):
+    """Simulate one controller on one case; a diverged run returns its partial result."""
+    from ..control.contouring_blf import BarrierTerm
+    from ..errors import SimulationDivergedError
+    from ..sim import loop
+    if isinstance(barrier, dict):
+        barrier = BarrierTerm(**barrier)
+    ctrl = make_controller(setup, controller_name, dt=dt_ctrl, omega_e=omega_e, barrier=barrier)
+    meta = dict(setup.meta, controller=label or controller_name)
+    name = f"{setup.case.name}-{label or controller_name}"
+    try:
+        return loop.simulate(setup.plant, ctrl, t_end=t_end, x0=setup.x0, dt_plant=1e-4,
+                             dt_ctrl=dt_ctrl, progress=progress, name=name, meta=meta)
+    except SimulationDivergedError as err:
+        return err.partial_result
+
+
+def bound_report(res, onset: float) -> dict:
+    """Smallest margin k_n(t) - |eps_n(t)| over the run and whether the bound was left."""
+    t = res.t
+    m = res.logs["margin"]
+    eps_n = res.logs["eps"][:, 0]
+    i = int(np.argmin(m))
+    after = t >= onset
+    return {"min_margin_mm": float(m[i] * 1e3), "t_min_margin_s": float(t[i]),
+            "violated": bool(np.any(m <= 0.0)), "n_samples_outside": int(np.sum(m <= 0.0)),
+            "min_margin_after_onset_mm": float(m[after].min() * 1e3) if after.any() else None,
+            "peak_eps_n_after_onset_mm": float(np.abs(eps_n[after]).max() * 1e3)
+            if after.any() else None,
+            "min_margin_over_bound_pct": float(100.0 * np.min(m / res.logs["k_n"])),
+            "status": res.status, "samples": int(len(t))}
+
+
+def case_metrics(res) -> dict:
+    """{signal: {window: stats}} of one run (contouring, tangential [mm], orientation [deg])."""
+    from ..sim.metrics import error_metrics
+    eps = res.logs["eps"]
+    out = {}
+    for j, (sig, scale, unit) in enumerate((("contouring error", 1e3, "mm"),
+                                            ("tangential error", 1e3, "mm"),
+                                            ("orientation error", 180.0 / math.pi, "deg"))):
+        out[sig] = {}
+        for w, (t0, t1) in WINDOWS.items():
+            if res.t[-1] >= t0:
+                out[sig][w] = error_metrics(res.t, eps[:, j], window=(t0, t1), scale=scale,
+                                            unit=unit)
+    return out
+
+
+def eso_report(res, onset: float) -> dict:
+    """ESO lag against the load step: peak |x3_hat - x_e3| after onset and its settling."""
+    if "x3_hat" not in res.logs or "x_e3" not in res.truth:
+        return {}
+    err = res.logs["x3_hat"] - res.truth["x_e3"]
+    after = res.t >= onset
+    if not after.any():
+        return {}
+    step = np.abs(res.truth["x_e3"][after][-1] - res.truth["x_e3"][res.t < onset][-1])
+    return {"x3_error_peak_after_onset": np.abs(err[after]).max(axis=0).tolist(),
+            "x_e3_step": step.tolist(), "unit": "rad/s^2 (per joint)"}
+
+
+def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 5 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+    from pathlib import Path
+    from ..report.tables import write_metrics_json, write_tables_md
+    out_dir = Path(out_dir)
+    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    t_end = 2.6 if quick else 5.0
+    cases_doc: dict = {}
+    notes: dict = {}
+    for cname in CASES:
+        setup = build_case(cname, t_end=t_end)
+        runs = {}
+        for ctrl in CONTROLLERS:
+            runs[ctrl] = run_one(setup, ctrl, t_end=t_end, progress=progress)
+        if not quick:
+            for vname, kw in VARIANTS.items():
+                runs[vname] = run_one(setup, "Proposed controller", t_end=t_end,
+                                      progress=progress, label=vname, **kw)
+        for lbl, res in runs.items():
+            res.save(out_dir / "runs" / f"{cname}_{_slug(lbl)}.npz")
+        onset = setup.case.onset
+        body = {"controllers": {lbl: case_metrics(r) for lbl, r in runs.items()},
+                "thesis": {},
+                "bound": {lbl: bound_report(r, onset) for lbl, r in runs.items()},
+                "eso": {lbl: eso_report(r, onset) for lbl, r in runs.items()},
+                "saturation": {lbl: {k: r.counters.get(k) for k in
+                                     ("saturated_ticks", "saturated_entries")}
+                               for lbl, r in runs.items()},
+                "setup": setup.meta, "thesis_claims": THESIS_CLAIMS,
+                "horizon_s": t_end, "quick": quick}
+        cases_doc[cname] = body
+        notes[cname] = _notes(cname, body)
+        _figures(out_dir / "figures", setup, runs)
+    write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc)
+    write_tables_md(out_dir / "tables.md", "ch5", {k: {"controllers": v["controllers"]}
+                                                    for k, v in cases_doc.items()},
+                    title="Chapter 5: contouring control of the mini excavator", notes=notes)
+    from ..report.tables import load_metrics_json
+    return load_metrics_json(out_dir / "metrics.json")
+
+
+def _slug(s: str) -> str:
+    import re
+    return re.sub(r"[^A-Za-z0-9]+", "_", s).strip("_").lower()
+
+
+def _notes(cname: str, body: dict) -> str:
+    lines = ["The thesis gives Figs. 5-8/5-12 only, no numbers: the thesis columns are empty.",
+             "", "Prescribed bound |eps_n(t)| < k_n(t) (smallest margin k_n - |eps_n| over the "
+             "run, peak |eps_n| after the load step at 2.5 s):", "",
+             "| Controller | min margin [mm] | at t [s] | min margin / k_n | left the bound | "
+             "peak after 2.5 s [mm] | saturated entries |", "|---|---|---|---|---|---|---|"]
+    for lbl, b in body["bound"].items():
+        sat = body["saturation"][lbl]["saturated_entries"]
+        pk = b["peak_eps_n_after_onset_mm"]
+        lines.append(f"| {lbl} | {b['min_margin_mm']:.3f} | {b['t_min_margin_s']:.3f} | "
+                     f"{b['min_margin_over_bound_pct']:.1f} % | "
+                     f"{'YES (' + str(b['n_samples_outside']) + ' samples)' if b['violated'] else 'no'}"
+                     f" | {'-' if pk is None else f'{pk:.3f}'} | {sat} |")
+    m = body["setup"]
+    lines += ["", f"Setup [A]: arm speed {m['arm_speed']['speed']} rad/s from "
+              f"{m['arm_speed']['t_start']} s, q2 from {math.degrees(m['arm_speed']['q2_start']):.1f} "
+              f"deg; start eps_n(0) = {m['eps_n0'] * 1e3:.0f} mm; D = {m['damping']} N s/m."]
+    return "\n".join(lines)
+
+
+def _figures(fig_dir, setup: Ch5Setup, runs: dict) -> None:
+    """Figures like Figs. 5-6..5-14 for one case."""
+    from ..report.figures import new_figure, save_figure
+    cname = setup.case.name
+    short = setup.case.title.split(":")[0]
+    kin_ref = setup.reference
+    main = [c for c in CONTROLLERS if c in runs]
+    # -- reference motion (Fig. 5-6 / 5-11)
+    fig, (ax,) = new_figure(1, 1, title=f"{short}: reference motion", size=(6.4, 4.2),
+                            sharex=False)
+    t_end = max(r.t[-1] for r in runs.values())
+    L = (kin_ref.kinematics.L1, kin_ref.kinematics.L2, kin_ref.kinematics.L3)
+    for tt in np.linspace(0.0, t_end, 8):
+        q = kin_ref(float(tt)).q
+        a = np.cumsum(q)
+        pts = np.vstack([[0.0, 0.0], np.cumsum(np.column_stack([np.multiply(L, np.cos(a)),
+                                                                 np.multiply(L, np.sin(a))]),
+                                                axis=0)])
+        ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.2, color=str(0.75 - 0.7 * tt / t_end))
+    line = np.array(setup.meta["target_surface"]["points"])
+    ax.plot(line[:, 0], line[:, 1], "r--", lw=1.0, label="target surface")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", frameon=False)
+    save_figure(fig, fig_dir / f"{cname}_reference_motion.png")
+    # -- errors with the bound (Fig. 5-8a-c / 5-12a-c)
+    fig, axes = new_figure(4, 1, title=f"{short}: errors", size=(7.0, 10.0))
+    for lbl in main:
+        r = runs[lbl]
+        e = r.logs["eps"]
+        axes[0].plot(r.t, e[:, 0] * 1e3, lw=1.0, label=lbl)
+        axes[1].plot(r.t, e[:, 0] * 1e3, lw=1.0, label=lbl)
+        axes[2].plot(r.t, e[:, 1] * 1e3, lw=1.0, label=lbl)
+        axes[3].plot(r.t, np.degrees(e[:, 2]), lw=1.0, label=lbl)
+    r0 = runs[main[0]]
+    for ax in axes[:2]:
+        ax.plot(r0.t, r0.logs["k_n"] * 1e3, "k--", lw=0.8, label="+-k_n(t)")
+        ax.plot(r0.t, -r0.logs["k_n"] * 1e3, "k--", lw=0.8)
+        ax.set_ylabel("eps_n [mm]")
+    axes[1].set_ylim(-8, 8)
+    axes[1].set_title("contouring error, zoom", fontsize=8)
+    axes[2].set_ylabel("eps_t [mm]")
+    axes[3].set_ylabel("eps_phi [deg]")
+    axes[3].set_xlabel("t [s]")
+    axes[0].legend(loc="best", fontsize=7, frameon=False)
+    save_figure(fig, fig_dir / f"{cname}_errors.png")
+    # -- contour shape (Fig. 5-8d / 5-12d)
+    fig, (ax,) = new_figure(1, 1, title=f"{short}: contour", size=(6.4, 4.0),
+                            sharex=False)
+    ax.plot(line[:, 0], line[:, 1], "k--", lw=1.0, label="target surface")
+    for lbl in main:
+        r = runs[lbl]
+        rr = r.truth["r"]
+        ax.plot(rr[:, 0], rr[:, 1], lw=1.0, label=lbl)
+    rr = runs[main[0]].truth["r"]
+    pad = 0.1
+    ax.set_xlim(rr[:, 0].min() - pad, rr[:, 0].max() + pad)
+    ax.set_ylim(rr[:, 1].min() - pad, rr[:, 1].max() + pad)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize=7, frameon=False)
+    save_figure(fig, fig_dir / f"{cname}_contour.png")
+    # -- ESO estimation (Fig. 5-9 / 5-13), proposed controller
+    r = runs["Proposed controller"]
+    fig, axes = new_figure(3, 1, title=f"{short}: ESO of the proposed controller",
+                           size=(7.0, 8.0))
+    for j, jn in enumerate(("boom", "arm", "bucket")):
+        axes[0].plot(r.t, np.degrees(r.x[:, j] - r.logs["q_hat"][:, j]), lw=1.0, label=jn)
+        axes[1].plot(r.t, np.degrees(r.x[:, 3 + j] - r.logs["v_hat"][:, j]), lw=1.0, label=jn)
+        l, = axes[2].plot(r.t, r.truth["tau_f"][:, j], lw=1.5, alpha=0.5, label=f"{jn} true")
+        axes[2].plot(r.t, r.logs["tau_f_hat"][:, j], "--", lw=1.0, color=l.get_color(),
+                     label=f"{jn} estimate")
+    axes[0].set_ylabel("q - q_hat [deg]")
+    axes[1].set_ylabel("v - v_hat [deg/s]")
+    axes[2].set_ylabel("tau_f [N m]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.legend(loc="best", fontsize=6, frameon=False)
+    save_figure(fig, fig_dir / f"{cname}_eso.png")
+    # -- cylinder forces (Fig. 5-10 / 5-14)
+    fig, axes = new_figure(3, 1, title=f"{short}: cylinder forces", size=(7.0, 8.0))
+    for lbl in main:
+        r = runs[lbl]
+        for j in range(3):
+            axes[j].plot(r.t, r.u[:, j] * 1e-3, lw=1.0, label=lbl)
+    for j, jn in enumerate(("boom", "arm", "bucket")):
+        axes[j].set_ylabel(f"u_{jn} [kN]")
+    axes[2].set_xlabel("t [s]")
+    axes[0].legend(loc="best", fontsize=7, frameon=False)
+    save_figure(fig, fig_dir / f"{cname}_forces.png")
+
+
+def _chapter():
+    from .registry import Chapter
+    return Chapter(id="ch5", title="Chapter 5: contouring control of a mini excavator (ESO + "
+                   "task frame + BLF)", run=run_chapter,
+                   description="surface flattening, 2 cases x (proposed, PD-CCC, DCC, ESO-DCC)")
+
+
+CHAPTER = _chapter()
