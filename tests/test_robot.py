@@ -345,3 +345,29 @@ def test_import_hydrobs_stays_light():
             "bad = [m for m in ('matplotlib', 'meshcat') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+README_SNIPPET = """
+import numpy as np
+import hydrobs
+
+leg = hydrobs.load_robot("hyq_leg")   # or "mini_excavator", "ur5", "panda", a URDF path
+q = np.array([-0.55, 1.10])           # HFE, KFE joint angles [rad]
+v = np.array([0.3, -0.2])             # joint velocities [rad/s]
+print("M(q) =\\n", leg.M(q))           # inertia matrix [kg m^2]
+print("C(q, v) =\\n", leg.C(q, v))     # Coriolis matrix [kg m^2/s]
+print("G(q) =", leg.G(q))             # gravity torque [N m]
+print("foot (x, y) =", leg.task_pose(q))  # [m], hip at the origin
+"""
+
+
+def test_readme_snippet(capsys):
+    """The ten-line example proposed for README.md runs and prints the closed-form values."""
+    ns: dict = {}
+    exec(compile(README_SNIPPET, "README", "exec"), ns)
+    out = capsys.readouterr().out
+    assert "M(q) =" in out and "G(q) =" in out and "foot (x, y) =" in out
+    M, C, G = leg_closed_form(ns["q"], ns["v"])
+    leg = ns["leg"]
+    assert np.allclose(leg.M(ns["q"]), M, rtol=1e-12) and np.allclose(leg.G(ns["q"]), G)
+    assert np.allclose(leg.C(ns["q"], ns["v"]), C, atol=1e-15)

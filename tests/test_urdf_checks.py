@@ -106,6 +106,8 @@ Q, V = np.array([0.1, 1.2]), np.array([0.3, -0.2])
     (lambda r: r.M(np.zeros((2, 1))), ShapeError, "q must have shape (2,)"),
     (lambda r: r.M([0.1, math.nan]), NonFiniteError, "q[1] = nan is not finite"),
     (lambda r: r.G([math.inf, 0.0]), NonFiniteError, "q[0] = inf"),
+    (lambda r: r.M(np.array([0.1, np.nan])), NonFiniteError, "q[1] = nan"),  # ndarray path
+    (lambda r: r.nle(Q, np.array([np.inf, -np.inf])), NonFiniteError, "v[0] = inf"),
     (lambda r: r.C(Q, [1.0]), ShapeError, "v must have shape (2,)"),
     (lambda r: r.nle(Q, [0.0, math.nan]), NonFiniteError, "v[1]"),
     (lambda r: r.rnea(Q, V, [0.0]), ShapeError, "a must have shape (2,)"),
@@ -125,3 +127,12 @@ def test_bad_arguments_raise_named_errors(leg, call, err, fragment):
         call(leg)
     assert fragment in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+def test_integer_and_list_arguments_are_accepted(leg):
+    assert np.array_equal(leg.M(np.array([0, 1])), leg.M([0.0, 1.0]))
+    # huge but finite entries are accepted, and no floating-point warning is raised on the way
+    with np.errstate(all="raise"):
+        assert np.all(np.isfinite(leg.M(np.array([1e308, 1e308]))))
+        with pytest.raises(NonFiniteError):
+            leg.nle(Q, np.array([np.inf, -np.inf]))

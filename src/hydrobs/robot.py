@@ -81,6 +81,17 @@ _ERD_ROBOTS: dict[str, tuple[str, str | None]] = {
 _TASK_KINDS = ("planar_point", "planar_pose", "point")
 
 
+def _vector(name: str, x, n: int) -> np.ndarray:
+    """``as_vector`` with a fast path for the common case (a finite float64 array of the right
+    shape, passed through without a copy); anything else goes through ``as_vector``, which
+    raises the named ShapeError / NonFiniteError. (``np.isfinite`` never emits floating-point
+    warnings, so this is safe under ``numpy.errstate(all="raise")``.)"""
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 \
+            and np.isfinite(x).all():
+        return x
+    return as_vector(name, x, n)
+
+
 # --------------------------------------------------------------------------- locating data
 def robots_dir() -> Path:
     """Directory holding this project's robots (``<name>/<name>.urdf``).
@@ -280,10 +291,10 @@ class Manipulator:
         self._phi0 = math.atan2(R[2, 0], R[0, 0]) - float(s @ q0)
 
     def _q(self, q) -> np.ndarray:
-        return as_vector("q", q, self.nq)
+        return _vector("q", q, self.nq)
 
     def _v(self, v, name: str = "v") -> np.ndarray:
-        return as_vector(name, v, self.nv)
+        return _vector(name, v, self.nv)
 
     def _frame_id(self, frame) -> int:
         if isinstance(frame, (int, np.integer)):
