@@ -1,0 +1,141 @@
+"""Mounting kinematics: HyQ triangle mounts and the excavator linkage (eq. 5.7): J_a against
+finite differences over the joint ranges, the sign of the torque, and power consistency."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from hydrobs import ParameterError
+from hydrobs.actuators import (ExcavatorLinkage, TriangleMount, excavator_linkage,
+                               hyq_actuators, hyq_mounting)
+from hydrobs.units import DEG, MM
+
+# joint ranges of the HyQ hind leg (MODEL_DATA.md sec. 1)
+HFE = (-70 * DEG, 50 * DEG)
+KFE = (20 * DEG, 140 * DEG)
+
+
+def _central(f, q, h):
+    return (f(q + h) - f(q - h)) / (2 * h)
+
+
+def test_hyq_jacobian_vs_finite_difference():
+    m = hyq_mounting()
+    for mount, (lo, hi) in ((m.hfe, HFE), (m.kfe, KFE)):
+        q = np.linspace(lo, hi, 241)
+        fd = _central(mount.length, q, 1e-6)
+        np.testing.assert_allclose(mount.jacobian(q), fd, rtol=1e-7, atol=1e-11)
+    q = np.array([-0.3, 1.1])
+    fd = np.array([_central(lambda s: m.lengths([s, q[1]])[0], q[0], 1e-6),
+                   _central(lambda s: m.lengths([q[0], s])[1], q[1], 1e-6)])
+    np.testing.assert_allclose(m.jacobian(q), fd, rtol=1e-7)
+    np.testing.assert_allclose(m.jacobian_matrix(q), np.diag(fd), rtol=1e-7, atol=1e-15)
+
+
+def test_hyq_stroke_and_lever_arms_match_model_data():
+    """MODEL_DATA.md: over the full joint ranges the stroke used is 1.0 to 79.2 mm; the lever
+    arm |J_a| is at most b = 45 mm and about 22 mm at the ends of the ranges."""
+    m = hyq_mounting()
+    q1 = np.linspace(*HFE, 2001)
+    q2 = np.linspace(*KFE, 2001)
+    xp = np.concatenate([m.hfe.length(q1), m.kfe.length(q2)]) - 0.281
+    assert xp.min() == pytest.approx(1.0 * MM, abs=0.1 * MM)
+    assert xp.max() == pytest.approx(79.2 * MM, abs=0.1 * MM)
+    assert np.all((xp > 0) & (xp < 80 * MM))
+    for mount, q in ((m.hfe, q1), (m.kfe, q2)):
+        J = np.abs(mount.jacobian(q))
+        assert J.max() <= mount.b + 1e-12
+        assert J.max() > 0.99 * mount.b
+        assert 0.02 < J[0] < 0.025 and 0.02 < J[-1] < 0.025
+
+
+def test_hyq_torque_sign():
+    """tau = J_a^T F with F > 0 extending: extending the hip cylinder raises q1 (J_a,11 > 0),
+    extending the knee cylinder lowers q2 (J_a,22 < 0), over the whole ranges."""
+    m = hyq_mounting()
+    assert np.all(m.hfe.jacobian(np.linspace(*HFE, 101)) > 0)
+    assert np.all(m.kfe.jacobian(np.linspace(*KFE, 101)) < 0)
+    act = hyq_actuators()
+    tau = act.joint_torque([0.0, 1.4], [100.0, 100.0])
+    assert tau[0] > 0 > tau[1]
+
+
+def test_power_consistency_hyq(rng=np.random.default_rng(3)):
+    """tau^T q_dot = F^T c_dot with c_dot from a finite difference of c along the motion."""
+    act = hyq_actuators()
+    h = 1e-6
+    for _ in range(200):
+        q = rng.uniform([HFE[0], KFE[0]], [HFE[1], KFE[1]])
+        qd = rng.uniform(-3, 3, 2)
+        F = rng.uniform(-3000, 3000, 2)
+        c_dot = (act.mounting.lengths(q + h * qd) - act.mounting.lengths(q - h * qd)) / (2 * h)
+        tau = act.joint_torque(q, F)
+        assert tau @ qd == pytest.approx(F @ c_dot, rel=1e-7, abs=1e-9)
+
+
+def _excavator_grid(L, n):
+    lo, hi = L.q3_range()
+    return (np.linspace(-0.8, 1.2, n), np.linspace(-2.6, -0.4, n),
+            np.linspace(lo + 0.05, hi - 0.05, n))
+
+
+def test_excavator_lengths_match_eq_5_7():
+    """Eq. 5.7 written out again with numpy, as a second form."""
+    L = excavator_linkage()
+    a = L.alpha
+    for q in np.array(np.meshgrid(*_excavator_grid(L, 7))).reshape(3, -1).T:
+        c1 = np.sqrt(.22 ** 2 + .825 ** 2 - 2 * .22 * .825 * np.cos(q[0] + a[0] + a[1]))
+        c2 = np.sqrt(.84 ** 2 + .24 ** 2 - 2 * .84 * .24 * np.cos(np.pi - a[2] - a[3] - q[1]))
+        k3 = np.sqrt(.141 ** 2 + .128 ** 2 - 2 * .141 * .128 * np.cos(np.pi - a[4] - q[2]))
+        b1 = np.arccos((.141 ** 2 + k3 ** 2 - .128 ** 2) / (2 * .141 * k3))
+        b2 = np.arccos((.185 ** 2 + k3 ** 2 - .2 ** 2) / (2 * .185 * k3))
+        c3 = np.sqrt(.681 ** 2 + .185 ** 2 - 2 * .681 * .185 * np.cos(a[5] - b1 - b2))
+        np.testing.assert_allclose(L.lengths(q), [c1, c2, c3], rtol=1e-13)
+
+
+def test_excavator_jacobian_vs_finite_difference():
+    L = excavator_linkage()
+    h = 1e-6
+    for q in np.array(np.meshgrid(*_excavator_grid(L, 9))).reshape(3, -1).T:
+        J = L.jacobian(q)
+        fd = np.column_stack([(L.lengths(q + h * e) - L.lengths(q - h * e)) / (2 * h)
+                              for e in np.eye(3)])
+        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-9)
+        assert J[0, 1] == J[0, 2] == J[1, 0] == J[1, 2] == J[2, 0] == J[2, 1] == 0.0
+
+
+def test_excavator_power_consistency_and_range():
+    L = excavator_linkage()
+    rng = np.random.default_rng(5)
+    lo, hi = L.q3_range()
+    assert lo == pytest.approx(-L.alpha[4], abs=1e-2)   # the d3-e3 toggle of the printed formula
+    h = 1e-6
+    for _ in range(100):
+        q = rng.uniform([-0.8, -2.6, lo + 0.05], [1.2, -0.4, hi - 0.05])
+        qd = rng.uniform(-1, 1, 3)
+        F = rng.uniform(-5e4, 5e4, 3)
+        c_dot = (L.lengths(q + h * qd) - L.lengths(q - h * qd)) / (2 * h)
+        tau = L.jacobian(q).T @ F
+        assert tau @ qd == pytest.approx(F @ c_dot, rel=1e-6, abs=1e-6)
+    with pytest.raises(ParameterError, match="four-bar"):
+        L.lengths([0.0, -1.5, hi + 0.05])
+
+
+@pytest.mark.parametrize("make, fragment", [
+    (lambda: TriangleMount(a=321.9, b=0.045, theta0=1.0, sign=1, c_min=0.281), "millimetres"),
+    (lambda: TriangleMount(a=0.3219, b=0.045, theta0=96.0, sign=1, c_min=0.281), "degrees"),
+    (lambda: TriangleMount(a=0.3219, b=0.045, theta0=1.0, sign=0, c_min=0.281), "+1 or -1"),
+    (lambda: TriangleMount(a=0.045, b=0.045, theta0=1.0, sign=1, c_min=0.281), "must differ"),
+    (lambda: TriangleMount(a=-0.3, b=0.045, theta0=1.0, sign=1, c_min=0.281), "> 0"),
+    (lambda: ExcavatorLinkage(220, 840, 681, 825, 240, 185, 141, 128, 200,
+                              (1.05, 0.27, 0.6, 2.67, 1.66, 2.86)), "millimetres"),
+    (lambda: ExcavatorLinkage(.22, .84, .681, .825, .24, .185, .141, .128, .2,
+                              (1.05, 0.27, 0.6)), "6 angles"),
+])
+def test_bad_mounting_parameters(make, fragment):
+    with pytest.raises(ParameterError, match=re.escape(fragment)):
+        make()
