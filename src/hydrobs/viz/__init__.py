@@ -1,1 +1,77 @@
-"""hydrobs.viz"""
+"""3D playback of runs in the Meshcat viewer (Pinocchio's ``MeshcatVisualizer``).
+
+Public API
+----------
+``play(result, speed=1.0)``
+    Serve a live viewer on 127.0.0.1 playing the run (returns a :class:`Player`: ``.url``,
+    ``.still(t)``, ``.replay()``, ``.wait()``, ``.close()``; also a context manager).
+``export_html(result, path, fps=30, speed=1.0)``
+    One self-contained HTML file that plays offline (``file.html#t=4.5`` opens it paused at
+    run time 4.5 s).
+``notebook_view(result, height=420)``
+    The same page embedded in a notebook cell.
+``main_play(args)``
+    ``hydrobs play RUN.npz [--speed S] [--html OUT.html]``.
+
+meshcat and Pinocchio are imported only when a scene is built: ``import hydrobs.viz`` is
+light, and ``import hydrobs`` never imports it.
+
+What is drawn, and from which keys
+----------------------------------
+The robot moves along the recorded joint angles (state labels ``q1``, ``q2``, ...), loaded by
+name from ``meta["robot"]`` (else ``params["plant"]["robot"]``, else the ``robot=`` argument).
+Overlays are chosen from the run's data; a missing key means no overlay, a malformed one
+gives an ``OverlayWarning`` and is skipped. Thesis-plane quantities (x forward, y up) are
+drawn in the world x-z plane: (x, y) -> world (x, 0, y). Arrays have one row per sample of
+``result.t``.
+
+=========================== =============================== =====================================
+key                         form (SI units)                 drawn as
+=========================== =============================== =====================================
+``meta["robot"]``           name or URDF path               the robot (``hydrobs.load_robot``)
+``truth["F_c"]``            (N, 2) [N] (more columns: the   green arrow at the task point (foot,
+                            first two are used)             bucket tip): the true contact force
+                                                            on the robot, tail at the point
+``logs["F_c_hat"]``         (N, 2) [N]                      orange arrow: the estimated force
+``meta["wall"]``            {"point": [x, y], "normal":     grey wall slab; the normal points to
+                            [nx, ny]} [m]                   the free side (where the robot is)
+``meta["wall_x"]`` /        x or y of a vertical / flat     the same; free side = where the task
+``meta["wall_y"]``          wall [m]                        point starts
+``meta["target_surface"]``  {"point": [x, y], "angle": rad} brown slab below the target line
+                            (or "slope_deg": deg)           (the soil)
+``logs["k_n"]``             (N,) [m]                        yellow band of half-width k_n(t)
+                                                            about the target surface
+``meta["k_n"]``             {"k_0": m, "k_inf": m,          the same band, k_n(t) =
+                            "l": 1/s}                       (k_0 - k_inf) exp(-l t) + k_inf
+                                                            (the log wins if both are given)
+``logs["p_d"]``             (N, 2) [m] (more columns: the   purple marker at the reference point
+                            first two)                      and the faint reference path
+``logs["q_d"]``             (N, nq) [rad]                   translucent "ghost" robot at the
+                                                            joint reference
+``meta["faults"]``          [{"joint": index or name,       amber sphere on the joint from the
+                            "onset": s, "label": str}, ..]  onset on; the event in the legend
+``logs["fault_detected"]``  (N,) or (N, n_joints), 0/1      red halo from the first sample > 0.5
+``meta["fault_detections"]`` [{"joint": .., "time": s}, ..] the same, given as times (wins)
+``meta["viz"]``             {"force_scale": m/N, "trace":   display options: arrow length per
+                            bool, "ghost": bool}            newton (default: longest arrow 0.3 x
+                                                            the scene size), task-point path and
+                                                            ghost on/off (default on)
+=========================== =============================== =====================================
+
+The task-point path (foot, bucket tip; blue) is traced as the animation runs for every robot
+with a task frame. Aliases read as well (chapter code may already use them): ``F_contact``,
+``F_env``, ``F_ext`` for the true force (truth, then logs); ``F_contact_hat``, ``F_hat``,
+``F_ext_hat``; ``q_ref``, ``qd``; ``x_d``, ``p_ref``; ``fault_flag(s)``, ``alarm``.
+"""
+
+from __future__ import annotations
+
+from .html import export_html, notebook_view, scene_html
+from .overlays import OverlayWarning, read_overlays
+from .play import Player, main_play, play
+from .scene import RunScene, SceneInfo
+from .server import MeshcatServer, ViewerError
+
+__all__ = ["play", "Player", "export_html", "notebook_view", "scene_html", "main_play",
+           "RunScene", "SceneInfo", "MeshcatServer", "ViewerError", "OverlayWarning",
+           "read_overlays"]

@@ -1,0 +1,604 @@
+"""Build the Meshcat scene of a run: the robot, its overlays and one animation.
+
+:class:`RunScene` takes a run (a :class:`hydrobs.sim.SimResult` or any object with ``t``,
+``x``, ``labels``, ``meta``, ``logs``, ``truth``), the robot that produced it and a
+``meshcat.Visualizer`` (live, through :class:`hydrobs.viz.server.MeshcatServer`, or offline,
+through :class:`hydrobs.viz.offline.RecordingWindow`). :meth:`RunScene.draw` sends the static
+part (robot meshes through ``pinocchio.visualize.MeshcatVisualizer``, wall, target surface,
+camera, background); :meth:`RunScene.animation` returns a ``meshcat.animation.Animation``
+sampled at ``fps`` frames per second of playback, where playback second ``s`` shows run time
+``t0 + speed * s``.
+
+Coordinates: the thesis plane (x forward, y up) is the world x-z plane, so a thesis point or
+force (x, y) is drawn at world (x, 0, y). Robot placements come from Pinocchio's forward
+kinematics of the recorded joint angles (state labels ``q1``, ``q2``, ...), linearly
+interpolated at the frame times.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .._validation import check_positive
+from ..errors import ParameterError, ShapeError
+from .overlays import OverlayData, read_overlays
+
+# colours (0xRRGGBB) and opacities of the overlays; the HTML legend uses the same table
+COLORS = {
+    "force_true": 0x2CA02C,   # green: true contact force
+    "force_est": 0xFF7F0E,    # orange: estimated contact force
+    "wall": 0x7F7F7F,
+    "surface": 0x8C564B,      # brown: target surface (soil below it)
+    "band": 0xFFD000,         # yellow: prescribed contouring band +-k_n(t)
+    "trace": 0x1F77B4,        # blue: traced task-point (foot / bucket-tip) path
+    "p_ref": 0x9467BD,        # purple: task-space reference point and path
+    "ghost": 0x6FA8DC,        # light blue: joint-space reference (ghost robot)
+    "fault_onset": 0xFF9900,  # amber: fault active (from its onset)
+    "fault_detected": 0xD62728,  # red: fault detected
+}
+LABELS = {
+    "force_true": "true contact force", "force_est": "estimated contact force",
+    "wall": "wall", "surface": "target surface", "band": "prescribed band +-k_n(t)",
+    "trace": "task-point path", "p_ref": "task reference", "ghost": "joint reference (ghost)",
+    "fault_onset": "fault active", "fault_detected": "fault detected",
+}
+MAX_FRAMES = 6000
+MAX_TRACE_SEGMENTS = 240
+ARROW_HEAD = 0.07   # arrow head length / scene size
+
+
+def _hex(c: int) -> str:
+    return f"#{c:06x}"
+
+
+def to_world(p2: np.ndarray) -> np.ndarray:
+    """Thesis-plane points (..., 2) -> world points (..., 3) = (x, 0, y)."""
+    p2 = np.asarray(p2, dtype=float)
+    out = np.zeros(p2.shape[:-1] + (3,))
+    out[..., 0] = p2[..., 0]
+    out[..., 2] = p2[..., 1]
+    return out
+
+
+def _rot_y_to(d: np.ndarray) -> np.ndarray:
+    """Rotation matrix that takes the local y axis (three.js cylinder axis) to unit d."""
+    y = np.array([0.0, 1.0, 0.0])
+    c = float(np.dot(y, d))
+    if c < -1.0 + 1e-12:          # opposite: half turn about x
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(y, d)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def _frame_of_line(point_w: np.ndarray, direction_w: np.ndarray, normal_w: np.ndarray,
+                   ) -> np.ndarray:
+    """Homogeneous transform whose x axis is the line direction and z axis its normal."""
+    T = np.eye(4)
+    T[:3, 0] = direction_w
+    T[:3, 2] = normal_w
+    T[:3, 1] = np.cross(normal_w, direction_w)
+    T[:3, 3] = point_w
+    return T
+
+
+@dataclass
+class RobotView:
+    """What the scene needs of a robot."""
+    name: str
+    model: Any                      # pinocchio.Model
+    visual_model: Any               # pinocchio.GeometryModel
+    task_frame: str | None
+    joint_names: list[str]
+
+    @classmethod
+    def from_manipulator(cls, robot) -> "RobotView":
+        vm = robot.visual_model() if callable(getattr(robot, "visual_model", None)) \
+            else getattr(robot, "visual_model")
+        return cls(name=str(getattr(robot, "name", "robot")), model=robot.model,
+                   visual_model=vm, task_frame=getattr(robot, "task_frame", None),
+                   joint_names=list(getattr(robot, "joint_names",
+                                            [str(n) for n in list(robot.model.names)[1:]])))
+
+
+def robot_name_of(result) -> str | None:
+    """The robot a run was made with: ``meta["robot"]``, else ``params["plant"]["robot"]``."""
+    name = getattr(result, "robot", None)
+    if isinstance(name, str) and name:
+        return name
+    meta = getattr(result, "meta", None) or {}
+    if isinstance(meta.get("robot"), str):
+        return meta["robot"]
+    plant = (getattr(result, "params", None) or {}).get("plant")
+    if isinstance(plant, dict) and isinstance(plant.get("robot"), str):
+        return plant["robot"]
+    return None
+
+
+def resolve_robot(result, robot=None) -> RobotView:
+    """``robot``: None (use the run's robot name), a name or URDF path for
+    :func:`hydrobs.load_robot`, a :class:`hydrobs.Manipulator`, or a :class:`RobotView`."""
+    if isinstance(robot, RobotView):
+        return robot
+    if robot is None:
+        robot = robot_name_of(result)
+        if robot is None:
+            raise ParameterError(
+                "the run does not name its robot (no meta['robot'] and no "
+                "params['plant']['robot']); pass robot='hyq_leg' (or another name or a URDF "
+                "path), or set result.meta['robot'] when the run is made")
+    if isinstance(robot, str) or hasattr(robot, "__fspath__"):
+        from ..robot import load_robot
+        robot = load_robot(robot)
+    return RobotView.from_manipulator(robot)
+
+
+def joint_trajectory(result, nq: int) -> np.ndarray:
+    """Joint angles (N, nq) from the state columns labelled q1..q<nq> (in the order of their
+    numbers); without labels, the first nq columns of the state."""
+    x = np.asarray(result.x, dtype=float)
+    t = np.asarray(result.t, dtype=float)
+    if x.ndim != 2 or x.shape[0] != t.shape[0]:
+        raise ShapeError(f"result.x must have shape (len(t), nx) = ({t.shape[0]}, nx), got "
+                         f"{x.shape}")
+    labels = getattr(result, "labels", None) or {}
+    xl = list(labels.get("x", [])) if isinstance(labels, dict) else list(labels)
+    idx = sorted(((int(m.group(1)), i) for i, lab in enumerate(xl)
+                  if (m := re.fullmatch(r"q(\d+)", str(lab)))))
+    if idx:
+        cols = [i for _, i in idx]
+        if len(cols) != nq:
+            raise ShapeError(f"the run has {len(cols)} joint-angle columns "
+                             f"{[xl[i] for i in cols]} but the robot has nq = {nq}; play it "
+                             "with the robot that made it (robot=...)")
+    else:
+        if x.shape[1] < nq:
+            raise ShapeError(f"the run's state has {x.shape[1]} columns and no q1.. labels; "
+                             f"the robot needs nq = {nq} joint angles")
+        cols = list(range(nq))
+    q = x[:, cols]
+    return q
+
+
+def frame_times(t: np.ndarray, speed: float, fps: float) -> np.ndarray:
+    """Run times shown by the animation frames: t0, t0 + speed/fps, ... up to t_end
+    (the last sample is always included)."""
+    t0, t1 = float(t[0]), float(t[-1])
+    n = int(math.floor((t1 - t0) / speed * fps + 1e-9)) + 1
+    tf = t0 + np.arange(n) * (speed / fps)
+    if tf[-1] < t1 - 1e-12:
+        tf = np.append(tf, t1)
+    return tf
+
+
+def interp_rows(t: np.ndarray, a: np.ndarray, tf: np.ndarray) -> np.ndarray:
+    """Column-wise linear interpolation of (N, k) samples at the times tf."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        return np.interp(tf, t, a)
+    return np.stack([np.interp(tf, t, a[:, j]) for j in range(a.shape[1])], axis=1)
+
+
+@dataclass
+class SceneInfo:
+    """What was drawn: for messages, the HTML legend and tests."""
+    robot: str
+    t0: float
+    t1: float
+    speed: float
+    fps: float
+    n_frames: int
+    duration_s: float               # playback length [s]
+    overlays: list[str] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)   # {"t": s, "text": ...}
+    center: list[float] = field(default_factory=list)
+    extent: float = 1.0
+
+
+class RunScene:
+    """The scene of one run; see the module docstring.
+
+    Parameters
+    ----------
+    result : the run.
+    robot : see :func:`resolve_robot`.
+    speed : playback speed (> 0): 1 is real time, 2 twice as fast.
+    fps : animation frames per second of playback (> 0).
+    """
+
+    def __init__(self, result, *, robot=None, speed: float = 1.0, fps: float = 30.0) -> None:
+        import pinocchio as pin
+        self.speed = check_positive("speed", speed, "", "1 plays at real time, 2 twice as fast")
+        self.fps = check_positive("fps", fps, "1/s")
+        t = np.asarray(result.t, dtype=float)
+        if t.ndim != 1 or t.shape[0] < 1:
+            raise ShapeError(f"result.t must be a non-empty 1-D array, got shape {t.shape}")
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ParameterError("result.t must be finite and strictly increasing")
+        self.result = result
+        self.robot = resolve_robot(result, robot)
+        self.model = self.robot.model
+        q = joint_trajectory(result, self.model.nq)
+        finite = np.all(np.isfinite(q), axis=1)
+        if not finite.any():
+            raise ParameterError("the run has no finite joint-angle sample to show")
+        # a diverged run: show it up to its last finite sample
+        last = int(np.flatnonzero(finite)[-1])
+        self.t, self.q = t[: last + 1], q[: last + 1]
+        if len(self.t) == 1:
+            self.t = np.array([self.t[0], self.t[0] + 1.0 / self.fps])
+            self.q = np.vstack([self.q, self.q])
+        tf = frame_times(self.t, self.speed, self.fps)
+        if tf.size > MAX_FRAMES:
+            self.fps = self.fps * MAX_FRAMES / tf.size
+            tf = frame_times(self.t, self.speed, self.fps)
+        self.tf = tf
+        self.qf = interp_rows(self.t, self.q, tf)
+        self.data = self.model.createData()
+        self.task_id = (self.model.getFrameId(self.robot.task_frame)
+                        if self.robot.task_frame and self.model.existFrame(self.robot.task_frame)
+                        else len(self.model.frames) - 1)
+        self.ov: OverlayData = read_overlays(result, nq=self.model.nq,
+                                             joint_names=self.robot.joint_names)
+        n = len(self.t)
+        # task point (world) and joint origins at the frame times
+        self.p_task = np.zeros((tf.size, 3))
+        self.p_joint = np.zeros((tf.size, self.model.njoints, 3))
+        for k, qk in enumerate(self.qf):
+            pin.framesForwardKinematics(self.model, self.data, qk)
+            self.p_task[k] = self.data.oMf[self.task_id].translation
+            for j in range(self.model.njoints):
+                self.p_joint[k, j] = self.data.oMi[j].translation
+        self._geometry_points = self._visual_bounds()
+        self._bounds()
+        if self.ov.wall is not None and self.ov.wall_side_from_start:
+            # wall given as a coordinate only: its free side is where the task point starts
+            w = self.ov.wall
+            p0 = np.array([self.p_task[0, 0], self.p_task[0, 2]])
+            if np.dot(p0 - w.point, w.normal) < 0:
+                from .overlays import Line2
+                self.ov.wall = Line2(point=w.point, direction=-w.direction, normal=-w.normal)
+        self._n_samples = n
+
+    # ------------------------------------------------------------------ geometry helpers
+    def _visual_bounds(self) -> np.ndarray:
+        """World points bounding the visuals at the first, middle and last frame."""
+        import pinocchio as pin
+        vm = self.robot.visual_model
+        vd = pin.GeometryData(vm)
+        pts = []
+        for k in sorted({0, len(self.tf) // 2, len(self.tf) - 1}):
+            pin.forwardKinematics(self.model, self.data, self.qf[k])
+            pin.updateGeometryPlacements(self.model, self.data, vm, vd)
+            for i, g in enumerate(vm.geometryObjects):
+                M = vd.oMg[i]
+                lo = hi = None
+                try:
+                    geom = g.geometry
+                    geom.computeLocalAABB()
+                    lo, hi = np.array(geom.aabb_local.min_), np.array(geom.aabb_local.max_)
+                    lo, hi = lo * np.asarray(g.meshScale), hi * np.asarray(g.meshScale)
+                except Exception:
+                    pass
+                if lo is None or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) \
+                        or np.any(np.abs(hi - lo) > 50):
+                    pts.append(np.array(M.translation))
+                    continue
+                for c in range(8):
+                    corner = np.where([(c >> b) & 1 for b in range(3)], hi, lo)
+                    pts.append(M.rotation @ corner + M.translation)
+        return np.array(pts)
+
+    def _bounds(self) -> None:
+        pts = [self.p_task, self.p_joint.reshape(-1, 3), self._geometry_points]
+        ov = self.ov
+        if ov.p_ref is not None:
+            pts.append(to_world(ov.p_ref))
+        lo = np.min(np.vstack(pts), axis=0)
+        hi = np.max(np.vstack(pts), axis=0)
+        self.center = 0.5 * (lo + hi)
+        self.extent = float(max(hi[0] - lo[0], hi[2] - lo[2], 0.3))
+        self.floor_z = float(lo[2])
+
+    def _line_extent(self, line) -> tuple[np.ndarray, float]:
+        """Centre (thesis plane) and length of a drawn line: the robot's span along it."""
+        c2 = np.array([self.center[0], self.center[2]])
+        s = float(np.dot(c2 - line.point, line.direction))
+        return line.point + s * line.direction, 1.6 * self.extent
+
+    # ------------------------------------------------------------------ static scene
+    def draw(self, vis) -> SceneInfo:
+        """Send the static scene (robot, overlays, camera, background) to ``vis``."""
+        import meshcat.geometry as mg
+        import meshcat.transformations as tf
+        import pinocchio as pin
+        from pinocchio.visualize import MeshcatVisualizer
+
+        E = self.extent
+        vis.delete()
+        self.viz = MeshcatVisualizer(self.model, None, self.robot.visual_model,
+                                     data=self.model.createData())
+        self.viz.initViewer(viewer=vis)
+        self.viz.loadViewerModel(rootNodeName="robot")
+        self.viz.display(self.qf[0])
+        self.ghost = None
+        ov = self.ov
+        overlays: list[str] = []
+        if ov.q_ref is not None and ov.ghost:
+            self.ghost = self._draw_ghost(vis)
+            overlays.append("ghost")
+
+        def mat(name, opacity=1.0):
+            return mg.MeshLambertMaterial(color=COLORS[name], opacity=opacity,
+                                          transparent=opacity < 1.0)
+
+        ov_root = vis["overlays"]
+        if ov.wall is not None:
+            c, L = self._line_extent(ov.wall)
+            thick = 0.02 * E
+            T = _frame_of_line(to_world(c - 0.5 * thick * ov.wall.normal),
+                               to_world(ov.wall.direction), to_world(ov.wall.normal))
+            ov_root["wall"].set_object(mg.Box([L, 0.6 * E, thick]), mat("wall", 0.45))
+            ov_root["wall"].set_transform(T)
+            overlays.append("wall")
+        if ov.surface is not None:
+            c, L = self._line_extent(ov.surface)
+            thick = 0.05 * E
+            T = _frame_of_line(to_world(c - 0.5 * thick * ov.surface.normal),
+                               to_world(ov.surface.direction), to_world(ov.surface.normal))
+            ov_root["surface"].set_object(mg.Box([L, 0.6 * E, thick]), mat("surface", 0.8))
+            ov_root["surface"].set_transform(T)
+            overlays.append("surface")
+            if ov.band is not None:
+                Tb = _frame_of_line(to_world(c), to_world(ov.surface.direction),
+                                    to_world(ov.surface.normal))
+                ov_root["band"].set_transform(Tb)
+                ov_root["band/slab"].set_object(mg.Box([L, 0.62 * E, 1.0]), mat("band", 0.35))
+                overlays.append("band")
+        for key in ("force_true", "force_est"):
+            if getattr(ov, key) is None:
+                continue
+            # the true force wide and translucent, the estimate thin and solid inside it
+            r, op = (0.016 * E, 0.45) if key == "force_true" else (0.008 * E, 1.0)
+            node = ov_root[key]
+            node["shaft/geom"].set_object(mg.Cylinder(1.0, r), mat(key, op))
+            node["shaft/geom"].set_transform(tf.translation_matrix([0, 0.5, 0]))
+            node["head/geom"].set_object(
+                mg.Cylinder(ARROW_HEAD * E, radiusTop=0.0, radiusBottom=2.2 * r), mat(key, op))
+            node["head/geom"].set_transform(tf.translation_matrix([0, 0.5 * ARROW_HEAD * E, 0]))
+            overlays.append(key)
+        if ov.trace:
+            self._trace_idx = self._trace_points()
+            r = 0.004 * E
+            pts = self.p_task[self._trace_idx]
+            self._trace_segments = []
+            for i in range(len(pts) - 1):
+                d = pts[i + 1] - pts[i]
+                L = float(np.linalg.norm(d))
+                if L < 1e-6 * E:
+                    continue
+                T = np.eye(4)
+                T[:3, :3] = _rot_y_to(d / L)
+                T[:3, 3] = pts[i]
+                T[:3, :3] = T[:3, :3] @ np.diag([1.0, L, 1.0])
+                name = f"trace/s{i:03d}"
+                ov_root[name + "/geom"].set_object(mg.Cylinder(1.0, r), mat("trace"))
+                ov_root[name + "/geom"].set_transform(tf.translation_matrix([0, 0.5, 0]))
+                ov_root[name].set_transform(T)
+                self._trace_segments.append((name, float(self.tf[self._trace_idx[i + 1]])))
+            if self._trace_segments:
+                overlays.append("trace")
+        if ov.p_ref is not None:
+            pw = to_world(ov.p_ref)
+            ov_root["p_ref/path"].set_object(
+                mg.Line(mg.PointsGeometry(pw[:: max(1, len(pw) // 2000)].T.astype(np.float32)),
+                        mg.LineBasicMaterial(color=COLORS["p_ref"])))
+            ov_root["p_ref/marker"].set_object(mg.Sphere(0.02 * E), mat("p_ref", 0.6))
+            overlays.append("p_ref")
+        for f in ov.faults:
+            base = f"faults/j{f.joint}"
+            ov_root[base + "/onset"].set_object(mg.Sphere(0.045 * E), mat("fault_onset", 0.9))
+            ov_root[base + "/detected"].set_object(mg.Sphere(0.08 * E),
+                                                   mat("fault_detected", 0.35))
+        if ov.faults:
+            overlays.append("faults")
+
+        self._camera(vis)
+        info = SceneInfo(robot=self.robot.name, t0=float(self.tf[0]), t1=float(self.tf[-1]),
+                         speed=self.speed, fps=self.fps, n_frames=int(self.tf.size),
+                         duration_s=float((self.tf[-1] - self.tf[0]) / self.speed),
+                         overlays=overlays, center=[float(v) for v in self.center],
+                         extent=self.extent)
+        for f in ov.faults:
+            jn = self.robot.joint_names[f.joint]
+            if f.onset is not None:
+                info.events.append({"t": f.onset, "kind": "fault_onset",
+                                    "text": f"{f.label} ({jn}) starts"})
+            if f.detected is not None:
+                info.events.append({"t": f.detected, "kind": "fault_detected",
+                                    "text": f"{f.label} ({jn}) detected"})
+        info.events.sort(key=lambda e: e["t"])
+        self.info = info
+        return info
+
+    def _draw_ghost(self, vis):
+        """A translucent copy of the robot's visuals (meshes re-read with a plain material,
+        since Collada files keep their own colours otherwise). Returns (geometry model,
+        geometry data, node names, pinocchio data)."""
+        from pathlib import Path
+
+        import meshcat.geometry as mg
+        import pinocchio as pin
+        vm = self.robot.visual_model
+        vd = pin.GeometryData(vm)
+        material = mg.MeshLambertMaterial(color=COLORS["ghost"], opacity=0.35, transparent=True)
+        readers = {".dae": mg.DaeMeshGeometry, ".stl": mg.StlMeshGeometry,
+                   ".obj": mg.ObjMeshGeometry}
+        names = []
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, interp_rows(self.t, self.ov.q_ref, self.tf[:1])[0])
+        pin.updateGeometryPlacements(self.model, data, vm, vd)
+        for i, g in enumerate(vm.geometryObjects):
+            name = f"ghost/{g.name}"
+            geom = None
+            ext = Path(g.meshPath).suffix.lower() if g.meshPath else ""
+            if ext in readers and Path(g.meshPath).is_file():
+                geom = readers[ext].from_file(g.meshPath)
+            else:
+                try:
+                    geom = self.viz.loadPrimitive(g)
+                except Exception:
+                    geom = None
+            if geom is None:
+                continue
+            vis[name].set_object(geom, material)
+            vis[name].set_transform(vd.oMg[i].homogeneous @ np.diag(
+                list(np.asarray(g.meshScale, dtype=float)) + [1.0]))
+            names.append((i, name))
+        return vm, vd, names, data
+
+    def _trace_points(self) -> np.ndarray:
+        n = len(self.tf)
+        m = min(n, MAX_TRACE_SEGMENTS + 1)
+        return np.unique(np.round(np.linspace(0, n - 1, m)).astype(int))
+
+    def _camera(self, vis) -> None:
+        import meshcat.transformations as tf
+        E = self.extent
+        # meshcat's orbit controls always look at the world origin: move the scene so that
+        # its centre is there, instead of moving the camera target
+        vis.set_transform(tf.translation_matrix(-np.asarray(self.center)))
+        vis["/Cameras/default"].set_transform(np.eye(4))
+        # camera offset in world coordinates: in front of the x-z plane (at -y), a little to
+        # the right and above, so that the plane is seen almost face-on
+        d = 1.05 * E
+        off = np.array([0.12 * d, -d, 0.08 * d])
+        # the camera node is y-up (three.js): world (x, y, z) -> (x, z, -y)
+        vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(off[0]), float(off[2]), float(-off[1])])
+        vis["/Grid"].set_property("visible", False)
+        vis["/Axes"].set_property("visible", False)
+        vis["/Background"].set_property("top_color", [0.97, 0.97, 0.98])
+        vis["/Background"].set_property("bottom_color", [0.80, 0.83, 0.87])
+
+    # ------------------------------------------------------------------ animation
+    def animation(self, times: Sequence[float] | None = None):
+        """A meshcat Animation over the frame times (default: the whole run), or a
+        one-frame-per-time animation over the given run ``times`` (for a still view)."""
+        import meshcat.animation as ma
+        import pinocchio as pin
+
+        if times is None:
+            k_idx = np.arange(self.tf.size)
+            tf_ = self.tf
+            qf = self.qf
+            p_task = self.p_task
+            p_joint = self.p_joint
+        else:
+            tf_ = np.clip(np.asarray(times, dtype=float).reshape(-1), self.t[0], self.t[-1])
+            k_idx = np.arange(tf_.size)
+            qf = interp_rows(self.t, self.q, tf_)
+            p_task = np.zeros((tf_.size, 3))
+            p_joint = np.zeros((tf_.size, self.model.njoints, 3))
+            for k, qk in enumerate(qf):
+                pin.framesForwardKinematics(self.model, self.data, qk)
+                p_task[k] = self.data.oMf[self.task_id].translation
+                for j in range(self.model.njoints):
+                    p_joint[k, j] = self.data.oMi[j].translation
+        anim = ma.Animation(default_framerate=self.fps)
+        vis = self.viz.viewer
+        ov = self.ov
+        E = self.extent
+
+        def robot_frames(vm, vd, data, names, qs):
+            for k, qk in zip(k_idx, qs):
+                pin.forwardKinematics(self.model, data, qk)
+                pin.updateGeometryPlacements(self.model, data, vm, vd)
+                with anim.at_frame(vis, int(k)) as fr:
+                    for i, nm in names:
+                        fr[nm].set_transform(vd.oMg[i].homogeneous)
+
+        vm = self.viz.visual_model
+        robot_frames(vm, self.viz.visual_data, self.viz.data,
+                     [(i, self.viz.getViewerNodeName(g, pin.GeometryType.VISUAL))
+                      for i, g in enumerate(vm.geometryObjects)], qf)
+        if self.ghost is not None:
+            gvm, gvd, gnames, gdata = self.ghost
+            robot_frames(gvm, gvd, gdata, gnames, interp_rows(self.t, ov.q_ref, tf_))
+
+        root = vis["overlays"]
+        if "band" in self.info.overlays:
+            band = np.interp(tf_, self.t, ov.band[: len(self.t)])
+            for k, b in zip(k_idx, band):
+                with anim.at_frame(root, int(k)) as fr:
+                    fr["band"].set_property("scale", "vector3", [1.0, 1.0, float(max(2 * b, 1e-4))])
+
+        forces = {}
+        for key in ("force_true", "force_est"):
+            if key in self.info.overlays:
+                forces[key] = to_world(interp_rows(self.t, getattr(ov, key)[: len(self.t)], tf_))
+        if forces:
+            fmax = max(float(np.max(np.linalg.norm(F, axis=1))) for F in forces.values())
+            scale = ov.force_scale or (0.3 * E / fmax if fmax > 0 else 0.0)
+            head = ARROW_HEAD * E
+            for key, F in forces.items():
+                for k, Fk, pk in zip(k_idx, F, p_task):
+                    mag = float(np.linalg.norm(Fk))
+                    L = mag * scale
+                    with anim.at_frame(root, int(k)) as fr:
+                        node = fr[key]
+                        show = L > 1e-3 * E
+                        node["shaft"].set_property("visible", "boolean", show)
+                        node["head"].set_property("visible", "boolean", show)
+                        R = _rot_y_to(Fk / mag) if mag > 0 else np.eye(3)
+                        Ls = max(L - head, 1e-4) if show else 1e-4
+                        Ts = np.eye(4)
+                        Ts[:3, :3] = R
+                        Ts[:3, 3] = pk
+                        node["shaft"].set_transform(Ts)
+                        node["shaft"].set_property("scale", "vector3", [1.0, Ls, 1.0])
+                        Th = Ts.copy()
+                        Th[:3, 3] = pk + R[:, 1] * Ls
+                        node["head"].set_transform(Th)
+
+        if "trace" in self.info.overlays:
+            for name, t_on in self._trace_segments:
+                # keys at the first frame and at the frame where the segment appears
+                on = np.flatnonzero(tf_ >= t_on - 1e-12)
+                with anim.at_frame(root, int(k_idx[0])) as fr:
+                    fr[name].set_property("visible", "boolean", bool(tf_[0] >= t_on - 1e-12))
+                if on.size and on[0] > 0:
+                    with anim.at_frame(root, int(k_idx[on[0]])) as fr:
+                        fr[name].set_property("visible", "boolean", True)
+
+        if "p_ref" in self.info.overlays:
+            pr = to_world(interp_rows(self.t, ov.p_ref[: len(self.t)], tf_))
+            for k, pk in zip(k_idx, pr):
+                with anim.at_frame(root, int(k)) as fr:
+                    T = np.eye(4)
+                    T[:3, 3] = pk
+                    fr["p_ref/marker"].set_transform(T)
+
+        for f in ov.faults:
+            base = f"faults/j{f.joint}"
+            pj = p_joint[:, f.joint + 1]          # Pinocchio joint 0 is the universe
+            for part, t_on in (("onset", f.onset), ("detected", f.detected)):
+                vis_on = np.zeros(tf_.size, dtype=bool) if t_on is None else tf_ >= t_on
+                for i, (k, pk) in enumerate(zip(k_idx, pj)):
+                    with anim.at_frame(root, int(k)) as fr:
+                        T = np.eye(4)
+                        T[:3, 3] = pk
+                        fr[f"{base}/{part}"].set_transform(T)
+                        if i == 0 or vis_on[i] != vis_on[i - 1]:
+                            fr[f"{base}/{part}"].set_property("visible", "boolean",
+                                                              bool(vis_on[i]))
+        return anim
+
+    def still(self, vis, t: float) -> None:
+        """Show the run frozen at run time ``t`` (a one-frame animation, not playing)."""
+        vis.set_animation(self.animation([t]), play=False)
