@@ -51,8 +51,8 @@ Pressure clamps (``post_step``, optional, counted): after each step pressures ar
 [p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
 and the supply relief valve a real circuit has [assumption; the thesis's flow law is only
 defined inside this range]. ``check_state`` flags a pressure outside
-[-margin P_s, (1 + margin) P_s] (margin 0.5) or a piston more than half a stroke beyond its
-stops as divergence.
+[-margin P_s, (1 + margin) P_s] (margin 0.5), a joint that folds its cylinder mount (opening
+angle outside (0, pi)) or a piston more than a quarter stroke beyond its stops as divergence.
 
 Symbols
 -------
@@ -528,8 +528,8 @@ class HydraulicLeg(Plant):
         return np.clip(u, -um, um), n
 
     def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
-        """First pressure outside [-margin P_s, (1 + margin) P_s] or piston more than half a
-        stroke beyond its end stops, as (index, reason); None if fine."""
+        """First pressure outside [-margin P_s, (1 + margin) P_s], folded mount or piston more
+        than a quarter stroke beyond its end stops, as (index, reason); None if fine."""
         lo, hi = self._pbad
         for i in range(4, 8):
             p = x[i]
@@ -537,11 +537,16 @@ class HydraulicLeg(Plant):
                 return i, (f"pressure {self.state_labels[i]} = {p:.4g} Pa is far outside "
                            f"[0, P_s] (limit [{lo:.3g}, {hi:.3g}] Pa)")
         sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
-        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th01 + sg1 * x[0])) - cm1,
-              _sqrt(sa2 - 2.0 * ab2 * _cos(th02 + sg2 * x[1])) - cm2)
+        th = (th01 + sg1 * x[0], th02 + sg2 * x[1])
+        for i in range(2):
+            if not (0.0 < th[i] < math.pi):
+                return i, (f"joint {self.state_labels[i]} = {x[i]:.4g} rad has folded its "
+                           f"cylinder mount (opening angle {th[i]:.4g} rad outside (0, pi)); "
+                           f"the leg left its workspace")
+        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th[0])) - cm1, _sqrt(sa2 - 2.0 * ab2 * _cos(th[1])) - cm2)
         for i in range(2):
             L = self._cyl[5 + 6 * i]
-            if not (-0.5 * L <= xp[i] <= 1.5 * L):
+            if not (-0.25 * L <= xp[i] <= 1.25 * L):
                 return i, (f"piston {i + 1} at x_p = {xp[i]:.4g} m is far beyond its end stops "
                            f"[0, {L:g}] m (joint {self.state_labels[i]} = {x[i]:.4g} rad)")
         return None
