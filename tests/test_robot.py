@@ -235,11 +235,9 @@ def test_excavator_task_jacobian_over_joint_ranges_finite_difference(exc):
         v = rng.uniform(-1.5, 1.5, 3)
         ref = (exc.task_jacobian(q + h * v) - exc.task_jacobian(q - h * v)) / (2 * h) @ v
         assert np.max(np.abs(exc.task_jacobian_dot_v(q, v) - ref)) <= 1e-7
-        # and eq. 5.2: J_dot v is the task acceleration at zero joint acceleration
-        a = np.zeros(3)
-        assert np.allclose(exc.task_jacobian_dot_v(q, v),
-                           (eq_5_3(q + h * v) - eq_5_3(q - h * v)) / (2 * h) @ v + eq_5_3(q) @ a,
-                           atol=1e-7)
+        # eq. 5.2 at zero joint acceleration: r_ddot = J_dot v, J_dot from eq. 5.3 written out
+        ref_53 = (eq_5_3(q + h * v) - eq_5_3(q - h * v)) / (2 * h) @ v
+        assert np.max(np.abs(exc.task_jacobian_dot_v(q, v) - ref_53)) <= 1e-7
 
 
 def test_excavator_M_G_C_from_table_5_1(exc):

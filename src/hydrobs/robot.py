@@ -50,7 +50,7 @@ import pinocchio as pin
 
 from ._urdf_checks import check_urdf
 from ._validation import as_vector
-from .errors import ModelError, ShapeError
+from .errors import ModelError, ParameterError
 
 __all__ = ["load_robot", "Manipulator", "available_robots", "example_robot_data_share",
            "robots_dir"]
@@ -390,7 +390,7 @@ class Manipulator:
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A configuration drawn uniformly within the joint limits (infinite limits: +-pi)."""
         if not isinstance(rng, np.random.Generator):
-            raise ShapeError("rng must be a numpy.random.Generator, e.g. "
+            raise ParameterError("rng must be a numpy.random.Generator, e.g. "
                              "numpy.random.default_rng(0)")
         if self.nq == self.nv:
             lo = np.where(np.isfinite(self.q_min) & (np.abs(self.q_min) < 1e10),
