@@ -1,0 +1,180 @@
+"""Speed benchmark of the simulation engine on the hydraulic HyQ leg; prints JSON.
+
+Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated):
+
+* ``rtf``: real-time factor of the whole run (simulated s per wall s) of
+  ``HydraulicLeg`` (chapter-3 friction, foot load F_d = [10, -20](1 - e^-t) N, leakage off)
+  under a fixed-gain PD controller (joint-angle error to valve voltage, velocity by backward
+  difference) tracking sinusoids; target >= 5.
+* ``floor_rtf``: the same number of bare ``pin.aba`` calls (4 per plant step) timed in the same
+  process, the floor of this design; ``floor_ratio`` = run wall time / floor wall time,
+  target <= 5.
+* ``cost_per_tick_us``: wall time per controller tick (10 plant steps + the controller side).
+* a breakdown: one ``deriv`` call, the loop's own RK4 overhead per plant step (same loop on a
+  trivial 8-state plant), and the controller side per tick (measure, step, saturate, truth).
+
+Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3).
+Run: ``python bench/bench_leg.py [--t-end 10] [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+
+import numpy as np
+import pinocchio as pin
+
+import hydrobs
+from hydrobs.actuators import hyq_cylinder_friction, hyq_joint_friction
+from hydrobs.plants import HydraulicLeg
+from hydrobs.sim import Controller, Plant, simulate
+
+
+class PDValve(Controller):
+    """u = K_p (q_d - q) - K_d v_hat [V], v_hat the backward difference of q; q_d sinusoids
+    around a mid-range posture."""
+
+    def __init__(self, dt: float = 1e-3, K_p: float = 40.0, K_d: float = 1.0) -> None:
+        self.dt, self.K_p, self.K_d = dt, K_p, K_d
+
+    def q_d(self, t: float) -> np.ndarray:
+        return np.array([-0.2 + 0.3 * math.sin(2 * math.pi * 0.5 * t),
+                         1.4 + 0.3 * math.sin(2 * math.pi * 0.5 * t + 1.0)])
+
+    def reset(self, t0, y0):
+        self.q_prev = np.array(y0["q"], dtype=float)
+
+    def step(self, t, y):
+        q = y["q"]
+        v_hat = (q - self.q_prev) / self.dt
+        self.q_prev = q
+        e = self.q_d(t) - q
+        return self.K_p * e - self.K_d * v_hat, {"e": e}
+
+    def params(self):
+        return {"K_p": self.K_p, "K_d": self.K_d}
+
+
+class Trivial(Plant):
+    """8 states, x_dot = constant zero array: isolates the loop's own cost."""
+
+    state_labels = tuple(f"x{i}" for i in range(8))
+    input_labels = ("u1", "u2")
+
+    def __init__(self):
+        self._z = np.zeros(8)
+
+    def deriv(self, t, x, u):
+        return self._z
+
+    def measure(self, t, x):
+        return {"q": x[:2].copy()}
+
+
+def _best(fn, repeat):
+    best = math.inf
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--t-end", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    t_end, dt_p, dt_c = args.t_end, 1e-4, 1e-3
+    n_steps = round(t_end / dt_p)
+    n_ticks = round(t_end / dt_c)
+
+    robot = hydrobs.load_robot("hyq_leg")
+
+    def make_plant():
+        return HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(3),
+                            joint_friction=hyq_joint_friction(),
+                            foot_force=lambda t: np.array([10.0, -20.0]) * (1.0 - math.exp(-t)))
+
+    plant = make_plant()
+    x0 = plant.static_state([-0.2, 1.4])
+
+    def run():
+        return simulate(make_plant(), PDValve(), t_end=t_end, x0=x0, dt_plant=dt_p,
+                        dt_ctrl=dt_c)
+
+    wall_run, res = _best(run, args.repeat)
+
+    # floor: the same number of bare pin.aba calls on the same model
+    model, data = robot.model, robot.model.createData()
+    q, v, tau = np.array([-0.2, 1.4]), np.zeros(2), np.array([1.0, -2.0])
+    aba = pin.aba
+
+    def floor():
+        for _ in range(4 * n_steps):
+            aba(model, data, q, v, tau)
+
+    wall_floor, _ = _best(floor, args.repeat)
+
+    # breakdown
+    xs = res.x[len(res) // 2].copy()
+    us = np.array(res.u[len(res) // 2])
+    n_d = 100_000
+    p2 = make_plant()
+
+    def derivs():
+        for _ in range(n_d):
+            p2.deriv(0.5, xs, us)
+
+    wall_deriv, _ = _best(derivs, args.repeat)
+    wall_triv, _ = _best(lambda: simulate(Trivial(), PDValve(), t_end=t_end, x0=np.zeros(8),
+                                          dt_plant=dt_p, dt_ctrl=dt_c), args.repeat)
+    c = PDValve()
+    c.reset(0.0, p2.measure(0.0, xs))
+    n_c = 5_000
+
+    def ctrl_side():
+        for i in range(n_c):
+            y = p2.measure(0.5, xs)
+            u_cmd, _ = c.step(0.5, y)
+            u, _ = p2.saturate(u_cmd)
+            p2.truth(0.5, xs, u)
+
+    wall_ctrl, _ = _best(ctrl_side, args.repeat)
+
+    out = {
+        "benchmark": "hydraulic HyQ leg, PD valve controller, RK4",
+        "t_end_s": t_end, "dt_plant_s": dt_p, "dt_ctrl_s": dt_c,
+        "plant_steps": res.counters["plant_steps"], "controller_ticks": len(res),
+        "status": res.status,
+        "wall_s": round(wall_run, 4),
+        "rtf": round(t_end / wall_run, 3),
+        "floor_wall_s": round(wall_floor, 4),
+        "floor_rtf": round(t_end / wall_floor, 3),
+        "floor_ratio": round(wall_run / wall_floor, 3),
+        "cost_per_tick_us": round(1e6 * wall_run / n_ticks, 2),
+        "cost_per_plant_step_us": round(1e6 * wall_run / n_steps, 3),
+        "breakdown_us": {
+            "pin_aba_call": round(1e6 * wall_floor / (4 * n_steps), 3),
+            "plant_deriv_call": round(1e6 * wall_deriv / n_d, 3),
+            "loop_overhead_per_plant_step": round(1e6 * wall_triv / n_steps, 3),
+            "controller_side_per_tick": round(1e6 * wall_ctrl / n_c, 2),
+        },
+        "targets": {"rtf_min": 5.0, "floor_ratio_max": 5.0},
+        "meets_targets": bool(t_end / wall_run >= 5.0 and wall_run / wall_floor <= 5.0),
+        "repeat": args.repeat,
+        "versions": {"hydrobs": hydrobs.__version__, "numpy": np.__version__,
+                     "pinocchio": pin.__version__, "python": platform.python_version()},
+        "machine": platform.machine(),
+    }
+    print(json.dumps(out, indent=2))
+    return out
+
+
+if __name__ == "__main__":
+    main()
