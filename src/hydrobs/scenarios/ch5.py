@@ -163,7 +163,7 @@ def make_controller(setup: Ch5Setup, name: str, *, dt: float = 1e-3, omega_e: fl
 # ============================================================================ running
 #: Windows of the statistics [s]: whole run, working mode (after the arm-speed step), and
 #: after the load step.
-WINDOWS = {"0-5 s": (0.0, None), "1-5 s": (1.0, None), "2.5-5 s": (2.5, None)}
+WINDOWS = {"whole run": (0.0, None), "t >= 1 s": (1.0, None), "t >= 2.5 s": (2.5, None)}
 
 #: Named variants of the proposed controller run beside the thesis configuration (full mode).
 VARIANTS = {

@@ -1,0 +1,73 @@
+"""``hydrobs reproduce ch5 --quick`` end to end, and a short-horizon regression of its metrics.
+
+Regression values: from ``hydrobs.scenarios.ch5.run_chapter(out, quick=True)`` (2.6 s horizon,
+thesis configuration: Table 5-3 gains, ESO 200 rad/s, plant RK4 1e-4 s, control 1e-3 s), first
+recorded at commit cfc8b6f (2026-12-12). The run is deterministic; the tolerance (1e-6
+relative) only absorbs floating-point differences between library builds.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from hydrobs.cli import main as cli_main
+
+# case -> controller -> (RMSE contouring [mm], RMSE tangential [mm], RMSE orientation [deg]) over
+# t >= 1 s, smallest margin k_n - |eps_n| [mm], bound left?
+REGRESSION = {
+    "case1": {"Proposed controller": (0.258590808, 1.79521294, 0.312779438, 1.90698648, False),
+              "PD-CCC": (3.04937999, 2.18782339, 0.137898841, 1.49767026, False),
+              "DCC": (1.32103687, 2.38257806, 0.13073848, -0.920539639, True),
+              "ESO-DCC": (0.766608848, 1.79533786, 0.312661511, -1.45252329, True)},
+    "case2": {"Proposed controller": (0.219492956, 1.880927, 0.272787672, 2.60589791, False),
+              "PD-CCC": (1.59160193, 4.38003621, 0.150226248, 2.94082401, False),
+              "DCC": (1.0228748, 2.56803488, 0.126383279, 0.541754318, False),
+              "ESO-DCC": (0.577142239, 1.88157823, 0.27268694, 0.286052056, False)},
+}
+
+
+@pytest.fixture(scope="module")
+def quick_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ch5")
+    assert cli_main(["reproduce", "ch5", "--quick", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def _chapter_dir(out):
+    return out / "ch5" if (out / "ch5" / "metrics.json").exists() else out
+
+
+def test_outputs_written(quick_out):
+    d = _chapter_dir(quick_out)
+    for f in ("metrics.json", "tables.md"):
+        assert (d / f).is_file()
+    figs = {p.name for p in (d / "figures").glob("*.png")}
+    for case in ("case1", "case2"):
+        for kind in ("reference_motion", "errors", "contour", "eso", "forces"):
+            assert f"{case}_{kind}.png" in figs
+    assert len(list((d / "runs").glob("*.npz"))) == 8
+    text = (d / "tables.md").read_text()
+    assert "min margin" in text and "Proposed controller" in text
+
+
+def test_metrics_regression_and_claims(quick_out):
+    doc = json.loads((_chapter_dir(quick_out) / "metrics.json").read_text())
+    assert doc["chapter"] == "ch5"
+    for case, ctrls in REGRESSION.items():
+        body = doc["cases"][case]
+        for ctrl, (rn, rt, rp, margin, violated) in ctrls.items():
+            m = body["controllers"][ctrl]
+            got = (m["contouring error"]["t >= 1 s"]["rmse"], m["tangential error"]["t >= 1 s"]["rmse"],
+                   m["orientation error"]["t >= 1 s"]["rmse"], body["bound"][ctrl]["min_margin_mm"])
+            assert np.allclose(got, (rn, rt, rp, margin), rtol=1e-6, atol=1e-9), (case, ctrl, got)
+            assert body["bound"][ctrl]["violated"] is violated
+        # the chapter's central claim, and the contouring ranking (best: proposed)
+        assert body["bound"]["Proposed controller"]["violated"] is False
+        rmse = {c: body["controllers"][c]["contouring error"]["t >= 1 s"]["rmse"] for c in ctrls}
+        assert min(rmse, key=rmse.get) == "Proposed controller"
+        # ESO-DCC and the proposed controller: nearly the same tangential/orientation errors
+        for sig in ("tangential error", "orientation error"):
+            a = body["controllers"]["Proposed controller"][sig]["t >= 1 s"]["rmse"]
+            b = body["controllers"]["ESO-DCC"][sig]["t >= 1 s"]["rmse"]
+            assert abs(a - b) < 0.01 * a
