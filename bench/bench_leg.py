@@ -11,7 +11,7 @@ Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated
   target <= 5.
 * ``cost_per_tick_us``: wall time per controller tick (10 plant steps + the controller side).
 * a breakdown: one ``deriv`` call, the loop's own RK4 overhead per plant step (same loop on a
-  trivial 8-state plant), and the controller side per tick (measure, step, saturate, truth).
+  trivial 8-state plant, array path and float path), and the controller side per tick (measure, step, saturate, truth).
 
 Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3).
 Run: ``python bench/bench_leg.py [--t-end 10] [--repeat 3]``.
@@ -75,6 +75,15 @@ class Trivial(Plant):
         return {"q": x[:2].copy()}
 
 
+class TrivialFloats(Trivial):
+    """The same on the float path (``deriv_floats``)."""
+
+    _zt = (0.0,) * 8
+
+    def deriv_floats(self, t, x, u):
+        return self._zt
+
+
 def _best(fn, repeat):
     best = math.inf
     out = None
@@ -127,13 +136,23 @@ def main(argv=None) -> dict:
     n_d = 100_000
     p2 = make_plant()
 
+    fd = getattr(p2, "deriv_floats", None)
+    xsl, usl = xs.tolist(), tuple(us.tolist())
+
     def derivs():
-        for _ in range(n_d):
-            p2.deriv(0.5, xs, us)
+        if fd is not None:
+            for _ in range(n_d):
+                fd(0.5, xsl, usl)
+        else:
+            for _ in range(n_d):
+                p2.deriv(0.5, xs, us)
 
     wall_deriv, _ = _best(derivs, args.repeat)
     wall_triv, _ = _best(lambda: simulate(Trivial(), PDValve(), t_end=t_end, x0=np.zeros(8),
                                           dt_plant=dt_p, dt_ctrl=dt_c), args.repeat)
+    wall_triv_f, _ = _best(lambda: simulate(TrivialFloats(), PDValve(), t_end=t_end,
+                                            x0=np.zeros(8), dt_plant=dt_p, dt_ctrl=dt_c),
+                           args.repeat)
     c = PDValve()
     c.reset(0.0, p2.measure(0.0, xs))
     n_c = 5_000
@@ -152,6 +171,7 @@ def main(argv=None) -> dict:
         "t_end_s": t_end, "dt_plant_s": dt_p, "dt_ctrl_s": dt_c,
         "plant_steps": res.counters["plant_steps"], "controller_ticks": len(res),
         "status": res.status,
+        "float_path": hasattr(plant, "deriv_floats"),
         "wall_s": round(wall_run, 4),
         "rtf": round(t_end / wall_run, 3),
         "floor_wall_s": round(wall_floor, 4),
@@ -162,7 +182,8 @@ def main(argv=None) -> dict:
         "breakdown_us": {
             "pin_aba_call": round(1e6 * wall_floor / (4 * n_steps), 3),
             "plant_deriv_call": round(1e6 * wall_deriv / n_d, 3),
-            "loop_overhead_per_plant_step": round(1e6 * wall_triv / n_steps, 3),
+            "loop_overhead_per_plant_step_array_path": round(1e6 * wall_triv / n_steps, 3),
+            "loop_overhead_per_plant_step_float_path": round(1e6 * wall_triv_f / n_steps, 3),
             "controller_side_per_tick": round(1e6 * wall_ctrl / n_c, 2),
         },
         "targets": {"rtf_min": 5.0, "floor_ratio_max": 5.0},

@@ -325,3 +325,56 @@ def test_non_multiple_horizon_of_controller_period():
     plant = CountingPlant()
     res = simulate(plant, Const(), t_end=0.0025, x0=[0.0])
     assert len(res) == 3 and res.t_final == 0.0025 and plant.calls == 4 * 25
+
+
+class FloatPendulum(ForcedPendulum):
+    """ForcedPendulum with the float path, clamping v1 to |v1| <= 0.9 in post_step (works on
+    arrays and lists alike)."""
+
+    state_labels = ("q1", "v1", "z1")
+
+    def deriv_floats(self, t, x, u):
+        q, v, z = x
+        return (v, -math.sin(q) - 0.1 * v + math.sin(3.0 * t) + u[0], q * q)
+
+    def deriv(self, t, x, u):
+        return np.array(self.deriv_floats(t, x.tolist(), tuple(u.tolist())))
+
+    def post_step(self, x):
+        if abs(x[1]) > 0.9:
+            x[1] = math.copysign(0.9, x[1])
+            return 1
+        return 0
+
+    def check_state(self, t, x):
+        return (2, "z1 above 3") if x[2] > 3.0 else None
+
+
+def test_float_path_is_bit_identical_to_array_path():
+    runs = [simulate(FloatPendulum(), TickCounter(), t_end=1.0, x0=[1.0, 0.0, 0.0],
+                     use_floats=f, record_plant_rate=True) for f in (True, False)]
+    a, b = runs
+    assert a.counters["clamped_entries"] == b.counters["clamped_entries"] > 0
+    for name in ("x", "u", "x_final", "x_plant"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    # divergence (check_state on a list) is reported identically on both paths
+    errs = []
+    for f in (True, False):
+        with pytest.raises(SimulationDivergedError) as ei:
+            simulate(FloatPendulum(), Const(value=5.0), t_end=10.0, x0=[1.0, 0.0, 0.0],
+                     use_floats=f)
+        errs.append(ei.value)
+    assert errs[0].time == errs[1].time and errs[0].index == errs[1].index == 2
+    assert errs[0].partial_result.x_final.tobytes() == errs[1].partial_result.x_final.tobytes()
+
+
+def test_float_path_interrupt_keeps_consistent_final_state():
+    class Stop(FloatPendulum):
+        def deriv_floats(self, t, x, u):
+            if t >= 0.0105:
+                raise KeyboardInterrupt
+            return super().deriv_floats(t, x, u)
+    res = simulate(Stop(), Const(), t_end=1.0, x0=[1.0, 0.0, 0.0], on_interrupt="return",
+                   record_plant_rate=True)
+    assert res.status == "interrupted" and res.t_final == 0.0104  # step 104 -> 105 was cut
+    assert np.array_equal(res.x_final, res.x_plant[-1]) and res.x_plant.shape[0] == 105

@@ -31,6 +31,14 @@ Semantics (written down exactly, as Drake's ``ZeroOrderHold`` does)
 * Deterministic: no randomness and no wall-clock dependence, so the same inputs give
   bit-identical arrays (only ``counters["wall_time_s"]`` differs between runs).
 
+Float path: a plant may also define ``deriv_floats(t, x, u) -> sequence of floats`` taking
+``x`` as a list and ``u`` as a tuple of Python floats (same values as ``deriv``). The loop then
+runs the same RK4 formulas on lists of floats, in the same operation order, so the results are
+bit-identical to the array path while skipping the array round trips that dominate a small
+state (8 entries). On this path ``post_step`` and ``check_state`` receive the state as a list
+of floats (index access; ``post_step`` assigns entries in place), so a plant with
+``deriv_floats`` must accept lists in its hooks.
+
 Speed: the inner loop makes 4 ``deriv`` calls and about 12 small array operations per plant
 step, with every attribute lookup hoisted; the hooks ``post_step`` / ``check_state`` are only
 called when the plant overrides them. Recording happens at the controller rate into arrays
@@ -102,7 +110,8 @@ def _record(group: str, store: dict[str, np.ndarray], sample: Mapping[str, Any],
 def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
              dt_plant: float = 1e-4, dt_ctrl: float = 1e-3, progress: bool = False,
              name: str = "", record_plant_rate: bool = False,
-             meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise") -> SimResult:
+             meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise",
+             use_floats: bool = True) -> SimResult:
     """Run ``plant`` under ``controller`` from ``x0`` over [0, ``t_end``] (semantics in the
     module docstring).
 
@@ -132,6 +141,10 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     on_interrupt : {"raise", "return"}
         What Ctrl-C does: raise :class:`SimulationInterrupted` (default) or return the partial
         result.
+
+    use_floats : bool
+        Use the plant's ``deriv_floats`` when it has one (the float path, see the module
+        docstring); False forces the array path (same numbers, bit for bit).
 
     Returns
     -------
@@ -235,6 +248,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                                        partial_result=build("diverged", msg, n_rec, k_last, x_last))
 
     deriv = plant.deriv
+    fast = getattr(plant, "deriv_floats", None) if use_floats else None
     measure = plant.measure
     saturate = plant.saturate if hasattr(plant, "saturate") else None
     truth = plant.truth if hasattr(plant, "truth") else None
@@ -246,6 +260,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     label = name or type(plant).__name__
 
     n_rec = k_done = 0
+    xl = None            # the state as a list of floats inside a tick on the float path
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y = measure(0.0, x)
@@ -298,38 +313,74 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                 # ---------------------------------------------- plant steps, input held
                 k_end = min(k0 + ratio, n_steps)
                 k = k0
-                while k < k_end:
-                    tk = k / rate
-                    tm = (k + 0.5) / rate
-                    k += 1
-                    tn = k / rate
-                    k1 = deriv(tk, x, u)
-                    k2 = deriv(tm, x + h2 * k1, u)
-                    k3 = deriv(tm, x + h2 * k2, u)
-                    k4 = deriv(tn, x + h * k3, u)
-                    xn = x + h6 * (k1 + k4) + h3 * (k2 + k3)
-                    if not isfinite(xn @ xn):
-                        bad = np.flatnonzero(~np.isfinite(xn))
-                        if bad.size:
-                            raise diverged(tn, "plant", int(bad[0]),
-                                           f"state became non-finite (value {xn[bad[0]]})",
-                                           n_rec, k_done, x)
-                    if post is not None:
-                        n_cl = post(xn)
-                        if n_cl:
-                            counters["clamped_entries"] += int(n_cl)
-                    if check is not None:
-                        r = check(tn, xn)
-                        if r is not None:
-                            raise diverged(tn, "plant", int(r[0]), f"state diverged ({r[1]})",
-                                           n_rec, k_done, x)
-                    x = xn
-                    k_done = k
-                    if XP is not None:
-                        XP[k] = x
+                if fast is None:
+                    while k < k_end:
+                        tk = k / rate
+                        tm = (k + 0.5) / rate
+                        k += 1
+                        tn = k / rate
+                        k1 = deriv(tk, x, u)
+                        k2 = deriv(tm, x + h2 * k1, u)
+                        k3 = deriv(tm, x + h2 * k2, u)
+                        k4 = deriv(tn, x + h * k3, u)
+                        xn = x + h6 * (k1 + k4) + h3 * (k2 + k3)
+                        if not isfinite(xn @ xn):
+                            bad = np.flatnonzero(~np.isfinite(xn))
+                            if bad.size:
+                                raise diverged(tn, "plant", int(bad[0]),
+                                               f"state became non-finite (value {xn[bad[0]]})",
+                                               n_rec, k_done, x)
+                        if post is not None:
+                            n_cl = post(xn)
+                            if n_cl:
+                                counters["clamped_entries"] += int(n_cl)
+                        if check is not None:
+                            r = check(tn, xn)
+                            if r is not None:
+                                raise diverged(tn, "plant", int(r[0]), f"state diverged ({r[1]})",
+                                               n_rec, k_done, x)
+                        x = xn
+                        k_done = k
+                        if XP is not None:
+                            XP[k] = x
+                else:
+                    xl = x.tolist()
+                    ul = tuple(u.tolist())
+                    while k < k_end:
+                        tk = k / rate
+                        tm = (k + 0.5) / rate
+                        k += 1
+                        tn = k / rate
+                        k1 = fast(tk, xl, ul)
+                        k2 = fast(tm, [a + h2 * b for a, b in zip(xl, k1)], ul)
+                        k3 = fast(tm, [a + h2 * b for a, b in zip(xl, k2)], ul)
+                        k4 = fast(tn, [a + h * b for a, b in zip(xl, k3)], ul)
+                        xn = [a + h6 * (b + e) + h3 * (c + d)
+                              for a, b, c, d, e in zip(xl, k1, k2, k3, k4)]
+                        if not isfinite(sum(xn)):
+                            bad = [j for j, a in enumerate(xn) if not isfinite(a)]
+                            if bad:
+                                raise diverged(tn, "plant", bad[0],
+                                               f"state became non-finite (value {xn[bad[0]]})",
+                                               n_rec, k_done, np.array(xl))
+                        if post is not None:
+                            n_cl = post(xn)
+                            if n_cl:
+                                counters["clamped_entries"] += int(n_cl)
+                        if check is not None:
+                            r = check(tn, xn)
+                            if r is not None:
+                                raise diverged(tn, "plant", int(r[0]), f"state diverged ({r[1]})",
+                                               n_rec, k_done, np.array(xl))
+                        xl = xn
+                        k_done = k
+                        if XP is not None:
+                            XP[k] = xl
+                    x = np.array(xl)
+                    xl = None
     except KeyboardInterrupt:
         msg = f"interrupted at t = {k_done / rate:.6g} s after {n_rec} samples"
-        res = build("interrupted", msg, n_rec, k_done, x)
+        res = build("interrupted", msg, n_rec, k_done, x if xl is None else np.array(xl))
         if on_interrupt == "return":
             print(f"{label}: {msg}", file=sys.stderr, flush=True)
             return res
