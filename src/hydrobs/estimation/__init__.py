@@ -1,18 +1,46 @@
 """hydrobs.estimation: state and disturbance observers (thesis chapter 2, 3.19, 3.22, 4.8-4.12).
 
 Every law is a pure function over an explicit state (``*_step``) plus a class that binds it to a
-model and validates its inputs. Discretization at the controller period is explicit, see
-:mod:`hydrobs.estimation.discretization`.
+model and validates its inputs; a test shows both give identical numbers. Discretization at the
+controller period is explicit, see :mod:`hydrobs.estimation.discretization`.
+
+============================  =========================================  ================
+law                           class / pure core                          thesis
+============================  =========================================  ================
+extended state observer       :class:`ESO` / :func:`eso_step`            2.4, 3.19, 5.11
+extended sliding mode obs.    :class:`ESMO` / :func:`esmo_step`          2.12-2.13, 4.8-4.9
+sliding mode observer         :class:`SMO` / :func:`smo_step`            2.24-2.25
+matched disturbance observer  :class:`MatchedDisturbanceObserver` /      3.22, 4.11
+                              :func:`matched_disturbance_step`
+Levant differentiator         :class:`LevantDifferentiator` /            ch. 3 Remark 1
+                              :func:`levant_step`
+generalized momentum obs.     :class:`MomentumObserver` /                baseline
+                              :func:`momentum_observer_step`
+contact force                 :func:`contact_force`                      4.12
+============================  =========================================  ================
 """
 
 from .base import Estimate, JointObserver
-from .discretization import (METHODS, largest_stable_bandwidth, spectral_radius,
-                             transition_matrix)
+from .contact_force import contact_force, contact_force_from_torque, estimate_contact_force
+from .discretization import (METHODS, chain_observer_step, largest_stable_bandwidth,
+                             spectral_radius, transition_matrix)
+from .esmo import ESMO, ESMOParams, ESMOState, esmo_deriv, esmo_step, switching_term
 from .eso import ESO, ESOParams, ESOState, eso_deriv, eso_max_stable_omega, eso_step
 from .levant import (LEVANT_LAMBDAS, LevantDifferentiator, LevantParams, levant_deriv,
                      levant_step)
+from .matched_disturbance import (MatchedDisturbanceObserver, MatchedDisturbanceParams,
+                                  MatchedState, matched_disturbance_step)
+from .momentum_observer import (MomentumObserver, MomentumObserverParams, MomentumState,
+                                momentum_observer_step)
+from .smo import SMO, SMOParams, SMOState, smo_step
 
-__all__ = ["Estimate", "JointObserver", "METHODS", "largest_stable_bandwidth", "spectral_radius",
-           "transition_matrix", "ESO", "ESOParams", "ESOState", "eso_deriv",
-           "eso_max_stable_omega", "eso_step", "LEVANT_LAMBDAS", "LevantDifferentiator",
-           "LevantParams", "levant_deriv", "levant_step"]
+__all__ = ["Estimate", "JointObserver", "contact_force", "contact_force_from_torque",
+           "estimate_contact_force", "METHODS", "chain_observer_step",
+           "largest_stable_bandwidth", "spectral_radius", "transition_matrix", "ESMO",
+           "ESMOParams", "ESMOState", "esmo_deriv", "esmo_step", "switching_term", "ESO",
+           "ESOParams", "ESOState", "eso_deriv", "eso_max_stable_omega", "eso_step",
+           "LEVANT_LAMBDAS", "LevantDifferentiator", "LevantParams", "levant_deriv",
+           "levant_step", "MatchedDisturbanceObserver", "MatchedDisturbanceParams",
+           "MatchedState", "matched_disturbance_step", "MomentumObserver",
+           "MomentumObserverParams", "MomentumState", "momentum_observer_step", "SMO",
+           "SMOParams", "SMOState", "smo_step"]

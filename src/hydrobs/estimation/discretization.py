@@ -175,6 +175,9 @@ def check_stable_bandwidth(omega: float, dt: float, method: str,
         if method != "zoh":
             fix += " or choose method='zoh'" if law in ("ESO", "matched-disturbance observer") \
                 else ""
+        A = build_A(omega)
+        if np.max(np.linalg.eigvals(A).real) >= 0.0:
+            detail += "; the continuous-time error dynamics are unstable already"
         raise ParameterError(
             f"omega = {omega:g} rad/s is too high for the {law} at dt = {dt:g} s with "
             f"{method!r} discretization: the discrete error dynamics are unstable (spectral "

@@ -1,0 +1,206 @@
+"""Chapter-4 mismatched observer with the measured actuator force (eqs. 4.7-4.9, 4.12): the
+ESMO (proposed) or the ESO (ESOLCC, ESOC) on the mechanical channel of a hydraulic manipulator.
+
+Model (eq. 4.7), with the load-cell force F (eq. 4.2: F = x3 - F_a)::
+
+    x1' = x2
+    x2' = F1(x1, x2) + F2(x1) F + x4,   F1 = -M^-1 (V + G),  F2 = M^-1 J_a^T
+    x4' = h1,                           x4 = M^-1 (-tau_d + J^T F_c)
+
+ESMO (eq. 4.8) with the smoothed switching of eq. 4.9::
+
+    x1_hat' = x2_hat + v
+    x2_hat' = F1(x1, x2_hat) + F2(x1) F + x4_hat + 2 w v
+    x4_hat' = w^2 v,          v = eta (x1 - x1_hat) / (||x1 - x1_hat|| + eps)
+
+ESO (ESOLCC): the same extended model with the linear injections 3w, 3w^2, w^3. ESOC drives the
+same ESO with ``J_a^T x3`` (x3 = A1 P1 - A2 P2 from the pressures) instead of ``J_a^T F``, so
+its x4 also carries the cylinder friction ``-M^-1 J_a^T F_a``.
+
+The known acceleration ``F1(x1, x2_hat) + F2(x1) F = M^-1 (J_a^T F - V(x1, x2_hat) - G(x1))`` is
+one ABA call, ``robot.forward_dynamics(q, x2_hat, tau)`` with ``tau = J_a^T F`` (or
+``J_a^T x3``): this is all the chapter-4 variant adds to the estimation engineer's joint-space
+cores (:func:`hydrobs.estimation.eso.eso_step`, :func:`hydrobs.estimation.esmo.esmo_step`),
+which this class drives.
+
+Contact force (eq. 4.12): ``F_c_hat = J(x1)^-T M(x1) x4_hat``.
+
+Discretization: explicit Euler at ``dt / substeps`` with ``substeps`` sub-steps per controller
+period; the measurement ``q`` and the torque ``tau`` are held over the period, the known
+acceleration is re-evaluated at every sub-step with the current ``x2_hat`` (``substeps = 1`` is
+plain Euler at the controller rate). Why sub-steps exist: in its boundary layer
+(``||e|| < eps``) the smoothed ESMO is the linear observer with gains
+``(eta/eps, 2 w eta/eps, w^2 eta/eps)``; with eta/eps = 1000 and w = 1500 (chapter 4, case 2)
+its poles are -793 and -103 +- 1681j, and explicit Euler is unstable for
+``dt > 2 |Re s| / |s|^2 = 7.3e-5 s`` (spectral radius 1.9 at 1 ms), see
+:func:`esmo_linearized_matrix` and the chapter-4 scenario.
+
+Symbols
+-------
+=========  ===============  ============================================
+thesis     code             meaning [unit]
+=========  ===============  ============================================
+x1_hat     ``x1_hat``       joint-angle estimate [rad]
+x2_hat     ``x2_hat``       joint-velocity estimate [rad/s]
+x4_hat     ``x4_hat``       lumped acceleration disturbance [rad/s^2]
+F          ``tau / J_a``    load-cell cylinder force [N]
+omega_e1   ``omega``        observer bandwidth [rad/s]
+eta        ``eta``          switching gain [rad/s]
+eps        ``eps``          smoothing constant of eq. 4.9 [rad]
+F_c_hat    ``F_c_hat``      contact-force estimate [N]
+=========  ===============  ============================================
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .._validation import as_vector, check_nonnegative, check_positive
+from ..errors import ParameterError
+
+__all__ = ["ForceChannelState", "ForceChannelObserver", "esmo_linearized_matrix",
+           "contact_force_estimate", "LAWS"]
+
+#: observer laws offered on the force channel
+LAWS = ("esmo", "eso")
+
+
+class ForceChannelState(NamedTuple):
+    """Explicit observer state (each (n,)), or its time derivative."""
+
+    x1_hat: np.ndarray
+    x2_hat: np.ndarray
+    x4_hat: np.ndarray
+
+
+def esmo_linearized_matrix(omega: float, eta: float, eps: float) -> np.ndarray:
+    """Error-dynamics matrix of one channel of the smoothed ESMO inside its boundary layer
+    (||e|| << eps, v = (eta/eps) e): gains (g, 2 w g, w^2 g) with g = eta/eps."""
+    g = eta / eps
+    return np.array([[-g, 1.0, 0.0], [-2.0 * omega * g, 0.0, 1.0], [-omega ** 2 * g, 0.0, 0.0]])
+
+
+def contact_force_estimate(J, M, x4_hat) -> np.ndarray:
+    """Eq. 4.12: F_c_hat = J^-T M x4_hat (the estimation engineer's
+    :func:`hydrobs.estimation.contact_force.contact_force`)."""
+    from .contact_force import contact_force
+    return contact_force(J, M, x4_hat)
+
+
+class ForceChannelObserver:
+    """ESMO (eq. 4.8-4.9) or ESO on the mechanical channel, driven by a joint torque
+    ``tau = J_a^T F`` computed by the caller from the load-cell force (or from x3).
+
+    ``ForceChannelObserver(robot, actuators, law, omega, dt, eta=1.0, eps=1e-3, substeps=1)``;
+    ``reset(q0, v0=None, x40=None)``; ``deriv(q, tau)`` (right-hand side at the current state);
+    ``update(q, tau)`` (one controller period); ``contact_force(q)`` (eq. 4.12).
+    """
+
+    def __init__(self, robot, actuators, law: str, omega: float, dt: float, eta: float = 1.0,
+                 eps: float = 1e-3, substeps: int = 1) -> None:
+        if law not in LAWS:
+            raise ParameterError(f"law = {law!r} is not valid: choose one of {list(LAWS)}")
+        self.robot = robot
+        self.actuators = actuators
+        self.law = law
+        self.omega = check_positive("omega", omega, "rad/s", "chapter 4 uses 20 (case 2: 1500)")
+        self.dt = check_positive("dt", dt, "s", "the controller period, e.g. 1e-3")
+        self.eta = check_positive("eta", eta, "rad/s", "chapter 4 uses eta = 1")
+        self.eps = check_nonnegative("eps", eps, "rad", "chapter 4 uses eps = 0.001")
+        if not isinstance(substeps, int) or substeps < 1:
+            raise ParameterError(f"substeps = {substeps!r} must be an integer >= 1")
+        self.substeps = substeps
+        self.n = robot.nv
+        self.state: ForceChannelState | None = None
+        if law == "esmo":
+            from . import esmo as _esmo
+            self._esmo = _esmo
+        else:
+            from .eso import ESOState, eso_deriv, eso_step
+            self._eso = (ESOState, eso_deriv, eso_step)
+        self._check_stability()
+
+    # -- stability of the discretization --------------------------------------------------------
+    def spectral_radius(self) -> float:
+        """Spectral radius of the per-period transition matrix of the linear(ized) error
+        dynamics with the chosen sub-stepping (ESMO: inside its boundary layer)."""
+        from .discretization import spectral_radius, transition_matrix
+        from .eso import eso_error_matrix
+        if self.law == "esmo":
+            if self.eps == 0.0:
+                return float("nan")   # pure switching: no linear regime
+            A = esmo_linearized_matrix(self.omega, self.eta, self.eps)
+        else:
+            A = eso_error_matrix(self.omega)
+        Phi1 = transition_matrix(A, self.dt / self.substeps, "euler")
+        return spectral_radius(np.linalg.matrix_power(Phi1, self.substeps))
+
+    def _check_stability(self) -> None:
+        rho = self.spectral_radius()
+        if rho >= 1.0:
+            raise ParameterError(
+                f"the {self.law.upper()} with omega = {self.omega:g} rad/s"
+                + (f", eta/eps = {self.eta / self.eps:g} 1/s" if self.law == "esmo" else "")
+                + f" is unstable with explicit Euler at dt = {self.dt:g} s and substeps = "
+                f"{self.substeps} (spectral radius {rho:.3g} >= 1 of the linear(ized) error "
+                f"dynamics); increase substeps (sub-step dt/substeps must be small enough) or "
+                f"lower omega")
+
+    # -- state -----------------------------------------------------------------------------------
+    def reset(self, q0, v0=None, x40=None) -> None:
+        n = self.n
+        q0 = as_vector("q0", q0, n)
+        v0 = np.zeros(n) if v0 is None else as_vector("v0", v0, n)
+        x40 = np.zeros(n) if x40 is None else as_vector("x40", x40, n)
+        self.state = ForceChannelState(q0.copy(), v0.copy(), x40.copy())
+
+    @property
+    def v_hat(self) -> np.ndarray:
+        return self.state.x2_hat
+
+    @property
+    def x4_hat(self) -> np.ndarray:
+        return self.state.x4_hat
+
+    def _core_deriv(self, st: ForceChannelState, q, a_known) -> ForceChannelState:
+        if self.law == "esmo":
+            d = self._esmo.esmo_deriv(self._esmo.ESMOState(*st), q, a_known, self.omega,
+                                      self.eta, self.eps)
+        else:
+            ESOState, eso_deriv, _ = self._eso
+            d = eso_deriv(ESOState(*st), q, a_known, self.omega)
+        return ForceChannelState(*d)
+
+    def _core_step(self, st: ForceChannelState, q, a_known, h) -> ForceChannelState:
+        if self.law == "esmo":
+            s = self._esmo.esmo_step(self._esmo.ESMOState(*st), q, a_known, self.omega,
+                                     self.eta, h, eps=self.eps)
+        else:
+            ESOState, _, eso_step = self._eso
+            s = eso_step(ESOState(*st), q, a_known, self.omega, h, "euler")
+        return ForceChannelState(*s)
+
+    def deriv(self, q, tau) -> ForceChannelState:
+        """Right-hand side of the observer at its current state for the held (q, tau)."""
+        st = self.state
+        a = self.robot.forward_dynamics(q, st.x2_hat, tau)
+        return self._core_deriv(st, q, a)
+
+    def update(self, q, tau) -> ForceChannelState:
+        """Advance one controller period (explicit Euler, ``substeps`` sub-steps)."""
+        if self.state is None:
+            raise RuntimeError("ForceChannelObserver: call reset(q0) before update()")
+        h = self.dt / self.substeps
+        st = self.state
+        for _ in range(self.substeps):
+            a = self.robot.forward_dynamics(q, st.x2_hat, tau)
+            st = self._core_step(st, q, a, h)
+        self.state = st
+        return st
+
+    def contact_force(self, q) -> np.ndarray:
+        """Eq. 4.12 at the measured q."""
+        return contact_force_estimate(self.robot.task_jacobian(q), self.robot.M(q),
+                                      self.state.x4_hat)
