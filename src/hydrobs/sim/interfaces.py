@@ -24,6 +24,12 @@ class Plant:
     """Base class of the "true" systems. Subclasses set the label tuples and implement
     :meth:`deriv` and :meth:`measure`; the other methods have working defaults.
 
+    Optional fast path: a plant may also define ``deriv_floats(t, x, u) -> sequence of floats``
+    (``x`` a list, ``u`` a tuple of Python floats; the same values as :meth:`deriv`). The
+    simulator then integrates on Python floats (bit-identical results, no array round trips);
+    on that path :meth:`post_step` and :meth:`check_state` receive the state as a list of
+    floats, so they must use index access only (see :mod:`hydrobs.sim.loop`).
+
     Attributes
     ----------
     state_labels : tuple[str, ...]
