@@ -303,3 +303,39 @@ def test_wrong_robot_and_wall(robot):
         SpringWall(1e4, (0, 0), (0, 0))
     with pytest.raises(ParameterError, match="> 0"):
         SpringWall(-1.0, (0, 0))
+
+
+def test_float_path_equals_array_path(robot):
+    """deriv_floats (the simulator's list path) gives the same values as deriv, and the hooks
+    accept lists."""
+    rng = np.random.default_rng(14)
+    plant = _full_plant(robot)
+    for _ in range(20):
+        x = _random_state(rng, plant.actuators)
+        u = rng.uniform(-14, 14, 2)
+        a = plant.deriv(0.7, x, u)
+        b = plant.deriv_floats(0.7, x.tolist(), tuple(u.tolist()))
+        assert isinstance(b, tuple) and all(type(v) is float for v in b)
+        np.testing.assert_array_equal(a, np.array(b))
+    xl = [-0.2, 1.4, 0.0, 0.0, 1e5, 1.7e7, 8e6, 8e6]
+    assert plant.post_step(xl) == 2 and xl[4] == 3e5 and xl[5] == 1.6e7
+    assert plant.check_state(0.0, xl) is None
+
+
+def test_foot_load_signal(robot):
+    from hydrobs.plants.hydraulic_leg import FootLoad
+    ramp = FootLoad((10.0, -20.0), rate=1.0)
+    assert ramp(0.0) == (0.0, 0.0)
+    assert ramp(2.0) == pytest.approx((10 * (1 - math.exp(-2)), -20 * (1 - math.exp(-2))))
+    step = FootLoad((10.0, -10.0), t_on=5.0, t_off=15.0)
+    assert step(4.999) == (0.0, 0.0) and step(5.0) == (10.0, -10.0)
+    assert step(14.99) == (10.0, -10.0) and step(15.0) == (0.0, 0.0)
+    a = HydraulicLeg(robot, foot_force=ramp)
+    b = HydraulicLeg(robot, foot_force=lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t)))
+    x = a.static_state([-0.2, 1.4])
+    np.testing.assert_allclose(a.deriv(1.3, x, np.ones(2)), b.deriv(1.3, x, np.ones(2)),
+                               rtol=1e-13)
+    with pytest.raises(ParameterError, match="t_off"):
+        FootLoad((1.0, 1.0), t_on=2.0, t_off=1.0)
+    with pytest.raises(ParameterError, match="rate"):
+        FootLoad((1.0, 1.0), rate=0.0)

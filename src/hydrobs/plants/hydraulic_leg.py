@@ -33,7 +33,8 @@ State, input, measurements
 - state x = [q1, q2, v1, v2, P1_hfe, P1_kfe, P2_hfe, P2_kfe] (rad, rad/s, Pa);
 - input u = valve voltages [V] (2,), saturated at +-u_max (12 V, eq. 3.46) by
   :meth:`saturate` (which counts the clipped entries; ``deriv`` clips again, silently, so it
-  never sees more than the valve can take);
+  never sees more than the valve can take; a NaN command passes through and makes the
+  state non-finite, which the simulator reports);
 - ``measure`` -> {"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N}, where F is the
   load-cell force of chapter 4, eq. 4.2: F = x_3 - F_a (hydraulic force minus cylinder
   friction, "the term -F + x_3 is the actuator friction measured by the load cell"), plus the
@@ -74,6 +75,7 @@ d          d                 lumped mismatched disturbance (eq. 3.4) [N m]
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -99,6 +101,15 @@ def _root(d: float, dl2: float) -> float:
     return _sqrt(d) if d >= 0.0 else -_sqrt(-d)
 
 
+def _floats(a) -> list:
+    """A state or input as a list of Python floats."""
+    return a.tolist() if type(a) is np.ndarray else [float(v) for v in a]
+
+
+def _two_floats(a) -> tuple[float, float]:
+    return float(a[0]), float(a[1])
+
+
 def _friction_pair(name: str, value):
     """None, one friction law (used for both joints) or two of them -> two scalar callables."""
     if value is None:
@@ -120,6 +131,53 @@ def _friction_pair(name: str, value):
     return tuple(fns), desc
 
 
+@dataclass(frozen=True)
+class FootLoad:
+    """Force on the foot F(t) [N] (thesis plane x, y), a plain-float signal for the hot path:
+
+        F(t) = amplitude (1 - exp(-rate (t - t_on)))   for t_on <= t < t_off, else 0;
+        rate = inf gives a step.
+
+    Chapter 3 (sec. 3.5.1): ``FootLoad((10, -20), rate=1.0)``, F_d = [10, -20](1 - e^-t) N.
+    Chapter 4 case 1: ``FootLoad((10, -10), t_on=5.0, t_off=15.0)``, a 10 s step.
+
+    Parameters
+    ----------
+    amplitude : (float, float)
+        Final force (F_x, F_y) [N].
+    rate : float
+        Rise rate [1/s] (> 0; math.inf for a step).
+    t_on, t_off : float
+        Start and end times [s], 0 <= t_on < t_off (t_off may be inf).
+    """
+
+    amplitude: tuple[float, float]
+    rate: float = math.inf
+    t_on: float = 0.0
+    t_off: float = math.inf
+
+    def __post_init__(self) -> None:
+        a = as_vector("amplitude", self.amplitude, 2)
+        object.__setattr__(self, "amplitude", (float(a[0]), float(a[1])))
+        if not (float(self.rate) > 0.0):
+            raise ParameterError(f"rate = {self.rate} 1/s must be > 0 (math.inf for a step)")
+        t_on = check_range("t_on", self.t_on, 0.0, 1e9, "s")
+        if not (float(self.t_off) > t_on):
+            raise ParameterError(f"t_off = {self.t_off} s must be later than t_on = {t_on} s")
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        if t < self.t_on or t >= self.t_off:
+            return 0.0, 0.0
+        if self.rate == math.inf:
+            return self.amplitude
+        g = 1.0 - math.exp(-self.rate * (t - self.t_on))
+        return self.amplitude[0] * g, self.amplitude[1] * g
+
+    def to_dict(self) -> dict:
+        return {"type": "FootLoad", "amplitude": list(self.amplitude), "rate": self.rate,
+                "t_on": self.t_on, "t_off": self.t_off}
+
+
 class HydraulicLeg(Plant):
     """Two-joint hydraulic leg (HyQ HFE/KFE), state [q, v, P1, P2], input valve voltages.
 
@@ -135,8 +193,9 @@ class HydraulicLeg(Plant):
         Cylinder friction F_a(c_dot) [N] (e.g. ``hyq_cylinder_friction(3)``); None = none.
     joint_friction : friction law or (law, law), optional
         Joint friction tau_f(q_dot) [N m] (e.g. ``hyq_joint_friction()``); None = none.
-    foot_force : callable t -> (2,) or array (2,), optional
-        Force F_d acting on the foot [N], thesis plane (x, y).
+    foot_force : FootLoad, callable t -> (2,) or array (2,), optional
+        Force F_d acting on the foot [N], thesis plane (x, y). A :class:`FootLoad` is the
+        fastest (plain floats); other callables are converted each call.
     matched_disturbance : callable t -> (w1 (2,), w2 (2,)), optional
         Pressure-rate disturbances of the two chambers [Pa/s] per cylinder.
     leakage : (C_t1, C_t2), optional
@@ -206,9 +265,11 @@ class HydraulicLeg(Plant):
         self._Fd_fn, self._Fd_const = None, (0.0, 0.0)
         if foot_force is not None:
             if callable(foot_force):
-                f0 = self._check_vec2("foot_force(0)", foot_force(0.0))
-                self._Fd_fn = foot_force
-                del f0
+                self._check_vec2("foot_force(0)", foot_force(0.0))
+                if isinstance(foot_force, FootLoad):
+                    self._Fd_fn = foot_force
+                else:   # user callables may return arrays: hand the hot path two floats
+                    self._Fd_fn = lambda t, _f=foot_force: _two_floats(_f(t))
             else:
                 f = as_vector("foot_force", foot_force, 2)
                 self._Fd_const = (float(f[0]), float(f[1]))
@@ -252,7 +313,8 @@ class HydraulicLeg(Plant):
         self._pbad = (-margin * ps, (1.0 + margin) * ps)
         self._desc = {"cylinder_friction": cf_desc, "joint_friction": jf_desc,
                       "foot_force": None if foot_force is None else
-                      (repr(foot_force) if callable(foot_force) else list(self._Fd_const)),
+                      (foot_force.to_dict() if hasattr(foot_force, "to_dict") else
+                       repr(foot_force) if callable(foot_force) else list(self._Fd_const)),
                       "matched_disturbance": None if matched_disturbance is None
                       else repr(matched_disturbance),
                       "leakage": self._leak_desc,
@@ -330,14 +392,27 @@ class HydraulicLeg(Plant):
         return p, J
 
     # ------------------------------------------------------------------------- the hot path
-    def deriv(self, t: float, x: np.ndarray, u: np.ndarray, _detail: dict | None = None
-              ) -> np.ndarray:
-        """x_dot (8,) at time t [s], state x (8,), valve voltages u (2,) [V]."""
-        q1, q2, v1, v2, p11, p12, p21, p22 = x.tolist()
-        u1, u2 = u[0], u[1]
+    def deriv(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x_dot (8,) at time t [s], state x (8,), valve voltages u (2,) [V] (clipped to
+        +-u_max)."""
+        return np.array(self.deriv_floats(
+            t, x.tolist() if type(x) is np.ndarray else [float(a) for a in x],
+            u.tolist() if type(u) is np.ndarray else (float(u[0]), float(u[1]))))
+
+    def deriv_floats(self, t: float, x, u, _detail: dict | None = None) -> tuple:
+        """:meth:`deriv` on plain floats: x a sequence of 8 floats, u of 2 floats; returns a
+        tuple of 8 floats (the simulator's float path; same values as ``deriv``)."""
+        q1, q2, v1, v2, p11, p12, p21, p22 = x
+        u1, u2 = u
         um1, um2 = self._umax
-        u1 = um1 if u1 > um1 else (-um1 if u1 < -um1 else float(u1))
-        u2 = um2 if u2 > um2 else (-um2 if u2 < -um2 else float(u2))
+        if u1 > um1:
+            u1 = um1
+        elif u1 < -um1:
+            u1 = -um1
+        if u2 > um2:
+            u2 = um2
+        elif u2 < -um2:
+            u2 = -um2
 
         # mounting kinematics: c = sqrt(a^2 + b^2 - 2ab cos th), J_a = sign ab sin th / c
         sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
@@ -359,20 +434,28 @@ class HydraulicLeg(Plant):
         V12 = V012 + A12 * (xp2 - xr2)
         V22 = V022 - A22 * (xp2 - xr2)
 
-        # valve flows, eq. 3.8 (signed root)
+        # valve flows, eq. 3.8 (signed root; u = 0 gives no flow)
         k1, Ps1, Pr1, dl1, k2, Ps2, Pr2, dl2 = self._val
         if u1 >= 0.0:
-            Q11 = k1 * u1 * _root(Ps1 - p11, dl1)
-            Q21 = k1 * u1 * _root(p21 - Pr1, dl1)
+            da, db = Ps1 - p11, p21 - Pr1
         else:
-            Q11 = k1 * u1 * _root(p11 - Pr1, dl1)
-            Q21 = k1 * u1 * _root(Ps1 - p21, dl1)
+            da, db = p11 - Pr1, Ps1 - p21
+        if dl1 > 0.0:
+            Q11 = k1 * u1 * _root(da, dl1)
+            Q21 = k1 * u1 * _root(db, dl1)
+        else:
+            Q11 = k1 * u1 * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))
+            Q21 = k1 * u1 * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))
         if u2 >= 0.0:
-            Q12 = k2 * u2 * _root(Ps2 - p12, dl2)
-            Q22 = k2 * u2 * _root(p22 - Pr2, dl2)
+            da, db = Ps2 - p12, p22 - Pr2
         else:
-            Q12 = k2 * u2 * _root(p12 - Pr2, dl2)
-            Q22 = k2 * u2 * _root(Ps2 - p22, dl2)
+            da, db = p12 - Pr2, Ps2 - p22
+        if dl2 > 0.0:
+            Q12 = k2 * u2 * _root(da, dl2)
+            Q22 = k2 * u2 * _root(db, dl2)
+        else:
+            Q12 = k2 * u2 * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))
+            Q22 = k2 * u2 * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))
 
         # internal leakage, eq. 3.7
         f_c1, Ct1, f_c2, Ct2 = self._lk
@@ -442,8 +525,7 @@ class HydraulicLeg(Plant):
             j21 = s * (r1x + r2x)
             j22 = s * r2x
             if self._Fd_fn is not None:
-                fd = self._Fd_fn(t)
-                Fdx, Fdy = float(fd[0]), float(fd[1])
+                Fdx, Fdy = self._Fd_fn(t)
             else:
                 Fdx, Fdy = self._Fd_const
             if self.contact is not None:
@@ -463,22 +545,60 @@ class HydraulicLeg(Plant):
         tb[1] = tau2
         a0, a1 = pin.aba(self._model, self._data, qb, vb, tb).tolist()
         if _detail is not None:
+            # f = x3_dot - (f_1 u - f_2) with f_1, f_2 of eq. 3.11 (clamped roots, hydraulics.py)
+            fl = []
+            for (g1, g2, k, uu, Ps, Pr, pa, pb, A1, A2, cd, C0, dP, xd) in (
+                    (A11 * beta / V11, A21 * beta / V21, k1, u1, Ps1, Pr1, p11, p21, A11, A21,
+                     cd1, C01, dP1, A11 * P11d - A21 * P21d),
+                    (A12 * beta / V12, A22 * beta / V22, k2, u2, Ps2, Pr2, p12, p22, A12, A22,
+                     cd2, C02, dP2, A12 * P12d - A22 * P22d)):
+                if uu >= 0.0:
+                    R1, R2 = _sqrt(max(Ps - pa, 0.0)), _sqrt(max(pb - Pr, 0.0))
+                else:
+                    R1, R2 = _sqrt(max(pa - Pr, 0.0)), _sqrt(max(Ps - pb, 0.0))
+                f1u = (g1 * R1 + g2 * R2) * k * uu
+                f2 = g1 * (A1 * cd + C0 * dP) + g2 * (A2 * cd + C0 * dP)
+                fl.append((xd, xd - f1u + f2))
+            _detail.update(x3_dot=(fl[0][0], fl[1][0]), f=(fl[0][1], fl[1][1]),
+                           f_w=(A11 * w11 - A21 * w21, A12 * w12 - A22 * w22),
+                           tau_ext=(tau1 - J1 * (x31 - Fa1 + Fs1) + tf1,
+                                    tau2 - J2 * (x32 - Fa2 + Fs2) + tf2))
             _detail.update(
                 c=(c1, c2), J_a=(J1, J2), c_dot=(cd1, cd2), V1=(V11, V12), V2=(V21, V22),
                 Q1=(Q11, Q12), Q2=(Q21, Q22), q_L=(qL1, qL2), C_t=(Ct1, Ct2),
                 w1=(w11, w12), w2=(w21, w22), x3=(x31, x32), F_a=(Fa1, Fa2),
                 F_stop=(Fs1, Fs2), tau_f=(tf1, tf2), tau=(tau1, tau2), F_d=(Fdx, Fdy),
                 F_contact=(Fcx, Fcy), penetration=pen, u=(u1, u2))
-        return np.array((v1, v2, a0, a1, P11d, P12d, P21d, P22d))
+        return (v1, v2, a0, a1, P11d, P12d, P21d, P22d)
 
     # --------------------------------------------------------------------------- interface
+    def _load_cell(self, x) -> tuple[float, float]:
+        """Load-cell forces x3 - F_a + F_stop [N] (eq. 4.2) at state x (plain floats)."""
+        q1, q2, v1, v2, p11, p12, p21, p22 = _floats(x)
+        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
+        A11, A21, _, _, _, L1, A12, A22, _, _, _, L2 = self._cyl
+        out = []
+        for (sa, ab, th0, sg, cm, q, v, A1, A2, pa, pb, L, fc, i) in (
+                (sa1, ab1, th01, sg1, cm1, q1, v1, A11, A21, p11, p21, L1, self._cf[0], 0),
+                (sa2, ab2, th02, sg2, cm2, q2, v2, A12, A22, p12, p22, L2, self._cf[1], 2)):
+            th = th0 + sg * q
+            c = _sqrt(sa - 2.0 * ab * _cos(th))
+            cd = sg * ab * _sin(th) / c * v
+            F = A1 * pa - A2 * pb - (fc(cd) if fc is not None else 0.0)
+            st = self._stops
+            if st is not None:
+                xp = c - cm
+                if xp < 0.0:
+                    F += max(-st[i] * xp - st[i + 1] * cd, 0.0)
+                elif xp > L:
+                    F += min(-st[i] * (xp - L) - st[i + 1] * cd, 0.0)
+            out.append(F)
+        return out[0], out[1]
+
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}."""
-        det: dict = {}
-        self.deriv(t, x, np.zeros(2), det)
-        F = [det["x3"][i] - det["F_a"][i] + det["F_stop"][i] for i in range(2)]
-        return {"q": np.array(x[0:2], dtype=float), "P1": np.array(x[4:6], dtype=float),
-                "P2": np.array(x[6:8], dtype=float), "F": np.array(F)}
+        return {"q": x[0:2].copy(), "P1": x[4:6].copy(), "P2": x[6:8].copy(),
+                "F": np.array(self._load_cell(x))}
 
     def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
         """True internal signals (arrays):
@@ -495,37 +615,39 @@ class HydraulicLeg(Plant):
           fault, w and orifice effects together); "f_w" (2,) = A_1 w_1 - A_2 w_2 [N/s].
         """
         det: dict = {}
-        xd = self.deriv(t, x, u, det)
+        self.deriv_floats(t, _floats(x), _floats(u), det)
         J1, J2 = det["J_a"]
-        leg = self._leg
-        _, J = self._leg_kinematics(leg, float(x[0]), float(x[1]))
-        Fx = det["F_d"][0] + det["F_contact"][0]
-        Fy = det["F_d"][1] + det["F_contact"][1]
-        tau_ext = np.array([J[0][0] * Fx + J[1][0] * Fy, J[0][1] * Fx + J[1][1] * Fy])
-        Ja = np.array([J1, J2])
-        d = (Ja * (np.array(det["F_a"]) - np.array(det["F_stop"])) + np.array(det["tau_f"])
-             - tau_ext)
-        act = self.actuators
-        x3_dot = act.A1 * xd[4:6] - act.A2 * xd[6:8]
-        f1, f2, _ = act.control_terms(x[0:2], x[2:4], x[4:6], x[6:8], det["u"])
-        w1, w2 = np.array(det["w1"]), np.array(det["w2"])
-        return {"F_d": np.array(det["F_d"]), "F_contact": np.array(det["F_contact"]),
-                "F_ext": np.array([Fx, Fy]), "penetration": np.array([det["penetration"]]),
-                "C_t": np.array(det["C_t"]), "w1": w1, "w2": w2,
-                "x3": np.array(det["x3"]), "F_a": np.array(det["F_a"]),
-                "F_stop": np.array(det["F_stop"]), "tau_ext": tau_ext, "d": d,
-                "x3_dot": x3_dot, "f": x3_dot - (f1 * np.array(det["u"]) - f2),
-                "f_w": act.A1 * w1 - act.A2 * w2}
+        Fa1, Fa2 = det["F_a"]
+        Fs1, Fs2 = det["F_stop"]
+        tf1, tf2 = det["tau_f"]
+        te1, te2 = det["tau_ext"]
+        Fd, Fc = det["F_d"], det["F_contact"]
+        arr = np.array
+        return {"F_d": arr(Fd), "F_contact": arr(Fc),
+                "F_ext": arr((Fd[0] + Fc[0], Fd[1] + Fc[1])),
+                "penetration": arr((det["penetration"],)), "C_t": arr(det["C_t"]),
+                "w1": arr(det["w1"]), "w2": arr(det["w2"]), "x3": arr(det["x3"]),
+                "F_a": arr(det["F_a"]), "F_stop": arr(det["F_stop"]),
+                "tau_ext": arr((te1, te2)),
+                "d": arr((J1 * (Fa1 - Fs1) + tf1 - te1, J2 * (Fa2 - Fs2) + tf2 - te2)),
+                "x3_dot": arr(det["x3_dot"]), "f": arr(det["f"]), "f_w": arr(det["f_w"])}
 
     def saturate(self, u: np.ndarray) -> tuple[np.ndarray, int]:
         """Clip valve voltages to +-u_max [V] (eq. 3.46); return them and the clipped count."""
-        u = np.asarray(u, dtype=float)
-        if u.shape != (2,):
+        a = np.asarray(u, dtype=float)
+        if a.shape != (2,):
             raise ShapeError(f"u must have shape (2,) (one valve voltage per joint), got "
-                             f"{u.shape}")
-        um = np.array(self._umax)
-        n = int(np.count_nonzero(np.abs(u) > um))
-        return np.clip(u, -um, um), n
+                             f"{a.shape}")
+        u1, u2 = a.tolist()
+        um1, um2 = self._umax
+        n = 0
+        if u1 > um1 or u1 < -um1:
+            u1 = um1 if u1 > 0 else -um1
+            n += 1
+        if u2 > um2 or u2 < -um2:
+            u2 = um2 if u2 > 0 else -um2
+            n += 1
+        return np.array((u1, u2)), n
 
     def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
         """First pressure outside [-margin P_s, (1 + margin) P_s], folded mount or piston more
@@ -581,7 +703,7 @@ class HydraulicLeg(Plant):
         G = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
         x0 = np.concatenate([q, np.zeros(2), np.zeros(4)])
         det: dict = {}
-        self.deriv(t, x0, np.zeros(2), det)
+        self.deriv_floats(t, x0.tolist(), (0.0, 0.0), det)
         _, J = self._leg_kinematics(self._leg, q[0], q[1])
         Fx = det["F_d"][0] + det["F_contact"][0]
         Fy = det["F_d"][1] + det["F_contact"][1]
@@ -593,4 +715,4 @@ class HydraulicLeg(Plant):
         return np.concatenate([q, np.zeros(2), P1v, P2v])
 
 
-__all__ = ["HydraulicLeg"]
+__all__ = ["HydraulicLeg", "FootLoad"]
