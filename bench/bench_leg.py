@@ -13,7 +13,8 @@ Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated
 * a breakdown: one ``deriv`` call, the loop's own RK4 overhead per plant step (same loop on a
   trivial 8-state plant, array path and float path), and the controller side per tick (measure, step, saturate, truth).
 
-Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3).
+Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3),
+and the CPU-time versions (``rtf_cpu``, ``floor_ratio_cpu``) are less sensitive to other load.
 Run: ``python bench/bench_leg.py [--t-end 10] [--repeat 3]``.
 """
 
@@ -84,13 +85,20 @@ class TrivialFloats(Trivial):
         return self._zt
 
 
-def _best(fn, repeat):
-    best = math.inf
+_CPU: dict = {}
+
+
+def _best(fn, repeat, key=None):
+    """Best wall time of ``repeat`` calls (and, under ``key``, the best CPU time)."""
+    best = best_cpu = math.inf
     out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    if key:
+        _CPU[key] = best_cpu
     return best, out
 
 
@@ -117,7 +125,7 @@ def main(argv=None) -> dict:
         return simulate(make_plant(), PDValve(), t_end=t_end, x0=x0, dt_plant=dt_p,
                         dt_ctrl=dt_c)
 
-    wall_run, res = _best(run, args.repeat)
+    wall_run, res = _best(run, args.repeat, "run")
 
     # floor: the same number of bare pin.aba calls on the same model
     model, data = robot.model, robot.model.createData()
@@ -128,7 +136,7 @@ def main(argv=None) -> dict:
         for _ in range(4 * n_steps):
             aba(model, data, q, v, tau)
 
-    wall_floor, _ = _best(floor, args.repeat)
+    wall_floor, _ = _best(floor, args.repeat, "floor")
 
     # breakdown
     xs = res.x[len(res) // 2].copy()
@@ -177,6 +185,9 @@ def main(argv=None) -> dict:
         "floor_wall_s": round(wall_floor, 4),
         "floor_rtf": round(t_end / wall_floor, 3),
         "floor_ratio": round(wall_run / wall_floor, 3),
+        "cpu_s": round(_CPU["run"], 4),
+        "rtf_cpu": round(t_end / _CPU["run"], 3),
+        "floor_ratio_cpu": round(_CPU["run"] / _CPU["floor"], 3),
         "cost_per_tick_us": round(1e6 * wall_run / n_ticks, 2),
         "cost_per_plant_step_us": round(1e6 * wall_run / n_steps, 3),
         "breakdown_us": {
