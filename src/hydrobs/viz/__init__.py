@@ -30,19 +30,21 @@ key                         form (SI units)                 drawn as
 =========================== =============================== =====================================
 ``meta["robot"]``           name or URDF path               the robot (``hydrobs.load_robot``)
 ``truth["F_c"]``            (N, 2) [N] (more columns: the   green arrow at the task point (foot,
-                            first two are used)             bucket tip): the true contact force
-                                                            on the robot, tail at the point
+                            first two are used); else       bucket tip): the true external force
+                            ``truth["F_ext"]`` (the leg's   on the robot, tail at the point
+                            total foot force)
 ``logs["F_c_hat"]``         (N, 2) [N]                      orange arrow: the estimated force
 ``meta["wall"]``            {"point": [x, y], "normal":     grey wall slab; the normal points to
                             [nx, ny]} [m]                   the free side (where the robot is)
 ``meta["wall_x"]`` /        x or y of a vertical / flat     the same; free side = where the task
 ``meta["wall_y"]``          wall [m]                        point starts
 ``meta["target_surface"]``  {"point": [x, y], "angle": rad} brown slab below the target line
-                            (or "slope_deg": deg)           (the soil)
+                            (or "x0", "y0"; "theta": rad;   (the soil)
+                            "slope_deg": deg)
 ``logs["k_n"]``             (N,) [m]                        yellow band of half-width k_n(t)
                                                             about the target surface
 ``meta["k_n"]``             {"k_0": m, "k_inf": m,          the same band, k_n(t) =
-                            "l": 1/s}                       (k_0 - k_inf) exp(-l t) + k_inf
+                            "l" or "rate": 1/s}             (k_0 - k_inf) exp(-l t) + k_inf
                                                             (the log wins if both are given)
 ``logs["p_d"]``             (N, 2) [m] (more columns: the   purple marker at the reference point
                             first two)                      and the faint reference path
@@ -50,7 +52,12 @@ key                         form (SI units)                 drawn as
                                                             joint reference
 ``meta["faults"]``          [{"joint": index or name,       amber sphere on the joint from the
                             "onset": s, "label": str}, ..]  onset on; the event in the legend
+``truth["C_t"]``            (N, n_joints) [m^3/(s Pa^0.5)]  without ``meta["faults"]``: a fault
+                                                            onset where the true leakage
+                                                            coefficient starts to rise
 ``logs["fault_detected"]``  (N,) or (N, n_joints), 0/1      red halo from the first sample > 0.5
+                            (also ``logs["s"]``, eq. 3.33,
+                            when it is all 0/1)
 ``meta["fault_detections"]`` [{"joint": .., "time": s}, ..] the same, given as times (wins)
 ``meta["viz"]``             {"force_scale": m/N, "trace":   display options: arrow length per
                             bool, "ghost": bool}            newton (default: longest arrow 0.3 x
@@ -60,8 +67,8 @@ key                         form (SI units)                 drawn as
 
 The task-point path (foot, bucket tip; blue) is traced as the animation runs for every robot
 with a task frame. Aliases read as well (chapter code may already use them): ``F_contact``,
-``F_env``, ``F_ext`` for the true force (truth, then logs); ``F_contact_hat``, ``F_hat``,
-``F_ext_hat``; ``q_ref``, ``qd``; ``x_d``, ``p_ref``; ``fault_flag(s)``, ``alarm``.
+``F_env`` for the true force (truth, then logs); ``F_contact_hat``, ``F_hat``,
+``F_ext_hat``; ``q_ref``, ``qd``; ``r_d`` (chapter 5), ``x_d``, ``p_ref``; ``fault_flag(s)``, ``alarm``.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ the two pages agree for one scene.
 
 from __future__ import annotations
 
+import base64
 import os
 
 # The page meshcat's server builds in ZMQWebSocketBridge.handle_zmq("get_scene") (meshcat
@@ -42,6 +43,22 @@ _PAGE = """
                     </body>
                 </html>
             """
+
+
+def _viewer_root() -> str:
+    """meshcat's viewer assets (``meshcat/viewer/dist``), as its server finds them."""
+    import meshcat
+    return os.path.join(os.path.dirname(meshcat.__file__), "viewer", "dist")
+
+
+def create_command(data: bytes) -> str:
+    """One drawing command of the page (as meshcat.servers.zmqserver.create_command; copied
+    so that exporting does not import the server's tornado/zmq stack)."""
+    return """
+fetch("data:application/octet-binary;base64,{}")
+    .then(res => res.arrayBuffer())
+    .then(buffer => viewer.handle_command_bytearray(new Uint8Array(buffer)));
+    """.format(base64.b64encode(data).decode("utf-8"))
 
 
 class RecordingWindow:
@@ -87,7 +104,6 @@ class RecordingWindow:
 
     def static_html(self) -> str:
         from meshcat.servers.tree import walk
-        from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
         commands = []
         for node in walk(self.tree):
             if node.object is not None:
@@ -98,7 +114,7 @@ class RecordingWindow:
                 commands.append(create_command(node.transform))
             if node.animation is not None:
                 commands.append(create_command(node.animation))
-        with open(os.path.join(VIEWER_ROOT, "main.min.js"), "r") as f:
+        with open(os.path.join(_viewer_root(), "main.min.js"), "r") as f:
             mainminjs = f.read()
         return _PAGE.format(mainminjs=mainminjs, commands="".join(commands))
 

@@ -19,12 +19,16 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 # Accepted names, first one documented; the others are aliases for what chapter code may log.
-TRUE_FORCE_KEYS = ("F_c", "F_contact", "F_env", "F_ext")
+TRUE_FORCE_KEYS = ("F_c", "F_ext", "F_contact", "F_env")
 EST_FORCE_KEYS = ("F_c_hat", "F_contact_hat", "F_hat", "F_ext_hat")
 JOINT_REF_KEYS = ("q_d", "q_ref", "qd")
-TASK_REF_KEYS = ("p_d", "x_d", "p_ref")
+TASK_REF_KEYS = ("p_d", "r_d", "x_d", "p_ref")
 BAND_KEYS = ("k_n",)
-DETECTION_KEYS = ("fault_detected", "fault_flag", "fault_flags", "alarm")
+DETECTION_KEYS = ("fault_detected", "fault_flag", "fault_flags", "alarm", "s")
+# "s" is the switching signal s_i of eq. 3.33 (chapter 3); as a generic name it is only taken
+# when every entry is 0 or 1
+_BINARY_ONLY = ("s",)
+LEAKAGE_KEYS = ("C_t",)
 
 
 class OverlayWarning(UserWarning):
@@ -216,16 +220,21 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
     # target surface (chapter 5)
     if "target_surface" in meta:
         s = meta["target_surface"]
-        if isinstance(s, Mapping) and "point" in s and ("angle" in s or "slope_deg" in s):
-            p = _vec2("meta['target_surface']['point']", s["point"])
-            ang = s.get("angle", None)
-            ang = math.radians(s["slope_deg"]) if ang is None else ang
-            if p is not None and isinstance(ang, (int, float)) and math.isfinite(ang):
-                out.surface = _line_from_angle(p, float(ang))
-            elif p is not None:
-                _warn("meta['target_surface']['angle']", "a finite angle in rad", ang)
-        else:
-            _warn("meta['target_surface']", "{'point': [x, y], 'angle': rad}", s)
+        p = ang = None
+        if isinstance(s, Mapping):
+            if "point" in s:
+                p = _vec2("meta['target_surface']['point']", s["point"])
+            elif "x0" in s and "y0" in s:
+                p = _vec2("meta['target_surface'][x0, y0]", [s["x0"], s["y0"]])
+            ang = s.get("angle", s.get("theta"))
+            if ang is None and "slope_deg" in s:
+                ang = s["slope_deg"] * math.pi / 180.0 if isinstance(
+                    s["slope_deg"], (int, float)) else s["slope_deg"]
+        if p is not None and isinstance(ang, (int, float)) and math.isfinite(ang):
+            out.surface = _line_from_angle(p, float(ang))
+        elif p is not None or not isinstance(s, Mapping) or ang is None:
+            _warn("meta['target_surface']", "{'point': [x, y] (or 'x0', 'y0'), 'angle' (or "
+                  "'theta'): rad (or 'slope_deg': deg)}", s)
 
     # contouring band: logged k_n(t) wins over the formula in meta
     found = _series(result, n, ("logs", "truth"), BAND_KEYS, None)
@@ -233,11 +242,12 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
         out.band = np.abs(found[1])
     elif "k_n" in meta:
         k = meta["k_n"]
-        if (isinstance(k, Mapping) and all(isinstance(k.get(c), (int, float))
-                                           for c in ("k_0", "k_inf", "l"))):
-            out.band = (k["k_0"] - k["k_inf"]) * np.exp(-k["l"] * t) + k["k_inf"]
+        rate = k.get("l", k.get("rate")) if isinstance(k, Mapping) else None
+        if (isinstance(k, Mapping) and isinstance(rate, (int, float))
+                and all(isinstance(k.get(c), (int, float)) for c in ("k_0", "k_inf"))):
+            out.band = (k["k_0"] - k["k_inf"]) * np.exp(-rate * t) + k["k_inf"]
         else:
-            _warn("meta['k_n']", "{'k_0': m, 'k_inf': m, 'l': 1/s}", k)
+            _warn("meta['k_n']", "{'k_0': m, 'k_inf': m, 'l' (or 'rate'): 1/s}", k)
     if out.band is not None and out.surface is None:
         _warn("k_n", "a target surface (meta['target_surface']) to draw the band around",
               "no target surface")
@@ -275,6 +285,21 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
                 onsets[j] = (float(on), str(f.get("label", f"fault at {joint_names[j]}")))
         else:
             _warn("meta['faults']", "a list of {'joint': ..., 'onset': ...}", fl)
+    if not onsets:
+        # no fault list: onsets where the true leakage coefficient starts to rise
+        truth = getattr(result, "truth", None) or {}
+        key = next((k for k in LEAKAGE_KEYS if k in truth), None)
+        if key is not None:
+            c = np.asarray(truth[key], dtype=float)
+            if c.ndim == 1:
+                c = c[:, None]
+            if c.ndim == 2 and c.shape[0] == n and np.all(np.isfinite(c)):
+                for j in range(min(c.shape[1], len(joint_names))):
+                    rise = c[:, j] - c[0, j]
+                    if rise.max() > 0:
+                        on = np.flatnonzero(rise > 1e-6 * rise.max())
+                        onsets[j] = (float(t[on[0]]),
+                                     f"leakage fault at {joint_names[j]}")
     detected: dict[int, float] = {}
     if "fault_detections" in meta:
         dl = meta["fault_detections"]
@@ -296,6 +321,8 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
             if key is None:
                 continue
             a = np.asarray(d[key], dtype=float)
+            if key in _BINARY_ONLY and not np.all((a == 0) | (a == 1)):
+                break
             if a.shape[:1] != (n,) or a.ndim > 2:
                 _warn(f"logs[{key!r}]", f"shape ({n},) or ({n}, n_joints)", f"shape {a.shape}")
                 break

@@ -42,7 +42,7 @@ COLORS = {
     "fault_detected": 0xD62728,  # red: fault detected
 }
 LABELS = {
-    "force_true": "true contact force", "force_est": "estimated contact force",
+    "force_true": "true external force (task point)", "force_est": "estimated force",
     "wall": "wall", "surface": "target surface", "band": "prescribed band +-k_n(t)",
     "trace": "task-point path", "p_ref": "task reference", "ghost": "joint reference (ghost)",
     "fault_onset": "fault active", "fault_detected": "fault detected",
