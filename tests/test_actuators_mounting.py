@@ -3,7 +3,6 @@ finite differences over the joint ranges, the sign of the torque, and power cons
 
 from __future__ import annotations
 
-import math
 import re
 
 import numpy as np

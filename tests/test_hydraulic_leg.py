@@ -30,7 +30,8 @@ def _no_leak_actuators():
 def _full_plant(robot, **kw):
     args = dict(cylinder_friction=hyq_cylinder_friction(4), joint_friction=hyq_joint_friction(),
                 foot_force=lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t)),
-                matched_disturbance=lambda t: ((3e6 * math.sin(t), -2e6), (1e6, 4e6 * t)),
+                matched_disturbance=lambda t: np.array([[3e6 * math.sin(t), -2e6],
+                                                        [1e6, 4e6 * t]]),
                 leakage=(LeakageFault(0.5, 1.5e-9), 0.7e-9),
                 contact=SpringWall(1e4, (0.0, -0.62), (0.0, 1.0), damping=20.0))
     args.update(kw)

@@ -56,7 +56,8 @@ def _check_area(name: str, value) -> float:
     if not (1e-7 <= v <= 1.0):
         hint = ""
         if 1.0 < v < 1e4:
-            hint = " It looks like cm^2 or mm^2 passed as m^2: multiply by hydrobs.units.CM2 (1e-4)."
+            hint = (" It looks like cm^2 or mm^2 passed as m^2: multiply by hydrobs.units.CM2 "
+                    "(1e-4).")
         raise ParameterError(f"{name} = {v:g} m^2 is outside the plausible range [1e-07, 1] m^2 "
                              f"for a hydraulic cylinder.{hint}")
     return v
@@ -112,7 +113,8 @@ class Cylinder:
         A2 = _check_area("A2", self.A2)
         if A2 > A1:
             raise ParameterError(f"A2 = {A2:g} m^2 > A1 = {A1:g} m^2: the rod-side (annulus) area "
-                                 f"must not exceed the cap-side (bore) area; did you swap A1 and A2?")
+                                 f"must not exceed the cap-side (bore) area; did you swap A1 and "
+                                 f"A2?")
         V01 = _check_volume("V01", self.V01)
         V02 = _check_volume("V02", self.V02)
         stroke = check_positive("stroke", self.stroke, "m")

@@ -23,6 +23,8 @@ e3 = 128, f3 = 200 mm; alpha = 1.05, 0.27, 0.6, 2.67, 1.66, 2.86 rad; force limi
 
 from __future__ import annotations
 
+import math
+
 from ..errors import ParameterError
 from ..units import BAR, CM2, CM3, GPA, KN, MM
 from .cylinder import Cylinder
@@ -30,8 +32,6 @@ from .friction import SimscapeFriction, TanhViscousFriction
 from .hydraulics import Fluid, HydraulicActuators
 from .mounting import ExcavatorLinkage, HyQLegMounting, TriangleMount
 from .valve import ServoValve
-
-import math
 
 #: Nominal laminar leakage coefficient C_0 [m^3/(s Pa)] (Table 3-2).
 HYQ_C0 = 1e-15

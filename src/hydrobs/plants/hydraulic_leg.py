@@ -110,6 +110,11 @@ def _two_floats(a) -> tuple[float, float]:
     return float(a[0]), float(a[1])
 
 
+def _four_floats(w) -> tuple[float, float, float, float]:
+    (a, b), (c, d) = w
+    return float(a), float(b), float(c), float(d)
+
+
 def _friction_pair(name: str, value):
     """None, one friction law (used for both joints) or two of them -> two scalar callables."""
     if value is None:
@@ -224,7 +229,8 @@ class HydraulicLeg(Plant):
         self.robot = robot
         if getattr(robot, "nq", None) != 2 or getattr(robot, "nv", None) != 2:
             raise ModelError(f"HydraulicLeg needs a two-joint robot (nq = nv = 2), got "
-                             f"nq = {getattr(robot, 'nq', None)}, nv = {getattr(robot, 'nv', None)}")
+                             f"nq = {getattr(robot, 'nq', None)}, "
+                             f"nv = {getattr(robot, 'nv', None)}")
         if getattr(robot, "task_dim", None) != 2:
             raise ModelError(f"HydraulicLeg needs a robot with a 2-D task point (the foot), got "
                              f"task_dim = {getattr(robot, 'task_dim', None)}")
@@ -285,7 +291,7 @@ class HydraulicLeg(Plant):
                                  f" [Pa/s], got an array of shape {w.shape}")
             if not np.all(np.isfinite(w)):
                 raise NonFiniteError("matched_disturbance(0) is not finite")
-            self._w_fn = matched_disturbance
+            self._w_fn = lambda t, _f=matched_disturbance: _four_floats(_f(t))
         # leakage
         self._lk = self._leakage(leakage)
         # contact
@@ -471,9 +477,7 @@ class HydraulicLeg(Plant):
 
         # matched disturbances [Pa/s]
         if self._w_fn is not None:
-            w = self._w_fn(t)
-            w11, w12 = w[0]
-            w21, w22 = w[1]
+            w11, w12, w21, w22 = self._w_fn(t)
         else:
             w11 = w12 = w21 = w22 = 0.0
 
@@ -665,7 +669,8 @@ class HydraulicLeg(Plant):
                 return i, (f"joint {self.state_labels[i]} = {x[i]:.4g} rad has folded its "
                            f"cylinder mount (opening angle {th[i]:.4g} rad outside (0, pi)); "
                            f"the leg left its workspace")
-        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th[0])) - cm1, _sqrt(sa2 - 2.0 * ab2 * _cos(th[1])) - cm2)
+        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th[0])) - cm1,
+              _sqrt(sa2 - 2.0 * ab2 * _cos(th[1])) - cm2)
         for i in range(2):
             L = self._cyl[5 + 6 * i]
             if not (-0.25 * L <= xp[i] <= 1.25 * L):
