@@ -340,3 +340,30 @@ def test_foot_load_signal(robot):
         FootLoad((1.0, 1.0), t_on=2.0, t_off=1.0)
     with pytest.raises(ParameterError, match="rate"):
         FootLoad((1.0, 1.0), rate=0.0)
+
+
+def test_matched_disturbance_signal_and_signal_cache(robot):
+    from hydrobs.plants.hydraulic_leg import MatchedDisturbance
+    md = MatchedDisturbance(((3.75e7, 2 * math.pi / 3, 0.0), (1.25e7, 4 * math.pi / 3, 0.0)),
+                            w1_gain=(1.0, 0.5), w2_gain=(-1.0, 0.0))
+    t = 0.37
+    s = 3.75e7 * math.sin(2 * math.pi * t / 3) + 1.25e7 * math.sin(4 * math.pi * t / 3)
+    (a, b), (c, d) = md(t)
+    assert (a, b, c, d) == pytest.approx((s, 0.5 * s, -s, 0.0), rel=1e-14)
+    plant = HydraulicLeg(robot, matched_disturbance=md,
+                         leakage=(LeakageFault(0.1, 1e-9), None))
+    act = plant.actuators
+    x = plant.static_state([-0.2, 1.4])
+    tr = plant.truth(t, x, np.zeros(2))
+    np.testing.assert_allclose(tr["f_w"], act.A1 * np.array([s, 0.5 * s])
+                               - act.A2 * np.array([-s, 0.0]), rtol=1e-12)
+    # the per-time cache gives the same values as a fresh plant, in any call order
+    fresh = HydraulicLeg(robot, matched_disturbance=md, leakage=(LeakageFault(0.1, 1e-9), None))
+    for tt in (0.5, 0.5, 0.2, 0.5, 0.2, 0.2):
+        xd = plant.deriv(tt, x, np.ones(2))
+        ref = HydraulicLeg(robot, matched_disturbance=md,
+                           leakage=(LeakageFault(0.1, 1e-9), None)).deriv(tt, x, np.ones(2))
+        np.testing.assert_array_equal(xd, ref)
+    del fresh
+    with pytest.raises(ParameterError, match="at least one"):
+        MatchedDisturbance(())

@@ -183,6 +183,61 @@ class FootLoad:
                 "t_on": self.t_on, "t_off": self.t_off}
 
 
+@dataclass(frozen=True)
+class MatchedDisturbance:
+    """Matched pressure-rate disturbances w_1(t), w_2(t) [Pa/s] of eq. 3.6 built from one sum
+    of sines, a plain-float signal for the hot path:
+
+        s(t) = sum_j a_j sin(omega_j t + phi_j)                    [Pa/s]
+        w_1,i(t) = g1_i s(t),   w_2,i(t) = g2_i s(t)               (i = cylinder)
+
+    so that x3_dot carries f_i = (A_1 g1_i - A_2 g2_i) s(t) [N/s]. Chapter 3 prints
+    f_i = 3.75e7 sin(2 pi t / 3) + 1.25e7 sin(4 pi t / 3), i.e.
+    ``terms=((3.75e7, 2 pi / 3, 0), (1.25e7, 4 pi / 3, 0))``; which chamber gains read it
+    (MODEL_DATA.md sec. 1: per-chamber Pa/s) is the scenario's documented choice.
+
+    Parameters
+    ----------
+    terms : tuple of (a [Pa/s], omega [rad/s], phi [rad])
+        The sine terms.
+    w1_gain, w2_gain : (float, float)
+        Dimensionless gains per cylinder for chamber 1 and chamber 2.
+    """
+
+    terms: tuple
+    w1_gain: tuple[float, float] = (1.0, 1.0)
+    w2_gain: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        terms = []
+        for i, term in enumerate(self.terms):
+            a = as_vector(f"terms[{i}]", term, 3)
+            terms.append((float(a[0]), float(a[1]), float(a[2])))
+        if not terms:
+            raise ParameterError("terms must hold at least one (amplitude, omega, phase) term")
+        object.__setattr__(self, "terms", tuple(terms))
+        g1 = as_vector("w1_gain", self.w1_gain, 2)
+        g2 = as_vector("w2_gain", self.w2_gain, 2)
+        object.__setattr__(self, "w1_gain", (float(g1[0]), float(g1[1])))
+        object.__setattr__(self, "w2_gain", (float(g2[0]), float(g2[1])))
+
+    def signal(self, t: float) -> float:
+        """s(t) [Pa/s]."""
+        s = 0.0
+        for a, w, ph in self.terms:
+            s += a * math.sin(w * t + ph)
+        return s
+
+    def __call__(self, t: float):
+        s = self.signal(t)
+        g1, g2 = self.w1_gain, self.w2_gain
+        return (g1[0] * s, g1[1] * s), (g2[0] * s, g2[1] * s)
+
+    def to_dict(self) -> dict:
+        return {"type": "MatchedDisturbance", "terms": [list(t) for t in self.terms],
+                "w1_gain": list(self.w1_gain), "w2_gain": list(self.w2_gain)}
+
+
 class HydraulicLeg(Plant):
     """Two-joint hydraulic leg (HyQ HFE/KFE), state [q, v, P1, P2], input valve voltages.
 
@@ -201,8 +256,11 @@ class HydraulicLeg(Plant):
     foot_force : FootLoad, callable t -> (2,) or array (2,), optional
         Force F_d acting on the foot [N], thesis plane (x, y). A :class:`FootLoad` is the
         fastest (plain floats); other callables are converted each call.
-    matched_disturbance : callable t -> (w1 (2,), w2 (2,)), optional
+    matched_disturbance : MatchedDisturbance or callable t -> (w1 (2,), w2 (2,)), optional
         Pressure-rate disturbances of the two chambers [Pa/s] per cylinder.
+
+    Time signals (foot_force, matched_disturbance, leakage) must be functions of t alone: the
+    plant caches their values for the last t it saw (RK4 asks for each stage time twice).
     leakage : (C_t1, C_t2), optional
         Leakage fault coefficient per cylinder [m^3/(s sqrt(Pa))]: None, a float, or a callable
         t -> float (e.g. :class:`~hydrobs.actuators.LeakageFault`).
@@ -301,6 +359,9 @@ class HydraulicLeg(Plant):
         self.contact = contact
         self._has_foot = (foot_force is not None) or (contact is not None)
 
+        self._sig_t = math.nan     # time-signal cache (NaN never equals a time)
+        self._sig = ()
+
         # planar foot kinematics, identified from the robot and checked
         self._leg = self._identify_leg(robot)
 
@@ -321,8 +382,9 @@ class HydraulicLeg(Plant):
                       "foot_force": None if foot_force is None else
                       (foot_force.to_dict() if hasattr(foot_force, "to_dict") else
                        repr(foot_force) if callable(foot_force) else list(self._Fd_const)),
-                      "matched_disturbance": None if matched_disturbance is None
-                      else repr(matched_disturbance),
+                      "matched_disturbance": None if matched_disturbance is None else
+                      (matched_disturbance.to_dict() if hasattr(matched_disturbance, "to_dict")
+                       else repr(matched_disturbance)),
                       "leakage": self._leak_desc,
                       "contact": contact.to_dict() if hasattr(contact, "to_dict") else
                       (None if contact is None else repr(contact)),
@@ -463,23 +525,33 @@ class HydraulicLeg(Plant):
             Q12 = k2 * u2 * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))
             Q22 = k2 * u2 * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))
 
+        # time signals (functions of t only), cached for the last t: RK4 evaluates each
+        # stage time twice (k2/k3 at t + h/2; k4 of one step and k1 of the next at t_k+1)
+        if t == self._sig_t:
+            Ct1, Ct2, w11, w12, w21, w22, Fdx, Fdy = self._sig
+        else:
+            f_c1, Ct1, f_c2, Ct2 = self._lk
+            if f_c1 is not None:
+                Ct1 = f_c1(t)
+            if f_c2 is not None:
+                Ct2 = f_c2(t)
+            if self._w_fn is not None:
+                w11, w12, w21, w22 = self._w_fn(t)
+            else:
+                w11 = w12 = w21 = w22 = 0.0
+            if self._Fd_fn is not None:
+                Fdx, Fdy = self._Fd_fn(t)
+            else:
+                Fdx, Fdy = self._Fd_const
+            self._sig_t = t
+            self._sig = (Ct1, Ct2, w11, w12, w21, w22, Fdx, Fdy)
+
         # internal leakage, eq. 3.7
-        f_c1, Ct1, f_c2, Ct2 = self._lk
-        if f_c1 is not None:
-            Ct1 = f_c1(t)
-        if f_c2 is not None:
-            Ct2 = f_c2(t)
         C01, C02 = self._C0
         dP1 = p11 - p21
         dP2 = p12 - p22
         qL1 = C01 * dP1 + (Ct1 * _sqrt(dP1) if dP1 >= 0.0 else -Ct1 * _sqrt(-dP1))
         qL2 = C02 * dP2 + (Ct2 * _sqrt(dP2) if dP2 >= 0.0 else -Ct2 * _sqrt(-dP2))
-
-        # matched disturbances [Pa/s]
-        if self._w_fn is not None:
-            w11, w12, w21, w22 = self._w_fn(t)
-        else:
-            w11 = w12 = w21 = w22 = 0.0
 
         # pressure dynamics, eq. 3.6
         beta = self._beta
@@ -512,7 +584,7 @@ class HydraulicLeg(Plant):
         tau2 = J2 * (x32 - Fa2 + Fs2) - tf2
 
         # force on the foot through the task Jacobian (closed-form planar chain)
-        Fdx = Fdy = Fcx = Fcy = 0.0
+        Fcx = Fcy = 0.0
         pen = 0.0
         if self._has_foot:
             u1x, u1y, u2x, u2y, s, phx, phy = self._leg
@@ -528,10 +600,6 @@ class HydraulicLeg(Plant):
             j12 = -s * r2y
             j21 = s * (r1x + r2x)
             j22 = s * r2x
-            if self._Fd_fn is not None:
-                Fdx, Fdy = self._Fd_fn(t)
-            else:
-                Fdx, Fdy = self._Fd_const
             if self.contact is not None:
                 Fcx, Fcy, pen = self.contact.force_scalar(
                     phx + r1x + r2x, phy + r1y + r2y, j11 * v1 + j12 * v2, j21 * v1 + j22 * v2)
@@ -720,4 +788,4 @@ class HydraulicLeg(Plant):
         return np.concatenate([q, np.zeros(2), P1v, P2v])
 
 
-__all__ = ["HydraulicLeg", "FootLoad"]
+__all__ = ["HydraulicLeg", "FootLoad", "MatchedDisturbance"]
