@@ -49,7 +49,8 @@ key                         form (SI units)                 drawn as
 ``logs["p_d"]``             (N, 2) [m] (more columns: the   purple marker at the reference point
                             first two)                      and the faint reference path
 ``logs["q_d"]``             (N, nq) [rad]                   translucent "ghost" robot at the
-                                                            joint reference
+                                                            joint reference (only if the joints
+                                                            leave it by > 0.01 rad somewhere)
 ``meta["faults"]``          [{"joint": index or name,       amber sphere on the joint from the
                             "onset": s, "label": str}, ..]  onset on; the event in the legend
 ``truth["C_t"]``            (N, n_joints) [m^3/(s Pa^0.5)]  without ``meta["faults"]``: a fault

@@ -50,6 +50,7 @@ LABELS = {
 MAX_FRAMES = 6000
 MAX_TRACE_SEGMENTS = 240
 ARROW_HEAD = 0.07   # arrow head length / scene size
+GHOST_MIN_ERROR = 0.01   # [rad]: smallest joint tracking error for which the ghost is drawn
 
 
 def _hex(c: int) -> str:
@@ -306,10 +307,12 @@ class RunScene:
         self.floor_z = float(lo[2])
 
     def _line_extent(self, line) -> tuple[np.ndarray, float]:
-        """Centre (thesis plane) and length of a drawn line: the robot's span along it."""
-        c2 = np.array([self.center[0], self.center[2]])
-        s = float(np.dot(c2 - line.point, line.direction))
-        return line.point + s * line.direction, 1.6 * self.extent
+        """Centre (thesis plane) and length of a drawn wall or surface: the span of the task
+        point's path along the line, plus 0.4 of the scene size on each side."""
+        p2 = self.p_task[:, [0, 2]]
+        s = (p2 - line.point) @ line.direction
+        lo, hi = float(s.min()) - 0.4 * self.extent, float(s.max()) + 0.4 * self.extent
+        return line.point + 0.5 * (lo + hi) * line.direction, hi - lo
 
     # ------------------------------------------------------------------ static scene
     def draw(self, vis) -> SceneInfo:
@@ -329,7 +332,7 @@ class RunScene:
         self.ghost = None
         ov = self.ov
         overlays: list[str] = []
-        if ov.q_ref is not None and ov.ghost:
+        if ov.q_ref is not None and ov.ghost and self._ghost_useful():
             self.ghost = self._draw_ghost(vis)
             overlays.append("ghost")
 
@@ -348,10 +351,10 @@ class RunScene:
             overlays.append("wall")
         if ov.surface is not None:
             c, L = self._line_extent(ov.surface)
-            thick = 0.05 * E
+            thick = 0.03 * E
             T = _frame_of_line(to_world(c - 0.5 * thick * ov.surface.normal),
                                to_world(ov.surface.direction), to_world(ov.surface.normal))
-            ov_root["surface"].set_object(mg.Box([L, 0.6 * E, thick]), mat("surface", 0.8))
+            ov_root["surface"].set_object(mg.Box([L, 0.6 * E, thick]), mat("surface", 0.6))
             ov_root["surface"].set_transform(T)
             overlays.append("surface")
             if ov.band is not None:
@@ -426,6 +429,13 @@ class RunScene:
         self.info = info
         return info
 
+    def _ghost_useful(self) -> bool:
+        """The ghost is drawn only where it shows something: when the joints leave their
+        reference by more than GHOST_MIN_ERROR somewhere in the run (otherwise it would just
+        tint the robot)."""
+        e = np.abs(self.ov.q_ref[: len(self.t)] - self.q)
+        return bool(np.nanmax(e) > GHOST_MIN_ERROR)
+
     def _draw_ghost(self, vis):
         """A translucent copy of the robot's visuals (meshes re-read with a plain material,
         since Collada files keep their own colours otherwise). Returns (geometry model,
@@ -436,7 +446,7 @@ class RunScene:
         import pinocchio as pin
         vm = self.robot.visual_model
         vd = pin.GeometryData(vm)
-        material = mg.MeshLambertMaterial(color=COLORS["ghost"], opacity=0.35, transparent=True)
+        material = mg.MeshLambertMaterial(color=COLORS["ghost"], opacity=0.25, transparent=True)
         readers = {".dae": mg.DaeMeshGeometry, ".stl": mg.StlMeshGeometry,
                    ".obj": mg.ObjMeshGeometry}
         names = []
@@ -600,5 +610,7 @@ class RunScene:
         return anim
 
     def still(self, vis, t: float) -> None:
-        """Show the run frozen at run time ``t`` (a one-frame animation, not playing)."""
-        vis.set_animation(self.animation([t]), play=False)
+        """Show the run frozen at run time ``t``: an animation of two equal frames (three.js
+        skips clips of zero duration), playing, so that the mixer keeps applying it over the
+        static transforms a browser receives after the animation when it connects."""
+        vis.set_animation(self.animation([t, t]), play=True)
