@@ -332,7 +332,8 @@ class TaskFrameContouringController(Controller):
         k_n = float(self.bound.value(t))
         logs = {"eps": eps, "eps_dot": eps_dot, "u3": u3, "q_hat": np.array(self._q_hat),
                 "v_hat": np.array(v_hat),
-                "x3_hat": np.array(x3_hat), "tau_f_hat": tau_f_hat, "r_d": ref.r, "q_d": ref.q,
+                "x3_hat": np.array(x3_hat), "tau_f_hat": tau_f_hat, "r_d": ref.r, "p_d": ref.r[:2],
+                "q_d": ref.q,
                 "k_n": k_n, "margin": k_n - abs(eps[0])}
         logs.update(nlog)
         return u, logs

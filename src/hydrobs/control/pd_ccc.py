@@ -117,7 +117,7 @@ class PDCCCController(Controller):
         u = np.linalg.solve(self.linkage.jacobian(q).T, tau)
         k_n = float(self.bound.value(t))
         return u, {"eps": eps, "eps_dot": eps_dot, "eps_q": eps_q, "tau": tau,
-                   "v_hat": self._v_f.copy(), "r_d": ref.r, "q_d": ref.q, "k_n": k_n,
+                   "v_hat": self._v_f.copy(), "r_d": ref.r, "p_d": ref.r[:2], "q_d": ref.q, "k_n": k_n,
                    "margin": k_n - abs(eps[0])}
 
     def params(self):

@@ -17,8 +17,8 @@ in (5.4): a load on the left side, so the environment pushes on the bucket tip w
 ``onset``. Forward dynamics by Pinocchio's ABA on the robot's model.
 
 ``truth`` returns what the report compares the ESO with: ``tau_f`` (5.9), ``x_e3 = -M^-1 tau_f``
-(the extended state of eq. 5.10), the cylinder forces ``F``, the applied ``F_d``, and ``r`` (the
-tip pose).
+(the extended state of eq. 5.10), the cylinder forces ``F``, the applied ``F_d``, the force the
+environment applies on the tip ``F_ext = -F_d``, and ``r`` (the tip pose).
 
 Assumed value [A] (MODEL_DATA.md sec. 2, the thesis gives none): D = diag(1000, 1000, 1000)
 N s/m (the upper end of the 1e2-1e3 N s/m common in public excavator models).
@@ -135,7 +135,8 @@ class ForceDrivenExcavator(Plant):
         M = self.robot.M(q)
         F_d = self.load(t) if self.load is not None else np.zeros(3)
         return {"v": v, "tau_f": tau_f, "x_e3": -np.linalg.solve(M, tau_f),
-                "F": self.cylinder_forces(q, v, u), "F_d": F_d, "r": self.robot.task_pose(q),
+                "F": self.cylinder_forces(q, v, u), "F_d": F_d, "F_ext": -F_d,
+                "r": self.robot.task_pose(q),
                 "c": self.linkage.lengths(q)}
 
     def saturate(self, u):

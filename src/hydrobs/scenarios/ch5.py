@@ -171,6 +171,19 @@ VARIANTS = {
     "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
 }
 
+#: Stress study (full mode only; NOT the thesis scenario): the load tripled, 3 s horizon, the
+#: thesis configuration against the two variants combined. It shows how the sampled BLF loop
+#: fails once the ESO lag is large enough, and what the guard changes.
+STRESS_LOAD_FACTOR = 3.0
+STRESS_T_END = 3.0
+STRESS_CONFIGS = {
+    "Proposed (thesis configuration)": {},
+    "Proposed [omega_e = 400]": {"omega_e": 400.0},
+    "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
+    "Proposed [omega_e = 400, barrier clipped at 0.9 k_n]":
+        {"omega_e": 400.0, "barrier": {"guard": "clip", "rho": 0.9}},
+}
+
 #: What the thesis says about the results [T 5.5.3] (it gives figures only, no numbers).
 THESIS_CLAIMS = [
     "Fig. 5-8a / 5-12a: the proposed controller has the highest contouring accuracy and keeps "
@@ -234,16 +247,44 @@ def case_metrics(res) -> dict:
 
 
 def eso_report(res, onset: float) -> dict:
-    """ESO lag against the load step: peak |x3_hat - x_e3| after onset and its settling."""
-    if "x3_hat" not in res.logs or "x_e3" not in res.truth:
+    """ESO lag against the load step: the step of the true x_e3 = -M^-1 tau_f, how long the
+    estimate takes to come within 10 % of it, and the integral of the estimation error over
+    the 0.2 s after onset (theory for an ideal third-order ESO: 3 * step / omega_e)."""
+    if res.params.get("controller", {}).get("velocity") != "eso" or "x_e3" not in res.truth:
+        return {}
+    t = res.t
+    after = t >= onset
+    if not after.any() or not (t < onset).any():
         return {}
     err = res.logs["x3_hat"] - res.truth["x_e3"]
-    after = res.t >= onset
-    if not after.any():
+    step = res.truth["x_e3"][after][0] - res.truth["x_e3"][t < onset][-1]
+    out = {"x_e3_step": step.tolist(), "unit": "rad/s^2 (boom, arm, bucket)"}
+    settle, integ = [], []
+    win = after & (t <= onset + 0.2)
+    dt = float(t[1] - t[0])
+    for j in range(3):
+        big = np.flatnonzero(after & (np.abs(err[:, j]) > 0.1 * abs(step[j])))
+        settle.append(float(t[big[-1]] + dt - onset) if big.size else 0.0)
+        integ.append(float(np.sum(err[win, j]) * dt))
+    out["time_to_10pct_s"] = settle
+    out["error_integral_0.2s"] = integ
+    return out
+
+
+def barrier_gain(res, dt: float) -> dict:
+    """Incremental gain of the barrier term at the sample of smallest margin, times dt^2:
+    ``w (k^2 + eps^2) / (k^2 - eps^2)^2 dt^2`` (a sampled loop with a stiffness g goes unstable
+    near g dt^2 ~ 1)."""
+    bar = res.params.get("controller", {}).get("barrier")
+    if not bar:
         return {}
-    step = np.abs(res.truth["x_e3"][after][-1] - res.truth["x_e3"][res.t < onset][-1])
-    return {"x3_error_peak_after_onset": np.abs(err[after]).max(axis=0).tolist(),
-            "x_e3_step": step.tolist(), "unit": "rad/s^2 (per joint)"}
+    m = res.logs["margin"]
+    i = int(np.argmin(m))
+    e, k = float(res.logs["eps"][i, 0]), float(res.logs["k_n"][i])
+    if abs(e) >= k:
+        return {"barrier_gain_dt2": None, "note": "outside the bound"}
+    g = bar["weight"] * (k * k + e * e) / (k * k - e * e) ** 2
+    return {"barrier_gain_per_s2": g, "barrier_gain_dt2": g * dt * dt}
 
 
 def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
@@ -272,11 +313,14 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
                 "thesis": {},
                 "bound": {lbl: bound_report(r, onset) for lbl, r in runs.items()},
                 "eso": {lbl: eso_report(r, onset) for lbl, r in runs.items()},
+                "barrier": {lbl: barrier_gain(r, 1e-3) for lbl, r in runs.items()},
                 "saturation": {lbl: {k: r.counters.get(k) for k in
                                      ("saturated_ticks", "saturated_entries")}
                                for lbl, r in runs.items()},
                 "setup": setup.meta, "thesis_claims": THESIS_CLAIMS,
                 "horizon_s": t_end, "quick": quick}
+        if not quick:
+            body["stress"] = _stress(cname, progress)
         cases_doc[cname] = body
         notes[cname] = _notes(cname, body)
         _figures(out_dir / "figures", setup, runs)
@@ -286,6 +330,23 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
                     title="Chapter 5: contouring control of the mini excavator", notes=notes)
     from ..report.tables import load_metrics_json
     return load_metrics_json(out_dir / "metrics.json")
+
+
+def _stress(cname: str, progress: bool) -> dict:
+    """The stress study of :data:`STRESS_CONFIGS` on one case."""
+    from ..plants.excavator import ForceDrivenExcavator, TipLoad
+    setup = build_case(cname, t_end=STRESS_T_END)
+    F = tuple(STRESS_LOAD_FACTOR * np.asarray(setup.case.F_d))
+    setup.plant = ForceDrivenExcavator(setup.robot, setup.linkage, damping=DAMPING,
+                                       load=TipLoad(F, setup.case.onset))
+    out = {"load_F_d": list(F), "horizon_s": STRESS_T_END, "runs": {}}
+    for lbl, kw in STRESS_CONFIGS.items():
+        r = run_one(setup, "Proposed controller", t_end=STRESS_T_END, progress=progress,
+                    label=f"stress {lbl}", **kw)
+        b = bound_report(r, setup.case.onset)
+        b["saturated_entries"] = r.counters.get("saturated_entries")
+        out["runs"][lbl] = b
+    return out
 
 
 def _slug(s: str) -> str:
@@ -306,6 +367,27 @@ def _notes(cname: str, body: dict) -> str:
                      f"{b['min_margin_over_bound_pct']:.1f} % | "
                      f"{'YES (' + str(b['n_samples_outside']) + ' samples)' if b['violated'] else 'no'}"
                      f" | {'-' if pk is None else f'{pk:.3f}'} | {sat} |")
+    lines += ["", "ESO lag against the load step (bucket joint): step of x_e3 = -M^-1 tau_f, time until "
+              "the estimate stays within 10 %, integral of the estimation error over 0.2 s "
+              "(ideal third-order ESO: 3 step / omega_e); incremental barrier gain at the worst "
+              "sample times dt^2:", "",
+              "| Controller | x_e3 step [rad/s^2] | time to 10 % [ms] | error integral [rad/s] | "
+              "barrier gain dt^2 |", "|---|---|---|---|---|"]
+    for lbl, e in body["eso"].items():
+        if not e:
+            continue
+        g = body["barrier"].get(lbl, {}).get("barrier_gain_dt2")
+        lines.append(f"| {lbl} | {e['x_e3_step'][2]:.1f} | {1e3 * e['time_to_10pct_s'][2]:.0f} | "
+                     f"{e['error_integral_0.2s'][2]:.2f} | {'-' if g is None else f'{g:.3f}'} |")
+    if "stress" in body:
+        st = body["stress"]
+        lines += ["", f"Stress study (NOT the thesis scenario): load x{STRESS_LOAD_FACTOR:g} = "
+                  f"{st['load_F_d']}, {st['horizon_s']} s:", "",
+                  "| Configuration | min margin [mm] | peak after 2.5 s [mm] | samples outside | "
+                  "saturated entries |", "|---|---|---|---|---|"]
+        for lbl, b in st["runs"].items():
+            lines.append(f"| {lbl} | {b['min_margin_mm']:.3f} | {b['peak_eps_n_after_onset_mm']:.3f} "
+                         f"| {b['n_samples_outside']} | {b['saturated_entries']} |")
     m = body["setup"]
     lines += ["", f"Setup [A]: arm speed {m['arm_speed']['speed']} rad/s from "
               f"{m['arm_speed']['t_start']} s, q2 from {math.degrees(m['arm_speed']['q2_start']):.1f} "
