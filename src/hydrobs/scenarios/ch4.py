@@ -1,0 +1,620 @@
+"""Chapter 4 reproduced: force-sensorless admittance control of the hydraulic HyQ leg.
+
+Cases (section 4.4.1, MODEL_DATA.md sec. 1 "Chapter 4 cases")
+--------------------------------------------------------------
+``case1`` (as printed) [T]
+    contact force F_c = [10, -10] N on the foot from 5 s to 15 s, p_d = [0, -0.595] m, metrics
+    over 1-25 s. **Infeasible on this leg**: the admittance deflects the commanded position by
+    K_d^-1 F_c = [0.1, -0.1] m, to p_c = [0.1, -0.695] m, |p_c| = 0.7021 m, beyond the reach
+    l1 + l2 = 0.70 m (and beyond 0.689 m, the reach at the knee's 20 deg limit). The foot is
+    driven into the stretched-leg singularity (J^-1 of eq. 4.15 blows up). It is run for its
+    first :data:`LITERAL_T_END` seconds to show this and reported under "extra" only.
+``case1m`` (mirrored force, the tables' case 1) [A]
+    the same with the force reversed, F_c = [-10, +10] N (the thesis's numbers read as the
+    force the foot exerts on the environment): p_c = [-0.1, -0.495] m, well inside the
+    workspace. Everything else as printed.
+``case2`` [T + A]
+    a floor-like spring wall (10 000 N/m, normal +y) below the foot; observer bandwidths
+    omega_e1 = 1500. Fig. 4-6 is not in the text; the levels and timing chosen [A]: p_d constant
+    at [0, -0.595] m for 0-2 s, moving down linearly to [0, -0.655] m over 2-5 s (20 mm/s),
+    constant after 5 s; wall surface at y_w = -0.635 m, reached by the reference at 4 s; run
+    0-8 s; metrics (y axis) over the whole run.
+Matched uncertainty in every case: the turbulent leakage of eq. 4.21 with C_l = 1.5e-10 in both
+cylinders (the plant models it with the physical sign, see :mod:`hydrobs.actuators.leakage`).
+Cylinder friction: the Simscape law (F_C = 5 N, F_brk = 10 N, f_v = 50 N s/m, v_brk = 0.01 m/s
+[A], ``hyq_cylinder_friction(4)``); no joint friction (chapter 4 names only F_a). The plant and
+the controllers use the same rigid-body and actuator parameters: the only unknowns are F_c,
+F_a and the leakage.
+
+Initial state [A]: the foot at p_d(0) at rest, the joint torque holding gravity, and chamber
+pressures at the valve's null-flow equilibrium ``P_1 + P_2 = P_s + P_r`` with
+``A_1 P_1 - A_2 P_2 = J_a^-T G(q_0)``.
+
+Controllers (section 4.4.2): "Proposed" (ESMO + load cells), "ESOLCC" (ESO + load cells),
+"ESOC" (ESO on the pressures), thesis gains. Named variant (not the thesis's numbers):
+"Proposed-eta5": eta = 5 instead of 1 with the observer sub-stepped 10x. Why: with eta = 1
+the ESMO cannot stay on its sliding surface through a 10 N step: the knee's acceleration jump
+``x4 = M^-1 J^T F_c`` is about 110 rad/s^2, while the switching can only absorb
+``2 omega eta = 40 rad/s^2`` (eq. 2.14 needs ||x2_tilde|| < eta); the estimate then winds up
+(open loop too, and for any sub-step size) and the loop diverges. eta >= 110/40 = 2.75 would
+suffice; 5 leaves a margin, and its boundary layer (eta/eps = 5000 1/s) needs a sub-step
+below 2/5000 s.
+
+Discretization [A, the thesis gives no sample times for chapter 4]: plant RK4 at 1e-4 s,
+controllers at 1 kHz. Case 2's 1500 rad/s observers at 1 kHz with explicit Euler: the ESO's
+error dynamics have the triple eigenvalue -1500, ``|1 - omega dt| = 0.5`` (stable, oscillating);
+the smoothed ESMO's boundary-layer linearization (gains eta/eps (1, 2w, w^2)) has poles -793,
+-103 +- 1681j and ``|1 + s dt| = 1.9`` (unstable; stable only for dt < 7.3e-5 s). So in case 2
+every force observer runs :data:`CASE2_SUBSTEPS` Euler sub-steps per controller period
+(5e-5 s; measurement held), the same for all three for a fair comparison;
+:func:`discrete_stability_report` gives the numbers.
+
+Errors reported (both, for every controller)
+--------------------------------------------
+- inner-loop error ``p - p_c`` (what Theorem 3 bounds; p_c from the *estimated* force);
+- admittance error ``p - p_ideal``, p_ideal = p_d + the response of the same admittance filter
+  (eqs. 4.13-4.14, same discretization) to the *true* contact force recorded by the plant.
+Statistics as the thesis's tables: max |e|, mean |e|, std of e, RMSE, in mm. Force-estimation
+error F_c_hat - F_c: RMS, peak, and time to 5 % of the step after each step (case 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..actuators.presets import hyq_actuators, hyq_cylinder_friction
+from ..control.admittance import (AdmittanceController, AdmittanceControllerParams,
+                                  ConstantReference, PiecewiseLinearReference)
+from ..control.admittance_filter import AdmittanceFilter, AdmittanceParams
+from ..errors import SimulationDivergedError
+from ..units import MM
+
+#: reference foot position of both cases [m] (section 4.4.1)
+P_D = (0.0, -0.595)
+#: case 1 contact force [N], as printed, and its window [s]
+CASE1_FORCE = (10.0, -10.0)
+CASE1_ON, CASE1_OFF, CASE1_T_END = 5.0, 15.0, 25.0
+CASE1_WINDOW = (1.0, 25.0)
+#: the literal case 1 is run only this long (it reaches the singular stretched leg)
+LITERAL_T_END = 8.0
+#: leakage coefficient of eq. 4.21 [m^3/(s sqrt(Pa))]
+C_L = 1.5e-10
+#: case 2 wall and reference [A] (Fig. 4-6 is not in the text)
+WALL_STIFFNESS = 1.0e4
+WALL_Y = -0.635
+CASE2_TIMES = (0.0, 2.0, 5.0)
+CASE2_Y = (-0.595, -0.595, -0.655)
+CASE2_T_END = 8.0
+#: width of the C^2 blends that round the reference's kinks [s] [A]
+CASE2_BLEND = 0.1
+CASE2_OMEGA = 1500.0
+CASE2_SUBSTEPS = 20
+#: thesis controllers and the named variant
+CONTROLLERS = ("Proposed", "ESOLCC", "ESOC")
+VARIANTS = {"Proposed-eta5": {"base": "Proposed", "eta": 5.0, "substeps_min": 10}}
+
+#: Tables 4-3 and 4-4 [mm], transcribed from the thesis text (Table 4-3's "ESO" row is ESOC)
+THESIS_TABLE_4_3 = {
+    "Proposed": {"x": (17.23, 0.693, 2.660), "y": (17.94, 0.993, 3.182)},
+    "ESOLCC": {"x": (23.97, 1.011, 3.758), "y": (25.75, 1.449, 4.555)},
+    "ESOC": {"x": (25.45, 1.489, 4.180), "y": (51.46, 7.722, 12.86)},
+}
+THESIS_TABLE_4_4 = {
+    "Proposed": {"y": (0.1740, 0.0157, 0.0233)},
+    "ESOLCC": {"y": (0.1953, 0.0138, 0.0284)},
+    "ESOC": {"y": (8.3688, 1.6958, 2.7478)},
+}
+
+
+# ---------------------------------------------------------------------------------- cases
+class StepForce:
+    """F(t) = F inside [t_on, t_off), 0 outside (a foot force of case 1)."""
+
+    def __init__(self, F, t_on: float, t_off: float) -> None:
+        self.F = np.asarray(F, dtype=float)
+        self.t_on, self.t_off = float(t_on), float(t_off)
+        self._zero = np.zeros_like(self.F)
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.F if self.t_on <= t < self.t_off else self._zero
+
+    def __repr__(self) -> str:
+        return f"StepForce(F={self.F.tolist()}, t_on={self.t_on}, t_off={self.t_off})"
+
+
+@dataclass
+class Ch4Case:
+    """One chapter-4 case: reference, environment, horizon, windows and observer settings."""
+
+    name: str
+    t_end: float
+    reference: Callable
+    window: tuple[float, float]
+    axes: tuple[str, ...]
+    foot_force: Callable | None = None
+    wall: object = None
+    omega_e1: float = 20.0
+    substeps: int = 1
+    steps: tuple = ()                 # (time, height [N], axis index) of force steps
+    controller_overrides: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+
+def build_case(name: str, *, quick: bool = False) -> Ch4Case:
+    """``"case1"`` (as printed), ``"case1m"`` (mirrored force) or ``"case2"``; ``quick``
+    compresses the time axis (for tests and ``--quick``)."""
+    from ..plants.contact import SpringWall
+    if name in ("case1", "case1m"):
+        sgn = 1.0 if name == "case1" else -1.0
+        F = tuple(sgn * f for f in CASE1_FORCE)
+        if quick:
+            t_on, t_off, t_end, win = 0.3, 1.0, 1.5, (0.1, 1.5)
+        else:
+            t_on, t_off, t_end, win = CASE1_ON, CASE1_OFF, CASE1_T_END, CASE1_WINDOW
+        if name == "case1" and not quick:
+            t_end = LITERAL_T_END
+            win = (CASE1_WINDOW[0], t_end)
+        steps = tuple((t_on, F[i], i) for i in range(2)) + tuple((t_off, -F[i], i)
+                                                                   for i in range(2))
+        return Ch4Case(name=name, t_end=t_end, reference=ConstantReference(P_D), window=win,
+                       axes=("x", "y"), foot_force=StepForce(F, t_on, t_off), steps=steps,
+                       meta={"F_c": list(F), "t_on": t_on, "t_off": t_off, "p_d": list(P_D),
+                             "C_l": C_L, "mirrored": name == "case1m", "quick": quick})
+    if name == "case2":
+        if quick:
+            times, t_end = (0.0, 0.3, 1.2), 1.6
+        else:
+            times, t_end = CASE2_TIMES, CASE2_T_END
+        pts = [[0.0, y] for y in CASE2_Y]
+        ref = PiecewiseLinearReference(times, pts, blend=CASE2_BLEND)
+        wall = SpringWall(stiffness=WALL_STIFFNESS, point=(0.0, WALL_Y), normal=(0.0, 1.0))
+        t_contact = times[1] + (times[2] - times[1]) * (CASE2_Y[0] - WALL_Y) / (
+            CASE2_Y[0] - CASE2_Y[2])
+        return Ch4Case(name=name, t_end=t_end, reference=ref, window=(0.0, t_end), axes=("y",),
+                       wall=wall, omega_e1=CASE2_OMEGA, substeps=CASE2_SUBSTEPS,
+                       meta={"reference_times": list(times), "reference_y": list(CASE2_Y),
+                             "wall_y": WALL_Y, "wall_stiffness": WALL_STIFFNESS,
+                             "reference_reaches_wall_at": t_contact, "C_l": C_L,
+                             "omega_e1": CASE2_OMEGA, "observer_substeps": CASE2_SUBSTEPS,
+                             "quick": quick})
+    raise ValueError(f"unknown chapter-4 case {name!r}: choose 'case1', 'case1m' or 'case2'")
+
+
+def make_plant(case: Ch4Case, robot=None, actuators=None):
+    """The true leg of chapter 4 for ``case``."""
+    import hydrobs
+    from ..plants.hydraulic_leg import HydraulicLeg
+    robot = robot if robot is not None else hydrobs.load_robot("hyq_leg")
+    actuators = actuators if actuators is not None else hyq_actuators(4)
+    return HydraulicLeg(robot, actuators, cylinder_friction=hyq_cylinder_friction(4),
+                        foot_force=case.foot_force, leakage=(C_L, C_L), contact=case.wall)
+
+
+def inverse_kinematics(robot, p, q0=(-0.5, 1.0), iters: int = 50) -> np.ndarray:
+    """Newton iterations on task_pose (knee-positive branch of the hind leg)."""
+    q = np.asarray(q0, dtype=float)
+    p = np.asarray(p, dtype=float)
+    for _ in range(iters):
+        dq = np.linalg.solve(robot.task_jacobian(q), p - robot.task_pose(q))
+        q = q + dq
+        if np.max(np.abs(dq)) < 1e-14:
+            break
+    return q
+
+
+def initial_state(robot, actuators, p0) -> np.ndarray:
+    """Rest at p0, gravity held, pressures at the null-flow equilibrium (module docstring)."""
+    q0 = inverse_kinematics(robot, p0)
+    F_hold = robot.G(q0) / actuators.jacobian(q0)
+    Ps, Pr = actuators.P_s, actuators.P_r
+    P1 = (F_hold + actuators.A2 * (Ps + Pr)) / (actuators.A1 + actuators.A2)
+    P2 = Ps + Pr - P1
+    return np.concatenate((q0, np.zeros(2), P1, P2))
+
+
+def controller_params(case: Ch4Case, cname: str) -> AdmittanceControllerParams:
+    """Thesis parameters of ``cname`` for ``case`` (or the named variant)."""
+    if cname in VARIANTS:
+        v = VARIANTS[cname]
+        return AdmittanceControllerParams.by_name(
+            v["base"], name=cname, omega_e1=case.omega_e1, eta=v["eta"],
+            observer_substeps=max(case.substeps, v["substeps_min"]))
+    return AdmittanceControllerParams.by_name(cname, omega_e1=case.omega_e1,
+                                              observer_substeps=case.substeps,
+                                              **case.controller_overrides)
+
+
+def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
+            actuators=None, t_end: float | None = None):
+    """Simulate one controller on one case; a diverged run returns its partial result
+    (status "diverged")."""
+    import hydrobs
+    robot = robot if robot is not None else hydrobs.load_robot("hyq_leg")
+    actuators = actuators if actuators is not None else hyq_actuators(4)
+    plant = make_plant(case, robot, actuators)
+    ctrl = AdmittanceController(robot, actuators, controller_params(case, cname), case.reference)
+    x0 = initial_state(robot, actuators, case.reference(0.0)[0])
+    try:
+        return hydrobs.simulate(plant, ctrl, t_end=case.t_end if t_end is None else t_end,
+                                dt_plant=1e-4, dt_ctrl=1e-3, x0=x0, progress=progress,
+                                name=f"ch4 {case.name} {cname}")
+    except SimulationDivergedError as exc:
+        return exc.partial_result
+
+
+# ---------------------------------------------------------------------------- evaluation
+def true_contact_force(res) -> np.ndarray:
+    """Total force on the foot (foot load + wall) recorded by the plant, (N, 2) [N]."""
+    return np.asarray(res.truth["F_ext"], dtype=float)
+
+
+def ideal_deflection(res, admittance: AdmittanceParams | None = None, dt: float = 1e-3):
+    """e_ideal: the admittance filter (same discretization as the controllers) driven by the
+    TRUE contact force at the controller samples, (N, 2) [m]."""
+    adm = admittance or AdmittanceParams.thesis()
+    filt = AdmittanceFilter(adm, dt, "zoh")
+    F = true_contact_force(res)
+    s = filt.initial_state()
+    out = np.empty_like(F)
+    for k in range(F.shape[0]):
+        out[k] = s.e_d
+        s = filt.step(s, F[k])
+    return out
+
+
+def error_signals(res) -> dict:
+    """{"inner": p - p_c, "admittance": p - p_ideal, "p_ideal": ...} (N, 2) [m]."""
+    L = res.logs
+    p = np.asarray(L["p"])
+    p_d = np.asarray(L["p_d"])
+    p_ideal = p_d + ideal_deflection(res)
+    return {"inner": p - np.asarray(L["p_c"]), "admittance": p - p_ideal, "p_ideal": p_ideal}
+
+
+def _stats_mm(t, e, window):
+    from ..sim.metrics import error_metrics
+    return error_metrics(t, e, window=window, scale=1.0 / MM, unit="mm")
+
+
+def _signal_name(axis: str, kind: str) -> str:
+    return f"p_{axis} - p_c" if kind == "inner" else f"p_{axis} - p_ideal"
+
+
+def case_metrics(case: Ch4Case, res) -> dict:
+    """{signal: {window: stats}} for both errors on the case's axes (mm)."""
+    errs = error_signals(res)
+    win_name = f"{case.window[0]:g}-{case.window[1]:g} s"
+    out = {}
+    for kind in ("admittance", "inner"):
+        for axis in case.axes:
+            j = "xy".index(axis)
+            out[_signal_name(axis, kind)] = {win_name: _stats_mm(res.t, errs[kind][:, j],
+                                                                 case.window)}
+    return out
+
+
+def thesis_block(case: Ch4Case) -> dict:
+    """The thesis's values beside both of our error signals (which one they fit is decided
+    in the notes)."""
+    table = THESIS_TABLE_4_3 if case.name.startswith("case1") else THESIS_TABLE_4_4
+    win_name = f"{case.window[0]:g}-{case.window[1]:g} s"
+    out = {}
+    for cname, axes in table.items():
+        out[cname] = {}
+        for axis, (mx, mu, sd) in axes.items():
+            leaf = {"max": mx, "mean": mu, "std": sd, "rmse": None, "unit": "mm"}
+            for kind in ("admittance", "inner"):
+                out[cname][_signal_name(axis, kind)] = {win_name: dict(leaf)}
+    return out
+
+
+def force_estimation_report(case: Ch4Case, res) -> dict:
+    """Contact-force estimation error per axis: RMS, peak (whole window) and, for each force
+    step, the time after it until |error| stays within 5 % of the step height."""
+    from ..sim.metrics import time_to_band
+    t = res.t
+    Fh = np.asarray(res.logs["F_c_hat"])
+    F = true_contact_force(res)
+    err = Fh - F
+    m = (t >= case.window[0]) & (t <= case.window[1])
+    out = {}
+    for axis in case.axes:
+        j = "xy".index(axis)
+        ent = {"rms_N": float(np.sqrt(np.mean(err[m, j] ** 2))),
+               "peak_N": float(np.max(np.abs(err[m, j])))}
+        steps = [s for s in case.steps if s[2] == j]
+        times = [s[0] for s in steps] + [t[-1] + 1.0]
+        for i, (ts, height, _) in enumerate(steps):
+            sel = (t >= ts) & (t < times[i + 1])
+            if sel.sum() < 2:
+                continue
+            tt = time_to_band(t[sel], err[sel, j], ref_level=height, band=0.05, after=ts)
+            ent[f"t5_after_{ts:g}s"] = tt
+        out[axis] = ent
+    if case.wall is not None:
+        for wname, (a, b) in (("free_motion", (0.0, case.meta["reference_reaches_wall_at"])),
+                              ("contact", (case.meta["reference_reaches_wall_at"], t[-1]))):
+            s = (t >= a) & (t <= b)
+            if s.any():
+                out[f"y_{wname}"] = {"rms_N": float(np.sqrt(np.mean(err[s, 1] ** 2))),
+                                     "peak_N": float(np.max(np.abs(err[s, 1])))}
+    return out
+
+
+def steady_deflection_check(case: Ch4Case, res, settle: float = 3.0) -> dict | None:
+    """Admittance behaviour: in steady contact the foot deflection p - p_d equals K_d^-1 F_c.
+    Averages over the last second before the force is released (case 1) or the end of the
+    run (case 2), at least ``settle`` s after the last change."""
+    t = res.t
+    K = AdmittanceParams.thesis().K_d
+    if case.foot_force is not None:
+        t1 = case.meta["t_off"]
+    else:
+        t1 = t[-1]
+    t0 = t1 - 1.0
+    if case.foot_force is not None and t0 < case.meta["t_on"] + min(settle, 0.5 * (
+            case.meta["t_off"] - case.meta["t_on"])):
+        return None
+    m = (t >= t0) & (t < t1)
+    if not m.any() or res.status != "completed":
+        return None
+    p = np.asarray(res.logs["p"])[m].mean(axis=0)
+    p_d = np.asarray(res.logs["p_d"])[m].mean(axis=0)
+    F = true_contact_force(res)[m].mean(axis=0)
+    expected = np.linalg.solve(K, F)
+    dev = p - p_d
+    return {"window_s": [float(t0), float(t1)], "deflection_mm": (dev / MM).tolist(),
+            "K_d^-1 F_c_mm": (expected / MM).tolist(), "F_c_N": F.tolist(),
+            "difference_mm": ((dev - expected) / MM).tolist()}
+
+
+def discrete_stability_report(dt: float = 1e-3) -> dict:
+    """Spectral radii of the explicit-Euler error dynamics of the observers of both cases."""
+    from ..estimation.discretization import spectral_radius, transition_matrix
+    from ..estimation.eso import eso_error_matrix
+    from ..estimation.esmo_force import esmo_linearized_matrix
+    from ..estimation.matched_disturbance import matched_error_matrix
+    rep = {}
+    for w in (20.0, CASE2_OMEGA):
+        A_eso = eso_error_matrix(w)
+        A_esmo = esmo_linearized_matrix(w, 1.0, 1e-3)
+        ent = {"ESO_poles": np.linalg.eigvals(A_eso).round(3).tolist(),
+               "ESMO_boundary_layer_poles": [complex(z) for z in
+                                             np.linalg.eigvals(A_esmo).round(3)]}
+        for ns in (1, CASE2_SUBSTEPS):
+            h = dt / ns
+            ent[f"ESO_rho_euler_{ns}sub"] = spectral_radius(np.linalg.matrix_power(
+                transition_matrix(A_eso, h, "euler"), ns))
+            ent[f"ESMO_rho_euler_{ns}sub"] = spectral_radius(np.linalg.matrix_power(
+                transition_matrix(A_esmo, h, "euler"), ns))
+        rep[f"omega_{w:g}"] = ent
+    rep["matched_omega_200_rho_euler"] = spectral_radius(transition_matrix(
+        matched_error_matrix(200.0), dt, "euler"))
+    lam = np.linalg.eigvals(esmo_linearized_matrix(CASE2_OMEGA, 1.0, 1e-3))
+    rep["ESMO_1500_max_stable_euler_dt_s"] = float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))
+    return {k: (v if not isinstance(v, dict) else
+                {kk: ([str(z) for z in vv] if isinstance(vv, list) and vv and
+                      isinstance(vv[0], complex) else vv) for kk, vv in v.items()})
+            for k, v in rep.items()}
+
+
+# ------------------------------------------------------------------------------- chapter
+def _slug(s: str) -> str:
+    import re
+    return re.sub(r"[^A-Za-z0-9]+", "_", s).strip("_").lower()
+
+
+def ranking(metrics: dict, signal_kind: str, axes, controllers=CONTROLLERS) -> dict:
+    """Per axis: the controllers ordered by max error, and whether the thesis's ranking
+    (Proposed smallest, ESOC largest) holds."""
+    out = {}
+    for axis in axes:
+        sig = _signal_name(axis, signal_kind)
+        vals = {}
+        for c in controllers:
+            body = metrics.get(c, {}).get(sig)
+            if body:
+                vals[c] = next(iter(body.values()))["max"]
+        order = sorted(vals, key=vals.get)
+        out[axis] = {"order_by_max": order,
+                     "thesis_ranking_holds": bool(len(order) == 3 and order[0] == "Proposed"
+                                                  and order[-1] == "ESOC")}
+    return out
+
+
+def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 4 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+    import hydrobs
+    from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
+    out_dir = Path(out_dir)
+    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    robot = hydrobs.load_robot("hyq_leg")
+    act = hyq_actuators(4)
+    cases_doc: dict = {}
+    notes: dict = {}
+    all_runs: dict = {}
+    case_names = ("case1m", "case2") if quick else ("case1m", "case2", "case1")
+    for cname in case_names:
+        case = build_case(cname, quick=quick)
+        names = CONTROLLERS + tuple(VARIANTS)
+        if cname == "case1":
+            names = CONTROLLERS
+        runs = {}
+        for ctrl in names:
+            res = run_one(case, ctrl, progress=progress, robot=robot, actuators=act)
+            runs[ctrl] = res
+            res.save(out_dir / "runs" / f"{cname}_{_slug(ctrl)}.npz")
+        all_runs[cname] = (case, runs)
+        status = {c: r.status for c, r in runs.items()}
+        ok = {c: r for c, r in runs.items() if r.status == "completed"}
+        metrics = {c: case_metrics(case, r) for c, r in ok.items()}
+        body = {
+            "controllers": metrics,
+            "thesis": thesis_block(case),
+            "extra": {
+                "status": status,
+                "diverged_at_s": {c: float(r.t[-1]) for c, r in runs.items()
+                                  if r.status != "completed"},
+                "force_estimation": {c: force_estimation_report(case, r) for c, r in ok.items()},
+                "steady_deflection": {c: steady_deflection_check(case, r) for c, r in ok.items()},
+                "ranking_admittance_error": ranking(metrics, "admittance", case.axes),
+                "ranking_inner_error": ranking(metrics, "inner", case.axes),
+                "saturated_entries": {c: r.counters.get("saturated_entries")
+                                      for c, r in runs.items()},
+                "setup": case.meta,
+                "horizon_s": case.t_end, "window_s": list(case.window),
+            },
+        }
+        if cname == "case2":
+            body["extra"]["discrete_stability"] = discrete_stability_report()
+        if cname == "case1":
+            # the literal case goes to "extra" only (it is infeasible on this leg)
+            body = {"controllers": {}, "extra": dict(body["extra"], metrics=metrics,
+                                                     infeasible=_case1_reach_note())}
+        cases_doc[cname] = body
+        notes[cname] = _notes(cname, case, body)
+    _figures(out_dir / "figures", all_runs)
+    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc)
+    write_tables_md(out_dir / "tables.md", "ch4",
+                    {k: {kk: v[kk] for kk in ("controllers", "thesis") if kk in v}
+                     for k, v in cases_doc.items() if v.get("controllers")},
+                    title="Chapter 4: force-sensorless admittance control of the HyQ leg",
+                    notes=notes)
+    return load_metrics_json(out_dir / "metrics.json")
+
+
+def _case1_reach_note() -> dict:
+    K = np.array([100.0, 100.0])
+    p_c = np.array(P_D) + np.array(CASE1_FORCE) / K
+    return {"p_c_steady_m": p_c.tolist(), "norm_p_c_m": float(np.linalg.norm(p_c)),
+            "reach_m": 0.70, "reach_at_knee_limit_m": float(2 * 0.35 * math.cos(math.radians(10)))}
+
+
+def _notes(cname: str, case: Ch4Case, body: dict) -> str:
+    ex = body["extra"]
+    lines = []
+    if cname == "case1":
+        inf = ex["infeasible"]
+        lines.append(f"Case 1 as printed (F_c = [10, -10] N) commands p_c = {inf['p_c_steady_m']}"
+                     f" m, |p_c| = {inf['norm_p_c_m']:.4f} m > reach 0.70 m: infeasible; run for "
+                     f"{case.t_end:g} s only, statuses {ex['status']}.")
+        return "\n".join(lines)
+    lines.append(f"Statuses: {ex['status']}" + (f"; diverged at {ex['diverged_at_s']} s"
+                                                if ex["diverged_at_s"] else ""))
+    lines.append("")
+    for kind, key in (("p - p_ideal", "ranking_admittance_error"),
+                      ("p - p_c", "ranking_inner_error")):
+        rk = ex[key]
+        lines.append(f"Ranking by max of {kind}: " + "; ".join(
+            f"{a}: {' < '.join(v['order_by_max'])} (thesis ranking "
+            f"{'holds' if v['thesis_ranking_holds'] else 'does not hold'})" for a, v in rk.items()))
+    lines.append("")
+    lines.append("Contact-force estimation error (RMS / peak [N], time to 5 % after each step [s]):")
+    lines.append("")
+    for c, rep in ex["force_estimation"].items():
+        parts = []
+        for a, v in rep.items():
+            if not isinstance(v, dict):
+                continue
+            s = f"{a}: {v['rms_N']:.3g} / {v['peak_N']:.3g}"
+            t5 = [f"{k[12:]}: {'never' if vv is None else f'{vv:.3g}'}" for k, vv in v.items()
+                  if k.startswith("t5_after_")]
+            if t5:
+                s += " (" + ", ".join(t5) + ")"
+            parts.append(s)
+        lines.append(f"- {c}: " + "; ".join(parts))
+    sd = {c: v for c, v in ex["steady_deflection"].items() if v}
+    if sd:
+        lines.append("")
+        lines.append("Steady contact, deflection p - p_d against K_d^-1 F_c [mm]:")
+        lines.append("")
+        for c, v in sd.items():
+            lines.append(f"- {c}: {np.round(v['deflection_mm'], 3).tolist()} vs "
+                         f"{np.round(v['K_d^-1 F_c_mm'], 3).tolist()} (difference "
+                         f"{np.round(v['difference_mm'], 3).tolist()})")
+    return "\n".join(lines)
+
+
+def _figures(fig_dir, all_runs: dict) -> None:
+    from ..report.figures import new_figure, save_figure
+    fig_dir = Path(fig_dir)
+    for cname, (case, runs) in all_runs.items():
+        ok = {c: r for c, r in runs.items() if len(r.t) > 1}
+        tag = {"case1m": "case1", "case2": "case2", "case1": "case1_literal"}[cname]
+        axes_idx = [("xy".index(a), a) for a in case.axes]
+        # contact force (Figs. 4-3, 4-7)
+        fig, axs = new_figure(len(axes_idx) * (2 if cname == "case2" else 1), 1,
+                              title=f"{tag}: contact force, estimated vs true")
+        r0 = next(iter(ok.values()))
+        for i, (j, a) in enumerate(axes_idx):
+            ax = axs[i]
+            ax.plot(r0.t, true_contact_force(r0)[:, j], "k", lw=1.5, label="true")
+            for c, r in ok.items():
+                ax.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j], lw=1, label=c)
+            ax.set_ylabel(f"F_{a} [N]")
+            ax.legend(fontsize=7, frameon=False)
+            if cname == "case2":
+                ax2 = axs[i + 1]
+                for c, r in ok.items():
+                    ax2.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j]
+                             - true_contact_force(r)[:, j], lw=1, label=c)
+                ax2.set_ylabel(f"error F_{a} [N]")
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_contact_force.png")
+        # positions (Figs. 4-4, 4-8)
+        fig, axs = new_figure(2 * len(axes_idx), 1, title=f"{tag}: foot position")
+        for i, (j, a) in enumerate(axes_idx):
+            ax = axs[2 * i]
+            ax.plot(r0.t, np.asarray(r0.logs["p_d"])[:, j], "k--", lw=1, label="p_d")
+            ax.plot(r0.t, error_signals(r0)["p_ideal"][:, j], "k", lw=1.5, label="p_ideal")
+            for c, r in ok.items():
+                ax.plot(r.t, np.asarray(r.logs["p"])[:, j], lw=1, label=f"p {c}")
+                ax.plot(r.t, np.asarray(r.logs["p_c"])[:, j], lw=0.7, ls=":",
+                        label=f"p_c {c}")
+            if case.wall is not None:
+                ax.axhline(WALL_Y, color="0.5", lw=0.8, label="wall")
+            ax.set_ylabel(f"p_{a} [m]")
+            ax.legend(fontsize=6, frameon=False, ncol=2)
+            ax = axs[2 * i + 1]
+            for c, r in ok.items():
+                e = error_signals(r)
+                ax.plot(r.t, e["admittance"][:, j] / MM, lw=1, label=f"p - p_ideal {c}")
+                ax.plot(r.t, e["inner"][:, j] / MM, lw=0.7, ls=":", label=f"p - p_c {c}")
+            ax.set_ylabel(f"error {a} [mm]")
+            ax.legend(fontsize=6, frameon=False, ncol=2)
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_position.png")
+        # control signals (Fig. 4-5)
+        fig, axs = new_figure(2, 1, title=f"{tag}: valve voltages")
+        for j, jn in enumerate(("hip f/e", "knee f/e")):
+            for c, r in ok.items():
+                axs[j].plot(r.t, np.asarray(r.u)[:, j], lw=0.8, label=c)
+            axs[j].set_ylabel(f"u {jn} [V]")
+            axs[j].legend(fontsize=7, frameon=False)
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_control.png")
+        if case.wall is not None:
+            fig, axs = new_figure(1, 1, title="case2: reference and wall (our Fig. 4-6)")
+            axs[0].plot(r0.t, np.asarray(r0.logs["p_d"])[:, 1], "k", label="p_d,y")
+            axs[0].axhline(WALL_Y, color="0.5", label="wall surface")
+            axs[0].set_ylabel("y [m]")
+            axs[0].set_xlabel("t [s]")
+            axs[0].legend(fontsize=7, frameon=False)
+            save_figure(fig, fig_dir / "case2_reference.png")
+
+
+def _make_chapter():
+    from .registry import Chapter
+    return Chapter(id="ch4", title="Chapter 4: force-sensorless admittance control of the "
+                   "hydraulic HyQ leg (ESMO with load cells vs ESOLCC, ESOC)", run=run_chapter,
+                   description="Tables 4-3/4-4 for p - p_ideal and p - p_c, contact-force "
+                   "estimation, wall contact")
+
+
+CHAPTER = _make_chapter()
