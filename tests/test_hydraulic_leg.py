@@ -367,3 +367,71 @@ def test_matched_disturbance_signal_and_signal_cache(robot):
     del fresh
     with pytest.raises(ParameterError, match="at least one"):
         MatchedDisturbance(())
+
+
+def _rk4_run(plant, x, u, dt, n):
+    out = [x.copy()]
+    for k in range(n):
+        t = k * dt
+        k1 = plant.deriv(t, x, u)
+        k2 = plant.deriv(t + dt / 2, x + dt / 2 * k1, u)
+        k3 = plant.deriv(t + dt / 2, x + dt / 2 * k2, u)
+        k4 = plant.deriv(t + dt, x + dt * k3, u)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x.copy())
+    return np.array(out)
+
+
+def _energy(plant, robot, xs, P_ref, V_ref):
+    """Kinetic + gravity + fluid compression energy. With no valve flow and no leakage each
+    chamber keeps its oil, P = P_ref - beta ln(V / V_ref) exactly, and the stored energy
+    U(V) = -int P dV = -P_ref V + beta (V ln(V / V_ref) - V) makes the total conserved:
+    d(KE + PE)/dt = c_dot (A1 P1 - A2 P2) = -(dU1/dt + dU2/dt)."""
+    import pinocchio as pin
+    act = plant.actuators
+    data = robot.model.createData()
+    H = []
+    for x in xs:
+        q, v = x[:2], x[2:4]
+        ke = pin.computeKineticEnergy(robot.model, data, q, v)
+        pe = pin.computePotentialEnergy(robot.model, data, q)
+        V = np.concatenate(act.volumes(q))
+        U = np.sum(-P_ref * V + act.beta_e * (V * np.log(V / V_ref) - V))
+        H.append(ke + pe + U)
+    return np.array(H)
+
+
+def test_energy_conserved_without_flow_and_dissipated_by_friction(robot):
+    """u = 0, C0 = 0, no end stops: the hydraulic leg is a conservative system (the stiff oil
+    springs and the links), a test of the sign coupling between tau = J_a^T x3 and the
+    -A1 c_dot, +A2 c_dot terms of eq. 3.6. The energy error is RK4's own: below 2e-6 of the
+    kinetic energy at 1e-4 s and more than 10x smaller at half the step (a sign error would
+    give an O(1) drift that does not converge). With friction the energy never increases."""
+    x0 = HydraulicLeg(robot, _no_leak_actuators()).static_state([-0.2, 1.4])
+    x0[2:4] = [1.0, -1.5]
+    ke0 = 0.5 * x0[2:4] @ robot.M(x0[:2]) @ x0[2:4]
+    P_ref = np.concatenate([x0[4:6], x0[6:8]])
+    drift = []
+    for dt, n in ((1e-4, 2000), (5e-5, 4000)):
+        plant = HydraulicLeg(robot, _no_leak_actuators(), end_stops=False)
+        act = plant.actuators
+        V_ref = np.concatenate(act.volumes(x0[:2]))
+        xs = _rk4_run(plant, x0.copy(), np.zeros(2), dt, n)
+        H = _energy(plant, robot, xs[::10], P_ref, V_ref)
+        drift.append(np.max(np.abs(H - H[0])))
+        # the pressures really followed P = P_ref - beta ln(V / V_ref)
+        V_end = np.concatenate(act.volumes(xs[-1, :2]))
+        np.testing.assert_allclose(xs[-1, 4:], P_ref - act.beta_e * np.log(V_end / V_ref),
+                                   rtol=1e-7)
+        # and the leg really moved (the springs exchanged energy)
+        assert np.ptp(xs[:, 0]) > 1e-3 and np.ptp(xs[:, 2]) > 1.0
+    assert drift[0] < 2e-6 * ke0
+    assert drift[1] < drift[0] / 10
+    plant = HydraulicLeg(robot, _no_leak_actuators(), end_stops=False,
+                         cylinder_friction=hyq_cylinder_friction(4),
+                         joint_friction=hyq_joint_friction())
+    act = plant.actuators
+    xs = _rk4_run(plant, x0.copy(), np.zeros(2), 1e-4, 2000)
+    H = _energy(plant, robot, xs[::5], P_ref, np.concatenate(act.volumes(x0[:2])))
+    assert np.all(np.diff(H) <= 1e-6 * ke0)
+    assert H[-1] < H[0] - 0.1 * ke0
