@@ -378,3 +378,11 @@ def test_float_path_interrupt_keeps_consistent_final_state():
                    record_plant_rate=True)
     assert res.status == "interrupted" and res.t_final == 0.0104  # step 104 -> 105 was cut
     assert np.array_equal(res.x_final, res.x_plant[-1]) and res.x_plant.shape[0] == 105
+
+
+def test_float_path_wrong_length_is_a_shape_error():
+    class Short(FloatPendulum):
+        def deriv_floats(self, t, x, u):
+            return (0.0, 0.0)
+    with pytest.raises(ShapeError, match="deriv_floats returned 2"):
+        simulate(Short(), Const(), t_end=0.01, x0=[0.0, 0.0, 0.0])

@@ -47,6 +47,7 @@ allocated once from the first sample.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -105,6 +106,73 @@ def _record(group: str, store: dict[str, np.ndarray], sample: Mapping[str, Any],
                          f"had {sorted(store)}; return the same keys at every call")
     for k, arr in store.items():
         arr[i] = sample[k]
+
+
+class _StepsInterrupted(KeyboardInterrupt):
+    """Ctrl-C inside the float path's plant steps, with the last completed step."""
+
+    def __init__(self, xl, k_done, n_cl):
+        super().__init__()
+        self.xl, self.k_done, self.n_cl = xl, k_done, n_cl
+
+
+@functools.lru_cache(maxsize=None)
+def _float_advancer(nx: int):
+    """The float path's plant-step loop for an ``nx``-entry state, with the RK4 arithmetic
+    written out entry by entry (generated once per state size, like ``collections.namedtuple``
+    does), which halves the loop's own cost against list comprehensions. Each entry uses the
+    operation order of the array path (``x + h2 * k1``; ``x + h6 * (k1 + k4) + h3 * (k2 +
+    k3)``), so both paths give bit-identical states.
+
+    ``advance(f, xl, ul, k, k_end, rate, h, h2, h3, h6, post, check, XP)`` integrates steps
+    ``k .. k_end - 1`` and returns ``(xl, k_done, n_clamped, bad)``; ``bad`` is None or
+    ``(t, index, what)`` for the first bad step (``xl``, ``k_done``: the last good state).
+    """
+    X = [f"x{j}" for j in range(nx)]
+
+    def row(fmt):
+        return ", ".join(fmt.format(j=j) for j in range(nx))
+
+    src = f"""
+def advance(f, xl, ul, k, k_end, rate, h, h2, h3, h6, post, check, XP):
+    isf = _isfinite
+    n_cl = 0
+    k_done = k
+    {", ".join(X)}, = xl
+    try:
+        while k < k_end:
+            tk = k / rate
+            tm = (k + 0.5) / rate
+            k += 1
+            tn = k / rate
+            {row("a{j}")}, = f(tk, xl, ul)
+            {row("b{j}")}, = f(tm, [{row("x{j} + h2 * a{j}")}], ul)
+            {row("c{j}")}, = f(tm, [{row("x{j} + h2 * b{j}")}], ul)
+            {row("d{j}")}, = f(tn, [{row("x{j} + h * c{j}")}], ul)
+            xn = [{row("x{j} + h6 * (a{j} + d{j}) + h3 * (b{j} + c{j})")}]
+            if not isf(sum(xn)):
+                bad = [j for j, a in enumerate(xn) if not isf(a)]
+                if bad:
+                    return xl, k_done, n_cl, (tn, bad[0],
+                                              f"state became non-finite (value {{xn[bad[0]]}})")
+            if post is not None:
+                n_cl += post(xn)
+            if check is not None:
+                r = check(tn, xn)
+                if r is not None:
+                    return xl, k_done, n_cl, (tn, int(r[0]), f"state diverged ({{r[1]}})")
+            xl = xn
+            k_done = k
+            {", ".join(X)}, = xl
+            if XP is not None:
+                XP[k] = xl
+    except KeyboardInterrupt:
+        raise _StepsInterrupted(xl, k_done, n_cl) from None
+    return xl, k_done, n_cl, None
+"""
+    ns = {"_isfinite": math.isfinite, "_StepsInterrupted": _StepsInterrupted}
+    exec(compile(src, f"<hydrobs.sim.loop float RK4, nx={nx}>", "exec"), ns)
+    return ns["advance"]
 
 
 def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
@@ -249,6 +317,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
 
     deriv = plant.deriv
     fast = getattr(plant, "deriv_floats", None) if use_floats else None
+    advance = _float_advancer(nx) if fast is not None else None
     measure = plant.measure
     saturate = plant.saturate if hasattr(plant, "saturate") else None
     truth = plant.truth if hasattr(plant, "truth") else None
@@ -345,40 +414,24 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                             XP[k] = x
                 else:
                     xl = x.tolist()
-                    ul = tuple(u.tolist())
-                    while k < k_end:
-                        tk = k / rate
-                        tm = (k + 0.5) / rate
-                        k += 1
-                        tn = k / rate
-                        k1 = fast(tk, xl, ul)
-                        k2 = fast(tm, [a + h2 * b for a, b in zip(xl, k1)], ul)
-                        k3 = fast(tm, [a + h2 * b for a, b in zip(xl, k2)], ul)
-                        k4 = fast(tn, [a + h * b for a, b in zip(xl, k3)], ul)
-                        xn = [a + h6 * (b + e) + h3 * (c + d)
-                              for a, b, c, d, e in zip(xl, k1, k2, k3, k4)]
-                        if not isfinite(sum(xn)):
-                            bad = [j for j, a in enumerate(xn) if not isfinite(a)]
-                            if bad:
-                                raise diverged(tn, "plant", bad[0],
-                                               f"state became non-finite (value {xn[bad[0]]})",
-                                               n_rec, k_done, np.array(xl))
-                        if post is not None:
-                            n_cl = post(xn)
-                            if n_cl:
-                                counters["clamped_entries"] += int(n_cl)
-                        if check is not None:
-                            r = check(tn, xn)
-                            if r is not None:
-                                raise diverged(tn, "plant", int(r[0]), f"state diverged ({r[1]})",
-                                               n_rec, k_done, np.array(xl))
-                        xl = xn
-                        k_done = k
-                        if XP is not None:
-                            XP[k] = xl
+                    if i == 0:
+                        n_out = len(fast(t, xl, tuple(u.tolist())))
+                        if n_out != nx:
+                            raise ShapeError(f"plant.deriv_floats returned {n_out} values; the "
+                                             f"state has {nx} ({', '.join(x_labels)})")
+                    xl, k_done, n_cl, bad = advance(fast, xl, tuple(u.tolist()), k, k_end, rate,
+                                                    h, h2, h3, h6, post, check, XP)
+                    if n_cl:
+                        counters["clamped_entries"] += int(n_cl)
+                    if bad is not None:
+                        raise diverged(bad[0], "plant", bad[1], bad[2], n_rec, k_done,
+                                       np.array(xl))
                     x = np.array(xl)
                     xl = None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, _StepsInterrupted):       # inside the float path's steps
+            xl, k_done = exc.xl, exc.k_done
+            counters["clamped_entries"] += exc.n_cl
         msg = f"interrupted at t = {k_done / rate:.6g} s after {n_rec} samples"
         res = build("interrupted", msg, n_rec, k_done, x if xl is None else np.array(xl))
         if on_interrupt == "return":
