@@ -229,7 +229,7 @@ class HydraulicActuators:
         """Voltage limits (n,) [V]."""
         return self._u_max
 
-    def _vec(self, name, x):
+    def _vec(self, name, x) -> np.ndarray:
         return as_vector(name, x, self.n)
 
     # -- kinematics ------------------------------------------------------------------------------

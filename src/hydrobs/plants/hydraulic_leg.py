@@ -46,7 +46,11 @@ plain floats with the math module (two joints written out), one ``pin.aba`` on i
 ``pin.Data``, and closed-form planar foot kinematics identified from the robot at construction
 (and checked against ``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a
 planar two-link chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the
-reference: tests prove the hot path equal to them.
+reference: tests prove the hot path equal to them. ``deriv_floats(t, x_list, u_tuple)`` is
+the same right-hand side on Python floats (the simulator's float path, see
+:mod:`hydrobs.sim.loop`); ``deriv`` wraps it. Time signals are cached for the last t.
+Measured (2 cores, quiet machine, RK4 call pattern): about 3.0 us per call bare, 3.9-4.6 us
+with the chapter-3/4 options, against 0.8 us for one bare ``pin.aba``.
 
 Pressure clamps (``post_step``, optional, counted): after each step pressures are clipped to
 [p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
