@@ -76,17 +76,26 @@ def test_power_consistency_hyq(rng=np.random.default_rng(3)):
         assert tau @ qd == pytest.approx(F @ c_dot, rel=1e-7, abs=1e-9)
 
 
-def _excavator_grid(L, n):
-    lo, hi = L.q3_range()
-    return (np.linspace(-0.8, 1.2, n), np.linspace(-2.6, -0.4, n),
-            np.linspace(lo + 0.05, hi - 0.05, n))
+def _excavator_grids(L, n):
+    """Grids over the joint ranges of robots/urdf/mini_excavator (boom [-60, 70] deg, arm
+    [-160, -15] deg, bucket [110, 260] deg) and over the other smooth branch of the bucket
+    four-bar (q3 in its first interval of q3_ranges, 0.05 rad inside each end)."""
+    import hydrobs
+    r = hydrobs.load_robot("mini_excavator")
+    lo, hi = r.q_min, r.q_max
+    assert L.q3_range(lo[2])[0] <= lo[2] and hi[2] <= L.q3_range(lo[2])[1]
+    a, b = L.q3_ranges()[0]
+    robot_grid = [np.linspace(lo[i], hi[i], n) for i in range(3)]
+    other = robot_grid[:2] + [np.linspace(a + 0.05, b - 0.05, n)]
+    return robot_grid, other
 
 
 def test_excavator_lengths_match_eq_5_7():
     """Eq. 5.7 written out again with numpy, as a second form."""
     L = excavator_linkage()
     a = L.alpha
-    for q in np.array(np.meshgrid(*_excavator_grid(L, 7))).reshape(3, -1).T:
+    grids = _excavator_grids(L, 7)
+    for q in np.concatenate([np.array(np.meshgrid(*g)).reshape(3, -1).T for g in grids]):
         c1 = np.sqrt(.22 ** 2 + .825 ** 2 - 2 * .22 * .825 * np.cos(q[0] + a[0] + a[1]))
         c2 = np.sqrt(.84 ** 2 + .24 ** 2 - 2 * .84 * .24 * np.cos(np.pi - a[2] - a[3] - q[1]))
         k3 = np.sqrt(.141 ** 2 + .128 ** 2 - 2 * .141 * .128 * np.cos(np.pi - a[4] - q[2]))
@@ -99,7 +108,8 @@ def test_excavator_lengths_match_eq_5_7():
 def test_excavator_jacobian_vs_finite_difference():
     L = excavator_linkage()
     h = 1e-6
-    for q in np.array(np.meshgrid(*_excavator_grid(L, 9))).reshape(3, -1).T:
+    grids = _excavator_grids(L, 9)
+    for q in np.concatenate([np.array(np.meshgrid(*g)).reshape(3, -1).T for g in grids]):
         J = L.jacobian(q)
         fd = np.column_stack([(L.lengths(q + h * e) - L.lengths(q - h * e)) / (2 * h)
                               for e in np.eye(3)])
@@ -110,18 +120,27 @@ def test_excavator_jacobian_vs_finite_difference():
 def test_excavator_power_consistency_and_range():
     L = excavator_linkage()
     rng = np.random.default_rng(5)
-    lo, hi = L.q3_range()
-    assert lo == pytest.approx(-L.alpha[4], abs=1e-2)   # the d3-e3 toggle of the printed formula
+    (a1, b1), (a2, b2) = L.q3_ranges()
+    al5 = L.alpha[4]
+    # the kinks of the printed formula (theta3 = 0, pi) bound the two smooth intervals
+    assert a1 == pytest.approx(-al5, abs=1e-2) and b2 == pytest.approx(2 * np.pi - al5, abs=1e-2)
+    assert b1 < np.pi - al5 < a2
     h = 1e-6
-    for _ in range(100):
-        q = rng.uniform([-0.8, -2.6, lo + 0.05], [1.2, -0.4, hi - 0.05])
-        qd = rng.uniform(-1, 1, 3)
-        F = rng.uniform(-5e4, 5e4, 3)
-        c_dot = (L.lengths(q + h * qd) - L.lengths(q - h * qd)) / (2 * h)
-        tau = L.jacobian(q).T @ F
-        assert tau @ qd == pytest.approx(F @ c_dot, rel=1e-6, abs=1e-6)
+    for lo3, hi3 in ((a1, b1), (a2, b2)):
+        for _ in range(100):
+            q = rng.uniform([-1.0, -2.8, lo3 + 0.05], [1.2, -0.3, hi3 - 0.05])
+            qd = rng.uniform(-1, 1, 3)
+            F = rng.uniform(-5e4, 5e4, 3)
+            c_dot = (L.lengths(q + h * qd) - L.lengths(q - h * qd)) / (2 * h)
+            tau = L.jacobian(q).T @ F
+            assert tau @ qd == pytest.approx(F @ c_dot, rel=1e-6, abs=1e-6)
+    # near theta3 = 0 the four-bar cannot close
     with pytest.raises(ParameterError, match="four-bar"):
-        L.lengths([0.0, -1.5, hi + 0.05])
+        L.lengths([0.0, -1.5, np.pi - al5])
+    assert np.isnan(L.q3_range(np.pi - al5)[0])
+    assert L.q3_range(0.0) == (a1, b1)
+    assert L.q3_range(3.0) == (a2, b2)
+    assert L.q3_range(3.0 - 2 * np.pi) == pytest.approx((a2 - 2 * np.pi, b2 - 2 * np.pi))
 
 
 @pytest.mark.parametrize("make, fragment", [

@@ -223,7 +223,8 @@ class ExcavatorLinkage:
             raise ParameterError(
                 f"q3 = {q3:g} rad: the bucket four-bar of eq. 5.7 cannot close there (k3 = "
                 f"{k3:g} m must lie strictly between |b3 - f3| = {abs(b3 - f3):g} m and "
-                f"b3 + f3 = {b3 + f3:g} m); valid q3 range is about {self.q3_range()} rad")
+                f"b3 + f3 = {b3 + f3:g} m); eq. 5.7 is smooth for q3 in "
+                f"{[tuple(round(v, 3) for v in r) for r in self.q3_ranges()]} rad (mod 2 pi)")
         beta1 = math.acos(X1)
         beta2 = math.acos(X2)
         phi = al6 - beta1 - beta2
@@ -236,29 +237,41 @@ class ExcavatorLinkage:
         dphi = -(dbeta1 + dbeta2) * dk3
         return c3, a3 * b3 * math.sin(phi) * dphi / c3
 
-    def q3_range(self, n: int = 2001) -> tuple[float, float]:
-        """The q3 interval [rad] on which eq. 5.7 is smooth: the d3-e3 triangle keeps its
-        orientation (0 < pi - alpha5 - q3 < pi, so arccos stays on its principal branch;
-        at q3 = -alpha5 the printed formula has a kink where J_a,33 changes sign) and the
-        b3-k3-f3 triangle closes (|X2| < 1). Found on a grid of ``n`` points, edges rounded
-        inwards to the grid; the largest such interval is returned."""
+    def q3_ranges(self, n: int = 4001) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The two q3 intervals [rad] on which eq. 5.7 is smooth, over one period
+        q3 in [-alpha5, 2 pi - alpha5].
+
+        k3 depends on cos(theta3), theta3 = pi - alpha5 - q3, so eq. 5.7 (with the principal
+        arccos) describes the d3-e3 triangle in either orientation: theta3 in (0, pi)
+        (q3 in (-alpha5, pi - alpha5)) or theta3 in (-pi, 0) (q3 in (pi - alpha5,
+        2 pi - alpha5)). At theta3 = 0, pi the printed formula has a kink (J_a,33 changes sign)
+        and near theta3 = 0 the b3-k3-f3 triangle cannot close (|X2| >= 1). Each interval is
+        found on a grid of ``n`` points over the period, edges rounded inwards to the grid.
+        The chapter-5 bucket poses (q3 about 110-260 deg, robots/urdf/mini_excavator) lie in
+        the second interval.
+        """
         d3, e3, f3, b3 = self.d3, self.e3, self.f3, self.b3
-        lo0, hi0 = -self.alpha[4], math.pi - self.alpha[4]
-        q = np.linspace(lo0, hi0, n)[1:-1]
-        k3 = np.sqrt(d3 ** 2 + e3 ** 2 - 2 * d3 * e3 * np.cos(math.pi - self.alpha[4] - q))
-        X2 = (b3 ** 2 + k3 ** 2 - f3 ** 2) / (2 * b3 * k3)
-        ok = np.abs(X2) < 1.0
-        if not ok.any():
-            return (math.nan, math.nan)
-        best, start = (0, -1, -1), None
-        for i, flag in enumerate(np.append(ok, False)):
-            if flag and start is None:
-                start = i
-            elif not flag and start is not None:
-                if i - start > best[0]:
-                    best = (i - start, start, i - 1)
-                start = None
-        return (float(q[best[1]]), float(q[best[2]]))
+        al5 = self.alpha[4]
+        out = []
+        for lo0, hi0 in ((-al5, math.pi - al5), (math.pi - al5, 2 * math.pi - al5)):
+            q = np.linspace(lo0, hi0, n)[1:-1]
+            k3 = np.sqrt(d3 ** 2 + e3 ** 2 - 2 * d3 * e3 * np.cos(math.pi - al5 - q))
+            X2 = (b3 ** 2 + k3 ** 2 - f3 ** 2) / (2 * b3 * k3)
+            ok = np.flatnonzero(np.abs(X2) < 1.0)
+            # |X2| < 1 fails only near theta3 = 0, an end of each interval: one block
+            out.append((float(q[ok[0]]), float(q[ok[-1]])) if ok.size else (math.nan, math.nan))
+        return out[0], out[1]
+
+    def q3_range(self, q3: float = 0.0) -> tuple[float, float]:
+        """The smooth interval of :meth:`q3_ranges` that contains q3 [rad] (taken modulo 2 pi
+        into [-alpha5, 2 pi - alpha5)); (nan, nan) if q3 lies at a kink or fold."""
+        al5 = self.alpha[4]
+        qq = (q3 + al5) % (2 * math.pi) - al5
+        for lo, hi in self.q3_ranges():
+            if lo <= qq <= hi:
+                shift = q3 - qq
+                return lo + shift, hi + shift
+        return (math.nan, math.nan)
 
     def lengths(self, q) -> np.ndarray:
         """Cylinder lengths c (3,) [m] at joint angles q (3,) [rad] (eq. 5.7)."""
