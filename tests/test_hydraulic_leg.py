@@ -297,6 +297,17 @@ def test_bad_plant_arguments(robot, kw, exc, fragment):
         HydraulicLeg(robot, **kw)
 
 
+def test_mounting_must_fit_joint_ranges(robot):
+    """A mount whose opening angle leaves (0, pi) inside the robot's joint range (e.g. the
+    front-leg sign convention, or degrees for radians) is refused at construction."""
+    m = hyq_mounting()
+    flipped = type(m)(hfe=m.hfe,
+                      kfe=type(m.kfe)(m.kfe.a, m.kfe.b, m.kfe.theta0, +1, m.kfe.c_min))
+    act = HydraulicActuators(hyq_cylinder(), hyq_valve(), hyq_fluid(), flipped)
+    with pytest.raises(ParameterError, match="folds its cylinder mount"):
+        HydraulicLeg(robot, act)
+
+
 def test_wrong_robot_and_wall(robot):
     with pytest.raises(ModelError, match="two-joint"):
         HydraulicLeg(hydrobs.load_robot("mini_excavator"))

@@ -303,6 +303,17 @@ class HydraulicLeg(Plant):
         if not isinstance(act.mounting, HyQLegMounting):
             raise ParameterError(f"actuators.mounting must be a HyQLegMounting, got "
                                  f"{type(act.mounting).__name__}")
+        q_lo = getattr(robot, "q_min", None)
+        q_hi = getattr(robot, "q_max", None)
+        if q_lo is not None and q_hi is not None:
+            for i, mount in enumerate((act.mounting.hfe, act.mounting.kfe)):
+                th = sorted(mount.theta0 + mount.sign * float(v) for v in (q_lo[i], q_hi[i]))
+                if not (0.0 < th[0] and th[1] < math.pi):
+                    raise ParameterError(
+                        f"joint {i + 1} range [{float(q_lo[i]):.4g}, {float(q_hi[i]):.4g}] rad of "
+                        f"the robot folds its cylinder mount (opening angle {th[0]:.4g} to "
+                        f"{th[1]:.4g} rad must stay inside (0, pi)); the mounting does not fit "
+                        f"this robot's angle convention (HyQ hind leg: q = 0 straight down)")
         self._model = robot.model
         self._data = robot.model.createData()
         self._qb = np.zeros(2)
