@@ -31,7 +31,7 @@ The plant keeps its own ``pinocchio.Data``, so a controller may share the same
 
 from __future__ import annotations
 
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 import pinocchio as pin
