@@ -35,8 +35,12 @@ _HUD = """
     return {"&": "&amp;", "<": "&lt;", ">": "&gt;"}[c]; }); }
   function animTime(a) {
     return a.actions.reduce(function (m, x) { return Math.max(m, x.time); }, 0); }
+  function shownTime(a) {
+    // while playing: the actions' time; after the end meshcat resets the actions (the last
+    // frame stays on screen) and keeps the last time in a.time, which seek also sets
+    return a.playing ? animTime(a) : a.time; }
   function draw(a) {
-    var tr = cfg.t0 + cfg.speed * animTime(a);
+    var tr = cfg.t0 + cfg.speed * shownTime(a);
     var h = "<b>" + esc(cfg.title) + "</b><br>t = " + tr.toFixed(2) + " s of " +
             cfg.t1.toFixed(2) + " s" + (cfg.speed != 1 ? " (x" + cfg.speed + ")" : "");
     cfg.legend.forEach(function (l) {
@@ -49,8 +53,10 @@ _HUD = """
     hud.innerHTML = h;
   }
   function start(a) {
-    api.seek = function (t) { a.pause(); a.seek((t - cfg.t0) / cfg.speed); draw(a); };
-    api.time = function () { return cfg.t0 + cfg.speed * animTime(a); };
+    api.seek = function (t) {
+      var ta = Math.max(0, Math.min(a.duration, (t - cfg.t0) / cfg.speed));
+      a.pause(); a.seek(ta); a.display_progress(ta); draw(a); };
+    api.time = function () { return cfg.t0 + cfg.speed * shownTime(a); };
     var m = /[#&]t=([-+0-9.eE]+)/.exec(window.location.hash);
     if (m) { api.seek(parseFloat(m[1])); }
     api.ready = true;

@@ -613,4 +613,7 @@ class RunScene:
         """Show the run frozen at run time ``t``: an animation of two equal frames (three.js
         skips clips of zero duration), playing, so that the mixer keeps applying it over the
         static transforms a browser receives after the animation when it connects."""
-        vis.set_animation(self.animation([t, t]), play=True)
+        anim = self.animation([t, t])
+        for clip in anim.clips.values():
+            clip.fps = 1.0 / 3600.0      # the two equal frames an hour apart: held, not replayed
+        vis.set_animation(anim, play=True)
