@@ -320,3 +320,34 @@ _C = dict(A1=2.01e-4, A2=1.23e-4, V01=9.65e-6, V02=5.88e-6, stroke=0.08)
 def test_bad_parameters_raise(make, fragment):
     with pytest.raises(ParameterError, match=re.escape(fragment)):
         make()
+
+
+def test_presets_match_thesis_tables():
+    """Table 3-2 / 4-2 / 5-2 numbers and sec. 5.5 limits, with provenance (MODEL_DATA.md)."""
+    from hydrobs.actuators import (EXCAVATOR_FORCE_LIMITS, HYQ_C0, excavator_linkage,
+                                   hyl_rough_friction, hyq_cylinder_friction,
+                                   hyq_joint_friction)
+    c = hyq_cylinder()
+    assert (c.A1, c.A2, c.V01, c.V02, c.stroke) == pytest.approx(
+        (2.01e-4, 1.23e-4, 9.65e-6, 5.88e-6, 0.08), rel=1e-12)
+    for ch in (3, 4):
+        v = hyq_valve(ch)
+        assert (v.k_q, v.k_u, v.P_s, v.P_r, v.u_max) == pytest.approx(
+            (4.65e-4, 3e-6, 160 * BAR, 3 * BAR, 12.0), rel=1e-12)
+    assert hyq_fluid().beta_e == 1.25e9 and HYQ_C0 == 1e-15
+    assert hyq_actuators().C0 == (1e-15, 1e-15)
+    f3 = hyq_cylinder_friction(3)
+    assert (f3.d_c, f3.d_v, f3.v_s) == (5.0, 50.0, 1.0)
+    f4 = hyq_cylinder_friction(4)
+    assert (f4.F_c, f4.F_brk, f4.f_v, f4.v_brk) == (5.0, 10.0, 50.0, 0.01)
+    fr = hyl_rough_friction()
+    assert (fr.F_c, fr.f_v, fr.v_brk) == (100.0, 700.0, 0.014)
+    j = hyq_joint_friction()
+    assert (j.d_c, j.d_v) == (1.0, 10.0)
+    L = excavator_linkage()
+    assert (L.a1, L.a2, L.a3, L.b1, L.b2, L.b3, L.d3, L.e3, L.f3) == pytest.approx(
+        (0.22, 0.84, 0.681, 0.825, 0.24, 0.185, 0.141, 0.128, 0.2), rel=1e-12)
+    assert L.alpha == (1.05, 0.27, 0.6, 2.67, 1.66, 2.86)
+    assert EXCAVATOR_FORCE_LIMITS == (50e3, 50e3, 40e3)
+    with pytest.raises(ParameterError, match="chapter"):
+        hyq_valve(5)
