@@ -125,3 +125,18 @@ def test_bad_parameters_raise(robot):
         BacksteppingFTCGains(k_1=-1.0)
     with pytest.raises(ParameterError, match="omega_e1"):
         BacksteppingFTC(robot, act, ref, mode="BC2", gains=BacksteppingFTCGains(omega_e1=2000.0))
+
+
+def test_fast_mount_terms_equal_the_actuator_model(robot):
+    act = hyq_actuators(3)
+
+    def ref(t):
+        return (np.zeros(2),) * 4
+    c = BacksteppingFTC(robot, act, ref, mode="BC2")
+    for q in (np.array([-0.6, 0.5]), np.array([0.2, 1.4]), np.array([0.7, 2.3])):
+        J, Jp, V1, V2 = c._mount_terms(q)
+        np.testing.assert_allclose(J, act.jacobian(q), rtol=1e-12)
+        np.testing.assert_allclose(Jp, mounting_jacobian_prime(act.mounting, q), rtol=1e-12)
+        V1r, V2r = act.volumes(q)
+        np.testing.assert_allclose(V1, V1r, rtol=1e-12)
+        np.testing.assert_allclose(V2, V2r, rtol=1e-12)

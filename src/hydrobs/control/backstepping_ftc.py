@@ -86,10 +86,11 @@ import pinocchio as pin
 
 from .._validation import check_nonnegative, check_positive
 from ..errors import ParameterError
+from ..actuators.hydraulics import control_terms
 from ..estimation.discretization import chain_observer_step
 from ..estimation.eso import ESOState, eso_step
 from ..estimation.fault_detection import FaultDetector
-from ..estimation.leakage_identification import leakage_identification_step
+from ..estimation.leakage_identification import leakage_identification_rate
 from ..estimation.levant import levant_step
 from ..sim.interfaces import Controller
 
@@ -264,6 +265,10 @@ class BacksteppingFTC(Controller):
         Detection armed from this time [s] (see :mod:`hydrobs.estimation.fault_detection`).
     differentiators : DifferentiatorSettings
         Levant differentiators of Remark 1.
+    velocity_source : {"levant", "measured"}
+        ``"levant"`` (thesis, Remark 1): x2_bar from the differentiator on q. ``"measured"`` is a
+        diagnostic configuration that reads ``y["v"]`` (a plant that measures the velocity) to
+        separate the differentiator's error from the law's.
     dt : float
         Controller period [s] (thesis setup: 1 kHz is our choice, the thesis's Simulink step is
         not given).
@@ -272,7 +277,8 @@ class BacksteppingFTC(Controller):
     def __init__(self, robot, actuators, reference, *, mode: str = "FTC",
                  gains: BacksteppingFTCGains | None = None, rho=None, t_arm: float = 1.0,
                  differentiators: DifferentiatorSettings | None = None,
-                 dt: float = 1e-3, name: str | None = None) -> None:
+                 dt: float = 1e-3, name: str | None = None,
+                 velocity_source: str = "levant") -> None:
         if mode not in MODES:
             raise ParameterError(f"mode = {mode!r} is not valid: choose one of {list(MODES)} "
                                  "(FTC = proposed, BC2 = both observers, BCA = mismatched "
@@ -312,9 +318,26 @@ class BacksteppingFTC(Controller):
         self.rho = None if rho is None else np.broadcast_to(np.asarray(rho, float), (self.n,))
         self.t_arm = float(t_arm)
         self.name = name or mode
+        if velocity_source not in ("levant", "measured"):
+            raise ParameterError(f"velocity_source = {velocity_source!r}: choose 'levant' (Remark 1) "
+                                 "or 'measured' (diagnostic: needs y['v'] from the plant)")
+        self.velocity_source = velocity_source
         self._u_max = np.broadcast_to(np.asarray(actuators.u_max, float), (self.n,)) \
             if hasattr(actuators, "u_max") else np.full(self.n, self.gains.u_max)
         self._u_max = np.minimum(self._u_max, self.gains.u_max)
+        self._signs = np.array([np.ones(self.n), -np.ones(self.n)])
+        mounts = [getattr(actuators.mounting, nm, None) for nm in ("hfe", "kfe")]
+        if self.n == 2 and all(m is not None and hasattr(m, "theta0") for m in mounts) and \
+                hasattr(actuators, "cylinders"):
+            self._tri = [(m.a ** 2 + m.b ** 2, m.a * m.b, m.theta0, float(m.sign)) for m in mounts]
+            self._c_min = np.asarray(actuators.mounting.c_min, float)
+            cyl = actuators.cylinders
+            self._x_ref = np.array([c.x_ref for c in cyl], float)
+            self._V01 = np.array([c.V01 for c in cyl], float)
+            self._V02 = np.array([c.V02 for c in cyl], float)
+        else:
+            self._tri = None
+        self._C0 = np.asarray(actuators.C0, dtype=float)
         self._state = None
 
     # -- helpers -------------------------------------------------------------------------------
@@ -324,6 +347,25 @@ class BacksteppingFTC(Controller):
         if self.mode == "BCA":
             return np.ones(self.n)
         return self.detector.update(t, x5_hat)
+
+    def _mount_terms(self, q):
+        """J_a, dJ_a/dq (diagonals), V_1, V_2 at q: one pass over the triangle mounts when the
+        mounting has them (same formulas as :mod:`hydrobs.actuators.mounting`, tested equal),
+        else through the actuator object."""
+        if self._tri is None:
+            V_1, V_2 = self.act.volumes(q)
+            return (self.act.jacobian(q), mounting_jacobian_prime(self.act.mounting, q), V_1, V_2)
+        J = np.empty(self.n)
+        Jp = np.empty(self.n)
+        c = np.empty(self.n)
+        for i, (a2b2, ab, th0, sg) in enumerate(self._tri):
+            th = th0 + sg * q[i]
+            ci = np.sqrt(a2b2 - 2.0 * ab * np.cos(th))
+            J[i] = sg * ab * np.sin(th) / ci
+            Jp[i] = (ab * np.cos(th) - J[i] * J[i]) / ci
+            c[i] = ci
+        y = c - self._c_min - self._x_ref
+        return J, Jp, self._V01 + self.act.A1 * y, self._V02 - self.act.A2 * y
 
     def reset(self, t0: float, y0) -> None:
         q0 = np.asarray(y0["q"], float).copy()
@@ -352,7 +394,7 @@ class BacksteppingFTC(Controller):
         P2 = np.asarray(y["P2"], float)
         x_3 = self.act.load_force(P1, P2)
         # Levant estimates at t_k (from samples up to t_{k-1}); then advance with the sample
-        v_bar = self._lev_q[1]
+        v_bar = self._lev_q[1] if self.velocity_source == "levant" else np.asarray(y["v"], float)
         z_x3 = self._lev_x3[1]                                     # z = x3_bar of (3.23)
         self._lev_q = levant_step(self._lev_q, q, self.diff.L_q, self.dt)
         self._lev_x3 = levant_step(self._lev_x3, x_3, self.diff.L_x3, self.dt)
@@ -360,20 +402,22 @@ class BacksteppingFTC(Controller):
         x3_hat, x5_hat = self._mdo
         s = self._s(t, x5_hat)
         # hydraulic terms (3.11) at the measured q, P and the Levant velocity
-        J_a = self.act.jacobian(q)
-        J_a_prime = mounting_jacobian_prime(self.act.mounting, q)
-        f_pos = self.act.control_terms(q, v_bar, P1, P2, np.ones(self.n))
-        f_neg_1 = self.act.control_terms(q, v_bar, P1, P2, -np.ones(self.n))[0]
-        f_1_pos, f_2, f_3 = f_pos
+        J_a, J_a_prime, V_1, V_2 = self._mount_terms(q)
+        act = self.act
+        # both valve-port signs at once (row 0: u >= 0, row 1: u < 0); same law as the plant's
+        f_1_both, f_2, f_3 = control_terms(self._signs, P1, P2, J_a * v_bar, V_1, V_2, act.A1,
+                                           act.A2, act.beta_e, act.k, act.P_s, act.P_r,
+                                           self._C0)
+        f_1_pos, f_1_neg = f_1_both[0], f_1_both[1]
+        f_2 = np.asarray(f_2, float)                     # f_2, f_3 do not depend on sgn u
+        f_3 = np.asarray(f_3, float)
         # identification (3.25), active where s = 1, with the input of the last period
-        self._C_hat = leakage_identification_step(self._C_hat, z_x3, self._f1u_prev, f_2, f_3,
-                                                  g.Gamma, self.dt, active=s > 0)
-        # mismatched observer signals: model acceleration, x4_hat and its rate
+        # (explicit Euler; leakage_identification_step is the checked form of this line)
+        rate = leakage_identification_rate(self._C_hat, z_x3, self._f1u_prev, f_2, f_3, g.Gamma)
+        self._C_hat = self._C_hat + self.dt * np.where(s > 0, rate, 0.0)
+        # mismatched observer signals: model acceleration (ABA), x4_hat and its rate
         q_hat, v_hat, x4_hat = self._eso
-        nle = pin.nonLinearEffects(self.model, self.data, q, v_bar)
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        a_model = np.linalg.solve(M, J_a * x_3 - nle)
+        a_model = np.array(pin.aba(self.model, self.data, q, v_bar, J_a * x_3))
         x4_hat_dot = g.omega_e1 ** 3 * (q - q_hat)
         a = a_model + x4_hat
         q_d, q_d_dot, q_d_ddot, q_d_dddot = self.reference(t)
@@ -381,11 +425,11 @@ class BacksteppingFTC(Controller):
                               q_d, q_d_dot, q_d_ddot, q_d_dddot, J_a, J_a_prime, g.k_1, g.k_2)
 
         def f_1(sign):
-            return np.where(sign > 0, f_1_pos, f_neg_1)
+            return np.where(sign > 0, f_1_pos, f_1_neg)
 
         u_raw, z_3 = control_input(f_1, f_2, f_3, x_3, vc, J_a, x5_hat, self._C_hat, s, g.k_3)
-        u = np.clip(u_raw, -self._u_max, self._u_max)
-        f_1_u = f_1(np.where(u >= 0, 1.0, -1.0)) * u
+        u = np.minimum(np.maximum(u_raw, -self._u_max), self._u_max)
+        f_1_u = np.where(u >= 0.0, f_1_pos, f_1_neg) * u
         # observer updates over [t_k, t_{k+1}) (explicit Euler)
         self._eso = eso_step(self._eso, q, a_model, g.omega_e1, self.dt)
         self._mdo = chain_observer_step(self._mdo, x_3, f_1_u - f_2, g.omega_e2, self.dt)
@@ -394,7 +438,7 @@ class BacksteppingFTC(Controller):
         logs = {
             "q_d": q_d, "z_1": vc.z_1, "z_2": vc.z_2, "z_3": z_3, "alpha_1": vc.alpha_1,
             "alpha_2": vc.alpha_2, "alpha_2_dot": vc.alpha_2_dot, "v_bar": v_bar,
-            "x4_hat": x4_hat, "tau_d_hat": -(M @ x4_hat), "x5_hat": x5_hat,
+            "x4_hat": x4_hat, "tau_d_hat": -(vc.M @ x4_hat), "x5_hat": x5_hat,
             "C_hat": self._C_hat.copy(), "s": s, "z": z_x3, "u_raw": u_raw,
         }
         return u, logs
