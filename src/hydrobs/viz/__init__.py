@@ -69,7 +69,8 @@ key                         form (SI units)                 drawn as
 The task-point path (foot, bucket tip; blue) is traced as the animation runs for every robot
 with a task frame. Aliases read as well (chapter code may already use them): ``F_contact``,
 ``F_env`` for the true force (truth, then logs); ``F_contact_hat``, ``F_hat``,
-``F_ext_hat``; ``q_ref``, ``qd``; ``r_d`` (chapter 5), ``x_d``, ``p_ref``; ``fault_flag(s)``, ``alarm``.
+``F_ext_hat``; ``q_ref``, ``qd``; ``r_d`` (chapter 5), ``x_d``, ``p_ref``; ``fault_flag(s)``,
+``alarm``.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""The Meshcat viewer server, bound to loopback only (run as ``python -m hydrobs.viz._meshcat_server``).
+"""The Meshcat viewer server, bound to loopback only.
+
+Run as ``python -m hydrobs.viz._meshcat_server``.
 
 meshcat's own ``meshcat.servers.zmqserver`` binds its ZeroMQ socket to 127.0.0.1 but lets
 tornado listen for the web page on every interface (``Application.listen(port)`` with no

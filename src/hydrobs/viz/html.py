@@ -103,7 +103,8 @@ def scene_html(result, *, robot=None, speed: float = 1.0, fps: float = 30.0,
     hud = _HUD.replace("__CONFIG__", json.dumps(hud_config(info, title)).replace("</", "<\\/"))
     cut = page.rfind("</body>")
     page = page[:cut] + hud + page[cut:]
-    page = page.replace("<title>MeshCat</title>", f"<title>hydrobs: {_html_escape(title)}</title>", 1)
+    page = page.replace("<title>MeshCat</title>",
+                        f"<title>hydrobs: {_html_escape(title)}</title>", 1)
     return page, info
 
 
