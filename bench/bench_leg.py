@@ -3,7 +3,8 @@
 Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated):
 
 * ``rtf``: real-time factor of the whole run (simulated s per wall s) of
-  ``HydraulicLeg`` (chapter-3 friction, foot load F_d = [10, -20](1 - e^-t) N, leakage off)
+  ``HydraulicLeg`` (chapter-3 joint and cylinder friction, foot load
+  F_d = [10, -20](1 - e^-t) N, end stops and pressure clamps on, leakage off; truth recorded)
   under a fixed-gain PD controller (joint-angle error to valve voltage, velocity by backward
   difference) tracking sinusoids; target >= 5.
 * ``floor_rtf``: the same number of bare ``pin.aba`` calls (4 per plant step) timed in the same
@@ -58,6 +59,14 @@ class PDValve(Controller):
 
     def params(self):
         return {"K_p": self.K_p, "K_d": self.K_d}
+
+
+def foot_load(t: float) -> tuple[float, float]:
+    """F_d(t) = [10, -20](1 - e^-t) N (chapter 3), on floats: the plant evaluates time signals
+    twice per plant step, and a numpy version (``np.array([10, -20]) * (1 - exp(-t))``) costs
+    about 10 % of the whole run."""
+    s = 1.0 - math.exp(-t)
+    return 10.0 * s, -20.0 * s
 
 
 class Trivial(Plant):
@@ -116,7 +125,7 @@ def main(argv=None) -> dict:
     def make_plant():
         return HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(3),
                             joint_friction=hyq_joint_friction(),
-                            foot_force=lambda t: np.array([10.0, -20.0]) * (1.0 - math.exp(-t)))
+                            foot_force=foot_load)
 
     plant = make_plant()
     x0 = plant.static_state([-0.2, 1.4])
@@ -148,12 +157,13 @@ def main(argv=None) -> dict:
     xsl, usl = xs.tolist(), tuple(us.tolist())
 
     def derivs():
+        # a new t at every call, as in the run (the plant caches time signals per t)
         if fd is not None:
-            for _ in range(n_d):
-                fd(0.5, xsl, usl)
+            for i in range(n_d):
+                fd(i * 5e-5, xsl, usl)
         else:
-            for _ in range(n_d):
-                p2.deriv(0.5, xs, us)
+            for i in range(n_d):
+                p2.deriv(i * 5e-5, xs, us)
 
     wall_deriv, _ = _best(derivs, args.repeat)
     wall_triv, _ = _best(lambda: simulate(Trivial(), PDValve(), t_end=t_end, x0=np.zeros(8),
