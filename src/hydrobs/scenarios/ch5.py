@@ -26,6 +26,26 @@ Choices where the thesis is silent [A] (reported in ``meta`` and the tables):
 * DCC velocities: first-order filtered backward difference, 500 rad/s.
 * PD-CCC: joint-torque PD mapped to cylinder forces through J_a^-T, eps_q = J^-1 T^-1
   [eps_n, 0, 0] (see :mod:`hydrobs.control.pd_ccc`).
+* phi = 60 deg is used as printed: with eq. 5.1 it puts the bucket pin 0.50 m below the tip
+  (the tip points up and forward); the plant has no ground contact, so only the kinematics
+  matter, and the URDF's bucket range [110, 260] deg is built for it.
+* metrics windows: the whole run (its max is the 20 mm start), ``t >= 1 s`` (working mode) and
+  ``t >= 2.5 s`` (after the load step).
+
+What we measured (full mode; ``tables.md`` has every number):
+
+* the thesis configuration (Table 5-3, ESO 200 rad/s, literal barrier term with weight
+  1 m^2/s^2, 1 kHz) keeps |eps_n| < k_n at every sample of both cases: smallest margin 1.91 mm
+  (38 % of k_n) in case 1 and 2.61 mm (52 %) in case 2, both 12-13 ms after the load step.
+  The ESO's integrated disturbance error after the step matches the ideal 3 step / omega_e
+  (bucket: 4.5 rad/s); the incremental barrier gain at the worst sample is only 0.15 / dt^2,
+  far from the sampled loop's limit, and only the first 2-3 samples (the 20 mm start) saturate.
+* ESO-DCC (no barrier) leaves the bound in case 1 (peak 6.45 mm) and comes within 0.29 mm in
+  case 2; DCC leaves it in both (no disturbance compensation); PD-CCC stays inside but with a
+  2-3.5 mm steady error (no gravity compensation).
+* stress study (load x3, not the thesis scenario): the literal barrier, once crossed, traps the
+  error outside (its sign flips) for the rest of the run; the clipped barrier brings it back
+  within a few samples; omega_e = 400 with the clipped barrier keeps case 2 and nearly case 1.
 """
 
 from __future__ import annotations
@@ -336,7 +356,7 @@ def _stress(cname: str, progress: bool) -> dict:
     """The stress study of :data:`STRESS_CONFIGS` on one case."""
     from ..plants.excavator import ForceDrivenExcavator, TipLoad
     setup = build_case(cname, t_end=STRESS_T_END)
-    F = tuple(STRESS_LOAD_FACTOR * np.asarray(setup.case.F_d))
+    F = tuple(float(STRESS_LOAD_FACTOR * f) for f in setup.case.F_d)
     setup.plant = ForceDrivenExcavator(setup.robot, setup.linkage, damping=DAMPING,
                                        load=TipLoad(F, setup.case.onset))
     out = {"load_F_d": list(F), "horizon_s": STRESS_T_END, "runs": {}}
