@@ -39,17 +39,19 @@ def make_run(robot="hyq_leg", t_end=2.0, *, meta=None, logs=None, truth=None, q=
                      name=name, t_final=float(t[-1]))
 
 
-def clip_of(anim, path_suffix):
-    """The lowered clip of the animated node whose path ends with path_suffix."""
-    for path, clip in anim.clips.items():
-        if path.lower().endswith(path_suffix):
-            return clip.lower()
-    raise KeyError(f"no animated node ending in {path_suffix!r}: "
-                   f"{[p.lower() for p in anim.clips]}")
-
-
-def track(clip, name):
-    return next(tr for tr in clip["tracks"] if tr["name"] == "." + name)
+def keys(anim, path_suffix, prop):
+    """(frames, values) of one animated property of the node whose path ends with
+    path_suffix, checked against the lowered form the browser receives."""
+    frames, values = anim.keys(path_suffix, prop)
+    lowered = next(c for c in anim.lower() if c["path"].endswith(path_suffix))
+    tr = next(t for t in lowered["clip"]["tracks"] if t["name"] == "." + prop)
+    if tr["type"] == "boolean":
+        assert tr["values"] == [bool(v) for v in values]
+    else:
+        assert tr["values"].type == 0x17        # Float32Array
+        np.testing.assert_allclose(np.frombuffer(tr["values"].data, "<f4"),
+                                   np.asarray(values).reshape(-1), rtol=1e-6, atol=1e-6)
+    return frames, values
 
 
 def built_scene(result, **kw):
@@ -223,17 +225,17 @@ def test_animation_places_the_robot_by_forward_kinematics_at_the_frame_times():
     gd = pin.GeometryData(vm)
     assert info.n_frames == 61 and info.duration_s == pytest.approx(2.0)
     for gi, g in enumerate(vm.geometryObjects):
-        clip = clip_of(anim, "/robot/visuals/" + g.name)
-        keys = track(clip, "position")["keys"]
-        assert len(keys) == info.n_frames
+        frames, pos = keys(anim, "/robot/visuals/" + g.name, "position")
+        _, quat = keys(anim, "/robot/visuals/" + g.name, "quaternion")
+        assert len(frames) == info.n_frames
         for k in (0, 17, 60):
             tk = k * 0.5 / FPS
             qk = np.array([np.interp(tk, r.t, r.q[:, j]) for j in range(2)])
             pin.forwardKinematics(scene.model, data, qk)
             pin.updateGeometryPlacements(scene.model, data, vm, gd)
-            assert keys[k]["time"] == k
-            np.testing.assert_allclose(keys[k]["value"], gd.oMg[gi].translation, atol=1e-9)
-            qx, qy, qz, qw = track(clip, "quaternion")["keys"][k]["value"]
+            assert frames[k] == k
+            np.testing.assert_allclose(pos[k], gd.oMg[gi].translation, atol=1e-9)
+            qx, qy, qz, qw = quat[k]
             R = pin.Quaternion(qw, qx, qy, qz).toRotationMatrix()
             np.testing.assert_allclose(R, gd.oMg[gi].rotation, atol=1e-9)
 
@@ -244,25 +246,26 @@ def test_force_arrow_starts_at_the_task_point_and_points_along_the_thesis_force(
     r = make_run(truth={"F_c": F}, logs={"F_c_hat": 0.5 * F})
     scene, vis, info = built_scene(r)
     anim = scene.animation()
-    shaft = clip_of(anim, "/overlays/force_true/shaft")
-    head = clip_of(anim, "/overlays/force_true/head")
     k = 10
-    qx, qy, qz, qw = track(shaft, "quaternion")["keys"][k]["value"]
+    _, quat = keys(anim, "/overlays/force_true/shaft", "quaternion")
+    qx, qy, qz, qw = quat[k]
     import pinocchio as pin
     R = pin.Quaternion(qw, qx, qy, qz).toRotationMatrix()
     np.testing.assert_allclose(R[:, 1], [0.6, 0.0, 0.8], atol=1e-12)   # world (x, 0, y)
-    np.testing.assert_allclose(track(shaft, "position")["keys"][k]["value"], scene.p_task[k],
-                               atol=1e-12)
+    _, pos = keys(anim, "/overlays/force_true/shaft", "position")
+    np.testing.assert_allclose(pos[k], scene.p_task[k], atol=1e-12)
     # automatic scale: the largest force is 0.3 x the scene size long (shaft + head)
     from hydrobs.viz.scene import ARROW_HEAD
     E = scene.extent
-    L_shaft = track(shaft, "scale")["keys"][k]["value"][1]
+    L_shaft = keys(anim, "/overlays/force_true/shaft", "scale")[1][k][1]
     assert L_shaft + ARROW_HEAD * E == pytest.approx(0.3 * E)
-    tip = np.array(track(head, "position")["keys"][k]["value"])
+    tip = keys(anim, "/overlays/force_true/head", "position")[1][k]
     np.testing.assert_allclose(tip, scene.p_task[k] + L_shaft * np.array([0.6, 0, 0.8]),
                                atol=1e-12)
-    est = clip_of(anim, "/overlays/force_est/shaft")
-    assert track(est, "scale")["keys"][k]["value"][1] + ARROW_HEAD * E == pytest.approx(0.15 * E)
+    L_est = keys(anim, "/overlays/force_est/shaft", "scale")[1][k][1]
+    assert L_est + ARROW_HEAD * E == pytest.approx(0.15 * E)
+    frames, shown = keys(anim, "/overlays/force_est/head", "visible")
+    assert list(frames) == [0] and list(shown) == [True]
 
 
 def test_band_thickness_is_twice_k_n_and_trace_and_fault_markers_appear_in_time():
@@ -274,25 +277,23 @@ def test_band_thickness_is_twice_k_n_and_trace_and_fault_markers_appear_in_time(
     assert {"surface", "band", "trace", "faults"} <= set(info.overlays)
     assert [e["kind"] for e in info.events] == ["fault_onset", "fault_detected"]
     anim = scene.animation()
-    band = track(clip_of(anim, "/overlays/band"), "scale")["keys"]
+    _, band = keys(anim, "/overlays/band", "scale")
     for k in (0, 7, 59):
         tk = k / FPS
         # k_n is sampled every 1 ms and interpolated linearly at the frame times: relative
         # error <= dt^2/8 max|k_n''| / k_n < 5e-6
-        assert band[k]["value"][2] == pytest.approx(2 * (0.195 * np.exp(-5 * tk) + 0.005),
-                                                    rel=1e-5)
+        assert band[k][2] == pytest.approx(2 * (0.195 * np.exp(-5 * tk) + 0.005), rel=1e-5)
     name, t_on = scene._trace_segments[len(scene._trace_segments) // 2]
-    keys = track(clip_of(anim, "/overlays/" + name), "visible")["keys"]
-    assert keys[0]["value"] is False and keys[-1]["value"] is True
-    assert keys[-1]["time"] / FPS == pytest.approx(t_on, abs=0.5 / FPS)
+    frames, shown = keys(anim, "/overlays/" + name, "visible")
+    assert list(shown) == [False, True]
+    assert frames[1] / FPS == pytest.approx(t_on, abs=0.5 / FPS)
     for part, t_ev in (("onset", 1.0), ("detected", 1.5)):
-        clip = clip_of(anim, f"/overlays/faults/j0/{part}")
-        vk = track(clip, "visible")["keys"]
-        assert [v["value"] for v in vk] == [False, True]
-        assert vk[1]["time"] == int(np.ceil(t_ev * FPS - 1e-9))
+        frames, shown = keys(anim, f"/overlays/faults/j0/{part}", "visible")
+        assert list(shown) == [False, True]
+        assert frames[1] == int(np.ceil(t_ev * FPS - 1e-9))
         # the marker sits on the joint (HFE at the hip, the world origin)
-        np.testing.assert_allclose(track(clip, "position")["keys"][5]["value"], [0, 0, 0],
-                                   atol=1e-12)
+        np.testing.assert_allclose(keys(anim, f"/overlays/faults/j0/{part}", "position")[1][5],
+                                   [0, 0, 0], atol=1e-12)
 
 
 def test_generic_urdf_robot_plays():

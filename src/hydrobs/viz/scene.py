@@ -497,21 +497,15 @@ class RunScene:
         vis["/Background"].set_property("bottom_color", [0.80, 0.83, 0.87])
 
     # ------------------------------------------------------------------ animation
-    def animation(self, times: Sequence[float] | None = None):
-        """A meshcat Animation over the frame times (default: the whole run), or a
-        one-frame-per-time animation over the given run ``times`` (for a still view)."""
-        import meshcat.animation as ma
+    def animation(self, times: Sequence[float] | None = None) -> "PackedAnimation":
+        """The animation over the frame times (default: the whole run), or over the given
+        run ``times`` (one frame each, for a still view)."""
         import pinocchio as pin
 
         if times is None:
-            k_idx = np.arange(self.tf.size)
-            tf_ = self.tf
-            qf = self.qf
-            p_task = self.p_task
-            p_joint = self.p_joint
+            tf_, qf, p_task, p_joint = self.tf, self.qf, self.p_task, self.p_joint
         else:
             tf_ = np.clip(np.asarray(times, dtype=float).reshape(-1), self.t[0], self.t[-1])
-            k_idx = np.arange(tf_.size)
             qf = interp_rows(self.t, self.q, tf_)
             p_task = np.zeros((tf_.size, 3))
             p_joint = np.zeros((tf_.size, self.model.njoints, 3))
@@ -520,18 +514,28 @@ class RunScene:
                 p_task[k] = self.data.oMf[self.task_id].translation
                 for j in range(self.model.njoints):
                     p_joint[k, j] = self.data.oMi[j].translation
-        anim = ma.Animation(default_framerate=self.fps)
+        K = tf_.size
+        frames = np.arange(K, dtype=float)
+        anim = PackedAnimation(self.fps)
         vis = self.viz.viewer
         ov = self.ov
         E = self.extent
 
+        def path(node) -> str:
+            return vis[node].path.lower()
+
         def robot_frames(vm, vd, data, names, qs):
-            for k, qk in zip(k_idx, qs):
+            pos = np.zeros((len(names), K, 3))
+            rot = np.zeros((len(names), K, 3, 3))
+            for k, qk in enumerate(qs):
                 pin.forwardKinematics(self.model, data, qk)
                 pin.updateGeometryPlacements(self.model, data, vm, vd)
-                with anim.at_frame(vis, int(k)) as fr:
-                    for i, nm in names:
-                        fr[nm].set_transform(vd.oMg[i].homogeneous)
+                for a, (i, _) in enumerate(names):
+                    M = vd.oMg[i]
+                    pos[a, k] = M.translation
+                    rot[a, k] = M.rotation
+            for a, (_, nm) in enumerate(names):
+                anim.transforms(path(nm), frames, pos[a], rot[a])
 
         vm = self.viz.visual_model
         robot_frames(vm, self.viz.visual_data, self.viz.data,
@@ -541,12 +545,11 @@ class RunScene:
             gvm, gvd, gnames, gdata = self.ghost
             robot_frames(gvm, gvd, gdata, gnames, interp_rows(self.t, ov.q_ref, tf_))
 
-        root = vis["overlays"]
         if "band" in self.info.overlays:
             band = np.interp(tf_, self.t, ov.band[: len(self.t)])
-            for k, b in zip(k_idx, band):
-                with anim.at_frame(root, int(k)) as fr:
-                    fr["band"].set_property("scale", "vector3", [1.0, 1.0, float(max(2 * b, 1e-4))])
+            sc = np.ones((K, 3))
+            sc[:, 2] = np.maximum(2.0 * band, 1e-4)
+            anim.track(path("overlays/band"), "scale", "vector3", frames, sc)
 
         forces = {}
         for key in ("force_true", "force_est"):
@@ -557,56 +560,36 @@ class RunScene:
             scale = ov.force_scale or (0.3 * E / fmax if fmax > 0 else 0.0)
             head = ARROW_HEAD * E
             for key, F in forces.items():
-                for k, Fk, pk in zip(k_idx, F, p_task):
-                    mag = float(np.linalg.norm(Fk))
-                    L = mag * scale
-                    with anim.at_frame(root, int(k)) as fr:
-                        node = fr[key]
-                        show = L > 1e-3 * E
-                        node["shaft"].set_property("visible", "boolean", show)
-                        node["head"].set_property("visible", "boolean", show)
-                        R = _rot_y_to(Fk / mag) if mag > 0 else np.eye(3)
-                        Ls = max(L - head, 1e-4) if show else 1e-4
-                        Ts = np.eye(4)
-                        Ts[:3, :3] = R
-                        Ts[:3, 3] = pk
-                        node["shaft"].set_transform(Ts)
-                        node["shaft"].set_property("scale", "vector3", [1.0, Ls, 1.0])
-                        Th = Ts.copy()
-                        Th[:3, 3] = pk + R[:, 1] * Ls
-                        node["head"].set_transform(Th)
+                mag = np.linalg.norm(F, axis=1)
+                L = mag * scale
+                show = L > 1e-3 * E
+                R = np.array([_rot_y_to(Fk / m) if m > 0 else np.eye(3)
+                              for Fk, m in zip(F, mag)])
+                Ls = np.where(show, np.maximum(L - head, 1e-4), 1e-4)
+                sc = np.ones((K, 3))
+                sc[:, 1] = Ls
+                for part in ("shaft", "head"):
+                    anim.booleans(path(f"overlays/{key}/{part}"), "visible", frames, show)
+                anim.transforms(path(f"overlays/{key}/shaft"), frames, p_task, R)
+                anim.track(path(f"overlays/{key}/shaft"), "scale", "vector3", frames, sc)
+                anim.transforms(path(f"overlays/{key}/head"), frames,
+                                p_task + R[:, :, 1] * Ls[:, None], R)
 
         if "trace" in self.info.overlays:
             for name, t_on in self._trace_segments:
-                # keys at the first frame and at the frame where the segment appears
-                on = np.flatnonzero(tf_ >= t_on - 1e-12)
-                with anim.at_frame(root, int(k_idx[0])) as fr:
-                    fr[name].set_property("visible", "boolean", bool(tf_[0] >= t_on - 1e-12))
-                if on.size and on[0] > 0:
-                    with anim.at_frame(root, int(k_idx[on[0]])) as fr:
-                        fr[name].set_property("visible", "boolean", True)
+                anim.booleans(path("overlays/" + name), "visible", frames, tf_ >= t_on - 1e-12)
 
         if "p_ref" in self.info.overlays:
             pr = to_world(interp_rows(self.t, ov.p_ref[: len(self.t)], tf_))
-            for k, pk in zip(k_idx, pr):
-                with anim.at_frame(root, int(k)) as fr:
-                    T = np.eye(4)
-                    T[:3, 3] = pk
-                    fr["p_ref/marker"].set_transform(T)
+            anim.track(path("overlays/p_ref/marker"), "position", "vector3", frames, pr)
 
         for f in ov.faults:
-            base = f"faults/j{f.joint}"
             pj = p_joint[:, f.joint + 1]          # Pinocchio joint 0 is the universe
             for part, t_on in (("onset", f.onset), ("detected", f.detected)):
-                vis_on = np.zeros(tf_.size, dtype=bool) if t_on is None else tf_ >= t_on
-                for i, (k, pk) in enumerate(zip(k_idx, pj)):
-                    with anim.at_frame(root, int(k)) as fr:
-                        T = np.eye(4)
-                        T[:3, 3] = pk
-                        fr[f"{base}/{part}"].set_transform(T)
-                        if i == 0 or vis_on[i] != vis_on[i - 1]:
-                            fr[f"{base}/{part}"].set_property("visible", "boolean",
-                                                              bool(vis_on[i]))
+                node = path(f"overlays/faults/j{f.joint}/{part}")
+                on = np.zeros(K, dtype=bool) if t_on is None else tf_ >= t_on
+                anim.track(node, "position", "vector3", frames, pj)
+                anim.booleans(node, "visible", frames, on)
         return anim
 
     def still(self, vis, t: float) -> None:
@@ -614,6 +597,65 @@ class RunScene:
         skips clips of zero duration), playing, so that the mixer keeps applying it over the
         static transforms a browser receives after the animation when it connects."""
         anim = self.animation([t, t])
-        for clip in anim.clips.values():
-            clip.fps = 1.0 / 3600.0      # the two equal frames an hour apart: held, not replayed
+        anim.fps = 1.0 / 3600.0       # the two equal frames an hour apart: held, not replayed
         vis.set_animation(anim, play=True)
+
+
+class PackedAnimation:
+    """A meshcat animation (what ``meshcat.animation.Animation.lower`` sends: one three.js
+    AnimationClip per node) whose keyframe times and values travel as Float32Arrays (msgpack
+    extension 0x17, as meshcat packs geometry) in three.js's flat track form
+    ``{"name", "type", "times", "values"}`` instead of one ``{"time", "value"}`` map per key:
+    about 5x smaller and 10x faster to pack. Boolean tracks keep plain lists, and only the
+    keys where the value changes (three.js holds boolean keys)."""
+
+    def __init__(self, fps: float) -> None:
+        self.fps = float(fps)
+        self.clips: dict[str, dict[str, tuple[str, np.ndarray, object]]] = {}
+
+    def track(self, path: str, prop: str, jstype: str, frames, values) -> None:
+        """Keyframes of one property: ``frames`` (K,) frame numbers, ``values`` (K, d)."""
+        self.clips.setdefault(path, {})[prop] = (jstype, np.asarray(frames, dtype=float),
+                                                 np.asarray(values, dtype=float))
+
+    def transforms(self, path: str, frames, position, rotation) -> None:
+        """Position (K, 3) and rotation matrices (K, 3, 3) of a node."""
+        import pinocchio as pin
+        quat = np.array([pin.Quaternion(np.asarray(R)).coeffs() for R in rotation])  # x y z w
+        self.track(path, "position", "vector3", frames, position)
+        self.track(path, "quaternion", "quaternion", frames, quat)
+
+    def booleans(self, path: str, prop: str, frames, values) -> None:
+        frames = np.asarray(frames, dtype=float)
+        v = np.asarray(values, dtype=bool)
+        keep = np.ones(v.size, dtype=bool)
+        keep[1:] = v[1:] != v[:-1]
+        self.clips.setdefault(path, {})[prop] = ("boolean", frames[keep], v[keep])
+
+    def keys(self, path_suffix: str, prop: str) -> tuple[np.ndarray, np.ndarray]:
+        """(frames, values) of a track, for inspection and tests."""
+        for p, props in self.clips.items():
+            if p.endswith(path_suffix) and prop in props:
+                return props[prop][1], props[prop][2]
+        raise KeyError(f"no {prop!r} track on a node ending in {path_suffix!r}")
+
+    def lower(self) -> list[dict]:
+        import umsgpack
+
+        def f32(a) -> "umsgpack.Ext":
+            return umsgpack.Ext(0x17, np.ascontiguousarray(a, dtype="<f4").tobytes())
+
+        out = []
+        for p, props in self.clips.items():
+            tracks = []
+            for prop, (jstype, frames, values) in props.items():
+                if jstype == "boolean":
+                    vals = [bool(v) for v in values]
+                    tracks.append({"name": "." + prop, "type": "boolean",
+                                   "times": [float(f) for f in frames], "values": vals})
+                else:
+                    tracks.append({"name": "." + prop, "type": jstype, "times": f32(frames),
+                                   "values": f32(values.reshape(-1))})
+            out.append({"path": p, "clip": {"fps": self.fps, "name": "default",
+                                            "tracks": tracks}})
+        return out
