@@ -32,9 +32,9 @@ chatters between +-eta from sample to sample, which ``x3_hat`` integrates with g
 ``omega^2``: chattering of about ``omega^2 eta dt`` per sample in the disturbance estimate.
 ``eps > 0`` removes it: for ``||e|| << eps`` the switching is the linear injection
 ``(eta/eps) e``, the observer becomes a linear one with gains (k, 2 omega k, omega^2 k),
-``k = eta/eps``, whose characteristic polynomial ``s^3 + k s^2 + 2 omega k s + omega^2 k`` is Hurwitz
-iff ``k > omega/2``. Stability check (ParameterError with the largest stable bandwidth): the
-spectral radius of the Euler transition matrix of the reduced dynamics (2.17)
+``k = eta/eps``, whose characteristic polynomial ``s^3 + k s^2 + 2 omega k s + omega^2 k`` is
+Hurwitz iff ``k > omega/2``. Stability check (ParameterError with the largest stable
+bandwidth): the spectral radius of the Euler transition matrix of the reduced dynamics (2.17)
 (``omega dt < 2``) and, with ``eps > 0``, of that linearization.
 
 Symbols

@@ -161,7 +161,8 @@ class LevantParams:
 class LevantDifferentiator:
     """Levant's arbitrary-order differentiator on a vector signal.
 
-    ``LevantDifferentiator(L, dt, order=1, lambdas=None, n=None, method="taylor")``; ``reset(f0, derivatives=None)``;
+    ``LevantDifferentiator(L, dt, order=1, lambdas=None, n=None, method="taylor")``;
+    ``reset(f0, derivatives=None)``;
     ``update(f) -> z`` with ``z`` an array of shape (order + 1, n): row i estimates f^(i) at the
     next sample time (timing as the observers, see :mod:`hydrobs.estimation.base`).
     ``n`` fixes the number of channels (otherwise set by ``reset``).

@@ -15,7 +15,8 @@ Setting (all choices ours, [A] in MODEL_DATA.md terms)
   (a sensor the observers do not get). No estimate is fed back, so every observer sees exactly
   the same data (q and the applied u) and the comparison is one of estimation alone.
 * References: leg ``q_d = [-0.2, 1.4] + 0.5 cos(pi t)`` rad (the offsets and amplitude of the
-  thesis's chapter-3 reference, at 0.5 Hz); ur5 ``q_d = [0, -1.2, 1.2, -1.0, 1.0, 0] + 0.3 cos(pi t)``.
+  thesis's chapter-3 reference, at 0.5 Hz);
+  ur5 ``q_d = [0, -1.2, 1.2, -1.0, 1.0, 0] + 0.3 cos(pi t)``.
   The cosine starts at rest, so the observers (reset with v_hat = 0, d_hat = 0) start without a
   velocity error: the switching observers need ``||x2_tilde|| < eta`` to reach their surface
   (eq. 2.15-2.16), and a sine reference (1.6-2.3 rad/s initial velocity error against eta = 0.5)
@@ -412,6 +413,19 @@ def summary_rows(body: dict, n: int) -> list[list]:
     return rows
 
 
+READING = """Reading the table. "t 5 %" is the time after the step until |tau_d_hat - tau_d|
+enters and stays in 5 % of the step height within the step window (all disturbance terms
+present); "step only" is the same for the step response alone (run minus a twin run without the
+step). Theory for a pure step: ESO (triple pole at -omega) 6.3/omega = 42 ms at acceleration
+level, ESMO reduced dynamics (double pole) 4.7/omega = 32 ms, momentum observer (first order)
+3/K_O = 20 ms. The discontinuous ESMO and the SMO switch between +-eta every sample at 1 kHz; the
+ESMO integrates that with gain omega^2 (about omega^2 eta dt = 11 rad/s^2 per sample), the SMO's
+filter sees omega eta: both disturbance estimates chatter (sign changes ~ 1/(2 dt), total
+variation hundreds of times the truth's); eq. 4.9 (eps > 0) removes it. The SMO's velocity is
+biased by about d/omega (eq. 2.29). "MO (true v)" uses the true velocity, a sensor the others do
+not have; its velocity error is 0 by construction.
+"""
+
 SUMMARY_HEADERS = ["Observer", "vel RMS [rad/s]", "vel max [rad/s]", "tau_d RMS [N m]",
                    "tau_d max [N m]", "t 5 % [ms]", "peak in step [N m]",
                    "t 5 % step only [ms]", "peak step only [N m]", "sign changes [1/s]",
@@ -424,13 +438,18 @@ def _figures(fig_dir: Path, name: str, res, truth, case: RobotCase, twin=None) -
     n = truth["v"].shape[1]
     joints = [0, 1] if n <= 2 else [0, 1, 4]
     styles = {"truth": dict(color="k", lw=2.0, alpha=0.5)}
+    # the two discontinuous observers chatter: draw them first and faint, so the smooth ones
+    # stay visible on top
+    order = ("ESMO", "SMO") + tuple(o for o in OBSERVERS if o not in ("ESMO", "SMO"))
+    faint = {"ESMO": 0.35, "SMO": 0.35}
     for kind, tkey, unit in (("velocity", "v", "rad/s"), ("tau_d", "tau_d", "N m")):
         fig, axes = new_figure(len(joints), 1, title=f"{name}: {kind} estimates vs truth")
         for ax, j in zip(axes, joints):
+            field_ = "v_hat" if kind == "velocity" else "tau_d_hat"
+            for obs in order:
+                ax.plot(t, res.logs[f"{slug(obs)}_{field_}"][:, j], lw=0.8, label=obs,
+                        alpha=faint.get(obs, 1.0))
             ax.plot(t, truth[tkey][:, j], label="truth", **styles["truth"])
-            for obs in OBSERVERS:
-                field_ = "v_hat" if kind == "velocity" else "tau_d_hat"
-                ax.plot(t, res.logs[f"{slug(obs)}_{field_}"][:, j], lw=0.8, label=obs)
             ax.set_ylabel(f"joint {j + 1} [{unit}]")
         axes[0].legend(loc="upper right", fontsize=6, ncol=2, frameon=False)
         axes[-1].set_xlabel("t [s]")
@@ -439,9 +458,9 @@ def _figures(fig_dir: Path, name: str, res, truth, case: RobotCase, twin=None) -
         m = (t >= T_STEP - 0.05) & (t <= T_STEP + STEP_WINDOW)
         fig, axes = new_figure(len(joints), 1, title=f"{name}: tau_d error around the step")
         for ax, j in zip(axes, joints):
-            for obs in OBSERVERS:
+            for obs in order:
                 e = res.logs[f"{slug(obs)}_tau_d_hat"][m, j] - truth["tau_d"][m, j]
-                ax.plot(t[m], e, lw=0.8, label=obs)
+                ax.plot(t[m], e, lw=0.8, label=obs, alpha=faint.get(obs, 1.0))
             band = 0.05 * abs(case.step[j])
             ax.axhspan(-band, band, color="0.85", zorder=0)
             ax.set_ylabel(f"joint {j + 1} [N m]")
@@ -452,10 +471,10 @@ def _figures(fig_dir: Path, name: str, res, truth, case: RobotCase, twin=None) -
         fig, axes = new_figure(len(joints), 1, title=f"{name}: response to the step alone "
                                "(run minus twin run without the step)")
         for ax, j in zip(axes, joints):
-            for obs in OBSERVERS:
+            for obs in order:
                 ti, ei = isolated_step_error(res, truth, twin[0], twin[1], obs)
                 if ei is not None:
-                    ax.plot(ti, ei[:, j], lw=0.8, label=obs)
+                    ax.plot(ti, ei[:, j], lw=0.8, label=obs, alpha=faint.get(obs, 1.0))
             band = 0.05 * abs(case.step[j])
             ax.axhspan(-band, band, color="0.85", zorder=0)
             ax.set_ylabel(f"joint {j + 1} [N m]")
@@ -492,6 +511,7 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
         notes[name] = ("Summary (max over joints; errors after the transient, t >= "
                        f"{T_TRANSIENT} s):\n\n"
                        + markdown_table(SUMMARY_HEADERS, summary_rows(body, nominal.nv))
+                       + "\n" + READING
                        + "\nChapter 2 of the thesis has no simulation: no thesis values.")
         _figures(out_dir / "figures", name, res, truth, case, twin=twin)
     write_metrics_json(out_dir / "metrics.json", "ch2", cases_doc)
