@@ -72,3 +72,12 @@ def test_unreachable_line_raises():
     with pytest.raises(ParameterError):
         SurfaceFlatteningReference(TargetSurface(0.0, 0.0, -0.6), 1.0,
                                    ArmSpeedProfile(-1.9, 0.2), branch=0)
+
+
+def test_arm_profile_leaving_the_workable_linkage_range_raises():
+    from hydrobs.scenarios.ch5 import build_case
+    build_case("case1", t_end=0.01)                           # the documented profile is fine
+    with pytest.raises(ParameterError, match="singular pose"):
+        build_case("case1", arm_speed=0.3)                    # opens the arm to q2 = -41 deg
+    with pytest.raises(ParameterError, match="joint limits"):
+        build_case("case1", arm_speed=0.45)                   # bucket below its URDF limit

@@ -124,6 +124,24 @@ def _initial_state(reference, robot, theta: float, eps_n0: float) -> np.ndarray:
     return np.concatenate((q, np.zeros(3)))
 
 
+#: Smallest |dc_i/dq_i| [m] accepted along the reference (J_a^-T of eq. 5.15 grows as 1/J_a).
+JA_MIN = 0.03
+
+
+def _check_linkage_workable(reference, linkage, t_end: float) -> None:
+    """Raise ParameterError when the reference drives a cylinder near its singular pose."""
+    for t in np.linspace(0.0, t_end, 101):
+        q = reference(float(t)).q
+        ja = np.abs(np.diag(linkage.jacobian(q)))
+        if ja.min() < JA_MIN:
+            j = int(np.argmin(ja))
+            raise ParameterError(
+                f"at t = {t:.2f} s the reference reaches q = {np.degrees(q).round(1)} deg where "
+                f"|J_a{j + 1}{j + 1}| = {ja[j]:.4f} m < {JA_MIN} m (the {('boom', 'arm', 'bucket')[j]} "
+                f"linkage is near its singular pose and (5.15) needs J_a^-T); keep the arm "
+                f"motion inside q2 in about [-110, -64] deg (lower the arm speed or the horizon)")
+
+
 def build_case(name: str, *, eps_n0: float = EPS_N0, arm_speed: float = ARM_SPEED,
                t_end: float | None = None, load: bool = True) -> Ch5Setup:
     """Build robot, linkage, reference generator, plant and start state of a case."""
@@ -143,6 +161,7 @@ def build_case(name: str, *, eps_n0: float = EPS_N0, arm_speed: float = ARM_SPEE
     arm = ArmSpeedProfile(ARM_Q2_START, arm_speed, ARM_T_START)
     reference = SurfaceFlatteningReference(surface, case.phi, arm, ExcavatorKinematics())
     reference.check_range(t_end, robot.q_min, robot.q_max)
+    _check_linkage_workable(reference, linkage, t_end)
     plant = ForceDrivenExcavator(robot, linkage, damping=DAMPING,
                                  force_limits=presets.EXCAVATOR_FORCE_LIMITS,
                                  load=TipLoad(case.F_d, case.onset) if load else None)
