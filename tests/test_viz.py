@@ -437,3 +437,23 @@ def test_main_play_writes_html_serves_and_reports_errors(tmp_path, capsys):
     assert "no run file" in capsys.readouterr().err
     assert main_play(argparse.Namespace(run=path, speed=-1.0, html=out)) == 2
     assert "speed" in capsys.readouterr().err
+
+
+def test_hydrobs_play_command_writes_the_page(tmp_path):
+    from hydrobs.cli import main
+    path = make_run(t_end=0.5).save(tmp_path / "run.npz")
+    out = tmp_path / "cli.html"
+    assert main(["play", str(path), "--speed", "2", "--html", str(out)]) == 0
+    cfg = json.loads(re.search(r"var cfg = (\{.*?\});\n", out.read_text()).group(1))
+    assert cfg["speed"] == 2.0 and cfg["t1"] == pytest.approx(0.5)
+
+
+def test_notebook_view_embeds_the_page_and_false_alarms_are_named():
+    from hydrobs.viz import notebook_view
+    r = make_run(t_end=0.5, meta={"faults": [{"joint": 1, "onset": 0.4, "label": "KFE leak"}],
+                                  "fault_detections": [{"joint": 1, "time": 0.1}]})
+    html = notebook_view(r, height=300).data
+    assert html.startswith('<div style="height:300px') and '<iframe srcdoc="' in html
+    scene, vis, info = built_scene(r)
+    assert [e["text"] for e in info.events] == [
+        "KFE leak (kfe) detected before its onset (false alarm)", "KFE leak (kfe) starts"]

@@ -146,3 +146,10 @@ def test_exported_page_plays_by_itself_offline(leg_run):
     shots = [screenshot(page.as_uri(), ARTIFACTS / f"autoplay_leg_{ms}ms.png", size=SIZE,
                         budget_ms=ms, timeout_s=60) for ms in (300, 2500)]
     check_drawn_and_different(*shots)
+
+
+def test_snapshot_renders_one_instant(excavator_run):
+    from hydrobs.viz import snapshot
+    out = snapshot(excavator_run, ARTIFACTS / "snapshot_excavator_t0.5.png", t=0.5, size=SIZE)
+    img = read_png(out)
+    assert drawn(img).sum() / scene_mask(img).sum() > 0.01

@@ -10,6 +10,8 @@ Public API
     run time 4.5 s).
 ``notebook_view(result, height=420)``
     The same page embedded in a notebook cell.
+``snapshot(result, "frame.png", t=2.5)``
+    A PNG of one instant, rendered by headless Chromium from the exported page.
 ``main_play(args)``
     ``hydrobs play RUN.npz [--speed S] [--html OUT.html]``.
 
@@ -75,12 +77,12 @@ with a task frame. Aliases read as well (chapter code may already use them): ``F
 
 from __future__ import annotations
 
-from .html import export_html, notebook_view, scene_html
+from .html import export_html, notebook_view, scene_html, snapshot
 from .overlays import OverlayWarning, read_overlays
 from .play import Player, main_play, play
 from .scene import RunScene, SceneInfo
 from .server import MeshcatServer, ViewerError
 
-__all__ = ["play", "Player", "export_html", "notebook_view", "scene_html", "main_play",
+__all__ = ["play", "Player", "export_html", "notebook_view", "scene_html", "snapshot", "main_play",
            "RunScene", "SceneInfo", "MeshcatServer", "ViewerError", "OverlayWarning",
            "read_overlays"]

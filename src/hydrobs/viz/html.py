@@ -146,3 +146,19 @@ def notebook_view(result, *, height: int = 420, **kwargs):
     return HTML(f'<div style="height:{int(height)}px;width:100%;resize:both;overflow:hidden">'
                 f'<iframe srcdoc="{src}" style="width:100%;height:100%;border:none"></iframe>'
                 "</div>")
+
+
+def snapshot(result, out, *, t: float | None = None, size: tuple[int, int] = (800, 600),
+             budget_ms: int = 5000, **kwargs) -> Path:
+    """A PNG of the run at run time ``t`` (default: its end), rendered by headless Chromium
+    from the exported page (for reports and notebooks that must work without JavaScript).
+    ``kwargs`` as for :func:`export_html`. Needs Chromium (:func:`hydrobs.viz.browser.
+    find_chromium`); raises :class:`hydrobs.viz.ViewerError` without it."""
+    import tempfile
+
+    from .browser import screenshot
+    with tempfile.TemporaryDirectory(prefix="hydrobs-snapshot-") as d:
+        page = export_html(result, Path(d) / "run.html", **kwargs)
+        t_show = float(result.t[-1]) if t is None else float(t)
+        return screenshot(page.as_uri() + f"#t={t_show!r}", out, size=size,
+                          budget_ms=budget_ms)

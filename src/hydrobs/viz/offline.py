@@ -45,6 +45,19 @@ _PAGE = """
             """
 
 
+def import_meshcat():
+    """Import meshcat without its import-time DeprecationWarning from pyzmq
+    (``zmq.eventloop.ioloop is deprecated``, raised by meshcat's own server module, which
+    ``meshcat.visualizer`` imports); returns the module."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated",
+                                category=DeprecationWarning)
+        import meshcat
+        import meshcat.visualizer  # noqa: F401
+    return meshcat
+
+
 def _viewer_root() -> str:
     """meshcat's viewer assets (``meshcat/viewer/dist``), as its server finds them."""
     import meshcat
@@ -135,5 +148,5 @@ class RecordingWindow:
 
 def offline_visualizer():
     """A ``meshcat.Visualizer`` over a :class:`RecordingWindow`."""
-    import meshcat
+    meshcat = import_meshcat()
     return meshcat.Visualizer(window=RecordingWindow())

@@ -317,6 +317,8 @@ class RunScene:
     # ------------------------------------------------------------------ static scene
     def draw(self, vis) -> SceneInfo:
         """Send the static scene (robot, overlays, camera, background) to ``vis``."""
+        from .offline import import_meshcat
+        import_meshcat()
         import meshcat.geometry as mg
         import meshcat.transformations as tf
         import pinocchio as pin
@@ -423,8 +425,10 @@ class RunScene:
                 info.events.append({"t": f.onset, "kind": "fault_onset",
                                     "text": f"{f.label} ({jn}) starts"})
             if f.detected is not None:
+                early = f.onset is not None and f.detected < f.onset
                 info.events.append({"t": f.detected, "kind": "fault_detected",
-                                    "text": f"{f.label} ({jn}) detected"})
+                                    "text": f"{f.label} ({jn}) detected"
+                                    + (" before its onset (false alarm)" if early else "")})
         info.events.sort(key=lambda e: e["t"])
         self.info = info
         return info

@@ -130,8 +130,10 @@ class MeshcatServer:
     def visualizer(self):
         """A :class:`meshcat.Visualizer` connected to this server (created once)."""
         if self._vis is None:
-            import meshcat
             import zmq
+
+            from .offline import import_meshcat
+            meshcat = import_meshcat()
             from meshcat.visualizer import ViewerWindow
 
             timeout_ms = int(self.timeout * 1000)
