@@ -230,7 +230,7 @@ class DifferentiatorSettings:
     """
 
     order_q: int = 2
-    L_q: float = 200.0
+    L_q: float = 5000.0
     order_x3: int = 1
     L_x3: float = 1.0e7
 

@@ -1,0 +1,513 @@
+"""Chapter 3 reproduced: active fault-tolerant backstepping control of the hydraulic HyQ leg
+under matched/mismatched disturbances and internal-leakage faults (thesis section 3.5).
+
+Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
+-----------------------------------------------------------------------
+- Plant: :class:`hydrobs.plants.HydraulicLeg` on ``load_robot("hyq_leg")`` with the Table 3-1/3-2
+  parameters [T], HyQ mounting geometry [S, MODEL_DATA], joint friction 10 N m s/rad + 1 N m
+  tanh(q_dot), cylinder friction 50 N s/m + 5 N tanh(c_dot) [T], foot load
+  F_d = [10, -20](1 - e^-t) N [T].
+- Matched disturbance: the printed f_i = 3.75e7 sin(2 pi t/3) + 1.25e7 sin(4 pi t/3) is read as
+  the pressure-rate modelling error w [Pa/s] of eq. 3.6, the same in both chambers of each
+  cylinder (w_1 = w_2) [A, MODEL_DATA.md], so that f = A_1 w_1 - A_2 w_2 = (A_1 - A_2) w, at most
+  about 3.9e3 N/s: well inside the valve authority f_1 u_max (about 1e6 N/s at mid pressures,
+  :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s it would be about
+  15 times what the valve delivers at 12 V, so no controller could reject it.
+- Leakage faults C_t1 = 1.5e-9 (1 - e^{-0.5 (t - t1)}), C_t2 = 0.7e-9 (1 - e^{-0.5 (t - t2)})
+  [T]; figure case t1, t2 = 15, 25 s over 30 s; table case 40, 60 s over 100 s, metrics over
+  10-40 s (healthy) and 70-100 s (faulty) [T].
+- Reference q1d = -0.2 + 0.5 sin(4 pi t/3), q2d = 1.4 + 0.5 sin(4 pi t/3) rad [T]; the leg starts
+  at rest at q_d(0) with the cylinder forces holding gravity (``HydraulicLeg.static_state``) [A].
+- Gains k_1 = k_2 = k_3 = 70, omega_e1 = 150, omega_e2 = 100, Gamma = 1e-28 [T], identical for
+  FTC, BC2, BCA [T].
+- Sampling [A]. Chapter 3 gives no sample time, and Remark 4 says "the effect of sampling time
+  is not considered": the design and the Simulink model are continuous-time. The closest
+  discrete equivalent is to run the controller at the plant step: plant RK4 at 1e-4 s and the
+  controller (observers, Levant differentiators, identification, explicit Euler) at 1e-4 s
+  (:data:`DT_CTRL`). At 1 kHz the sampled Levant velocity alone costs about 0.25 deg RMS on the
+  knee with every disturbance off (see the closing note / report); that is Remark 4's
+  sampling effect, not part of the thesis's results.
+- Levant differentiators (Remark 1) [A]: second order on q with L = 5000 rad/s^3 (velocity
+  x2_bar), first order on x_3 with L = 1e7 N/s^2 (z = x3_bar).
+- Detection thresholds rho_i (eq. 3.33, not given) [A]: from a dedicated healthy calibration run
+  (all disturbances, no faults, the BC2 configuration, which is what FTC is before a detection)
+  of :data:`CALIBRATION_T` seconds: rho_i = :data:`RHO_MARGIN` x the peak of |x5_hat_i| over
+  [t_arm, end], t_arm = :data:`T_ARM` s. Margin 1.5: the healthy peak is set by the periodic
+  disturbances (period 3 s; the calibration covers 3 periods), so 50 % leaves room for the
+  slow drift of the foot load and of the operating point without approaching the fault level
+  (f_3 C_t reaches about 1e5 N/s). Detection is latched (Remark 3: the matched observer is
+  switched off after a detection; see :mod:`hydrobs.estimation.fault_detection`).
+
+Statistics (Tables 3-3 to 3-6): max |e|, mean |e|, std and RMSE of each joint's tracking error
+in degrees. The thesis's sigma is the standard deviation of |e|: every row of its tables
+satisfies RMSE^2 = mu^2 + sigma^2 to the printed digits (``tests/test_ch3_scenario.py``), which
+holds for the std of |e| and not, in general, for the std of the signed error. Our "std" is
+therefore the population std of |e|; the std of the signed e is kept under "extra".
+
+Extra numbers the thesis does not give: detection delay per fault, false alarms before each
+onset (healthy part), identification error of C_t in the faulty window.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..control.backstepping_ftc import (BacksteppingFTC, BacksteppingFTCGains,
+                                        DifferentiatorSettings)
+from .registry import Chapter
+
+__all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
+           "build_plant", "build_controller", "calibrate_thresholds", "run_case",
+           "case_metrics", "fault_report", "thesis_stats", "control_authority", "run_chapter",
+           "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
+
+#: plant RK4 step and controller period [s] (module docstring, "Sampling")
+DT_PLANT = 1e-4
+DT_CTRL = 1e-4
+#: detection armed from this time [s]; threshold margin; calibration horizon [s]
+T_ARM = 1.0
+RHO_MARGIN = 1.5
+CALIBRATION_T = 9.0
+#: the three controllers of section 3.5.2, in the thesis's table order
+CONTROLLERS = ("FTC", "BC2", "BCA")
+#: names in the thesis's tables
+THESIS_NAMES = {"FTC": "Proposed control", "BC2": "BC2", "BCA": "BCA"}
+
+#: Tables 3-3 (max), 3-4 (mean), 3-5 (std), 3-6 (RMSE) [deg], transcribed from the thesis:
+#: THESIS_TABLES[controller][joint][window][stat]
+_T = {  # (joint1 healthy, joint1 faulty, joint2 healthy, joint2 faulty)
+    "max": {"FTC": (0.2383, 0.3877, 0.3759, 0.6513), "BC2": (0.2382, 0.6270, 0.3757, 1.8136),
+            "BCA": (0.3694, 0.3876, 0.5921, 0.6515)},
+    "mean": {"FTC": (0.1343, 0.1555, 0.1948, 0.2517), "BC2": (0.1342, 0.2263, 0.1954, 0.5358),
+             "BCA": (0.1453, 0.1555, 0.2455, 0.2516)},
+    "std": {"FTC": (0.0646, 0.0945, 0.1002, 0.1752), "BC2": (0.0646, 0.1191, 0.1004, 0.5014),
+            "BCA": (0.0938, 0.0945, 0.1580, 0.1752)},
+    "rmse": {"FTC": (0.1490, 0.1820, 0.2191, 0.3066), "BC2": (0.1490, 0.2557, 0.2196, 0.7338),
+             "BCA": (0.1729, 0.1820, 0.2920, 0.3066)},
+}
+THESIS_TABLES = {
+    c: {f"joint{j + 1}": {w: {**{k: _T[k][c][2 * j + iw] for k in _T}, "unit": "deg"}
+                          for iw, w in enumerate(("healthy", "faulty"))} for j in range(2)}
+    for c in CONTROLLERS}
+
+
+@dataclass(frozen=True)
+class SinusoidalReference:
+    """q_d(t) = offset + amplitude sin(omega t) per joint and its first three derivatives.
+
+    Attributes: offset (n,) [rad], amplitude (n,) [rad], omega [rad/s]."""
+
+    offset: tuple = (-0.2, 1.4)
+    amplitude: tuple = (0.5, 0.5)
+    omega: float = 4.0 * math.pi / 3.0
+
+    def __call__(self, t: float):
+        w = self.omega
+        s, c = math.sin(w * t), math.cos(w * t)
+        a = np.asarray(self.amplitude, float)
+        return (np.asarray(self.offset, float) + a * s, a * w * c, -a * w * w * s,
+                -a * w ** 3 * c)
+
+
+@dataclass(frozen=True)
+class Ch3Case:
+    """One chapter-3 run: horizon [s], fault onsets [s] and metric windows [s]."""
+
+    name: str
+    t_end: float
+    onsets: tuple = (40.0, 60.0)
+    C_final: tuple = (1.5e-9, 0.7e-9)
+    rate: float = 0.5
+    windows: dict = field(default_factory=lambda: {"healthy": (10.0, 40.0),
+                                                   "faulty": (70.0, 100.0)})
+    plant_options: dict = field(default_factory=dict)
+    thesis: bool = True
+
+
+#: the table run (Tables 3-3..3-6) and the figure run (Figs. 3-6..3-14) [T]
+CASES = {
+    "tables": Ch3Case("tables", 100.0, (40.0, 60.0),
+                      windows={"healthy": (10.0, 40.0), "faulty": (70.0, 100.0)}),
+    "figures": Ch3Case("figures", 30.0, (15.0, 25.0),
+                       windows={"healthy": (5.0, 15.0), "faulty": (28.0, 30.0)}, thesis=False),
+    # the run that removes the modelling difference behind the knee's gap (report): the
+    # table run without the joint friction of Table 3-1
+    "tables_no_joint_friction": Ch3Case("tables_no_joint_friction", 100.0, (40.0, 60.0),
+                                        windows={"healthy": (10.0, 40.0),
+                                                 "faulty": (70.0, 100.0)},
+                                        plant_options={"joint_friction": False}),
+}
+#: the shortened run of ``--quick`` (and of the notebook's short mode) [A]: both faults, both
+#: windows, a few seconds
+QUICK_CASE = Ch3Case("quick", 5.0, (2.0, 2.5), windows={"healthy": (1.0, 2.0),
+                                                        "faulty": (4.0, 5.0)})
+QUICK_CALIBRATION_T = 3.0
+
+
+def _matched_disturbance():
+    from ..plants.hydraulic_leg import MatchedDisturbance
+    return MatchedDisturbance(((3.75e7, 2.0 * math.pi / 3.0, 0.0),
+                               (1.25e7, 4.0 * math.pi / 3.0, 0.0)),
+                              w1_gain=(1.0, 1.0), w2_gain=(1.0, 1.0))
+
+
+def build_plant(robot, case: Ch3Case | None, *, faults: bool = True, joint_friction: bool = True,
+                cylinder_friction: bool = True, foot_load: bool = True, matched: bool = True):
+    """The chapter-3 plant; each disturbance can be switched off (for tests and the runs that
+    remove one modelling difference). ``case=None`` or ``faults=False``: no leakage fault."""
+    from ..actuators.leakage import LeakageFault
+    from ..actuators.presets import hyq_actuators, hyq_cylinder_friction, hyq_joint_friction
+    from ..plants.hydraulic_leg import FootLoad, HydraulicLeg
+    leak = None
+    if faults and case is not None:
+        leak = tuple(LeakageFault(on, C, case.rate) for on, C in zip(case.onsets, case.C_final))
+    return HydraulicLeg(
+        robot, hyq_actuators(3),
+        cylinder_friction=hyq_cylinder_friction(3) if cylinder_friction else None,
+        joint_friction=hyq_joint_friction() if joint_friction else None,
+        foot_force=FootLoad((10.0, -20.0), rate=1.0) if foot_load else None,
+        matched_disturbance=_matched_disturbance() if matched else None,
+        leakage=leak)
+
+
+def build_controller(robot, mode: str, *, rho=None, gains: BacksteppingFTCGains | None = None,
+                     dt: float = DT_CTRL, t_arm: float = T_ARM, name: str | None = None,
+                     differentiators: DifferentiatorSettings | None = None) -> BacksteppingFTC:
+    """FTC / BC2 / BCA with the thesis gains on the nominal actuator model."""
+    from ..actuators.presets import hyq_actuators
+    return BacksteppingFTC(robot, hyq_actuators(3), SinusoidalReference(), mode=mode,
+                           gains=gains, rho=rho, t_arm=t_arm, dt=dt, name=name,
+                           differentiators=differentiators)
+
+
+def _simulate(plant, ctrl, t_end, *, progress=False, name=""):
+    from ..sim import simulate
+    x0 = plant.static_state(SinusoidalReference()(0.0)[0])
+    return simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=DT_PLANT, dt_ctrl=ctrl.dt,
+                    progress=progress, name=name)
+
+
+def calibrate_thresholds(robot, *, t_end: float = CALIBRATION_T, t_arm: float = T_ARM,
+                         margin: float = RHO_MARGIN, progress: bool = False, dt: float = DT_CTRL,
+                         gains: BacksteppingFTCGains | None = None,
+                         plant_options: dict | None = None):
+    """Detection thresholds rho_i [N/s] from a healthy run (module docstring) of the plant
+    with ``plant_options`` (faults always off).
+
+    Returns ``(rho, info)`` with ``info`` = peak, margin, window and the run itself."""
+    opts = dict(plant_options or {})
+    opts["faults"] = False
+    plant = build_plant(robot, None, **opts)
+    ctrl = build_controller(robot, "BC2", dt=dt, gains=gains, name="calibration")
+    res = _simulate(plant, ctrl, t_end, progress=progress, name="ch3-calibration")
+    m = res.t >= t_arm
+    peak = np.max(np.abs(res.logs["x5_hat"][m]), axis=0)
+    rho = margin * peak
+    return rho, {"peak_N_per_s": peak.tolist(), "margin": margin, "window_s": [t_arm, t_end],
+                 "rho_N_per_s": rho.tolist(), "run": res}
+
+
+def thesis_stats(t, e_deg, window) -> dict:
+    """max |e|, mean |e|, std of |e| (population), RMSE over ``window`` [s] (module docstring);
+    ``e_deg`` (N,) in degrees. Uses :func:`hydrobs.sim.metrics.error_metrics` for max, mean and
+    RMSE."""
+    from ..sim.metrics import error_metrics, window_mask
+    base = error_metrics(t, e_deg[:, None], window=window, unit="deg")
+    leaf = base[0] if isinstance(base, list) else next(iter(base.values()))
+    m = window_mask(t, window)
+    a = np.abs(e_deg[m])
+    return {"max": float(leaf["max"]), "mean": float(leaf["mean"]), "std": float(np.std(a)),
+            "rmse": float(leaf["rmse"]), "unit": "deg"}, float(np.std(e_deg[m]))
+
+
+def case_metrics(results: dict, case: Ch3Case) -> tuple[dict, dict]:
+    """Our statistics per controller/joint/window and the signed-error std (extra)."""
+    ours, signed = {}, {}
+    for mode, res in results.items():
+        e = np.degrees(res.logs["z_1"])
+        ours[mode], signed[mode] = {}, {}
+        for j in range(2):
+            sig = f"joint{j + 1}"
+            ours[mode][sig], signed[mode][sig] = {}, {}
+            for w, win in case.windows.items():
+                leaf, sd = thesis_stats(res.t, e[:, j], win)
+                ours[mode][sig][w] = leaf
+                signed[mode][sig][w] = sd
+    return ours, signed
+
+
+def fault_report(res, case: Ch3Case) -> dict:
+    """Detection delay per fault, false alarms before each onset, identification error of
+    C_t in the faulty window (FTC run)."""
+    t = res.t
+    s = res.logs["s"]
+    C_hat = res.logs["C_hat"]
+    C_t = res.truth["C_t"]
+    out = {"detection_delay_s": [], "false_alarm": [], "false_alarm_samples": [],
+           "identification": {}}
+    for i, on in enumerate(case.onsets):
+        before = (t < on)
+        fa = int(np.sum(s[before, i] > 0))
+        out["false_alarm"].append(bool(fa > 0))
+        out["false_alarm_samples"].append(fa)
+        after = np.flatnonzero((t >= on) & (s[:, i] > 0))
+        out["detection_delay_s"].append(float(t[after[0]] - on) if after.size else None)
+    w = case.windows["faulty"]
+    m = (t >= w[0]) & (t <= w[1])
+    rel = np.abs(C_hat[m] - C_t[m]) / np.abs(C_t[m])
+    out["identification"] = {
+        "window_s": list(w),
+        "max_rel_error": np.max(rel, axis=0).tolist(),
+        "mean_rel_error": np.mean(rel, axis=0).tolist(),
+        "final_C_hat": C_hat[-1].tolist(), "final_C_t": C_t[-1].tolist(),
+    }
+    return out
+
+
+def control_authority(robot) -> dict:
+    """The matched disturbance against the valve's authority at the reference's start:
+    peak |f| = (A_1 - A_2) max|w| [N/s] and f_1 u_max [N/s] per cylinder."""
+    from ..actuators.presets import hyq_actuators
+    act = hyq_actuators(3)
+    plant = build_plant(robot, None, faults=False)
+    x0 = plant.static_state(SinusoidalReference()(0.0)[0])
+    q, P1, P2 = x0[:2], x0[4:6], x0[6:8]
+    md = _matched_disturbance()
+    ts = np.linspace(0.0, 3.0, 3001)
+    w_peak = max(abs(md.signal(t)) for t in ts)
+    f_peak = np.abs(act.A1 - act.A2) * w_peak
+    f1_pos = act.control_terms(q, np.zeros(2), P1, P2, np.ones(2))[0]
+    f1_neg = act.control_terms(q, np.zeros(2), P1, P2, -np.ones(2))[0]
+    auth = np.minimum(f1_pos, f1_neg) * act.u_max
+    return {"w_peak_Pa_per_s": w_peak, "f_peak_N_per_s": f_peak.tolist(),
+            "f1_umax_N_per_s": auth.tolist(), "ratio": (f_peak / auth).tolist(),
+            "f_as_N_per_s_ratio": (w_peak / auth).tolist()}
+
+
+def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = False,
+             dt: float = DT_CTRL, gains: BacksteppingFTCGains | None = None,
+             plant_options: dict | None = None, label: str = "") -> dict:
+    """Run the given controllers on one case; returns ``{mode: SimResult}``."""
+    out = {}
+    for mode in modes:
+        plant = build_plant(robot, case, **(plant_options or {}))
+        ctrl = build_controller(robot, mode, rho=rho if mode == "FTC" else None, dt=dt,
+                                gains=gains)
+        t0 = time.time()
+        out[mode] = _simulate(plant, ctrl, case.t_end, progress=progress,
+                              name=f"ch3-{case.name}{label}-{mode}")
+        if progress:
+            print(f"[ch3] {case.name}{label} {mode}: {case.t_end:g} s simulated in "
+                  f"{time.time() - t0:.0f} s wall", file=sys.stderr, flush=True)
+    return out
+
+
+def _decimate(res, every: int):
+    """A copy of ``res`` keeping every ``every``-th record (for the saved .npz)."""
+    if every <= 1:
+        return res
+    sl = slice(None, None, every)
+    return replace(res, t=res.t[sl], x=res.x[sl], u=res.u[sl], u_cmd=res.u_cmd[sl],
+                   y={k: v[sl] for k, v in res.y.items()},
+                   logs={k: v[sl] for k, v in res.logs.items()},
+                   truth={k: v[sl] for k, v in res.truth.items()})
+
+
+# ----------------------------------------------------------------------------- report
+def _table_md(ours: dict, case_name: str, notes: str = "") -> str:
+    titles = {"max": "Table 3-3: Maximum of the tracking errors",
+              "mean": "Table 3-4: Average (mean of |e|) of the tracking errors",
+              "std": "Table 3-5: Standard deviation (of |e|) of the tracking errors",
+              "rmse": "Table 3-6: RMSE of the tracking errors"}
+    lines = [f"## Case `{case_name}`\n", "Cells read `ours / thesis` [deg].\n"]
+    for k, title in titles.items():
+        lines.append(f"### {title}\n")
+        lines.append("| Control strategies | Joint 1 Healthy | Joint 1 Faulty | Joint 2 Healthy | "
+                     "Joint 2 Faulty |")
+        lines.append("|---|---|---|---|---|")
+        for c in CONTROLLERS:
+            if c not in ours:
+                continue
+            cells = []
+            for j in ("joint1", "joint2"):
+                for w in ("healthy", "faulty"):
+                    o = ours[c][j][w][k]
+                    th = THESIS_TABLES[c][j][w][k]
+                    cells.append(f"{o:.4f} / {th:.4f}")
+            lines.append(f"| {THESIS_NAMES[c]} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if notes:
+        lines.append(notes + "\n")
+    return "\n".join(lines)
+
+
+def _figures(results: dict, case: Ch3Case, fig_dir: Path) -> list[str]:
+    from ..report.figures import new_figure, plot_signals, save_figure, shade_windows
+    written = []
+    t = {m: r.t for m, r in results.items()}
+    faults = [(on, case.t_end) for on in case.onsets]
+    tag = f"{case.name}"
+    # 3-6 tracking
+    fig, axes = new_figure(2, 1, title="Fig. 3-6: position tracking")
+    for j, ax in enumerate(axes):
+        series = {"reference": np.degrees(results[CONTROLLERS[0]].logs["q_d"][:, j])}
+        for m, r in results.items():
+            series[m] = np.degrees(r.y["q"][:, j])
+        plot_signals(ax, t[CONTROLLERS[0]], series, ylabel=f"q{j + 1} [deg]")
+        shade_windows(ax, faults)
+    written.append(save_figure(fig, fig_dir / f"fig3-6_tracking_{tag}.png"))
+    # 3-7 errors
+    fig, axes = new_figure(2, 1, title="Fig. 3-7: tracking errors")
+    for j, ax in enumerate(axes):
+        plot_signals(ax, t[CONTROLLERS[0]],
+                     {m: np.degrees(r.logs["z_1"][:, j]) for m, r in results.items()},
+                     ylabel=f"e{j + 1} [deg]")
+        shade_windows(ax, faults)
+    written.append(save_figure(fig, fig_dir / f"fig3-7_errors_{tag}.png"))
+    if "FTC" in results:
+        r = results["FTC"]
+        fig, axes = new_figure(2, 1, title="Fig. 3-8: fault detection (FTC)")
+        for j, ax in enumerate(axes):
+            plot_signals(ax, r.t, {f"s{j + 1}": r.logs["s"][:, j],
+                                   f"C_t{j + 1} / max": r.truth["C_t"][:, j]
+                                   / max(case.C_final[j], 1e-30)}, ylabel="switch")
+        written.append(save_figure(fig, fig_dir / f"fig3-8_detection_{tag}.png"))
+        fig, axes = new_figure(2, 1, title="Fig. 3-9: leakage identification (FTC)")
+        for j, ax in enumerate(axes):
+            plot_signals(ax, r.t, {"true C_t": r.truth["C_t"][:, j] * 1e9,
+                                   "identified": r.logs["C_hat"][:, j] * 1e9},
+                         ylabel=f"C_t{j + 1} [1e-9]")
+        written.append(save_figure(fig, fig_dir / f"fig3-9_identification_{tag}.png"))
+        fig, axes = new_figure(2, 1, title="Fig. 3-10: mismatched disturbance (FTC)")
+        for j, ax in enumerate(axes):
+            plot_signals(ax, r.t, {"true d": r.truth["d"][:, j],
+                                   "estimate": r.logs["tau_d_hat"][:, j]},
+                         ylabel=f"d{j + 1} [N m]")
+        written.append(save_figure(fig, fig_dir / f"fig3-10_mismatched_{tag}.png"))
+        fig, axes = new_figure(2, 1, title="Fig. 3-11: matched disturbance x5 (FTC)")
+        for j, ax in enumerate(axes):
+            plot_signals(ax, r.t, {"true x5": r.truth["f"][:, j] / 1e3,
+                                   "estimate": r.logs["x5_hat"][:, j] / 1e3},
+                         ylabel=f"x5_{j + 1} [kN/s]")
+        written.append(save_figure(fig, fig_dir / f"fig3-11_matched_{tag}.png"))
+        for j in range(2):
+            fig, axes = new_figure(1, 1, title=f"Fig. 3-{12 + j}: chamber pressures, "
+                                               f"cylinder {j + 1} (FTC)")
+            plot_signals(axes[0], r.t, {"P1": r.x[:, 4 + j] / 1e5, "P2": r.x[:, 6 + j] / 1e5},
+                         ylabel="[bar]")
+            shade_windows(axes[0], faults)
+            written.append(save_figure(fig, fig_dir / f"fig3-{12 + j}_pressures{j + 1}_{tag}.png"))
+    fig, axes = new_figure(2, 1, title="Fig. 3-14: control signals")
+    for j, ax in enumerate(axes):
+        plot_signals(ax, t[CONTROLLERS[0]], {m: r.u[:, j] for m, r in results.items()},
+                     ylabel=f"u{j + 1} [V]")
+    written.append(save_figure(fig, fig_dir / f"fig3-14_controls_{tag}.png"))
+    return [str(p) for p in written]
+
+
+def ranking_checks(ours: dict, tol: float = 0.05) -> dict:
+    """The thesis's ranking per statistic and joint: faulty window FTC < BC2 and
+    |FTC - BCA| <= tol BCA; healthy window |FTC - BC2| <= tol BC2 and FTC < BCA."""
+    out = {}
+    for j in ("joint1", "joint2"):
+        for k in ("max", "mean", "std", "rmse"):
+            f = {c: ours[c][j]["faulty"][k] for c in CONTROLLERS}
+            h = {c: ours[c][j]["healthy"][k] for c in CONTROLLERS}
+            out[f"{j}.{k}"] = {
+                "faulty_FTC_beats_BC2": bool(f["FTC"] < f["BC2"]),
+                "faulty_FTC_matches_BCA": bool(abs(f["FTC"] - f["BCA"]) <= tol * f["BCA"]),
+                "healthy_FTC_matches_BC2": bool(abs(h["FTC"] - h["BC2"]) <= tol * h["BC2"]),
+                "healthy_FTC_beats_BCA": bool(h["FTC"] < h["BCA"]),
+            }
+    return out
+
+
+def ratio_to_thesis(ours: dict) -> dict:
+    return {c: {j: {w: {k: ours[c][j][w][k] / THESIS_TABLES[c][j][w][k]
+                        for k in ("max", "mean", "std", "rmse")}
+                    for w in ("healthy", "faulty")} for j in ("joint1", "joint2")}
+            for c in ours}
+
+
+def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 3 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+    import hydrobs
+    from ..report.tables import write_metrics_json
+    from ..sim.result import atomic_write, jsonable
+    out_dir = Path(out_dir)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
+    robot = hydrobs.load_robot("hyq_leg")
+    t_cal = QUICK_CALIBRATION_T if quick else CALIBRATION_T
+    cases = {"quick": QUICK_CASE} if quick else dict(CASES)
+    calibrations: dict = {}
+
+    def thresholds(case):
+        key = repr(sorted(case.plant_options.items()))
+        if key not in calibrations:
+            rho, cal = calibrate_thresholds(robot, t_end=t_cal, progress=progress,
+                                            plant_options=case.plant_options)
+            cal_run = cal.pop("run")
+            tag = "" if not case.plant_options else "_" + case.name
+            _decimate(cal_run, 10).save(out_dir / "runs" / f"ch3_calibration{tag}.npz")
+            calibrations[key] = (rho, cal)
+        return calibrations[key]
+
+    doc_cases, md = {}, ["# Chapter 3: active fault-tolerant control of the hydraulic HyQ leg\n",
+                         f"Plant RK4 step {DT_PLANT:g} s, controller period {DT_CTRL:g} s. "
+                         f"Thresholds: {RHO_MARGIN} x the healthy peak of |x5_hat| after "
+                         f"{T_ARM:g} s of a {t_cal:g} s healthy run.\n"]
+    figures = []
+    for cname, case in cases.items():
+        rho, cal = thresholds(case)
+        results = run_case(robot, case, rho, progress=progress,
+                           plant_options=case.plant_options)
+        for mode, res in results.items():
+            _decimate(res, 10).save(out_dir / "runs" / f"ch3_{cname}_{mode}.npz")
+        ours, signed = case_metrics(results, case)
+        faults = fault_report(results["FTC"], case)
+        thesis = {c: THESIS_TABLES[c] for c in CONTROLLERS} if case.thesis else {}
+        doc_cases[cname] = {
+            "controllers": ours, "thesis": thesis,
+            "extra": {"t_end_s": case.t_end, "fault_onsets_s": list(case.onsets),
+                      "windows_s": {k: list(v) for k, v in case.windows.items()},
+                      "std_of_signed_error_deg": signed, "fault_detection": faults,
+                      "ranking": ranking_checks(ours), "ratio_to_thesis": ratio_to_thesis(ours),
+                      "thresholds": cal, "plant_options": case.plant_options,
+                      "dt_plant_s": DT_PLANT, "dt_ctrl_s": DT_CTRL,
+                      "counters": {m: r.counters for m, r in results.items()}},
+        }
+        note = ("Thesis values are for the 100 s table run; this quick run only checks the "
+                "pipeline." if cname == "quick" else "")
+        if cname == "tables_no_joint_friction":
+            note = ("Named variant (not the thesis's setup): the table run without the joint "
+                    "friction of Table 3-1, to show which modelling difference sets the knee's "
+                    "gap to the thesis.")
+        if cname != "figures":
+            md.append(_table_md(ours, cname, note))
+        dd = faults["detection_delay_s"]
+        md.append(f"Case `{cname}`: thresholds rho = {np.round(rho, 1).tolist()} N/s; detection "
+                  f"delays {dd} s; false alarms before onset "
+                  f"{faults['false_alarm']}; identification max relative error in the faulty "
+                  f"window {np.round(faults['identification']['max_rel_error'], 3).tolist()}.\n")
+        if cname in ("figures", "quick"):
+            figures += _figures(results, case, out_dir / "figures")
+        del results
+    doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
+                                       "extra": control_authority(robot)})
+    doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases)
+    text = "\n".join(md)
+    atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
+    return doc
+
+
+CHAPTER = Chapter(id="ch3", title="Chapter 3: active fault-tolerant backstepping control of the "
+                  "hydraulic HyQ leg (internal-leakage faults)", run=run_chapter,
+                  description="FTC vs BC2 vs BCA, Tables 3-3..3-6, Figs. 3-6..3-14")
