@@ -96,7 +96,6 @@ import numpy as np
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError
 from ..sim.interfaces import Controller
-from ..estimation.contact_force import contact_force
 from ..estimation.matched_disturbance import MatchedState, matched_disturbance_step
 from .admittance_filter import AdmittanceFilter, AdmittanceParams, AdmittanceState
 
@@ -165,8 +164,14 @@ class AdmittanceControllerParams:
     dt : float
         controller period [s].
     observer_substeps : int
-        explicit-Euler sub-steps of the mismatched observer per controller period (measurement
-        and load-cell force held); 1 = plain Euler at the controller rate.
+        explicit-Euler sub-steps of the mismatched observer per controller period (load-cell
+        force held); 1 = plain Euler at the controller rate.
+    observer_hold : str
+        measured angle inside the sub-steps: "foh" (linear extrapolation from the last two
+        samples, default) or "zoh" (held); see :mod:`hydrobs.estimation.esmo_force`.
+    alpha2_dot : str
+        "observer" (default): alpha2' along the observer's own right-hand side; "model": along
+        the nominal model with x2_hat' = F1 + F2 F + x4_hat and x4_hat' = 0.
     admittance_method : str
         admittance-filter discretization, "zoh" (exact for the held force) or "euler".
     derivative_step : float
@@ -188,6 +193,7 @@ class AdmittanceControllerParams:
     admittance_method: str = "zoh"
     derivative_step: float = 1e-5
     alpha2_dot: str = "observer"
+    observer_hold: str = "foh"
 
     def __post_init__(self) -> None:
         if self.alpha2_dot not in ALPHA2_DOT_MODES:
@@ -238,11 +244,13 @@ class AdmittanceControllerParams:
         return cls(observer="eso", load_cells=False, **kw)
 
     @classmethod
-    def by_name(cls, name: str, **kw) -> "AdmittanceControllerParams":
+    def by_name(cls, config: str, **kw) -> "AdmittanceControllerParams":
+        """The configuration ``config`` ("Proposed", "ESOLCC", "ESOC"); keywords override
+        (``name=`` relabels it)."""
         table = {"Proposed": cls.proposed, "ESOLCC": cls.esolcc, "ESOC": cls.esoc}
-        if name not in table:
-            raise ParameterError(f"controller {name!r} is not one of {list(table)}")
-        return table[name](**kw)
+        if config not in table:
+            raise ParameterError(f"controller {config!r} is not one of {list(table)}")
+        return table[config](**kw)
 
     def as_dict(self) -> dict:
         return {"name": self.name, "observer": self.observer, "load_cells": self.load_cells,
@@ -251,7 +259,8 @@ class AdmittanceControllerParams:
                 "gains": {"k1": self.gains.k1, "k2": self.gains.k2, "k3": self.gains.k3},
                 "dt": self.dt, "observer_substeps": self.observer_substeps,
                 "admittance_method": self.admittance_method,
-                "derivative_step": self.derivative_step, "alpha2_dot": self.alpha2_dot}
+                "derivative_step": self.derivative_step, "alpha2_dot": self.alpha2_dot,
+                "observer_hold": self.observer_hold}
 
 
 # ------------------------------------------------------------------------------ references
@@ -334,6 +343,32 @@ class PiecewiseLinearReference:
 
 
 # ------------------------------------------------------------------------------ pure laws
+def _solve(A, b):
+    """A^-1 b; closed form for 2x2 (the leg's hot path), LAPACK otherwise."""
+    if A.shape == (2, 2):
+        a, c, d, e = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+        det = a * e - c * d
+        return np.array([(e * b[0] - c * b[1]) / det, (a * b[1] - d * b[0]) / det])
+    return np.linalg.solve(A, b)
+
+
+def _actuator_jacobian(actuators, q):
+    """Diagonal entries of J_a at q (the mounting's closed form, no validation)."""
+    J = np.asarray(actuators.mounting.jacobian(q), dtype=float)
+    return np.diag(J).copy() if J.ndim == 2 else J
+
+
+def _f1_f2(actuators, q, Ja, v_hat, P1, P2, u):
+    """(f1, f2) of eq. 4.4 through the actuator engineer's pure ``control_terms``."""
+    from ..actuators.hydraulics import control_terms
+    V1, V2 = actuators.volumes(q)
+    f1, f2, _ = control_terms(u, P1, P2, Ja * v_hat, V1, V2, actuators.A1, actuators.A2,
+                              actuators.beta_e, actuators.k, actuators.P_s, actuators.P_r,
+                              np.asarray(actuators.C0, dtype=float))
+    return f1, f2
+
+
+
 class InnerLoop(NamedTuple):
     """Signals of eq. 4.15 at one sample (alpha2 without the measured-friction term)."""
 
@@ -359,11 +394,12 @@ def inner_loop(robot, actuators, adm: AdmittanceParams, gains: BacksteppingGains
     p = robot.task_pose(q)
     Jdv = robot.task_jacobian_dot_v(q, v_hat)
     nle = robot.nle(q, v_hat)
-    Ja = actuators.jacobian(q)
-    # eq. 4.12: F_c_hat = J^-T M x4_hat (estimation engineer's core)
-    F_c_hat = contact_force(J, M, x4_hat)
+    Ja = _actuator_jacobian(actuators, q)
+    # eq. 4.12: F_c_hat = J^-T M x4_hat (the estimation engineer's contact_force computes the
+    # same with rank checks; a test proves them equal; this is the hot path)
+    F_c_hat = _solve(J.T, M @ x4_hat)
     # eq. 4.13-4.14
-    e_dd = np.linalg.solve(adm.M_d, F_c_hat - adm.C_d @ e_d_dot - adm.K_d @ e_d)
+    e_dd = _solve(adm.M_d, F_c_hat - adm.C_d @ e_d_dot - adm.K_d @ e_d)
     p_d, p_d_dot, p_d_ddot = reference(t)
     p_c = p_d + e_d
     p_c_dot = p_d_dot + e_d_dot
@@ -374,7 +410,7 @@ def inner_loop(robot, actuators, adm: AdmittanceParams, gains: BacksteppingGains
     alpha1 = p_c_dot - gains.k1 * z1
     z2 = p_dot_hat - alpha1
     alpha1_dot = p_c_ddot - gains.k1 * (p_dot_hat - p_c_dot)
-    q_ddot_c = np.linalg.solve(J, alpha1_dot - gains.k2 * z2 - Jdv)
+    q_ddot_c = _solve(J, alpha1_dot - gains.k2 * z2 - Jdv)
     tau_c = M @ (q_ddot_c - x4_hat) + nle
     alpha2_model = tau_c / Ja          # J_a diagonal: J_a^-T tau = tau / diag(J_a)
     return InnerLoop(alpha2_model, p, p_dot_hat, p_c, p_c_dot, p_c_ddot, z1, z2, alpha1,
@@ -397,7 +433,7 @@ def alpha2_directional_derivative(robot, actuators, adm, gains, reference, t, st
 def valve_command(numerator, q, v_hat, P1, P2, actuators):
     """u = numerator / f1(x1) with f1 evaluated on the valve branch of sgn(numerator)
     (f1 > 0 on both branches, so sgn u = sgn numerator); also returns f1 and f2(x1, x2_hat)."""
-    f1, f2, _ = actuators.control_terms(q, v_hat, P1, P2, numerator)
+    f1, f2 = _f1_f2(actuators, q, _actuator_jacobian(actuators, q), v_hat, P1, P2, numerator)
     f1_safe = np.maximum(f1, 1e-12 * np.max(np.abs(f1)) + 1e-30)
     return numerator / f1_safe, f1, f2
 
@@ -435,7 +471,8 @@ class AdmittanceController(Controller):
         self.filter = AdmittanceFilter(params.admittance, params.dt, params.admittance_method)
         self.observer = ForceChannelObserver(
             robot, actuators, law=params.observer, omega=params.omega_e1, dt=params.dt,
-            eta=params.eta, eps=params.eps, substeps=params.observer_substeps)
+            eta=params.eta, eps=params.eps, substeps=params.observer_substeps,
+            hold=params.observer_hold)
         self._u_max = np.asarray(actuators.u_max, dtype=float)
         self._md = None
         self._adm = None
@@ -469,13 +506,19 @@ class AdmittanceController(Controller):
         obs = self.observer
         v_hat = obs.v_hat.copy()
         x4_hat = obs.x4_hat.copy()
+        if not (np.all(np.isfinite(v_hat)) and np.all(np.isfinite(x4_hat))
+                and np.all(np.isfinite(self._md.x5_hat))):
+            # an observer has diverged: a non-finite input makes the simulator stop with a
+            # controller divergence carrying the partial result
+            return np.full(self.n, np.nan), {}
         adm = self._adm
         il = inner_loop(self.robot, self.actuators, p.admittance, p.gains, self.reference, t,
                         q, v_hat, x4_hat, adm.e_d, adm.e_d_dot)
         alpha2 = friction_meas + il.alpha2_model
         z3 = x3 - alpha2
         # derivative of alpha2 along the controller state
-        tau_drive = self.actuators.jacobian(q) * F
+        Ja = _actuator_jacobian(self.actuators, q)
+        tau_drive = Ja * F
         if p.alpha2_dot == "observer":
             d_obs = obs.deriv(q, tau_drive)
             v_dot, x4_dot = d_obs.x2_hat, d_obs.x4_hat
@@ -490,16 +533,18 @@ class AdmittanceController(Controller):
         x3_hat, x5_hat = self._md
         num = -x5_hat + alpha2_dot - p.gains.k3 * z3
         # u = (f2 - x5_hat + alpha2_dot - k3 z3) / f1: f2 first (independent of the branch)
-        _, f2, _ = self.actuators.control_terms(q, v_hat, P1, P2, np.ones(self.n))
+        _, f2 = _f1_f2(self.actuators, q, Ja, v_hat, P1, P2, np.ones(self.n))
         num = num + f2
         if not np.all(np.isfinite(num)):
             # the law has broken down (e.g. a singular J): hand the simulator a non-finite
             # input, which it reports as a controller divergence with the partial result
             return np.full(self.n, np.nan), {}
-        u_raw, f1, _ = valve_command(num, q, v_hat, P1, P2, self.actuators)
+        f1, _ = _f1_f2(self.actuators, q, Ja, v_hat, P1, P2, num)
+        f1 = np.maximum(f1, 1e-30)
+        u_raw = num / f1
         u = np.clip(u_raw, -self._u_max, self._u_max)
         # ---- advance the states over [t_k, t_k+1) ----
-        f1_u, _, _ = self.actuators.control_terms(q, v_hat, P1, P2, u)
+        f1_u = f1           # clipping keeps the sign, so the branch (and f1) is the same
         a_known = f1_u * u - f2
         self._md = matched_disturbance_step(self._md, x3, a_known, p.omega_e2, p.dt, "euler")
         obs.update(q, tau_drive)

@@ -26,9 +26,15 @@ which this class drives.
 Contact force (eq. 4.12): ``F_c_hat = J(x1)^-T M(x1) x4_hat``.
 
 Discretization: explicit Euler at ``dt / substeps`` with ``substeps`` sub-steps per controller
-period; the measurement ``q`` and the torque ``tau`` are held over the period, the known
-acceleration is re-evaluated at every sub-step with the current ``x2_hat`` (``substeps = 1`` is
-plain Euler at the controller rate). Why sub-steps exist: in its boundary layer
+period; the torque ``tau`` is held over the period, the known acceleration is re-evaluated at
+every sub-step with the current ``x2_hat`` (``substeps = 1`` is plain Euler at the controller
+rate). The measured angle inside the period is, with ``hold="foh"`` (default), extrapolated
+linearly from the last two samples, ``y_i = q_k + (i/N)(q_k - q_{k-1})``; with ``hold="zoh"``
+it is held. Why it matters: a high-gain observer sub-stepped on a *held* angle tracks the
+staircase, and read at the same phase of every period its estimates carry a bias
+proportional to the velocity (seen at omega = 1500: about 2.5 N of contact-force error at
+0.1 rad/s with load cells); the extrapolation removes the ramp part of it. Plain Euler at the
+controller rate (N = 1) tracks a ramp without bias and needs no hold. Why sub-steps exist: in its boundary layer
 (``||e|| < eps``) the smoothed ESMO is the linear observer with gains
 ``(eta/eps, 2 w eta/eps, w^2 eta/eps)``; with eta/eps = 1000 and w = 1500 (chapter 4, case 2)
 its poles are -793 and -103 +- 1681j, and explicit Euler is unstable for
@@ -65,6 +71,9 @@ __all__ = ["ForceChannelState", "ForceChannelObserver", "esmo_linearized_matrix"
 
 #: observer laws offered on the force channel
 LAWS = ("esmo", "eso")
+#: how the measured angle is extended over the sub-steps of one period: held ("zoh") or
+#: extrapolated linearly from the last two samples ("foh")
+HOLDS = ("zoh", "foh")
 
 
 class ForceChannelState(NamedTuple):
@@ -99,7 +108,7 @@ class ForceChannelObserver:
     """
 
     def __init__(self, robot, actuators, law: str, omega: float, dt: float, eta: float = 1.0,
-                 eps: float = 1e-3, substeps: int = 1) -> None:
+                 eps: float = 1e-3, substeps: int = 1, hold: str = "foh") -> None:
         if law not in LAWS:
             raise ParameterError(f"law = {law!r} is not valid: choose one of {list(LAWS)}")
         self.robot = robot
@@ -112,6 +121,10 @@ class ForceChannelObserver:
         if not isinstance(substeps, int) or substeps < 1:
             raise ParameterError(f"substeps = {substeps!r} must be an integer >= 1")
         self.substeps = substeps
+        if hold not in HOLDS:
+            raise ParameterError(f"hold = {hold!r} is not valid: choose one of {list(HOLDS)}")
+        self.hold = hold
+        self._q_prev = None
         self.n = robot.nv
         self.state: ForceChannelState | None = None
         if law == "esmo":
@@ -155,6 +168,7 @@ class ForceChannelObserver:
         v0 = np.zeros(n) if v0 is None else as_vector("v0", v0, n)
         x40 = np.zeros(n) if x40 is None else as_vector("x40", x40, n)
         self.state = ForceChannelState(q0.copy(), v0.copy(), x40.copy())
+        self._q_prev = q0.copy()
 
     @property
     def v_hat(self) -> np.ndarray:
@@ -192,12 +206,20 @@ class ForceChannelObserver:
         """Advance one controller period (explicit Euler, ``substeps`` sub-steps)."""
         if self.state is None:
             raise RuntimeError("ForceChannelObserver: call reset(q0) before update()")
-        h = self.dt / self.substeps
+        ns = self.substeps
+        h = self.dt / ns
         st = self.state
-        for _ in range(self.substeps):
-            a = self.robot.forward_dynamics(q, st.x2_hat, tau)
-            st = self._core_step(st, q, a, h)
+        q = np.asarray(q, dtype=float)
+        slope = (q - self._q_prev) / ns if (self.hold == "foh" and ns > 1) else 0.0 * q
+        for i in range(ns):
+            y = q + i * slope
+            if not np.all(np.isfinite(st.x2_hat)):
+                # diverged: keep the non-finite state so the caller can stop the run
+                break
+            a = self.robot.forward_dynamics(y, st.x2_hat, tau)
+            st = self._core_step(st, y, a, h)
         self.state = st
+        self._q_prev = q.copy()
         return st
 
     def contact_force(self, q) -> np.ndarray:

@@ -92,8 +92,15 @@ CASE2_Y = (-0.595, -0.595, -0.655)
 CASE2_T_END = 8.0
 #: width of the C^2 blends that round the reference's kinks [s] [A]
 CASE2_BLEND = 0.1
+#: start of case 2's second window [s]: after the start-up transient of the matched observer
+#: (x5_hat starts at 0 while the leakage of eq. 4.21 acts from t = 0)
+CASE2_SETTLE = 0.5
 CASE2_OMEGA = 1500.0
-CASE2_SUBSTEPS = 20
+CASE2_SUBSTEPS = 4
+#: case 2 controller period [s] [A]: 5 kHz (1 kHz is unstable with 1500 rad/s observers)
+CASE2_DT_CTRL = 2e-4
+#: case 1 controller period [s] [A]
+CASE1_DT_CTRL = 1e-3
 #: thesis controllers and the named variant
 CONTROLLERS = ("Proposed", "ESOLCC", "ESOC")
 VARIANTS = {"Proposed-eta5": {"base": "Proposed", "eta": 5.0, "substeps_min": 10}}
@@ -140,8 +147,10 @@ class Ch4Case:
     wall: object = None
     omega_e1: float = 20.0
     substeps: int = 1
+    dt_ctrl: float = CASE1_DT_CTRL
     steps: tuple = ()                 # (time, height [N], axis index) of force steps
     controller_overrides: dict = field(default_factory=dict)
+    extra_windows: tuple = ()          # further (t0, t1) windows for the tables
     meta: dict = field(default_factory=dict)
 
 
@@ -176,11 +185,14 @@ def build_case(name: str, *, quick: bool = False) -> Ch4Case:
         t_contact = times[1] + (times[2] - times[1]) * (CASE2_Y[0] - WALL_Y) / (
             CASE2_Y[0] - CASE2_Y[2])
         return Ch4Case(name=name, t_end=t_end, reference=ref, window=(0.0, t_end), axes=("y",),
+                       extra_windows=((CASE2_SETTLE if not quick else 0.1, t_end),),
                        wall=wall, omega_e1=CASE2_OMEGA, substeps=CASE2_SUBSTEPS,
+                       dt_ctrl=CASE2_DT_CTRL,
                        meta={"reference_times": list(times), "reference_y": list(CASE2_Y),
                              "wall_y": WALL_Y, "wall_stiffness": WALL_STIFFNESS,
                              "reference_reaches_wall_at": t_contact, "C_l": C_L,
                              "omega_e1": CASE2_OMEGA, "observer_substeps": CASE2_SUBSTEPS,
+                             "dt_ctrl": CASE2_DT_CTRL, "blend_s": CASE2_BLEND,
                              "quick": quick})
     raise ValueError(f"unknown chapter-4 case {name!r}: choose 'case1', 'case1m' or 'case2'")
 
@@ -222,9 +234,10 @@ def controller_params(case: Ch4Case, cname: str) -> AdmittanceControllerParams:
     if cname in VARIANTS:
         v = VARIANTS[cname]
         return AdmittanceControllerParams.by_name(
-            v["base"], name=cname, omega_e1=case.omega_e1, eta=v["eta"],
-            observer_substeps=max(case.substeps, v["substeps_min"]))
-    return AdmittanceControllerParams.by_name(cname, omega_e1=case.omega_e1,
+            v["base"], name=cname, omega_e1=case.omega_e1, eta=v["eta"], dt=case.dt_ctrl,
+            observer_substeps=max(case.substeps, v["substeps_min"]),
+            **case.controller_overrides)
+    return AdmittanceControllerParams.by_name(cname, omega_e1=case.omega_e1, dt=case.dt_ctrl,
                                               observer_substeps=case.substeps,
                                               **case.controller_overrides)
 
@@ -241,7 +254,7 @@ def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
     x0 = initial_state(robot, actuators, case.reference(0.0)[0])
     try:
         return hydrobs.simulate(plant, ctrl, t_end=case.t_end if t_end is None else t_end,
-                                dt_plant=1e-4, dt_ctrl=1e-3, x0=x0, progress=progress,
+                                dt_plant=1e-4, dt_ctrl=case.dt_ctrl, x0=x0, progress=progress,
                                 name=f"ch4 {case.name} {cname}")
     except SimulationDivergedError as exc:
         return exc.partial_result
@@ -253,10 +266,12 @@ def true_contact_force(res) -> np.ndarray:
     return np.asarray(res.truth["F_ext"], dtype=float)
 
 
-def ideal_deflection(res, admittance: AdmittanceParams | None = None, dt: float = 1e-3):
+def ideal_deflection(res, admittance: AdmittanceParams | None = None, dt: float | None = None):
     """e_ideal: the admittance filter (same discretization as the controllers) driven by the
     TRUE contact force at the controller samples, (N, 2) [m]."""
     adm = admittance or AdmittanceParams.thesis()
+    if dt is None:
+        dt = float(np.round(res.t[1] - res.t[0], 12))
     filt = AdmittanceFilter(adm, dt, "zoh")
     F = true_contact_force(res)
     s = filt.initial_state()
@@ -285,16 +300,23 @@ def _signal_name(axis: str, kind: str) -> str:
     return f"p_{axis} - p_c" if kind == "inner" else f"p_{axis} - p_ideal"
 
 
+def _windows(case: Ch4Case):
+    return (case.window,) + tuple(case.extra_windows)
+
+
+def _win_name(w) -> str:
+    return f"{w[0]:g}-{w[1]:g} s"
+
+
 def case_metrics(case: Ch4Case, res) -> dict:
     """{signal: {window: stats}} for both errors on the case's axes (mm)."""
     errs = error_signals(res)
-    win_name = f"{case.window[0]:g}-{case.window[1]:g} s"
     out = {}
     for kind in ("admittance", "inner"):
         for axis in case.axes:
             j = "xy".index(axis)
-            out[_signal_name(axis, kind)] = {win_name: _stats_mm(res.t, errs[kind][:, j],
-                                                                 case.window)}
+            out[_signal_name(axis, kind)] = {
+                _win_name(w): _stats_mm(res.t, errs[kind][:, j], w) for w in _windows(case)}
     return out
 
 
@@ -302,14 +324,14 @@ def thesis_block(case: Ch4Case) -> dict:
     """The thesis's values beside both of our error signals (which one they fit is decided
     in the notes)."""
     table = THESIS_TABLE_4_3 if case.name.startswith("case1") else THESIS_TABLE_4_4
-    win_name = f"{case.window[0]:g}-{case.window[1]:g} s"
     out = {}
     for cname, axes in table.items():
         out[cname] = {}
         for axis, (mx, mu, sd) in axes.items():
             leaf = {"max": mx, "mean": mu, "std": sd, "rmse": None, "unit": "mm"}
             for kind in ("admittance", "inner"):
-                out[cname][_signal_name(axis, kind)] = {win_name: dict(leaf)}
+                out[cname][_signal_name(axis, kind)] = {_win_name(w): dict(leaf)
+                                                        for w in _windows(case)}
     return out
 
 
@@ -373,34 +395,40 @@ def steady_deflection_check(case: Ch4Case, res, settle: float = 3.0) -> dict | N
             "difference_mm": ((dev - expected) / MM).tolist()}
 
 
-def discrete_stability_report(dt: float = 1e-3) -> dict:
-    """Spectral radii of the explicit-Euler error dynamics of the observers of both cases."""
+def discrete_stability_report() -> dict:
+    """Spectral radii of the explicit-Euler error dynamics of the observers, per period, at
+    1 kHz (plain Euler) and at the case-2 setting (CASE2_DT_CTRL with CASE2_SUBSTEPS
+    sub-steps); the ESMO entries are its boundary-layer linearization (eta = 1, eps = 1e-3).
+    Closed-loop finding (simulation, not this linear analysis): at 1 kHz the loop with
+    1500 rad/s observers is unstable (ESOLCC diverges from the start for omega >= 1200; stable
+    at 900), which is why case 2 runs its controllers at 5 kHz."""
     from ..estimation.discretization import spectral_radius, transition_matrix
     from ..estimation.eso import eso_error_matrix
     from ..estimation.esmo_force import esmo_linearized_matrix
     from ..estimation.matched_disturbance import matched_error_matrix
+
+    def rho(A, dt, ns):
+        return spectral_radius(np.linalg.matrix_power(transition_matrix(A, dt / ns, "euler"),
+                                                      ns))
     rep = {}
     for w in (20.0, CASE2_OMEGA):
         A_eso = eso_error_matrix(w)
         A_esmo = esmo_linearized_matrix(w, 1.0, 1e-3)
-        ent = {"ESO_poles": np.linalg.eigvals(A_eso).round(3).tolist(),
-               "ESMO_boundary_layer_poles": [complex(z) for z in
-                                             np.linalg.eigvals(A_esmo).round(3)]}
-        for ns in (1, CASE2_SUBSTEPS):
-            h = dt / ns
-            ent[f"ESO_rho_euler_{ns}sub"] = spectral_radius(np.linalg.matrix_power(
-                transition_matrix(A_eso, h, "euler"), ns))
-            ent[f"ESMO_rho_euler_{ns}sub"] = spectral_radius(np.linalg.matrix_power(
-                transition_matrix(A_esmo, h, "euler"), ns))
-        rep[f"omega_{w:g}"] = ent
-    rep["matched_omega_200_rho_euler"] = spectral_radius(transition_matrix(
-        matched_error_matrix(200.0), dt, "euler"))
-    lam = np.linalg.eigvals(esmo_linearized_matrix(CASE2_OMEGA, 1.0, 1e-3))
-    rep["ESMO_1500_max_stable_euler_dt_s"] = float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))
-    return {k: (v if not isinstance(v, dict) else
-                {kk: ([str(z) for z in vv] if isinstance(vv, list) and vv and
-                      isinstance(vv[0], complex) else vv) for kk, vv in v.items()})
-            for k, v in rep.items()}
+        lam = np.linalg.eigvals(A_esmo)
+        rep[f"omega_{w:g}"] = {
+            "ESO_poles": [float(x) for x in np.linalg.eigvals(A_eso).real.round(3)],
+            "ESMO_boundary_layer_poles": [f"{z.real:.2f}{z.imag:+.2f}j" for z in lam],
+            "ESMO_max_stable_euler_step_s": float(np.min(-2.0 * lam.real / np.abs(lam) ** 2)),
+            "ESO_rho_euler_1sub": rho(A_eso, 1e-3, 1),
+            "ESMO_rho_euler_1sub": rho(A_esmo, 1e-3, 1),
+            "ESO_rho_case2_setting": rho(A_eso, CASE2_DT_CTRL, CASE2_SUBSTEPS),
+            "ESMO_rho_case2_setting": rho(A_esmo, CASE2_DT_CTRL, CASE2_SUBSTEPS),
+        }
+    rep["matched_omega_200_rho_euler_1kHz"] = spectral_radius(transition_matrix(
+        matched_error_matrix(200.0), 1e-3, "euler"))
+    rep["case2_setting"] = {"dt_ctrl_s": CASE2_DT_CTRL, "substeps": CASE2_SUBSTEPS,
+                            "observer_step_s": CASE2_DT_CTRL / CASE2_SUBSTEPS}
+    return rep
 
 
 # ------------------------------------------------------------------------------- chapter
@@ -409,9 +437,10 @@ def _slug(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", s).strip("_").lower()
 
 
-def ranking(metrics: dict, signal_kind: str, axes, controllers=CONTROLLERS) -> dict:
+def ranking(metrics: dict, signal_kind: str, axes, controllers=CONTROLLERS,
+            window: str | None = None) -> dict:
     """Per axis: the controllers ordered by max error, and whether the thesis's ranking
-    (Proposed smallest, ESOC largest) holds."""
+    (the first of ``controllers``, the proposed one, smallest; ESOC largest) holds."""
     out = {}
     for axis in axes:
         sig = _signal_name(axis, signal_kind)
@@ -419,11 +448,24 @@ def ranking(metrics: dict, signal_kind: str, axes, controllers=CONTROLLERS) -> d
         for c in controllers:
             body = metrics.get(c, {}).get(sig)
             if body:
-                vals[c] = next(iter(body.values()))["max"]
+                vals[c] = (body[window] if window else next(iter(body.values())))["max"]
         order = sorted(vals, key=vals.get)
-        out[axis] = {"order_by_max": order,
-                     "thesis_ranking_holds": bool(len(order) == 3 and order[0] == "Proposed"
+        out[axis] = {"order_by_max": order, "max_mm": vals,
+                     "thesis_ranking_holds": bool(len(order) == 3 and order[0] == controllers[0]
                                                   and order[-1] == "ESOC")}
+    return out
+
+
+def _rankings(case: Ch4Case, metrics: dict) -> dict:
+    """"<error> | <controller set> | <window>" -> per-axis ranking by max."""
+    out = {}
+    for w in _windows(case):
+        wn = _win_name(w)
+        for kind, label in (("admittance", "p - p_ideal"), ("inner", "p - p_c")):
+            for sname, ctrls in (("thesis controllers", CONTROLLERS),
+                                 ("Proposed-eta5 as the proposed",
+                                  ("Proposed-eta5", "ESOLCC", "ESOC"))):
+                out[f"{label} | {sname} | {wn}"] = ranking(metrics, kind, case.axes, ctrls, wn)
     return out
 
 
@@ -456,15 +498,14 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
         metrics = {c: case_metrics(case, r) for c, r in ok.items()}
         body = {
             "controllers": metrics,
-            "thesis": thesis_block(case),
+            "thesis": {} if quick else thesis_block(case),
             "extra": {
                 "status": status,
                 "diverged_at_s": {c: float(r.t[-1]) for c, r in runs.items()
                                   if r.status != "completed"},
                 "force_estimation": {c: force_estimation_report(case, r) for c, r in ok.items()},
                 "steady_deflection": {c: steady_deflection_check(case, r) for c, r in ok.items()},
-                "ranking_admittance_error": ranking(metrics, "admittance", case.axes),
-                "ranking_inner_error": ranking(metrics, "inner", case.axes),
+                "rankings": _rankings(case, metrics),
                 "saturated_entries": {c: r.counters.get("saturated_entries")
                                       for c, r in runs.items()},
                 "setup": case.meta,
@@ -508,12 +549,16 @@ def _notes(cname: str, case: Ch4Case, body: dict) -> str:
     lines.append(f"Statuses: {ex['status']}" + (f"; diverged at {ex['diverged_at_s']} s"
                                                 if ex["diverged_at_s"] else ""))
     lines.append("")
-    for kind, key in (("p - p_ideal", "ranking_admittance_error"),
-                      ("p - p_c", "ranking_inner_error")):
-        rk = ex[key]
-        lines.append(f"Ranking by max of {kind}: " + "; ".join(
-            f"{a}: {' < '.join(v['order_by_max'])} (thesis ranking "
-            f"{'holds' if v['thesis_ranking_holds'] else 'does not hold'})" for a, v in rk.items()))
+    if case.meta.get("quick"):
+        lines.append("Quick mode: horizons compressed, the thesis's values are not shown.")
+    lines.append("Ranking by the maximum error (smallest first; the thesis: proposed smallest, "
+                 "ESOC largest):")
+    lines.append("")
+    for key, rk in ex["rankings"].items():
+        lines.append(f"- {key}: " + "; ".join(
+            f"{a}: {' < '.join(v['order_by_max'])} "
+            f"({'holds' if v['thesis_ranking_holds'] else 'does not hold'})"
+            for a, v in rk.items()))
     lines.append("")
     lines.append("Contact-force estimation error (RMS / peak [N], time to 5 % after each step [s]):")
     lines.append("")
@@ -523,7 +568,7 @@ def _notes(cname: str, case: Ch4Case, body: dict) -> str:
             if not isinstance(v, dict):
                 continue
             s = f"{a}: {v['rms_N']:.3g} / {v['peak_N']:.3g}"
-            t5 = [f"{k[12:]}: {'never' if vv is None else f'{vv:.3g}'}" for k, vv in v.items()
+            t5 = [f"{k[9:]}: {'never' if vv is None else f'{vv:.3g}'}" for k, vv in v.items()
                   if k.startswith("t5_after_")]
             if t5:
                 s += " (" + ", ".join(t5) + ")"
