@@ -92,6 +92,7 @@ from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
 from ..sim.interfaces import Plant
+from ._hydraulic_leg_codegen import TRUTH_LAYOUT, build_fast_paths
 
 _sqrt = math.sqrt
 _sin = math.sin
@@ -122,7 +123,7 @@ def _four_floats(w) -> tuple[float, float, float, float]:
 def _friction_pair(name: str, value):
     """None, one friction law (used for both joints) or two of them -> two scalar callables."""
     if value is None:
-        return (None, None), None
+        return (None, None), None, (None, None)
     laws = tuple(value) if isinstance(value, (tuple, list)) else (value, value)
     if len(laws) != 2:
         raise ParameterError(f"{name} must be one friction law or two (one per joint), got "
@@ -137,7 +138,7 @@ def _friction_pair(name: str, value):
                                  f"TanhViscousFriction or SimscapeFriction")
         fns.append(law.force_scalar)
     desc = [law.to_dict() if hasattr(law, "to_dict") else repr(law) for law in laws]
-    return tuple(fns), desc
+    return tuple(fns), desc, laws
 
 
 @dataclass(frozen=True)
@@ -337,23 +338,27 @@ class HydraulicLeg(Plant):
         self._beta = act.beta_e
         self._C0 = tuple(act.C0)
 
-        self._cf, cf_desc = _friction_pair("cylinder_friction", cylinder_friction)
-        self._jf, jf_desc = _friction_pair("joint_friction", joint_friction)
+        self._cf, cf_desc, self._cf_laws = _friction_pair("cylinder_friction", cylinder_friction)
+        self._jf, jf_desc, self._jf_laws = _friction_pair("joint_friction", joint_friction)
 
         # foot force
         self._Fd_fn, self._Fd_const = None, (0.0, 0.0)
+        self._Fd_raw, self._Fd_native = None, False
         if foot_force is not None:
             if callable(foot_force):
                 self._check_vec2("foot_force(0)", foot_force(0.0))
+                self._Fd_raw = foot_force
                 if isinstance(foot_force, FootLoad):
                     self._Fd_fn = foot_force
+                    self._Fd_native = True
                 else:   # user callables may return arrays: hand the hot path two floats
                     self._Fd_fn = lambda t, _f=foot_force: _two_floats(_f(t))
             else:
                 f = as_vector("foot_force", foot_force, 2)
                 self._Fd_const = (float(f[0]), float(f[1]))
         # matched disturbance
-        self._w_fn = None
+        self._w_fn = self._w_raw = None
+        self._w_native = type(matched_disturbance) is MatchedDisturbance
         if matched_disturbance is not None:
             if not callable(matched_disturbance):
                 raise ParameterError("matched_disturbance must be a callable t -> (w1, w2), each "
@@ -365,6 +370,7 @@ class HydraulicLeg(Plant):
             if not np.all(np.isfinite(w)):
                 raise NonFiniteError("matched_disturbance(0) is not finite")
             self._w_fn = lambda t, _f=matched_disturbance: _four_floats(_f(t))
+            self._w_raw = matched_disturbance
         # leakage
         self._lk = self._leakage(leakage)
         # contact
@@ -405,6 +411,25 @@ class HydraulicLeg(Plant):
                       (None if contact is None else repr(contact)),
                       "end_stops": bool(end_stops), "clamp_pressures": self.clamp_pressures,
                       "pressure_limits": [lo, hi]}
+        self._q_safe = self._safe_joint_box()
+
+        # the generated hot path (see _hydraulic_leg_codegen.py): replaces the reference
+        # deriv_floats on this instance unless a subclass overrides deriv_floats
+        fast_d, fast_t, self._fast_src = build_fast_paths(self._fast_params())
+        self._truth_floats = fast_t
+        if type(self).deriv_floats is HydraulicLeg.deriv_floats:
+            self.deriv_floats = fast_d
+
+    def _fast_params(self) -> dict:
+        """The plant's parameters for the code generator (one dict of plain values)."""
+        return {"umax": self._umax, "mc": self._mc, "cyl": self._cyl, "stops": self._stops,
+                "val": self._val, "beta": self._beta, "C0": self._C0,
+                "leak": ((self._lk[0], self._lk[1]), (self._lk[2], self._lk[3])),
+                "w_fn": self._w_raw, "w_native": self._w_native, "Fd_fn": self._Fd_raw,
+                "Fd_native": self._Fd_native, "Fd_const": self._Fd_const,
+                "cf": self._cf_laws, "jf": self._jf_laws, "contact": self.contact,
+                "has_foot": self._has_foot, "leg": self._leg, "model": self._model,
+                "data": self._data, "qb": self._qb, "vb": self._vb, "tb": self._tb}
 
     # ------------------------------------------------------------------ construction helpers
     @staticmethod
@@ -482,9 +507,21 @@ class HydraulicLeg(Plant):
             t, x.tolist() if type(x) is np.ndarray else [float(a) for a in x],
             u.tolist() if type(u) is np.ndarray else (float(u[0]), float(u[1]))))
 
-    def deriv_floats(self, t: float, x, u, _detail: dict | None = None) -> tuple:
+    def deriv_floats(self, t: float, x, u) -> tuple:
         """:meth:`deriv` on plain floats: x a sequence of 8 floats, u of 2 floats; returns a
-        tuple of 8 floats (the simulator's float path; same values as ``deriv``)."""
+        tuple of 8 floats (the simulator's float path; same values as ``deriv``).
+
+        Each instance replaces this method at construction by code generated for its own
+        options and parameters (``_hydraulic_leg_codegen.py``; the source is in
+        ``self._fast_src``), which computes :meth:`_deriv_floats_reference` with the same
+        operations in the same order, about twice as fast. This class-level version (used
+        only by subclasses that override nothing) is the reference itself."""
+        return self._deriv_floats_reference(t, x, u)
+
+    def _deriv_floats_reference(self, t: float, x, u, _detail: dict | None = None) -> tuple:
+        """The right-hand side on plain floats, written out readably: the reference the
+        generated hot path is tested against (bit for bit with ``full=True``). With
+        ``_detail`` (a dict) it also stores the intermediate signals there."""
         q1, q2, v1, v2, p11, p12, p21, p22 = x
         u1, u2 = u
         um1, um2 = self._umax
@@ -701,8 +738,16 @@ class HydraulicLeg(Plant):
           for this plant's own actuator parameters, f = x3_dot - (f_1 u - f_2) (leakage
           fault, w and orifice effects together); "f_w" (2,) = A_1 w_1 - A_2 w_2 [N/s].
         """
+        a = np.array(self._truth_floats(t, _floats(x), _floats(u)))
+        return {"F_d": a[0:2], "F_contact": a[2:4], "F_ext": a[4:6], "penetration": a[6:7],
+                "C_t": a[7:9], "w1": a[9:11], "w2": a[11:13], "x3": a[13:15], "F_a": a[15:17],
+                "F_stop": a[17:19], "tau_ext": a[19:21], "d": a[21:23], "x3_dot": a[23:25],
+                "f": a[25:27], "f_w": a[27:29]}
+
+    def _truth_reference(self, t: float, x, u) -> dict[str, np.ndarray]:
+        """:meth:`truth` from the reference right-hand side (tests)."""
         det: dict = {}
-        self.deriv_floats(t, _floats(x), _floats(u), det)
+        self._deriv_floats_reference(t, _floats(x), _floats(u), det)
         J1, J2 = det["J_a"]
         Fa1, Fa2 = det["F_a"]
         Fs1, Fs2 = det["F_stop"]
@@ -738,7 +783,57 @@ class HydraulicLeg(Plant):
 
     def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
         """First pressure outside [-margin P_s, (1 + margin) P_s], folded mount or piston more
-        than a quarter stroke beyond its end stops, as (index, reason); None if fine."""
+        than a quarter stroke beyond its end stops, as (index, reason); None if fine.
+
+        Fast path (called after every plant step): a state whose pressures are inside the
+        limits and whose joints are inside a box of angles proven safe at construction
+        (:meth:`_safe_joint_box`) is fine without trigonometry; any other state gets the full
+        check, so the answer is always the full check's."""
+        q1, q2, _, _, p11, p12, p21, p22 = x
+        lo, hi, a1, b1, a2, b2 = self._q_safe
+        if (lo <= p11 <= hi and lo <= p12 <= hi and lo <= p21 <= hi and lo <= p22 <= hi
+                and a1 < q1 < b1 and a2 < q2 < b2):
+            return None
+        return self._check_state_full(t, x)
+
+    def _safe_joint_box(self, margin: float = 1e-6) -> tuple:
+        """(p_lo, p_hi, q1_lo, q1_hi, q2_lo, q2_hi): pressure limits of :meth:`check_state`
+        and, per joint, an open interval of angles inside which neither the folding nor the
+        piston check can fail. The valid set of one joint is an interval (c(theta) grows
+        monotonically on (0, pi)); its ends follow from c^2 = a^2 + b^2 - 2ab cos theta, are
+        moved ``margin`` rad inwards and then verified with the full check's own formulas
+        (an interval whose ends pass contains only passing angles)."""
+        box = list(self._pbad)
+        for i in range(2):
+            sa, ab, th0, sg, cm = self._mc[5 * i: 5 * i + 5]
+            L = self._cyl[5 + 6 * i]
+            th_lo, th_hi = 0.0, math.pi
+            c_lo, c_hi = cm - 0.25 * L, cm + 1.25 * L
+            if c_lo > 0.0:
+                arg = (sa - c_lo * c_lo) / (2.0 * ab)
+                th_lo = max(th_lo, math.acos(arg) if -1.0 <= arg <= 1.0 else
+                            (math.pi if arg < -1.0 else 0.0))
+            arg = (sa - c_hi * c_hi) / (2.0 * ab)
+            th_hi = min(th_hi, math.acos(arg) if -1.0 <= arg <= 1.0 else
+                        (0.0 if arg > 1.0 else math.pi))
+            th_lo, th_hi = th_lo + margin, th_hi - margin
+            q_a, q_b = sorted(((th_lo - th0) / sg, (th_hi - th0) / sg))
+            q_a, q_b = q_a + margin, q_b - margin
+
+            def ok(q):
+                th = th0 + sg * q
+                if not (0.0 < th < math.pi):
+                    return False
+                xp = _sqrt(sa - 2.0 * ab * _cos(th)) - cm
+                return -0.25 * L <= xp <= 1.25 * L
+
+            if not (q_a < q_b and ok(q_a) and ok(q_b)):
+                q_a, q_b = math.inf, -math.inf      # no fast path for this joint
+            box += [q_a, q_b]
+        return tuple(box)
+
+    def _check_state_full(self, t: float, x) -> tuple[int, str] | None:
+        """The divergence check of :meth:`check_state`, entry by entry."""
         lo, hi = self._pbad
         for i in range(4, 8):
             p = x[i]
@@ -766,6 +861,9 @@ class HydraulicLeg(Plant):
         if not self.clamp_pressures:
             return 0
         lo, hi = self._plim
+        _, _, _, _, a, b, c, d = x
+        if lo <= a <= hi and lo <= b <= hi and lo <= c <= hi and lo <= d <= hi:
+            return 0
         n = 0
         for i in (4, 5, 6, 7):
             p = x[i]
@@ -791,7 +889,7 @@ class HydraulicLeg(Plant):
         G = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
         x0 = np.concatenate([q, np.zeros(2), np.zeros(4)])
         det: dict = {}
-        self.deriv_floats(t, x0.tolist(), (0.0, 0.0), det)
+        self._deriv_floats_reference(t, x0.tolist(), (0.0, 0.0), det)
         _, J = self._leg_kinematics(self._leg, q[0], q[1])
         Fx = det["F_d"][0] + det["F_contact"][0]
         Fy = det["F_d"][1] + det["F_contact"][1]
