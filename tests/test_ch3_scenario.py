@@ -67,3 +67,65 @@ def test_tracks_within_0p05_deg_with_disturbances_and_faults_off(robot):
     m = res.t >= 1.0
     err = np.degrees(np.abs(res.logs["z_1"][m]))
     assert np.max(err) < 0.05, np.max(err, axis=0)
+
+
+#: short faulty run shared by the detection/identification test and the regression:
+#: step faults (rate = inf) at 1.5 s and 2.0 s, 4.5 s horizon, thresholds from a 3 s healthy run
+SHORT = ch3.Ch3Case("short", 4.5, (1.5, 2.0), rate=math.inf,
+                    windows={"healthy": (1.0, 1.5), "faulty": (4.0, 4.5)})
+
+
+@pytest.fixture(scope="module")
+def short_faulty(robot):
+    rho, cal = ch3.calibrate_thresholds(robot, t_end=3.0)
+    res = ch3.run_case(robot, SHORT, rho, modes=("FTC",))["FTC"]
+    return rho, res
+
+
+def test_detection_and_identification_on_a_short_faulty_run(short_faulty):
+    rho, res = short_faulty
+    rep = ch3.fault_report(res, SHORT)
+    assert rep["false_alarm"] == [False, False], rep
+    # both faults detected, quickly (a step of f_3 C_t ~ 1e5 N/s against rho ~ 5e3 N/s)
+    for d in rep["detection_delay_s"]:
+        assert d is not None and 0.0 <= d < 0.1, rep["detection_delay_s"]
+    # identified coefficients within 20 % of the truth in the last 0.5 s
+    assert max(rep["identification"]["max_rel_error"]) < 0.2, rep["identification"]
+    # before detection the identification is off: C_hat stays exactly 0
+    t_det = np.array(SHORT.onsets) + np.array(rep["detection_delay_s"])
+    for i in range(2):
+        assert np.all(res.logs["C_hat"][res.t < t_det[i] - 1e-9, i] == 0.0)
+
+
+# Regression of the short faulty run. Provenance: values printed by this test (`pytest -s
+# tests/test_ch3_scenario.py -k regression`) at commit 230c6bf (law, scenario) on the project
+# venv (numpy 2, pin 4.1), 2026-12-12. Tolerance rtol 1e-3: the run is deterministic, the
+# tolerance only absorbs platform round-off; any change of a gain, a term of the law, the
+# differentiators or the thresholds moves these statistics by far more.
+REGRESSION = {
+    "joint1.healthy.max": 0.3047355535484904, "joint1.healthy.rmse": 0.21073315913172733,
+    "joint1.faulty.max": 0.8630816054449867, "joint1.faulty.rmse": 0.6495721742834984,
+    "joint2.healthy.max": 2.1173157038290564, "joint2.healthy.rmse": 1.5140385004081154,
+    "joint2.faulty.max": 3.686705908587076, "joint2.faulty.rmse": 2.8109540760588625,
+    "C_hat1_end": 1.439671974884039e-09, "C_hat2_end": 6.917331754606002e-10,
+}
+
+
+def _regression_values(res):
+    ours, _ = ch3.case_metrics({"FTC": res}, SHORT)
+    vals = {}
+    for j in ("joint1", "joint2"):
+        for w in ("healthy", "faulty"):
+            for k in ("max", "rmse"):
+                vals[f"{j}.{w}.{k}"] = ours["FTC"][j][w][k]
+    vals["C_hat1_end"] = float(res.logs["C_hat"][-1, 0])
+    vals["C_hat2_end"] = float(res.logs["C_hat"][-1, 1])
+    return vals
+
+
+def test_short_run_regression(short_faulty):
+    rho, res = short_faulty
+    vals = _regression_values(res)
+    print(vals)
+    for k, v in REGRESSION.items():
+        assert vals[k] == pytest.approx(v, rel=1e-3), (k, vals[k], v)
