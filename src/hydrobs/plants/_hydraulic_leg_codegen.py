@@ -77,18 +77,28 @@ def _signed(sign: float, expr: str) -> str:
     return f"({expr})" if sign > 0 else f"(-({expr}))"
 
 
+def _mul(S: _Src, c, expr: str) -> str:
+    """``c * expr`` (1.0 * y is exactly y)."""
+    return expr if float(c) == 1.0 else f"{S.lit(c)} * {expr}"
+
+
+def _div(S: _Src, expr: str, c) -> str:
+    """``expr / c`` (y / 1.0 is exactly y)."""
+    return expr if float(c) == 1.0 else f"{expr} / {S.lit(c)}"
+
+
 def _friction(S: _Src, law, var: str, out: str) -> None:
     """``out = law.force_scalar(var)``, inlined for the laws of hydrobs.actuators.friction."""
     if type(law) is TanhViscousFriction:
         # d_v * v + d_c * tanh(v / v_s)
-        S(f"{out} = {S.lit(law.d_v)} * {var} + {S.lit(law.d_c)} * _tanh({var} / "
-          f"{S.lit(law.v_s)})")
+        S(f"{out} = {S.lit(law.d_v)} * {var} + "
+          f"{_mul(S, law.d_c, f'_tanh({_div(S, var, law.v_s)})')}")
     elif type(law) is SimscapeFriction:
         # _SQRT_2E * (F_brk - F_c) * exp(-x * x) * x + F_c * tanh(v / v_Coul) + f_v * v,
         # x = v / v_St; the leading product _SQRT_2E * (F_brk - F_c) is evaluated first
         S(f"_x = {var} / {S.lit(law.v_St)}")
         S(f"{out} = {S.lit(_SQRT_2E * (law.F_brk - law.F_c))} * _exp(-_x * _x) * _x + "
-          f"{S.lit(law.F_c)} * _tanh({var} / {S.lit(law.v_Coul)}) + {S.lit(law.f_v)} * {var}")
+          f"{_mul(S, law.F_c, f'_tanh({_div(S, var, law.v_Coul)})')} + {S.lit(law.f_v)} * {var}")
     else:
         S(f"{out} = {S.obj('_fr', law.force_scalar)}({var})")
 
@@ -326,10 +336,40 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
       f"{lit(cyl[6])} * w12 - {lit(cyl[7])} * w22)")
 
 
+def _load_cell_body(S: _Src, P: dict) -> None:
+    """The load-cell forces x3 - F_a (+ F_stop beyond a stop) of HydraulicLeg._load_cell."""
+    lit = S.lit
+    mc, cyl, st = P["mc"], P["cyl"], P["stops"]
+    S("q1, q2, v1, v2, p11, p12, p21, p22 = x")
+    for j in (1, 2):
+        sa, ab, th0, sg, cm = mc[5 * (j - 1): 5 * j]
+        A1, A2, _V1, _V2, _xr, L = cyl[6 * (j - 1): 6 * j]
+        S(f"th = {lit(th0)} {'+' if sg > 0 else '-'} q{j}")
+        S(f"c = _sqrt({lit(sa)} - {lit(2.0 * ab)} * _cos(th))")
+        S(f"cd = {lit(sg * ab)} * _sin(th) / c * v{j}")
+        law = P["cf"][j - 1]
+        if law is not None:
+            _friction(S, law, "cd", "Fa")
+            S(f"F{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j} - Fa")
+        else:       # x - 0.0 is exactly x
+            S(f"F{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j}")
+        if st is not None:
+            k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
+            S(f"xp = c - {lit(cm)}")
+            S("if xp < 0.0:")
+            S(f"    _f = {lit(-k_st)} * xp - {lit(d_st)} * cd")
+            S(f"    F{j} += 0.0 if 0.0 > _f else _f")
+            S(f"elif xp > {lit(L)}:")
+            S(f"    _f = {lit(-k_st)} * (xp - {lit(L)}) - {lit(d_st)} * cd")
+            S(f"    F{j} += 0.0 if 0.0 < _f else _f")
+    S("return F1, F2")
+
+
 def build_fast_paths(P: dict, *, full: bool = False):
-    """Compile ``(deriv_floats, truth_floats, source)`` for one plant's parameters ``P``
-    (the dict HydraulicLeg._fast_params() gives). The two functions share one time-signal
-    cache and one set of ``pin.aba`` buffers (``P["qb"]``, ...)."""
+    """Compile ``(deriv_floats, truth_floats, load_cell_floats, source)`` for one plant's
+    parameters ``P`` (the dict HydraulicLeg._fast_params() gives). The first two share one
+    time-signal cache; ``deriv_floats`` uses the ``pin.aba`` buffers ``P["qb"]``, ...
+    ``load_cell_floats(x)`` -> (F_1, F_2) is HydraulicLeg._load_cell."""
     ns = {"_sqrt": math.sqrt, "_sin": math.sin, "_cos": math.cos, "_tanh": math.tanh,
           "_exp": math.exp, "_nan": math.nan, "_aba": pin.aba, "_model": P["model"],
           "_data": P["data"], "_qb": P["qb"], "_vb": P["vb"], "_tb": P["tb"],
@@ -353,12 +393,15 @@ def build_fast_paths(P: dict, *, full: bool = False):
         if cells:
             head += f"        nonlocal {', '.join(cells)}\n"
         parts.append(head + "\n".join("    " + line for line in S.lines))
+    S = _Src(ns)
+    _load_cell_body(S, P)
+    parts.append("    def load_cell_floats(x):\n" + "\n".join("    " + line for line in S.lines))
     init = "".join(f"    {c} = _nan\n" for c in cells)
     src = ("def _make():\n" + init + "\n".join(parts)
-           + "\n    return deriv_floats, truth_floats\n")
+           + "\n    return deriv_floats, truth_floats, load_cell_floats\n")
     exec(compile(src, "<hydrobs HydraulicLeg generated hot path>", "exec"), ns)
-    deriv_floats, truth_floats = ns["_make"]()
-    return deriv_floats, truth_floats, src
+    deriv_floats, truth_floats, load_cell_floats = ns["_make"]()
+    return deriv_floats, truth_floats, load_cell_floats, src
 
 
 __all__ = ["build_fast_paths", "TRUTH_LAYOUT"]

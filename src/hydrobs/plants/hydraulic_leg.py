@@ -281,6 +281,8 @@ class HydraulicLeg(Plant):
 
     state_labels = ("q1", "q2", "v1", "v2", "P1_hfe", "P1_kfe", "P2_hfe", "P2_kfe")
     input_labels = ("u_hfe", "u_kfe")
+    #: keys and shapes of :meth:`truth` in order (the simulator's flat truth recording)
+    truth_layout = TRUTH_LAYOUT
 
     def __init__(self, robot, actuators: HydraulicActuators | None = None, *,
                  cylinder_friction=None, joint_friction=None,
@@ -415,10 +417,14 @@ class HydraulicLeg(Plant):
 
         # the generated hot path (see _hydraulic_leg_codegen.py): replaces the reference
         # deriv_floats on this instance unless a subclass overrides deriv_floats
-        fast_d, fast_t, self._fast_src = build_fast_paths(self._fast_params())
+        fast_d, fast_t, self._load_cell_floats, self._fast_src = build_fast_paths(
+            self._fast_params())
         self._truth_floats = fast_t
         if type(self).deriv_floats is HydraulicLeg.deriv_floats:
             self.deriv_floats = fast_d
+        if type(self).truth is HydraulicLeg.truth:
+            # the simulator's flat truth recording (hydrobs.sim.loop): one row per tick
+            self.truth_flat = fast_t
 
     def _fast_params(self) -> dict:
         """The plant's parameters for the code generator (one dict of plain values)."""
@@ -720,9 +726,12 @@ class HydraulicLeg(Plant):
         return out[0], out[1]
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}."""
-        return {"q": x[0:2].copy(), "P1": x[4:6].copy(), "P2": x[6:8].copy(),
-                "F": np.array(self._load_cell(x))}
+        """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}: views
+        of one new array (never of x)."""
+        xl = _floats(x)
+        F1, F2 = self._load_cell_floats(xl)
+        a = np.array((xl[0], xl[1], xl[4], xl[5], xl[6], xl[7], F1, F2))
+        return {"q": a[0:2], "P1": a[2:4], "P2": a[4:6], "F": a[6:8]}
 
     def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
         """True internal signals (arrays):

@@ -39,6 +39,13 @@ state (8 entries). On this path ``post_step`` and ``check_state`` receive the st
 of floats (index access; ``post_step`` assigns entries in place), so a plant with
 ``deriv_floats`` must accept lists in its hooks.
 
+Flat truth: a plant may also define ``truth_layout`` (a tuple of ``(key, shape)`` pairs) and
+``truth_flat(t, x, u) -> sequence of floats`` (``x`` a list, ``u`` a tuple of Python floats):
+the entries of ``truth(t, x, u)`` raveled and concatenated in layout order (same values). The
+loop then records the truth of a tick as one row of one array, instead of one write per key,
+and splits it into the ``truth`` dict of named arrays at the end; ``truth`` itself is not
+called.
+
 Speed: the inner loop makes 4 ``deriv`` calls and about 12 small array operations per plant
 step, with every attribute lookup hoisted; the hooks ``post_step`` / ``check_state`` are only
 called when the plant overrides them. Recording happens at the controller rate into arrays
@@ -97,6 +104,21 @@ def _alloc(group: str, sample: Mapping[str, Any], n: int) -> dict[str, np.ndarra
             raise ShapeError(f"{group}[{k!r}] has dtype {a.dtype}; record only numbers or bools")
         out[str(k)] = np.zeros((n,) + a.shape, dtype=bool if a.dtype.kind == "b" else float)
     return out
+
+
+def _flat_layout(layout) -> tuple[list, int]:
+    """[(key, shape, offset, size)], total width of a ``truth_layout``."""
+    out, off = [], 0
+    try:
+        for key, shape in layout:
+            shape = (int(shape),) if np.ndim(shape) == 0 else tuple(int(n) for n in shape)
+            size = int(np.prod(shape)) if shape else 1
+            out.append((str(key), shape, off, size))
+            off += size
+    except (TypeError, ValueError):
+        raise ShapeError(f"plant.truth_layout must be a tuple of (key, shape) pairs, got "
+                         f"{layout!r}") from None
+    return out, off
 
 
 def _record(group: str, store: dict[str, np.ndarray], sample: Mapping[str, Any], i: int,
@@ -275,6 +297,11 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     if XP is not None:
         XP[0] = x
     ys = logs_s = truth_s = None
+    truth_flat = getattr(plant, "truth_flat", None) if hasattr(plant, "truth") else None
+    TR = None
+    if truth_flat is not None:
+        tr_layout, tr_width = _flat_layout(getattr(plant, "truth_layout", None) or ())
+        TR = np.empty((n_ticks, tr_width))
     counters: dict[str, Any] = {"plant_steps": 0, "controller_calls": 0, "saturated_ticks": 0,
                                 "saturated_entries": 0, "clamped_entries": 0}
     p_params = dict(plant.params()) if hasattr(plant, "params") else {}
@@ -297,7 +324,9 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
             t=T[:n].copy(), x=X[:n].copy(), u=U[:n].copy(), u_cmd=UC[:n].copy(),
             y={k: v[:n].copy() for k, v in (ys or {}).items()},
             logs={k: v[:n].copy() for k, v in (logs_s or {}).items()},
-            truth={k: v[:n].copy() for k, v in (truth_s or {}).items()},
+            truth=({k: v[:n].copy() for k, v in (truth_s or {}).items()} if TR is None else
+                   {k: TR[:n, off:off + size].reshape((n,) + shape).copy()
+                    for k, shape, off, size in tr_layout}),
             labels={"x": x_labels, "u": u_labels}, status=status, message=message,
             counters=dict(counters), params=params, versions=library_versions(), meta=meta_d,
             name=name, t_final=k_last / rate, x_final=np.array(x_last),
@@ -330,6 +359,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
 
     n_rec = k_done = 0
     xl = None            # the state as a list of floats inside a tick on the float path
+    x_fl = None          # the state at the tick as a list of floats, when known
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y = measure(0.0, x)
@@ -346,11 +376,12 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                     raise ShapeError(f"controller.step returned an input of shape {u_cmd.shape} "
                                      f"at t = {t:g} s; the plant takes shape ({nu},) "
                                      f"({', '.join(u_labels)})")
-                if not np.isfinite(u_cmd).all():
-                    bad = int(np.flatnonzero(~np.isfinite(u_cmd))[0])
-                    raise diverged(t, "controller", bad,
-                                   f"output became non-finite (u_cmd = {u_cmd.tolist()})",
-                                   n_rec, k_done, x)
+                if not isfinite(sum(u_cmd.tolist())):      # a finite sum: all finite
+                    bad = np.flatnonzero(~np.isfinite(u_cmd))
+                    if bad.size:
+                        raise diverged(t, "controller", int(bad[0]),
+                                       f"output became non-finite (u_cmd = {u_cmd.tolist()})",
+                                       n_rec, k_done, x)
                 if saturate is not None:
                     u, n_clip = saturate(u_cmd)
                     u = np.array(u, dtype=float)
@@ -360,18 +391,30 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                     counters["saturated_ticks"] += 1
                     counters["saturated_entries"] += int(n_clip)
                 u.flags.writeable = False      # the held input: the plant must not change it
-                tr = truth(t, x, u) if truth is not None else {}
+                ul = tuple(u.tolist())
+                if TR is not None:
+                    if x_fl is None:
+                        x_fl = x.tolist()
+                    tr = truth_flat(t, x_fl, ul)
+                    if len(tr) != tr_width:
+                        raise ShapeError(f"plant.truth_flat returned {len(tr)} values at t = "
+                                         f"{t:g} s; plant.truth_layout has {tr_width}")
+                    TR[i] = tr
+                else:
+                    tr = truth(t, x, u) if truth is not None else {}
                 if i == 0:
                     ys = _alloc("plant.measure()", y, n_ticks)
                     logs_s = _alloc("controller logs", logs, n_ticks)
-                    truth_s = _alloc("plant.truth()", tr, n_ticks)
+                    if TR is None:
+                        truth_s = _alloc("plant.truth()", tr, n_ticks)
                 T[i] = t
                 X[i] = x
                 U[i] = u
                 UC[i] = u_cmd
                 _record("plant.measure()", ys, y, i, t)
                 _record("controller logs", logs_s, logs, i, t)
-                _record("plant.truth()", truth_s, tr, i, t)
+                if TR is None:
+                    _record("plant.truth()", truth_s, tr, i, t)
                 n_rec = i + 1
                 if progress and (i % report_every == 0) and i:
                     wall = time.perf_counter() - wall0
@@ -412,14 +455,15 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                         k_done = k
                         if XP is not None:
                             XP[k] = x
+                    x_fl = None
                 else:
-                    xl = x.tolist()
+                    xl = x.tolist() if x_fl is None else x_fl
                     if i == 0:
-                        n_out = len(fast(t, xl, tuple(u.tolist())))
+                        n_out = len(fast(t, xl, ul))
                         if n_out != nx:
                             raise ShapeError(f"plant.deriv_floats returned {n_out} values; the "
                                              f"state has {nx} ({', '.join(x_labels)})")
-                    xl, k_done, n_cl, bad = advance(fast, xl, tuple(u.tolist()), k, k_end, rate,
+                    xl, k_done, n_cl, bad = advance(fast, xl, ul, k, k_end, rate,
                                                     h, h2, h3, h6, post, check, XP)
                     if n_cl:
                         counters["clamped_entries"] += int(n_cl)
@@ -427,6 +471,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                         raise diverged(bad[0], "plant", bad[1], bad[2], n_rec, k_done,
                                        np.array(xl))
                     x = np.array(xl)
+                    x_fl = xl
                     xl = None
     except KeyboardInterrupt as exc:
         if isinstance(exc, _StepsInterrupted):       # inside the float path's steps
