@@ -146,8 +146,8 @@ CASES = {
 }
 #: the shortened run of ``--quick`` (and of the notebook's short mode) [A]: both faults, both
 #: windows, a few seconds
-QUICK_CASE = Ch3Case("quick", 5.0, (2.0, 2.5), windows={"healthy": (1.0, 2.0),
-                                                        "faulty": (4.0, 5.0)})
+QUICK_CASE = Ch3Case("quick", 3.5, (1.5, 1.8), windows={"healthy": (1.0, 1.5),
+                                                        "faulty": (3.0, 3.5)})
 QUICK_CALIBRATION_T = 3.0
 
 

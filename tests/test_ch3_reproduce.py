@@ -1,0 +1,35 @@
+"""`hydrobs reproduce ch3 --quick` end to end: metrics.json in the schema with the thesis's
+values beside ours, tables laid out like Tables 3-3..3-6, the figures of Figs. 3-6..3-14, runs."""
+
+from __future__ import annotations
+
+import json
+
+from hydrobs import cli
+from hydrobs.report.tables import validate_metrics
+from hydrobs.scenarios import ch3
+from hydrobs.sim.result import SimResult
+
+
+def test_reproduce_ch3_quick(tmp_path):
+    rc = cli.main(["reproduce", "ch3", "--quick", "--out", str(tmp_path), "--no-progress"])
+    assert rc == 0
+    out = next(p for p in [tmp_path / "ch3", tmp_path] if (p / "metrics.json").exists())
+    doc = json.loads((out / "metrics.json").read_text())
+    validate_metrics(doc)
+    case = doc["cases"]["quick"]
+    assert set(case["controllers"]) == set(ch3.CONTROLLERS)
+    assert case["thesis"]["BC2"]["joint2"]["faulty"]["max"] == 1.8136
+    rep = case["extra"]["fault_detection"]
+    assert rep["false_alarm"] == [False, False]
+    assert all(d is not None for d in rep["detection_delay_s"])
+    text = (out / "tables.md").read_text()
+    for n in ("3-3", "3-4", "3-5", "3-6"):
+        assert f"Table {n}" in text
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    for n in range(6, 15):
+        assert any(f.startswith(f"fig3-{n}_") for f in figs), (n, figs)
+    runs = sorted((out / "runs").glob("*.npz"))
+    assert len(runs) == 4
+    r = SimResult.load(runs[0])
+    assert r.status == "completed"
