@@ -11,6 +11,7 @@ from hydrobs.control.admittance import (AdmittanceControllerParams, Backstepping
                                         valve_command)
 from hydrobs.control.admittance_filter import AdmittanceParams
 from hydrobs.errors import ParameterError
+from hydrobs.estimation.contact_force import contact_force
 from hydrobs.plants.hydraulic_leg import HydraulicLeg
 
 
@@ -55,8 +56,10 @@ def test_alpha2_makes_task_acceleration_follow_the_backstepping_target(leg):
         p_dd = J @ qdd + robot.task_jacobian_dot_v(q, v)
         alpha1_dot = il.p_c_ddot - gains.k1 * (J @ v - il.p_c_dot)
         np.testing.assert_allclose(p_dd, alpha1_dot - gains.k2 * il.z2, rtol=1e-9, atol=1e-9)
-        # and the contact-force estimate of eq. 4.12 returns F_c
+        # and the contact-force estimate of eq. 4.12 returns F_c, as the estimation
+        # engineer's contact_force core does
         np.testing.assert_allclose(il.F_c_hat, F_c, rtol=1e-10)
+        np.testing.assert_allclose(il.F_c_hat, contact_force(J, M, x4), rtol=1e-12)
         # p_c'' = p_d'' + e_d'' with eq. 4.13
         e_dd = np.linalg.solve(adm.M_d, F_c - adm.C_d @ e_d_dot - adm.K_d @ e_d)
         np.testing.assert_allclose(il.p_c_ddot - ref(t)[2], e_dd, rtol=1e-12)

@@ -34,7 +34,10 @@ it is held. Why it matters: a high-gain observer sub-stepped on a *held* angle t
 staircase, and read at the same phase of every period its estimates carry a bias
 proportional to the velocity (seen at omega = 1500: about 2.5 N of contact-force error at
 0.1 rad/s with load cells); the extrapolation removes the ramp part of it. Plain Euler at the
-controller rate (N = 1) tracks a ramp without bias and needs no hold. Why sub-steps exist: in its boundary layer
+controller rate (N = 1) tracks a ramp without bias and needs no hold. The extrapolation is a
+difference of samples, so it amplifies the highest frequencies (gain up to 3 at the Nyquist
+frequency): with the lightly damped boundary layer of the ESMO at omega = 1500 a 2 kHz loop
+diverged, a 5 kHz one did not (chapter-4 scenario). Why sub-steps exist: in its boundary layer
 (``||e|| < eps``) the smoothed ESMO is the linear observer with gains
 ``(eta/eps, 2 w eta/eps, w^2 eta/eps)``; with eta/eps = 1000 and w = 1500 (chapter 4, case 2)
 its poles are -793 and -103 +- 1681j, and explicit Euler is unstable for

@@ -17,8 +17,12 @@ Cases (section 4.4.1, MODEL_DATA.md sec. 1 "Chapter 4 cases")
     a floor-like spring wall (10 000 N/m, normal +y) below the foot; observer bandwidths
     omega_e1 = 1500. Fig. 4-6 is not in the text; the levels and timing chosen [A]: p_d constant
     at [0, -0.595] m for 0-2 s, moving down linearly to [0, -0.655] m over 2-5 s (20 mm/s),
-    constant after 5 s; wall surface at y_w = -0.635 m, reached by the reference at 4 s; run
-    0-8 s; metrics (y axis) over the whole run.
+    constant after 5 s, the kinks rounded by C^2 blends of :data:`CASE2_BLEND` s (a sharp
+    kink is an acceleration impulse that saturates the valves through alpha2'); wall surface
+    at y_w = -0.635 m, reached by the reference at 4 s; run 0-8 s; metrics (y axis) over the
+    whole run and over 0.5-8 s (after the start-up transient of the matched observer, whose
+    x5_hat starts at 0 while the leakage acts from t = 0: it sets the maximum of the whole-run
+    window for the load-cell controllers).
 Matched uncertainty in every case: the turbulent leakage of eq. 4.21 with C_l = 1.5e-10 in both
 cylinders (the plant models it with the physical sign, see :mod:`hydrobs.actuators.leakage`).
 Cylinder friction: the Simscape law (F_C = 5 N, F_brk = 10 N, f_v = 50 N s/m, v_brk = 0.01 m/s
@@ -32,7 +36,7 @@ pressures at the valve's null-flow equilibrium ``P_1 + P_2 = P_s + P_r`` with
 
 Controllers (section 4.4.2): "Proposed" (ESMO + load cells), "ESOLCC" (ESO + load cells),
 "ESOC" (ESO on the pressures), thesis gains. Named variant (not the thesis's numbers):
-"Proposed-eta5": eta = 5 instead of 1 with the observer sub-stepped 10x. Why: with eta = 1
+"Proposed-eta5": eta = 5 instead of 1 with the observer sub-stepped 10x (foh). Why: with eta = 1
 the ESMO cannot stay on its sliding surface through a 10 N step: the knee's acceleration jump
 ``x4 = M^-1 J^T F_c`` is about 110 rad/s^2, while the switching can only absorb
 ``2 omega eta = 40 rad/s^2`` (eq. 2.14 needs ||x2_tilde|| < eta); the estimate then winds up
@@ -40,14 +44,19 @@ the ESMO cannot stay on its sliding surface through a 10 N step: the knee's acce
 suffice; 5 leaves a margin, and its boundary layer (eta/eps = 5000 1/s) needs a sub-step
 below 2/5000 s.
 
-Discretization [A, the thesis gives no sample times for chapter 4]: plant RK4 at 1e-4 s,
-controllers at 1 kHz. Case 2's 1500 rad/s observers at 1 kHz with explicit Euler: the ESO's
-error dynamics have the triple eigenvalue -1500, ``|1 - omega dt| = 0.5`` (stable, oscillating);
-the smoothed ESMO's boundary-layer linearization (gains eta/eps (1, 2w, w^2)) has poles -793,
--103 +- 1681j and ``|1 + s dt| = 1.9`` (unstable; stable only for dt < 7.3e-5 s). So in case 2
-every force observer runs :data:`CASE2_SUBSTEPS` Euler sub-steps per controller period
-(5e-5 s; measurement held), the same for all three for a fair comparison;
-:func:`discrete_stability_report` gives the numbers.
+Discretization [A, the thesis gives no sample times for chapter 4]: plant RK4 at 1e-4 s;
+case 1 controllers at 1 kHz, plain explicit Euler for every observer. Case 2's 1500 rad/s
+observers: with explicit Euler at 1 kHz the ESO's error dynamics (triple eigenvalue -1500)
+give ``|1 - omega dt| = 0.5`` (stable), but the smoothed ESMO's boundary-layer linearization
+(gains eta/eps (1, 2w, w^2)) has poles -793, -103 +- 1681j and ``|1 + s dt| = 1.9``
+(unstable; Euler needs a step below 7.3e-5 s). In closed loop even the ESO is unstable at
+1 kHz (ESOLCC diverges from the start for omega_e1 >= 1200, runs at 900) and at 2 kHz the
+sub-stepped ESMO diverges in 0.2 s. So case 2 runs its controllers at 5 kHz
+(:data:`CASE2_DT_CTRL`), every force observer with :data:`CASE2_SUBSTEPS` Euler sub-steps
+(5e-5 s) and the measured angle extrapolated linearly inside the period ("foh", see
+:mod:`hydrobs.estimation.esmo_force`: holding it biases a sub-stepped high-gain observer by
+about 1-2.5 N at 0.1 rad/s), the same for all three; :func:`discrete_stability_report` gives
+the linear numbers.
 
 Errors reported (both, for every controller)
 --------------------------------------------
