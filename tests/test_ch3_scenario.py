@@ -100,8 +100,8 @@ def test_detection_and_identification_on_a_short_faulty_run(short_faulty):
 # Regression of the short faulty run. Provenance: values printed by this test (`pytest -s
 # tests/test_ch3_scenario.py -k regression`) at commit 230c6bf (law, scenario) on the project
 # venv (numpy 2, pin 4.1), 2026-12-12. Tolerance rtol 1e-3: the run is deterministic, the
-# tolerance only absorbs platform round-off; any change of a gain, a term of the law, the
-# differentiators or the thresholds moves these statistics by far more.
+# tolerance only absorbs platform round-off. Checked: k_3 = 70.7 instead of 70 (+1 %) moves
+# every error statistic by 0.66-0.89 %, i.e. 7-9 times the tolerance.
 REGRESSION = {
     "joint1.healthy.max": 0.3047355535484904, "joint1.healthy.rmse": 0.21073315913172733,
     "joint1.faulty.max": 0.8630816054449867, "joint1.faulty.rmse": 0.6495721742834984,
