@@ -65,6 +65,23 @@ Errors reported (both, for every controller)
   (eqs. 4.13-4.14, same discretization) to the *true* contact force recorded by the plant.
 Statistics as the thesis's tables: max |e|, mean |e|, std of e, RMSE, in mm. Force-estimation
 error F_c_hat - F_c: RMS, peak, and time to 5 % of the step after each step (case 1).
+
+Findings (full runs, commit caae6ab; numbers in ``metrics.json`` / ``tables.md``)
+-------------------------------------------------------------------------------
+- The thesis's Tables 4-3/4-4 fit ``p - p_ideal``: e.g. ESOLCC case 1 max 25.9/22.6 mm
+  (thesis 24.0/25.8), mean 1.36/0.91 (1.01/1.45); ``p - p_c`` has means 4-5x below the
+  thesis's, and in case 2 ESOC's p - p_c (0.27 mm) cannot produce the thesis's 8.4 mm.
+- "Proposed" with eta = 1 diverges in case 1 (7.4 s); "Proposed-eta5" has the smallest
+  maximum p - p_ideal on both axes (17.9/16.3 mm vs thesis 17.2/17.9).
+- ESOC's force error equals ``-J^-T J_a^T F_a`` (the cylinder friction read as contact force)
+  to 3 digits; its case-2 error (28.6 mm, thesis 8.4) and case-1 y error (25.7, thesis 51.5)
+  bracket the thesis's, i.e. our assumed friction has more Coulomb/Stribeck (slow case 2) and
+  less viscous force (fast case 1) than the thesis's unstated one.
+- In case 2's contact the load-cell controllers settle into a 10 Hz, +-1 N oscillation of the
+  contact force: the admittance-wall mode (2 s^2 + 40 s + 10100, damping ratio 0.14 even with
+  perfect tracking) is undamped by the cylinder friction (without it the oscillation decays to
+  0.002 N in 2 s, same controller): a friction-induced limit cycle (the friction's rate is not
+  in alpha2'). p - p_ideal stays small because p_ideal is driven by the same true force.
 """
 
 from __future__ import annotations
