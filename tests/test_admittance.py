@@ -149,3 +149,24 @@ def test_configurations_and_bad_input():
         AdmittanceControllerParams.by_name("PID")
     with pytest.raises(ParameterError, match="blend"):
         PiecewiseLinearReference([0, 1], [[0, 0], [1, 1]], blend=2.0)
+
+
+def test_alpha2_dot_modes_agree_without_injection(leg):
+    """With the observer exactly on the measurement (no output injection) and x4_hat'
+    = 0, the derivative along the observer equals the derivative along the model."""
+    import hydrobs as hb
+    from hydrobs.control.admittance import AdmittanceController
+    robot, act = leg
+    ref = ConstantReference([0.0, -0.595])
+    q = np.array([-0.55, 1.11])
+    y = {"q": q, "P1": np.array([60e5, 61e5]), "P2": np.array([103e5, 102e5]),
+         "F": np.array([-75.0, -22.0])}
+    out = {}
+    for mode in ("observer", "model"):
+        ctrl = AdmittanceController(robot, act, AdmittanceControllerParams.esolcc(
+            alpha2_dot=mode), ref)
+        ctrl.reset(0.0, y)
+        _, logs = ctrl.step(0.0, y)
+        out[mode] = logs["alpha2_dot"]
+    np.testing.assert_allclose(out["observer"], out["model"], rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(out["model"])) > 0.0

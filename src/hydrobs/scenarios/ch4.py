@@ -625,9 +625,11 @@ def _figures(fig_dir, all_runs: dict) -> None:
         r0 = next(iter(ok.values()))
         for i, (j, a) in enumerate(axes_idx):
             ax = axs[i]
-            ax.plot(r0.t, true_contact_force(r0)[:, j], "k", lw=1.5, label="true")
+            Ftrue = true_contact_force(r0)[:, j]
+            ax.plot(r0.t, Ftrue, "k", lw=1.5, label="true")
             for c, r in ok.items():
                 ax.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j], lw=1, label=c)
+            ax.set_ylim(min(Ftrue.min(), 0.0) - 3.0, max(Ftrue.max(), 0.0) + 3.0)
             ax.set_ylabel(f"F_{a} [N]")
             ax.legend(fontsize=7, frameon=False)
             if cname == "case2":
@@ -638,6 +640,23 @@ def _figures(fig_dir, all_runs: dict) -> None:
                 ax2.set_ylabel(f"error F_{a} [N]")
         axs[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{tag}_contact_force.png")
+        if case.foot_force is not None:
+            # zoom on the force steps (where the observers differ)
+            fig, axs = new_figure(len(axes_idx), 2, title=f"{tag}: force estimate at the steps",
+                                  sharex=False, size=(8.0, 4.8))
+            for i, (j, a) in enumerate(axes_idx):
+                for k, ts in enumerate((case.meta["t_on"], case.meta["t_off"])):
+                    ax = axs[2 * i + k]
+                    m = (r0.t >= ts - 0.1) & (r0.t <= ts + 1.2)
+                    ax.plot(r0.t[m], true_contact_force(r0)[m, j], "k", lw=1.5, label="true")
+                    for c, r in ok.items():
+                        mm = (r.t >= ts - 0.1) & (r.t <= ts + 1.2)
+                        ax.plot(r.t[mm], np.asarray(r.logs["F_c_hat"])[mm, j], lw=1, label=c)
+                    ax.set_ylim(-13.0, 13.0)
+                    ax.set_ylabel(f"F_{a} [N]")
+                    ax.set_xlabel("t [s]")
+            axs[0].legend(fontsize=6, frameon=False)
+            save_figure(fig, fig_dir / f"{tag}_contact_force_steps.png")
         # positions (Figs. 4-4, 4-8)
         fig, axs = new_figure(2 * len(axes_idx), 1, title=f"{tag}: foot position")
         for i, (j, a) in enumerate(axes_idx):
@@ -653,10 +672,15 @@ def _figures(fig_dir, all_runs: dict) -> None:
             ax.set_ylabel(f"p_{a} [m]")
             ax.legend(fontsize=6, frameon=False, ncol=2)
             ax = axs[2 * i + 1]
+            lim = 0.0
             for c, r in ok.items():
                 e = error_signals(r)
                 ax.plot(r.t, e["admittance"][:, j] / MM, lw=1, label=f"p - p_ideal {c}")
                 ax.plot(r.t, e["inner"][:, j] / MM, lw=0.7, ls=":", label=f"p - p_c {c}")
+                if r.status == "completed":
+                    lim = max(lim, float(np.max(np.abs(e["admittance"][:, j]))) / MM)
+            if lim > 0.0:
+                ax.set_ylim(-1.2 * lim, 1.2 * lim)
             ax.set_ylabel(f"error {a} [mm]")
             ax.legend(fontsize=6, frameon=False, ncol=2)
         axs[-1].set_xlabel("t [s]")
