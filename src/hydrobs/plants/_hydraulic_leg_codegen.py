@@ -87,24 +87,21 @@ def _div(S: _Src, expr: str, c) -> str:
     return expr if float(c) == 1.0 else f"{expr} / {S.lit(c)}"
 
 
-def _friction(S: _Src, law, var: str, out: str) -> None:
-    """``out = law.force_scalar(var)``, inlined for the laws of hydrobs.actuators.friction."""
+def _friction_expr(S: _Src, law, var: str, tmp: str) -> str:
+    """``law.force_scalar(var)`` as one expression (a Simscape law first sets ``tmp``)."""
     if type(law) is TanhViscousFriction:
-        # d_v * v + d_c * tanh(v / v_s)
-        S(f"{out} = {S.lit(law.d_v)} * {var} + "
-          f"{_mul(S, law.d_c, f'_tanh({_div(S, var, law.v_s)})')}")
-    elif type(law) is SimscapeFriction:
-        # _SQRT_2E * (F_brk - F_c) * exp(-x * x) * x + F_c * tanh(v / v_Coul) + f_v * v,
-        # x = v / v_St; the leading product _SQRT_2E * (F_brk - F_c) is evaluated first
-        S(f"_x = {var} / {S.lit(law.v_St)}")
-        S(f"{out} = {S.lit(_SQRT_2E * (law.F_brk - law.F_c))} * _exp(-_x * _x) * _x + "
-          f"{_mul(S, law.F_c, f'_tanh({_div(S, var, law.v_Coul)})')} + {S.lit(law.f_v)} * {var}")
-    else:
-        S(f"{out} = {S.obj('_fr', law.force_scalar)}({var})")
+        return (f"{S.lit(law.d_v)} * {var} + "
+                f"{_mul(S, law.d_c, f'_tanh({_div(S, var, law.v_s)})')}")
+    if type(law) is SimscapeFriction:
+        S(f"{tmp} = {var} / {S.lit(law.v_St)}")
+        return (f"{S.lit(_SQRT_2E * (law.F_brk - law.F_c))} * _exp(-{tmp} * {tmp}) * {tmp} + "
+                f"{_mul(S, law.F_c, f'_tanh({_div(S, var, law.v_Coul)})')} + "
+                f"{S.lit(law.f_v)} * {var}")
+    return f"{S.obj('_fr', law.force_scalar)}({var})"
 
 
-def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
-    """The right-hand side (or, with ``truth``, the true signals) of one plant, as code."""
+def _clip_and_mounting(S: _Src, P: dict) -> None:
+    """State and input unpacking, input clipping, mounting kinematics (both bodies)."""
     lit = S.lit
     S("q1, q2, v1, v2, p11, p12, p21, p22 = x")
     S("u1, u2 = u")
@@ -113,7 +110,6 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
         S(f"    u{j} = {lit(um)}")
         S(f"elif u{j} < {lit(-um)}:")
         S(f"    u{j} = {lit(-um)}")
-
     # mounting kinematics: c = sqrt(a^2 + b^2 - 2ab cos th), J_a = sign ab sin th / c
     mc = P["mc"]
     for j in (1, 2):
@@ -123,6 +119,192 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
         S(f"J{j} = {lit(sg * ab)} * _sin(th) / c{j}")
     S("cd1 = J1 * v1")
     S("cd2 = J2 * v2")
+
+
+def _signals(S: _Src, P: dict) -> None:
+    """The time signals (functions of t only), cached for the last t (both bodies)."""
+    sig = P["sig_vars"]
+    if not sig:
+        return
+    S("if t == _sig_t:")
+    for v in sig:
+        S(f"    {v} = _s_{v}")
+    S("else:")
+    S.ind += 1
+    for j, (fn, _c) in enumerate(P["leak"], start=1):
+        if fn is not None:
+            S(f"Ct{j} = {S.obj('_lk', fn)}(t)")
+    if P["w_fn"] is not None:
+        S(f"(w11, w12), (w21, w22) = {S.obj('_w', P['w_fn'])}(t)")
+        if not P["w_native"]:       # MatchedDisturbance gives plain floats already
+            for v in ("w11", "w12", "w21", "w22"):
+                S(f"{v} = float({v})")
+    if P["Fd_fn"] is not None:
+        name = S.obj("_Fd", P["Fd_fn"])
+        if P["Fd_native"]:          # FootLoad gives plain floats already
+            S(f"Fdx, Fdy = {name}(t)")
+        else:
+            S(f"_r = {name}(t)")
+            S("Fdx = float(_r[0])")
+            S("Fdy = float(_r[1])")
+    S("_sig_t = t")
+    for v in sig:
+        S(f"_s_{v} = {v}")
+    S.ind -= 1
+
+
+def _root_expr(d: str, dl: float, S: _Src) -> str:
+    """The signed (optionally regularised) root of valve.py, as an expression of ``d``."""
+    if dl > 0.0:
+        return f"({d} / _sqrt(_sqrt({d} * {d} + {S.lit(dl)})))"
+    return f"(_sqrt({d}) if {d} >= 0.0 else -_sqrt(-{d}))"
+
+
+def _body_fast(S: _Src, P: dict) -> None:
+    """The right-hand side of one plant, as code: the reference's operations in the
+    reference's order, with the single-use intermediates written into the expressions that use
+    them (no temporaries) and the identically-zero terms left out."""
+    lit = S.lit
+    _clip_and_mounting(S, P)
+    mc, cyl, val, st = P["mc"], P["cyl"], P["val"], P["stops"]
+
+    # piston positions and chamber volumes (cylinder.py): V1 = V01 + A1 y, V2 = V02 - A2 y
+    for j in (1, 2):
+        xr = cyl[6 * (j - 1) + 4]
+        if st is not None:
+            S(f"xp{j} = c{j} - {lit(mc[5 * (j - 1) + 4])}")
+            S(f"_y{j} = xp{j} - {lit(xr)}")
+        else:
+            S(f"_y{j} = c{j} - {lit(mc[5 * (j - 1) + 4])} - {lit(xr)}")
+
+    # valve flows, eq. 3.8: Q = k u r(dp) (the roots are written into the pressure rates)
+    for j in (1, 2):
+        k, Ps, Pr, _dl = val[4 * (j - 1): 4 * j]
+        S(f"_ku{j} = {lit(k)} * u{j}")
+        S(f"if u{j} >= 0.0:")
+        S(f"    da{j} = {lit(Ps)} - p1{j}")
+        S(f"    db{j} = p2{j} - {lit(Pr)}")
+        S("else:")
+        S(f"    da{j} = p1{j} - {lit(Pr)}")
+        S(f"    db{j} = {lit(Ps)} - p2{j}")
+
+    _signals(S, P)
+
+    # internal leakage, eq. 3.7
+    for j, C0 in ((1, P["C0"][0]), (2, P["C0"][1])):
+        fn, c = P["leak"][j - 1]
+        if fn is not None:
+            S(f"dP{j} = p1{j} - p2{j}")
+            S(f"qL{j} = {lit(C0)} * dP{j} + (Ct{j} * _sqrt(dP{j}) if dP{j} >= 0.0 else "
+              f"-Ct{j} * _sqrt(-dP{j}))")
+        elif c != 0.0:
+            S(f"dP{j} = p1{j} - p2{j}")
+            S(f"qL{j} = {lit(C0)} * dP{j} + ({lit(c)} * _sqrt(dP{j}) if dP{j} >= 0.0 else "
+              f"{lit(-c)} * _sqrt(-dP{j}))")
+        else:       # C_t = 0: C0 dP + (+-0.0) is exactly C0 dP
+            S(f"qL{j} = {lit(C0)} * (p1{j} - p2{j})")
+
+    # cylinder forces: tau = J_a (x3 - F_a + F_stop) - tau_f
+    for j in (1, 2):
+        A1, A2, _V1, _V2, _xr, L = cyl[6 * (j - 1): 6 * j]
+        e = f"{lit(A1)} * p1{j} - {lit(A2)} * p2{j}"
+        law = P["cf"][j - 1]
+        if law is not None:
+            e += f" - ({_friction_expr(S, law, f'cd{j}', f'_xa{j}')})"
+        if st is not None:
+            k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
+            # max(f, 0.0) / min(f, 0.0) written out (same result, NaN included)
+            S(f"Fs{j} = 0.0")
+            S(f"if xp{j} < 0.0:")
+            S(f"    Fs{j} = {lit(-k_st)} * xp{j} - {lit(d_st)} * cd{j}")
+            S(f"    if 0.0 > Fs{j}:")
+            S(f"        Fs{j} = 0.0")
+            S(f"elif xp{j} > {lit(L)}:")
+            S(f"    Fs{j} = {lit(-k_st)} * (xp{j} - {lit(L)}) - {lit(d_st)} * cd{j}")
+            S(f"    if 0.0 < Fs{j}:")
+            S(f"        Fs{j} = 0.0")
+            e += f" + Fs{j}"
+        line = f"tau{j} = J{j} * ({e})"
+        law = P["jf"][j - 1]
+        if law is not None:
+            line += f" - ({_friction_expr(S, law, f'v{j}', f'_xj{j}')})"
+        S(line)
+
+    # force on the foot through the task Jacobian (closed-form planar chain)
+    if P["has_foot"]:
+        u1x, u1y, u2x, u2y, s, phx, phy = P["leg"]
+        S(f"_c1 = _cos({_signed(s, 'q1')})")
+        S(f"_s1 = _sin({_signed(s, 'q1')})")
+        S(f"_c2 = _cos({_signed(s, 'q1 + q2')})")
+        S(f"_s2 = _sin({_signed(s, 'q1 + q2')})")
+        r1x = f"(_c1 * {lit(u1x)} - _s1 * {lit(u1y)})"
+        r1y = f"(_s1 * {lit(u1x)} + _c1 * {lit(u1y)})"
+        S(f"r2x = _c2 * {lit(u2x)} - _s2 * {lit(u2y)}")
+        S(f"r2y = _s2 * {lit(u2x)} + _c2 * {lit(u2y)}")
+        contact = P["contact"]
+        has_fd = P["Fd_fn"] is not None or P["Fd_const"] != (0.0, 0.0)
+        if P["Fd_fn"] is None:
+            fdx, fdy = lit(P["Fd_const"][0]), lit(P["Fd_const"][1])
+        else:
+            fdx, fdy = "Fdx", "Fdy"
+        if contact is not None:
+            S(f"r1x = {r1x}")
+            S(f"r1y = {r1y}")
+            S(f"j11 = {_signed(-s, 'r1y + r2y')}")
+            S(f"j12 = {_signed(-s, 'r2y')}")
+            S(f"j21 = {_signed(s, 'r1x + r2x')}")
+            S(f"j22 = {_signed(s, 'r2x')}")
+            phx, phy = P["leg"][5], P["leg"][6]
+            S(f"Fcx, Fcy, pen = {S.obj('_contact', contact.force_scalar)}("
+              f"{lit(phx)} + r1x + r2x, {lit(phy)} + r1y + r2y, j11 * v1 + j12 * v2, "
+              f"j21 * v1 + j22 * v2)")
+            if has_fd:
+                S(f"Fx = {fdx} + Fcx")
+                S(f"Fy = {fdy} + Fcy")
+            else:                      # no foot load: 0.0 + F_c
+                S("Fx = Fcx")
+                S("Fy = Fcy")
+            S("tau1 += j11 * Fx + j21 * Fy")
+            S("tau2 += j12 * Fx + j22 * Fy")
+        else:                          # no contact: F = F_d + 0.0
+            S(f"tau1 += {_signed(-s, f'{r1y} + r2y')} * {fdx} + "
+              f"{_signed(s, f'{r1x} + r2x')} * {fdy}")
+            S(f"tau2 += {_signed(-s, 'r2y')} * {fdx} + {_signed(s, 'r2x')} * {fdy}")
+
+    S("_qm[0] = q1")
+    S("_qm[1] = q2")
+    S("_vm[0] = v1")
+    S("_vm[1] = v2")
+    S("_tm[0] = tau1")
+    S("_tm[1] = tau2")
+    S("a0, a1 = _aba(_model, _data, _qb, _vb, _tb).tolist()")
+
+    # pressure dynamics, eq. 3.6: P1_dot = beta / V1 (-A1 c_dot - q_L + Q1) + w1, ...
+    beta = P["beta"]
+    rates = {}
+    w = P["w_fn"] is not None
+    for j in (1, 2):
+        A1, A2, V01, V02 = cyl[6 * (j - 1): 6 * (j - 1) + 4]
+        dl = val[4 * (j - 1) + 3]
+        rates[1, j] = (f"{lit(beta)} / ({lit(V01)} + {lit(A1)} * _y{j}) * ({lit(-A1)} * cd{j} - "
+                       f"qL{j} + _ku{j} * {_root_expr(f'da{j}', dl, S)})"
+                       + (f" + w1{j}" if w else ""))
+        rates[2, j] = (f"{lit(beta)} / ({lit(V02)} - {lit(A2)} * _y{j}) * ({lit(A2)} * cd{j} + "
+                       f"qL{j} - _ku{j} * {_root_expr(f'db{j}', dl, S)})"
+                       + (f" + w2{j}" if w else ""))
+    S("return (v1, v2, a0, a1,")
+    S(f"        {rates[1, 1]},")
+    S(f"        {rates[1, 2]},")
+    S(f"        {rates[2, 1]},")
+    S(f"        {rates[2, 2]})")
+
+
+def _body(S: _Src, P: dict, truth: bool) -> None:
+    """The right-hand side (or, with ``truth``, the true signals) of one plant, as code, with
+    every term of the reference (bit-identical to it)."""
+    lit = S.lit
+    _clip_and_mounting(S, P)
+    mc = P["mc"]
 
     # chamber volumes (cylinder.py)
     cyl = P["cyl"]
@@ -151,70 +333,28 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
             S(f"Q1{j} = _ku * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))")
             S(f"Q2{j} = _ku * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))")
 
-    # time signals (functions of t only), cached for the last t
-    sig = P["sig_vars"]
-    if sig:
-        S("if t == _sig_t:")
-        for v in sig:
-            S(f"    {v} = _s_{v}")
-        S("else:")
-        S.ind += 1
-        for j, (fn, _c) in enumerate(P["leak"], start=1):
-            if fn is not None:
-                S(f"Ct{j} = {S.obj('_lk', fn)}(t)")
-        if P["w_fn"] is not None:
-            name = S.obj("_w", P["w_fn"])
-            if P["w_native"]:       # MatchedDisturbance: plain floats already
-                S(f"(w11, w12), (w21, w22) = {name}(t)")
-            else:
-                S(f"(w11, w12), (w21, w22) = {name}(t)")
-                for v in ("w11", "w12", "w21", "w22"):
-                    S(f"{v} = float({v})")
-        if P["Fd_fn"] is not None:
-            name = S.obj("_Fd", P["Fd_fn"])
-            if P["Fd_native"]:      # FootLoad: plain floats already
-                S(f"Fdx, Fdy = {name}(t)")
-            else:
-                S(f"_r = {name}(t)")
-                S("Fdx = float(_r[0])")
-                S("Fdy = float(_r[1])")
-        S("_sig_t = t")
-        for v in sig:
-            S(f"_s_{v} = {v}")
-        S.ind -= 1
-    w = P["w_fn"] is not None
-    leak_var = [fn is not None for fn, _c in P["leak"]]
-    if full or truth:
-        for j, (fn, c) in enumerate(P["leak"], start=1):
-            if fn is None:
-                S(f"Ct{j} = {lit(c)}")
-        if not w:
-            S("w11 = w12 = w21 = w22 = 0.0")
-        if P["Fd_fn"] is None:
-            S(f"Fdx = {lit(P['Fd_const'][0])}")
-            S(f"Fdy = {lit(P['Fd_const'][1])}")
+    _signals(S, P)
+    for j, (fn, c) in enumerate(P["leak"], start=1):
+        if fn is None:
+            S(f"Ct{j} = {lit(c)}")
+    if P["w_fn"] is None:
+        S("w11 = w12 = w21 = w22 = 0.0")
+    if P["Fd_fn"] is None:
+        S(f"Fdx = {lit(P['Fd_const'][0])}")
+        S(f"Fdy = {lit(P['Fd_const'][1])}")
 
     # internal leakage, eq. 3.7
     for j, C0 in ((1, P["C0"][0]), (2, P["C0"][1])):
-        c = P["leak"][j - 1][1]
         S(f"dP{j} = p1{j} - p2{j}")
-        if leak_var[j - 1] or full or truth:
-            S(f"qL{j} = {lit(C0)} * dP{j} + (Ct{j} * _sqrt(dP{j}) if dP{j} >= 0.0 else "
-              f"-Ct{j} * _sqrt(-dP{j}))")
-        elif c != 0.0:
-            S(f"qL{j} = {lit(C0)} * dP{j} + ({lit(c)} * _sqrt(dP{j}) if dP{j} >= 0.0 else "
-              f"{lit(-c)} * _sqrt(-dP{j}))")
-        else:       # C_t = 0: C0 dP + (+-0.0) is exactly C0 dP
-            S(f"qL{j} = {lit(C0)} * dP{j}")
+        S(f"qL{j} = {lit(C0)} * dP{j} + (Ct{j} * _sqrt(dP{j}) if dP{j} >= 0.0 else "
+          f"-Ct{j} * _sqrt(-dP{j}))")
 
     # pressure dynamics, eq. 3.6
     beta = P["beta"]
     for j in (1, 2):
         A1, A2 = cyl[6 * (j - 1)], cyl[6 * (j - 1) + 1]
-        add1 = f" + w1{j}" if (w or full or truth) else ""
-        add2 = f" + w2{j}" if (w or full or truth) else ""
-        S(f"P1{j}d = {lit(beta)} / V1{j} * ({lit(-A1)} * cd{j} - qL{j} + Q1{j}){add1}")
-        S(f"P2{j}d = {lit(beta)} / V2{j} * ({lit(A2)} * cd{j} + qL{j} - Q2{j}){add2}")
+        S(f"P1{j}d = {lit(beta)} / V1{j} * ({lit(-A1)} * cd{j} - qL{j} + Q1{j}) + w1{j}")
+        S(f"P2{j}d = {lit(beta)} / V2{j} * ({lit(A2)} * cd{j} + qL{j} - Q2{j}) + w2{j}")
 
     # cylinder forces: hydraulic - friction + end stop; joint friction
     st = P["stops"]
@@ -223,11 +363,10 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
         S(f"x3{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j}")
         law = P["cf"][j - 1]
         if law is not None:
-            _friction(S, law, f"cd{j}", f"Fa{j}")
-        elif full or truth:
+            S(f"Fa{j} = {_friction_expr(S, law, f'cd{j}', '_x')}")
+        else:
             S(f"Fa{j} = 0.0")
-        if st is not None or full or truth:
-            S(f"Fs{j} = 0.0")
+        S(f"Fs{j} = 0.0")
         if st is not None:
             k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
             # max(f, 0.0) / min(f, 0.0) written out (same result, NaN included)
@@ -241,25 +380,16 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
             S(f"        Fs{j} = 0.0")
         law = P["jf"][j - 1]
         if law is not None:
-            _friction(S, law, f"v{j}", f"tf{j}")
-        elif full or truth:
+            S(f"tf{j} = {_friction_expr(S, law, f'v{j}', '_x')}")
+        else:
             S(f"tf{j} = 0.0")
     for j in (1, 2):
-        if full or truth:
-            S(f"tau{j} = J{j} * (x3{j} - Fa{j} + Fs{j}) - tf{j}")
-        else:
-            e = f"x3{j}"
-            if P["cf"][j - 1] is not None:
-                e += f" - Fa{j}"
-            if st is not None:
-                e += f" + Fs{j}"
-            S(f"tau{j} = J{j} * ({e})" + (f" - tf{j}" if P["jf"][j - 1] is not None else ""))
+        S(f"tau{j} = J{j} * (x3{j} - Fa{j} + Fs{j}) - tf{j}")
 
     # force on the foot through the task Jacobian (closed-form planar chain)
     contact = P["contact"]
-    if full or truth:
-        S("Fcx = Fcy = 0.0")
-        S("pen = 0.0")
+    S("Fcx = Fcy = 0.0")
+    S("pen = 0.0")
     if P["has_foot"]:
         u1x, u1y, u2x, u2y, s, phx, phy = P["leg"]
         S(f"_a = {_signed(s, 'q1')}")
@@ -280,19 +410,8 @@ def _body(S: _Src, P: dict, full: bool, truth: bool) -> None:
             S(f"Fcx, Fcy, pen = {S.obj('_contact', contact.force_scalar)}("
               f"{lit(phx)} + r1x + r2x, {lit(phy)} + r1y + r2y, j11 * v1 + j12 * v2, "
               f"j21 * v1 + j22 * v2)")
-        has_fd = P["Fd_fn"] is not None or P["Fd_const"] != (0.0, 0.0)
-        if not (full or truth) and P["Fd_fn"] is None:
-            S(f"Fdx = {lit(P['Fd_const'][0])}")
-            S(f"Fdy = {lit(P['Fd_const'][1])}")
-        if full or truth or (contact is not None and has_fd):
-            S("Fx = Fdx + Fcx")
-            S("Fy = Fdy + Fcy")
-        elif contact is not None:      # no foot load: 0.0 + F_c
-            S("Fx = Fcx")
-            S("Fy = Fcy")
-        else:                          # no contact: F_d + 0.0
-            S("Fx = Fdx")
-            S("Fy = Fdy")
+        S("Fx = Fdx + Fcx")
+        S("Fy = Fdy + Fcy")
         S("tau1 += j11 * Fx + j21 * Fy")
         S("tau2 += j12 * Fx + j22 * Fy")
 
@@ -349,8 +468,8 @@ def _load_cell_body(S: _Src, P: dict) -> None:
         S(f"cd = {lit(sg * ab)} * _sin(th) / c * v{j}")
         law = P["cf"][j - 1]
         if law is not None:
-            _friction(S, law, "cd", "Fa")
-            S(f"F{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j} - Fa")
+            S(f"F{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j} - "
+              f"({_friction_expr(S, law, 'cd', '_x')})")
         else:       # x - 0.0 is exactly x
             S(f"F{j} = {lit(A1)} * p1{j} - {lit(A2)} * p2{j}")
         if st is not None:
@@ -388,7 +507,10 @@ def build_fast_paths(P: dict, *, full: bool = False):
     parts = []
     for fname, truth in (("deriv_floats", False), ("truth_floats", True)):
         S = _Src(ns)
-        _body(S, P, full, truth)
+        if truth or full:
+            _body(S, P, truth)
+        else:
+            _body_fast(S, P)
         head = f"    def {fname}(t, x, u):\n"
         if cells:
             head += f"        nonlocal {', '.join(cells)}\n"

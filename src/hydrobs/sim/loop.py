@@ -161,9 +161,10 @@ def advance(f, xl, ul, k, k_end, rate, h, h2, h3, h6, post, check, XP):
     n_cl = 0
     k_done = k
     {", ".join(X)}, = xl
+    tn = k / rate
     try:
         while k < k_end:
-            tk = k / rate
+            tk = tn                 # = k / rate
             tm = (k + 0.5) / rate
             k += 1
             tn = k / rate
