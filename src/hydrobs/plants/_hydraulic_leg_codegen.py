@@ -153,6 +153,19 @@ def _signals(S: _Src, P: dict) -> None:
     S.ind -= 1
 
 
+def _rot(S: _Src, a: str, ca: float, b: str, cb: float) -> str:
+    """``a ca + b cb`` as the reference's ``a * ca - b * (-cb)`` (or ``+ b * cb``) computes it,
+    leaving out a term whose coefficient is exactly zero (+-0.0 + y is y, up to the sign of a
+    zero result; y * (-c) is exactly -(y * c))."""
+    if ca == 0.0 and cb != 0.0:
+        return f"{b} * {S.lit(cb)}"
+    if cb == 0.0 and ca != 0.0:
+        return f"{a} * {S.lit(ca)}"
+    if cb < 0.0 or (cb == 0.0 and math.copysign(1.0, cb) < 0):
+        return f"{a} * {S.lit(ca)} - {b} * {S.lit(-cb)}"
+    return f"{a} * {S.lit(ca)} + {b} * {S.lit(cb)}"
+
+
 def _root_expr(d: str, dl: float, S: _Src) -> str:
     """The signed (optionally regularised) root of valve.py, as an expression of ``d``."""
     if dl > 0.0:
@@ -237,10 +250,10 @@ def _body_fast(S: _Src, P: dict) -> None:
         S(f"_s1 = _sin({_signed(s, 'q1')})")
         S(f"_c2 = _cos({_signed(s, 'q1 + q2')})")
         S(f"_s2 = _sin({_signed(s, 'q1 + q2')})")
-        r1x = f"(_c1 * {lit(u1x)} - _s1 * {lit(u1y)})"
-        r1y = f"(_s1 * {lit(u1x)} + _c1 * {lit(u1y)})"
-        S(f"r2x = _c2 * {lit(u2x)} - _s2 * {lit(u2y)}")
-        S(f"r2y = _s2 * {lit(u2x)} + _c2 * {lit(u2y)}")
+        r1x = f"({_rot(S, '_c1', u1x, '_s1', -u1y)})"
+        r1y = f"({_rot(S, '_s1', u1x, '_c1', u1y)})"
+        S(f"r2x = {_rot(S, '_c2', u2x, '_s2', -u2y)}")
+        S(f"r2y = {_rot(S, '_s2', u2x, '_c2', u2y)}")
         contact = P["contact"]
         has_fd = P["Fd_fn"] is not None or P["Fd_const"] != (0.0, 0.0)
         if P["Fd_fn"] is None:
