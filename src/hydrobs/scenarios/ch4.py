@@ -82,6 +82,9 @@ Findings (full runs, commit caae6ab; numbers in ``metrics.json`` / ``tables.md``
   perfect tracking) is undamped by the cylinder friction (without it the oscillation decays to
   0.002 N in 2 s, same controller): a friction-induced limit cycle (the friction's rate is not
   in alpha2'). p - p_ideal stays small because p_ideal is driven by the same true force.
+- ESOC (no load cells) hunts even at rest in case 1: +-1.3 mm at the foot, 2.6 V peak to peak
+  on the knee valve, for the whole run (its 20 rad/s ESO cannot follow the friction's sign
+  change at zero velocity); the load-cell controllers are still to 1e-5 mm.
 """
 
 from __future__ import annotations
