@@ -873,6 +873,13 @@ class HydraulicLeg(Plant):
         _, _, _, _, a, b, c, d = x
         if lo <= a <= hi and lo <= b <= hi and lo <= c <= hi and lo <= d <= hi:
             return 0
+        return self._post_step_full(x)
+
+    def _post_step_full(self, x) -> int:
+        """:meth:`post_step` entry by entry."""
+        if not self.clamp_pressures:
+            return 0
+        lo, hi = self._plim
         n = 0
         for i in (4, 5, 6, 7):
             p = x[i]
