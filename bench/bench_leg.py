@@ -11,8 +11,11 @@ Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated
   process, the floor of this design; ``floor_ratio`` = run wall time / floor wall time,
   target <= 5.
 * ``cost_per_tick_us``: wall time per controller tick (10 plant steps + the controller side).
-* a breakdown: one ``deriv`` call, the loop's own RK4 overhead per plant step (same loop on a
-  trivial 8-state plant, array path and float path), and the controller side per tick (measure, step, saturate, truth).
+* a breakdown: one ``deriv`` call (the plant's generated hot path, and the readable reference
+  law it is tested against), the loop's own RK4 overhead per plant step (same loop on a
+  trivial 8-state plant, array path and float path), the plant hooks per step (post_step,
+  check_state), and the controller side per tick (measure, step, saturate, truth as the loop
+  records it: ``truth_flat`` when the plant has it).
 
 Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3),
 and the CPU-time versions (``rtf_cpu``, ``floor_ratio_cpu``) are less sensitive to other load.
@@ -154,6 +157,7 @@ def main(argv=None) -> dict:
     p2 = make_plant()
 
     fd = getattr(p2, "deriv_floats", None)
+    fref = getattr(p2, "_deriv_floats_reference", None)
     xsl, usl = xs.tolist(), tuple(us.tolist())
 
     def derivs():
@@ -165,7 +169,21 @@ def main(argv=None) -> dict:
             for i in range(n_d):
                 p2.deriv(i * 5e-5, xs, us)
 
-    wall_deriv, _ = _best(derivs, args.repeat)
+    wall_deriv, _ = _best(derivs, args.repeat, "deriv")
+
+    def derivs_ref():
+        for i in range(n_d):
+            fref(i * 5e-5, xsl, usl)
+
+    wall_deriv_ref = _best(derivs_ref, args.repeat, "deriv_ref")[0] if fref else math.nan
+    hp, hc = p2.post_step, p2.check_state
+
+    def hooks():
+        for i in range(n_d):
+            hp(xsl)
+            hc(0.5, xsl)
+
+    wall_hooks, _ = _best(hooks, args.repeat)
     wall_triv, _ = _best(lambda: simulate(Trivial(), PDValve(), t_end=t_end, x0=np.zeros(8),
                                           dt_plant=dt_p, dt_ctrl=dt_c), args.repeat)
     wall_triv_f, _ = _best(lambda: simulate(TrivialFloats(), PDValve(), t_end=t_end,
@@ -175,12 +193,17 @@ def main(argv=None) -> dict:
     c.reset(0.0, p2.measure(0.0, xs))
     n_c = 5_000
 
+    tflat = getattr(p2, "truth_flat", None)
+
     def ctrl_side():
         for i in range(n_c):
             y = p2.measure(0.5, xs)
             u_cmd, _ = c.step(0.5, y)
             u, _ = p2.saturate(u_cmd)
-            p2.truth(0.5, xs, u)
+            if tflat is not None:
+                tflat(0.5, xsl, tuple(u.tolist()))
+            else:
+                p2.truth(0.5, xs, u)
 
     wall_ctrl, _ = _best(ctrl_side, args.repeat)
 
@@ -196,19 +219,29 @@ def main(argv=None) -> dict:
         "floor_rtf": round(t_end / wall_floor, 3),
         "floor_ratio": round(wall_run / wall_floor, 3),
         "cpu_s": round(_CPU["run"], 4),
+        "floor_cpu_s": round(_CPU["floor"], 4),
         "rtf_cpu": round(t_end / _CPU["run"], 3),
         "floor_ratio_cpu": round(_CPU["run"] / _CPU["floor"], 3),
         "cost_per_tick_us": round(1e6 * wall_run / n_ticks, 2),
+        "cost_per_tick_us_cpu": round(1e6 * _CPU["run"] / n_ticks, 2),
         "cost_per_plant_step_us": round(1e6 * wall_run / n_steps, 3),
+        "cost_per_plant_step_us_cpu": round(1e6 * _CPU["run"] / n_steps, 3),
         "breakdown_us": {
             "pin_aba_call": round(1e6 * wall_floor / (4 * n_steps), 3),
+            "pin_aba_call_cpu": round(1e6 * _CPU["floor"] / (4 * n_steps), 3),
             "plant_deriv_call": round(1e6 * wall_deriv / n_d, 3),
+            "plant_deriv_call_cpu": round(1e6 * _CPU["deriv"] / n_d, 3),
+            "plant_deriv_call_reference_law_cpu": (round(1e6 * _CPU["deriv_ref"] / n_d, 3)
+                                                   if fref else None),
+            "plant_hooks_per_plant_step": round(1e6 * wall_hooks / n_d, 3),
             "loop_overhead_per_plant_step_array_path": round(1e6 * wall_triv / n_steps, 3),
             "loop_overhead_per_plant_step_float_path": round(1e6 * wall_triv_f / n_steps, 3),
             "controller_side_per_tick": round(1e6 * wall_ctrl / n_c, 2),
         },
         "targets": {"rtf_min": 5.0, "floor_ratio_max": 5.0},
         "meets_targets": bool(t_end / wall_run >= 5.0 and wall_run / wall_floor <= 5.0),
+        "meets_targets_cpu": bool(t_end / _CPU["run"] >= 5.0
+                                  and _CPU["run"] / _CPU["floor"] <= 5.0),
         "repeat": args.repeat,
         "versions": {"hydrobs": hydrobs.__version__, "numpy": np.__version__,
                      "pinocchio": pin.__version__, "python": platform.python_version()},
