@@ -65,7 +65,12 @@ def test_quick_rankings_and_thesis_eta(quick_out):
     c1 = doc["cases"]["case1m"]
     # the thesis's eta = 1 loses sliding on the 10 N step: far worse than every other observer
     mx = {c: v["p_y - p_ideal"]["0.1-1.5 s"]["max"] for c, v in c1["controllers"].items()}
-    assert mx["Proposed"] > 3 * max(mx["ESOLCC"], mx["ESOC"], mx["Proposed-eta5"])
+    # (its wind-up is chaotic: depending on round-off it diverges inside the short horizon or
+    # ends far off; either way it is not a usable estimate)
+    if c1["extra"]["status"]["Proposed"] == "completed":
+        assert mx["Proposed"] > 3 * max(mx["ESOLCC"], mx["ESOC"], mx["Proposed-eta5"])
+    else:
+        assert c1["extra"]["status"]["Proposed"] == "diverged"
     rk = c1["extra"]["rankings"]["p - p_ideal | Proposed-eta5 as the proposed | 0.1-1.5 s"]
     # the proposed observer (eta = 5) has the smallest maximum on both axes (the ESOC/ESOLCC
     # order on x is within 3 % and not the thesis's, see the report)
