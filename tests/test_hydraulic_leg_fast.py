@@ -203,7 +203,8 @@ class _PD(Controller):
         q = y["q"]
         v = (q - self.q_prev) / self.dt
         self.q_prev = q
-        e = np.array([-0.2 + 0.3 * math.sin(math.pi * t), 1.4 + 0.3 * math.sin(math.pi * t + 1)]) - q
+        s = math.sin(math.pi * t)
+        e = np.array([-0.2 + 0.3 * s, 1.4 + 0.3 * math.sin(math.pi * t + 1)]) - q
         return 60.0 * e - 1.0 * v, {"e": e}
 
 

@@ -41,16 +41,25 @@ State, input, measurements
   end-stop force when a stop is hit (the load cell sits in the rod and sees whatever the
   piston transmits).
 
-Hot path: ``deriv`` is called 40 000 times per simulated second (RK4 at 1e-4 s). It works on
-plain floats with the math module (two joints written out), one ``pin.aba`` on its own
-``pin.Data``, and closed-form planar foot kinematics identified from the robot at construction
-(and checked against ``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a
-planar two-link chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the
-reference: tests prove the hot path equal to them. ``deriv_floats(t, x_list, u_tuple)`` is
-the same right-hand side on Python floats (the simulator's float path, see
-:mod:`hydrobs.sim.loop`); ``deriv`` wraps it. Time signals are cached for the last t.
-Measured (2 cores, quiet machine, RK4 call pattern): about 3.0 us per call bare, 3.9-4.6 us
-with the chapter-3/4 options, against 0.8 us for one bare ``pin.aba``.
+Hot path: ``deriv`` is called 40 000 times per simulated second (RK4 at 1e-4 s). The law is
+written once, readably, on plain floats with the math module (two joints written out) in
+``_deriv_floats_reference``: one ``pin.aba`` on the plant's own ``pin.Data`` and closed-form
+planar foot kinematics identified from the robot at construction (and checked against
+``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a planar two-link
+chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the reference of
+that law: tests prove it equal to them. At construction the plant compiles the same law
+specialised to its own options and parameters (``_hydraulic_leg_codegen.py``: constants as
+literals, absent options generate no code, friction laws inlined, ``pin.aba`` inputs written
+through memoryviews) and installs it as ``deriv_floats(t, x_list, u_tuple)`` (the simulator's
+float path, see :mod:`hydrobs.sim.loop`); ``deriv`` wraps it. The generated code performs the
+reference's operations in the reference's order, so every value is the reference's
+(``tests/test_hydraulic_leg_fast.py``: values at random and wild states for every option
+combination, and whole simulations bit-identical to one integrating the reference on the
+array path). ``truth``, the load cell of ``measure``, ``check_state`` and ``post_step`` have
+fast paths of the same kind; the simulator records ``truth`` through ``truth_flat``. Time
+signals are cached for the last t. Measured (CPU time, 2 shared cores): one ``deriv_floats``
+call about 2.0 us bare and 2.6-2.9 us with the chapter-3 options (the readable reference law:
+3.7-4.6 us), against 0.77 us for one bare ``pin.aba``.
 
 Pressure clamps (``post_step``, optional, counted): after each step pressures are clipped to
 [p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
