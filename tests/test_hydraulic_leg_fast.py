@@ -275,3 +275,14 @@ def test_subclass_overriding_deriv_floats_or_truth_keeps_its_own(robot):
 def test_hyq_actuators_default_plant_generates(robot):
     p = HydraulicLeg(robot, hyq_actuators(4))
     assert "def deriv_floats" in p._fast_src and "_aba(" in p._fast_src
+
+
+def test_deepcopy_gets_its_own_hot_path(robot):
+    import copy
+    plant = _plant(robot, "ch3_scenario_like")
+    twin = copy.deepcopy(plant)
+    assert twin.deriv_floats is not plant.deriv_floats and twin._data is not plant._data
+    x = plant.static_state([-0.2, 1.4]).tolist()
+    assert _bits(twin.deriv_floats(0.4, x, (1.0, 2.0))) == \
+        _bits(plant.deriv_floats(0.4, x, (1.0, 2.0)))
+    assert twin.deriv_floats.__globals__["_data"] is twin._data

@@ -424,8 +424,15 @@ class HydraulicLeg(Plant):
                       "pressure_limits": [lo, hi]}
         self._q_safe = self._safe_joint_box()
 
-        # the generated hot path (see _hydraulic_leg_codegen.py): replaces the reference
-        # deriv_floats on this instance unless a subclass overrides deriv_floats
+        self._install_fast_paths()
+
+    _GENERATED = ("deriv_floats", "truth_flat", "_truth_floats", "_load_cell_floats",
+                  "_fast_src")
+
+    def _install_fast_paths(self) -> None:
+        """Compile the generated hot path (see _hydraulic_leg_codegen.py) for this instance:
+        it replaces the reference ``deriv_floats`` unless a subclass overrides
+        ``deriv_floats``, and provides ``truth_flat`` unless a subclass overrides ``truth``."""
         fast_d, fast_t, self._load_cell_floats, self._fast_src = build_fast_paths(
             self._fast_params())
         self._truth_floats = fast_t
@@ -434,6 +441,15 @@ class HydraulicLeg(Plant):
         if type(self).truth is HydraulicLeg.truth:
             # the simulator's flat truth recording (hydrobs.sim.loop): one row per tick
             self.truth_flat = fast_t
+
+    def __getstate__(self) -> dict:
+        # copies (copy.deepcopy, pickle) recompile the hot path on their own pin.Data and
+        # buffers instead of sharing this instance's
+        return {k: v for k, v in self.__dict__.items() if k not in self._GENERATED}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._install_fast_paths()
 
     def _fast_params(self) -> dict:
         """The plant's parameters for the code generator (one dict of plain values)."""
