@@ -21,9 +21,11 @@ that is exact (a sign, a factor 2, or the leading product of a left-to-right cha
 results are bit-identical to the reference. The default (``full=False``) leaves out the terms
 that are identically zero for this plant (``+ w`` without a matched disturbance, ``- F_a``
 without friction, ``+ F_c`` without contact); that can only change the sign of a zero result
-(``-0.0 + 0.0`` is ``+0.0``), so every value still compares equal (``==``).
-``tests/test_hydraulic_leg.py`` checks both at random states for the option combinations, and
-a whole simulation against one that integrates the reference on the array path.
+(``-0.0 + 0.0`` is ``+0.0``), so every value still compares equal (``==``); it also writes
+single-use intermediates into the expressions that use them (no change in the operations).
+``tests/test_hydraulic_leg_fast.py`` checks both at random and wild states for the option
+combinations, and whole simulations (bit for bit) against one that integrates the reference on
+the array path. The equations and symbols are those of :mod:`hydrobs.plants.hydraulic_leg`.
 
 ``truth_floats(t, x, u)`` is the specialisation of the reference's ``_detail`` branch (every
 term kept, no ``pin.aba``): a flat tuple of the true signals in the order of
@@ -36,15 +38,12 @@ import math
 
 import pinocchio as pin
 
-from ..actuators.friction import SimscapeFriction, TanhViscousFriction
+from ..actuators.friction import _SQRT_2E, SimscapeFriction, TanhViscousFriction
 
 #: (name, length) of the entries of ``truth_floats``, in order (HydraulicLeg.truth's keys).
 TRUTH_LAYOUT = (("F_d", 2), ("F_contact", 2), ("F_ext", 2), ("penetration", 1), ("C_t", 2),
                 ("w1", 2), ("w2", 2), ("x3", 2), ("F_a", 2), ("F_stop", 2), ("tau_ext", 2),
                 ("d", 2), ("x3_dot", 2), ("f", 2), ("f_w", 2))
-
-_SQRT_2E = math.sqrt(2.0 * math.e)     # as in hydrobs.actuators.friction
-
 
 class _Src:
     """Source text with indentation and a namespace of the non-literal objects it uses."""
