@@ -30,6 +30,10 @@ class Plant:
     on that path :meth:`post_step` and :meth:`check_state` receive the state as a list of
     floats, so they must use index access only (see :mod:`hydrobs.sim.loop`).
 
+    Optional flat truth: ``truth_layout`` (a tuple of ``(key, shape)`` pairs) with
+    ``truth_flat(t, x, u) -> sequence of floats`` (the entries of :meth:`truth` raveled and
+    concatenated in layout order) lets the simulator record the truth of a tick as one row.
+
     Attributes
     ----------
     state_labels : tuple[str, ...]
