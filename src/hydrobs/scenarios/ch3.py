@@ -46,6 +46,47 @@ therefore the population std of |e|; the std of the signed e is kept under "extr
 
 Extra numbers the thesis does not give: detection delay per fault, false alarms before each
 onset (healthy part), identification error of C_t in the faulty window.
+
+Closing note: our numbers against the thesis's (full run ``hydrobs reproduce ch3``, 2026-12-12)
+--------------------------------------------------------------------------------------------
+RMSE [deg], ours / thesis, table run (healthy 10-40 s, faulty 70-100 s):
+
+=========  ===============  ===============  ===============  ===============
+           joint 1 healthy  joint 1 faulty   joint 2 healthy  joint 2 faulty
+=========  ===============  ===============  ===============  ===============
+FTC        0.170 / 0.149    0.210 / 0.182    1.142 / 0.219    1.184 / 0.307
+BC2        0.170 / 0.149    0.426 / 0.256    1.142 / 0.220    1.569 / 0.734
+BCA        0.182 / 0.173    0.210 / 0.182    1.069 / 0.292    1.184 / 0.307
+=========  ===============  ===============  ===============  ===============
+
+- Detection: delays 0.055 s (fault 1) and 0.097 s (fault 2), no false alarm in 1-40 s;
+  identification error in 70-100 s at most 0.9 % (C_t1) and 1.9 % (C_t2).
+- Ranking: faulty window, FTC beats BC2 on both joints in all four statistics and equals BCA
+  (both run the identified leakage by then); healthy window, FTC equals BC2 exactly (s = 0 until
+  the first detection). FTC beats BCA in the healthy window on joint 1 in mean and RMSE but not
+  in max and std, and not on joint 2.
+- Joint 1 is within a factor of 2 of the thesis in every cell except BC2's faulty std
+  (0.26 / 0.12). Joint 2 is 3-6x the thesis. Cause: the joint friction of Table 3-1 on the
+  light lower leg. 10 N m s/rad at the reference's 2.1 rad/s is about 21 N m, so the mismatched
+  disturbance is about 30 N m on the knee (inertia 0.0486 kg m^2). The third-order ESO at
+  150 rad/s lags it by about 1.5 N m RMS, and that estimation error, not the matched
+  disturbance, sets the knee's error. On the knee it also adds coherently to the effect of the
+  uncompensated matched disturbance (same 4 pi/3 rad/s harmonic), which is why BCA comes out
+  slightly better than BC2 there. The run without joint friction (case
+  ``tables_no_joint_friction``) shows it: joint-2 healthy RMSE 0.149 (thesis 0.219) and the
+  healthy ranking FTC = BC2 < BCA holds in every cell. But then joint 1 falls to 0.059 (0.149),
+  and in the faulty window BC2 beats FTC on joint 2 (0.30 vs 0.49). Our matched observer tracks
+  the faulty x5 = f - f_3 C_t much better than the thesis's BC2 suggests (our BC2's faulty/healthy
+  ratio is 2.0 on the knee, the thesis's 3.3), while FTC after the switch carries the
+  uncompensated f, as BCA does. The thesis's leg geometry (ref. [62], not given) sets where
+  dP crosses zero, which is where x5 is hardest to track; it is the likely remaining
+  difference.
+- Gains (separate, not the thesis's numbers): k_1 = k_2 = k_3 = 150 cuts the healthy BC2 RMSE
+  from 0.17/1.14 to 0.033/0.23 deg (4-10 s, no faults).
+- Sampling: at a 1 kHz controller rate the Levant velocity alone gives about 0.25 deg RMS on
+  the knee with every disturbance off (10 kHz: 0.002 deg). With the thesis's disturbances the
+  healthy BC2 errors at 1 kHz (0.172/1.148 deg RMSE, 4-10 s) are about the same as at 10 kHz,
+  because the friction dominates.
 """
 
 from __future__ import annotations
