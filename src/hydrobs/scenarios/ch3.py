@@ -66,13 +66,13 @@ BCA        0.182 / 0.173    0.210 / 0.182    1.069 / 0.292    1.184 / 0.307
   the first detection). FTC beats BCA in the healthy window on joint 1 in mean and RMSE but not
   in max and std, and not on joint 2.
 - Joint 1 is within a factor of 2 of the thesis in every cell except BC2's faulty std
-  (0.26 / 0.12). Joint 2 is 3-6x the thesis. Cause: the joint friction of Table 3-1 on the
+  (0.26 / 0.12, 2.2x). Joint 2 is 1.6-5.8x the thesis (about 5x in the healthy window). Cause: the joint friction of Table 3-1 on the
   light lower leg. 10 N m s/rad at the reference's 2.1 rad/s is about 21 N m, so the mismatched
   disturbance is about 30 N m on the knee (inertia 0.0486 kg m^2). The third-order ESO at
   150 rad/s lags it by about 1.5 N m RMS, and that estimation error, not the matched
-  disturbance, sets the knee's error. On the knee it also adds coherently to the effect of the
-  uncompensated matched disturbance (same 4 pi/3 rad/s harmonic), which is why BCA comes out
-  slightly better than BC2 there. The run without joint friction (case
+  disturbance, sets the knee's error. That our BCA comes out slightly better than BC2 on the knee
+  is probably interference: the uncompensated matched disturbance in BCA has a 4 pi/3 rad/s
+  harmonic, the same frequency as the friction-driven error (not isolated further). The run without joint friction (case
   ``tables_no_joint_friction``) shows it: joint-2 healthy RMSE 0.149 (thesis 0.219) and the
   healthy ranking FTC = BC2 < BCA holds in every cell. But then joint 1 falls to 0.059 (0.149),
   and in the faulty window BC2 beats FTC on joint 2 (0.30 vs 0.49). Our matched observer tracks
@@ -533,6 +533,10 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
                     "gap to the thesis.")
         if cname != "figures":
             md.append(_table_md(ours, cname, note))
+        failed = sorted(f"{k}: {n}" for k, v in ranking_checks(ours).items()
+                        for n, ok in v.items() if not ok)
+        md.append(f"Case `{cname}`: thesis ranking checks failed: "
+                  f"{'; '.join(failed) if failed else 'none'}.\n")
         dd = faults["detection_delay_s"]
         md.append(f"Case `{cname}`: thresholds rho = {np.round(rho, 1).tolist()} N/s; detection "
                   f"delays {dd} s; false alarms before onset "
