@@ -18,24 +18,41 @@ E = np.array([1.0, -1.0, 2.0, 0.0])
 
 def test_error_metrics_hand_computed():
     m = M.error_metrics(T, E, unit="deg")
-    # max|e| = 2; mean|e| = (1+1+2+0)/4 = 1; mean e = 0.5, deviations (0.5, -1.5, 1.5, -0.5),
-    # population variance = 5/4; rmse = sqrt((1+1+4+0)/4)
-    assert m == {"max": 2.0, "mean": 1.0, "std": math.sqrt(1.25), "rmse": math.sqrt(1.5),
+    # max|e| = 2; mean|e| = (1+1+2+0)/4 = 1; |e| deviations from 1: (0, 0, 1, -1), population
+    # variance of |e| = 2/4; rmse = sqrt((1+1+4+0)/4)
+    assert m == {"max": 2.0, "mean": 1.0, "std": math.sqrt(0.5), "rmse": math.sqrt(1.5),
                  "unit": "deg"}
+    # the signed form: mean e = 0.5, deviations (0.5, -1.5, 1.5, -0.5), variance 5/4
+    assert M.error_metrics(T, E, std_of="signed")["std"] == math.sqrt(1.25)
     w = M.error_metrics(T, E, window=(1.0, 2.0))          # closed window: e = (-1, 2)
-    assert w["max"] == 2.0 and w["mean"] == 1.5 and w["std"] == 1.5
+    assert w["max"] == 2.0 and w["mean"] == 1.5 and w["std"] == 0.5
+    assert M.error_metrics(T, E, window=(1.0, 2.0), std_of="signed")["std"] == 1.5
     assert w["rmse"] == pytest.approx(math.sqrt(2.5), rel=1e-15)
     s = M.error_metrics(T, E, scale=180 / math.pi, unit="deg")
     assert s["max"] == pytest.approx(2 * 180 / math.pi) and s["unit"] == "deg"
-    open_end = M.error_metrics(T, E, window=(2.0, None))
+    open_end = M.error_metrics(T, E, window=(2.0, None))   # e = (2, 0)
     assert open_end["mean"] == 1.0 and open_end["std"] == 1.0
+    with pytest.raises(ParameterError, match="std_of"):
+        M.error_metrics(T, E, std_of="abs ")
+
+
+def test_std_is_of_the_absolute_error_as_in_the_thesis_tables():
+    """The thesis's rows satisfy RMSE^2 = mean^2 + std^2: the identity of mean and std of |e|
+    (it fails for the std of the signed error of a biased signal)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(500) * 1e-3
+    e = 0.3 + rng.standard_normal(500)
+    m = M.error_metrics(t, e)
+    assert m["rmse"] ** 2 == pytest.approx(m["mean"] ** 2 + m["std"] ** 2, rel=1e-12)
+    sd = M.error_metrics(t, e, std_of="signed")["std"]
+    assert abs(m["rmse"] ** 2 - (m["mean"] ** 2 + sd ** 2)) > 0.1
 
 
 def test_error_metrics_per_component_and_errors():
     e2 = np.column_stack((E, -2 * E))
     out = M.error_metrics(T, e2, unit="mm")
     assert isinstance(out, list) and len(out) == 2
-    assert out[1]["max"] == 4.0 and out[1]["mean"] == 2.0 and out[1]["std"] == 2 * math.sqrt(1.25)
+    assert out[1]["max"] == 4.0 and out[1]["mean"] == 2.0 and out[1]["std"] == 2 * math.sqrt(0.5)
     with pytest.raises(ParameterError, match="no sample"):
         M.error_metrics(T, E, window=(5.0, 6.0))
     with pytest.raises(ParameterError):

@@ -255,17 +255,14 @@ def calibrate_thresholds(robot, *, t_end: float = CALIBRATION_T, t_arm: float = 
                  "rho_N_per_s": rho.tolist(), "run": res}
 
 
-def thesis_stats(t, e_deg, window) -> dict:
-    """max |e|, mean |e|, std of |e| (population), RMSE over ``window`` [s] (module docstring);
-    ``e_deg`` (N,) in degrees. Uses :func:`hydrobs.sim.metrics.error_metrics` for max, mean and
-    RMSE."""
-    from ..sim.metrics import error_metrics, window_mask
-    base = error_metrics(t, e_deg[:, None], window=window, unit="deg")
-    leaf = base[0] if isinstance(base, list) else next(iter(base.values()))
-    m = window_mask(t, window)
-    a = np.abs(e_deg[m])
-    return {"max": float(leaf["max"]), "mean": float(leaf["mean"]), "std": float(np.std(a)),
-            "rmse": float(leaf["rmse"]), "unit": "deg"}, float(np.std(e_deg[m]))
+def thesis_stats(t, e_deg, window) -> tuple[dict, float]:
+    """max |e|, mean |e|, std of |e| (population), RMSE over ``window`` [s] (module docstring,
+    :func:`hydrobs.sim.metrics.error_metrics`); ``e_deg`` (N,) in degrees. Also returns the std
+    of the signed error (kept under "extra")."""
+    from ..sim.metrics import error_metrics
+    leaf = error_metrics(t, e_deg, window=window, unit="deg")
+    signed = error_metrics(t, e_deg, window=window, unit="deg", std_of="signed")["std"]
+    return leaf, signed
 
 
 def case_metrics(results: dict, case: Ch3Case) -> tuple[dict, dict]:

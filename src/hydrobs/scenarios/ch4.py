@@ -63,7 +63,8 @@ Errors reported (both, for every controller)
 - inner-loop error ``p - p_c`` (what Theorem 3 bounds; p_c from the *estimated* force);
 - admittance error ``p - p_ideal``, p_ideal = p_d + the response of the same admittance filter
   (eqs. 4.13-4.14, same discretization) to the *true* contact force recorded by the plant.
-Statistics as the thesis's tables: max |e|, mean |e|, std of e, RMSE, in mm. Force-estimation
+Statistics as the thesis's tables: max |e|, mean |e|, std of |e| (see
+:mod:`hydrobs.sim.metrics`), RMSE, in mm. Force-estimation
 error F_c_hat - F_c: RMS, peak, and time to 5 % of the step after each step (case 1).
 
 Findings (full runs, commit caae6ab; numbers in ``metrics.json`` / ``tables.md``)

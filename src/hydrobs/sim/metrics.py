@@ -9,11 +9,16 @@ key              value
 ================ ============================================================
 ``max``          max_k |e_k|                      (maximum absolute error)
 ``mean``         (1/N) sum_k |e_k|                (mean of the ABSOLUTE error)
-``std``          sqrt((1/N) sum_k (e_k - mean(e))^2)  (of the SIGNED error,
-                 population form, ddof = 0)
+``std``          sqrt((1/N) sum_k (|e_k| - mean|e|)^2)  (of the ABSOLUTE error,
+                 population form, ddof = 0; ``std_of="signed"`` gives the std of e)
 ``rmse``         sqrt((1/N) sum_k e_k^2)
 ``unit``         the unit string given
 ================ ============================================================
+
+Why the std of |e|: every row of the thesis's Tables 3-3 to 3-6 satisfies
+RMSE^2 = mean^2 + std^2 (to the printed digits), the identity of the mean and standard
+deviation of |e| (E[e^2] = E[|e|]^2 + Var|e|); the std of the signed error does not satisfy it.
+The same definition is used for the chapter-4 tables, which print no RMSE to check.
 
 The samples are weighted equally (the simulator records on a uniform grid), as a
 ``max/mean/std`` over the logged samples in MATLAB would.
@@ -64,14 +69,15 @@ def window_mask(t, window: tuple[float | None, float | None] | None) -> np.ndarr
     return m
 
 
-def _stats(e: np.ndarray, unit: str) -> dict:
+def _stats(e: np.ndarray, unit: str, std_of: str) -> dict:
     a = np.abs(e)
-    return {"max": float(a.max()), "mean": float(a.mean()), "std": float(e.std()),
+    return {"max": float(a.max()), "mean": float(a.mean()),
+            "std": float(a.std() if std_of == "abs" else e.std()),
             "rmse": float(math.sqrt(float(np.mean(e * e)))), "unit": unit}
 
 
 def error_metrics(t, e, window: tuple[float | None, float | None] | None = None,
-                  scale: float = 1.0, unit: str = ""):
+                  scale: float = 1.0, unit: str = "", std_of: str = "abs"):
     """Thesis-table statistics of an error signal over a time window.
 
     Parameters
@@ -87,14 +93,19 @@ def error_metrics(t, e, window: tuple[float | None, float | None] | None = None,
         degrees, ``1 / hydrobs.units.MM`` for millimetres).
     unit : str
         Unit label of the scaled values ("deg", "mm").
+    std_of : {"abs", "signed"}
+        ``"abs"`` (default, the thesis's tables): std of |e|; ``"signed"``: std of e.
 
     Returns
     -------
     dict or list of dict
-        ``{"max", "mean", "std", "rmse", "unit"}`` (see the module docstring: ``mean`` is of
-        |e|, ``std`` of e with ddof = 0); one dict for a 1-D ``e``, a list of one dict per
-        column for a 2-D ``e``.
+        ``{"max", "mean", "std", "rmse", "unit"}`` (see the module docstring: ``mean`` and, by
+        default, ``std`` are of |e|, population form); one dict for a 1-D ``e``, a list of one
+        dict per column for a 2-D ``e``.
     """
+    if std_of not in ("abs", "signed"):
+        raise ParameterError(f"std_of = {std_of!r} must be 'abs' (std of |e|, the thesis's "
+                             "tables) or 'signed' (std of e)")
     t = _time_axis(t)
     e = np.asarray(e, dtype=float)
     if e.ndim not in (1, 2) or e.shape[0] != t.shape[0]:
@@ -107,8 +118,8 @@ def error_metrics(t, e, window: tuple[float | None, float | None] | None = None,
         raise NonFiniteError("e contains NaN or infinity inside the window; the run may have "
                              "diverged (check result.status)")
     if e.ndim == 1:
-        return _stats(sel, unit)
-    return [_stats(sel[:, j], unit) for j in range(sel.shape[1])]
+        return _stats(sel, unit, std_of)
+    return [_stats(sel[:, j], unit, std_of) for j in range(sel.shape[1])]
 
 
 def time_to_band(t, err, ref_level: float, band: float = 0.05, after: float = 0.0,
