@@ -59,6 +59,7 @@ import numpy as np
 
 from .._validation import as_vector, check_positive, check_range
 from ..errors import ParameterError
+from ..estimation.filtered_difference import filtered_difference_step
 from ..sim.interfaces import Controller
 from .task_frame import TaskFrame, decoupled_input
 
@@ -296,12 +297,8 @@ class TaskFrameContouringController(Controller):
             self._q_hat = self._eso.x1_hat
             return self._eso.x2_hat, self._eso.x3_hat
         self._q_hat = q
-        v_raw = (q - self._q_prev) / self.dt
-        if math.isinf(self.velocity_filter):
-            self._v_f = v_raw
-        else:
-            a = math.exp(-self.velocity_filter * self.dt)
-            self._v_f = a * self._v_f + (1.0 - a) * v_raw
+        self._v_f = filtered_difference_step(self._v_f, q, self._q_prev, self.dt,
+                                             self.velocity_filter)
         self._q_prev = q.copy()
         return self._v_f, np.zeros(3)
 

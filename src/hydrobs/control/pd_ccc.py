@@ -26,7 +26,6 @@ Symbols: K_p ``K_p``, K_D ``K_D``, K_p^CC ``K_cc``, eps_q ``eps_q``, q_ref ``q_d
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -34,6 +33,7 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError
+from ..estimation.filtered_difference import filtered_difference_step
 from ..sim.interfaces import Controller
 from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound
 from .task_frame import TaskFrame
@@ -100,12 +100,8 @@ class PDCCCController(Controller):
 
     def step(self, t, y):
         q = np.asarray(y["q"], dtype=float)
-        v_raw = (q - self._q_prev) / self.dt
-        if math.isinf(self.velocity_filter):
-            self._v_f = v_raw
-        else:
-            a = math.exp(-self.velocity_filter * self.dt)
-            self._v_f = a * self._v_f + (1.0 - a) * v_raw
+        self._v_f = filtered_difference_step(self._v_f, q, self._q_prev, self.dt,
+                                             self.velocity_filter)
         self._q_prev = q.copy()
         ref = self.reference(t)
         T = self.frame.T
