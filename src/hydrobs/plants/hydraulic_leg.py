@@ -427,15 +427,28 @@ class HydraulicLeg(Plant):
         self._install_fast_paths()
 
     _GENERATED = ("deriv_floats", "truth_flat", "_truth_floats", "_load_cell_floats",
-                  "_fast_src")
+                  "_fast_src", "_deriv_floats_python", "_kernel_params", "hot_path")
 
     def _install_fast_paths(self) -> None:
-        """Compile the generated hot path (see _hydraulic_leg_codegen.py) for this instance:
-        it replaces the reference ``deriv_floats`` unless a subclass overrides
-        ``deriv_floats``, and provides ``truth_flat`` unless a subclass overrides ``truth``."""
-        fast_d, fast_t, self._load_cell_floats, self._fast_src = build_fast_paths(
-            self._fast_params())
+        """Install the hot paths for this instance. ``deriv_floats`` (unless a subclass
+        overrides it): the numba kernel of the hydraulics plus one ``pin.aba``
+        (``_hydraulic_leg_numba.py``) when the kernel covers the plant's options, else the
+        generated pure-Python law (``_hydraulic_leg_codegen.py``, kept as
+        ``_deriv_floats_python``); ``hot_path`` says which ("numba" or "python: <reason>").
+        ``truth_flat`` (unless a subclass overrides ``truth``) and the load cell are generated
+        Python (called once per controller tick)."""
+        P = self._fast_params()
+        fast_d, fast_t, self._load_cell_floats, self._fast_src = build_fast_paths(P)
+        self._deriv_floats_python = fast_d
         self._truth_floats = fast_t
+        from . import _hydraulic_leg_numba as nb      # lazily: `import hydrobs` stays light
+        why = nb.unsupported(P)
+        self._kernel_params = None
+        if why is None:
+            fast_d, self._kernel_params = nb.build_deriv_floats(P)
+            self.hot_path = "numba"
+        else:
+            self.hot_path = f"python: {why}"
         if type(self).deriv_floats is HydraulicLeg.deriv_floats:
             self.deriv_floats = fast_d
         if type(self).truth is HydraulicLeg.truth:
