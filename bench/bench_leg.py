@@ -11,9 +11,11 @@ Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated
   process, the floor of this design; ``floor_ratio`` = run wall time / floor wall time,
   target <= 5.
 * ``cost_per_tick_us``: wall time per controller tick (10 plant steps + the controller side).
-* a breakdown: one ``deriv`` call (the plant's generated hot path, and the readable reference
-  law it is tested against), the loop's own RK4 overhead per plant step (same loop on a
-  trivial 8-state plant, array path and float path), the plant hooks per step (post_step,
+* a breakdown: one ``deriv`` call (the plant's hot path: the numba kernel of the hydraulics
+  plus one ``pin.aba``, ``hot_path`` = "numba"; the generated pure-Python law it falls back
+  to; the readable reference law both are tested against), the loop's own RK4 overhead per
+  plant step (same loop on a trivial 8-state plant, array path and float path), the plant
+  hooks per step (post_step,
   check_state), and the controller side per tick (measure, step, saturate, truth as the loop
   records it: ``truth_flat`` when the plant has it).
 
@@ -176,6 +178,14 @@ def main(argv=None) -> dict:
             fref(i * 5e-5, xsl, usl)
 
     wall_deriv_ref = _best(derivs_ref, args.repeat, "deriv_ref")[0] if fref else math.nan
+    fpy = getattr(p2, "_deriv_floats_python", None)
+
+    def derivs_py():
+        for i in range(n_d):
+            fpy(i * 5e-5, xsl, usl)
+
+    if fpy is not None:
+        _best(derivs_py, args.repeat, "deriv_py")
     hp, hc = p2.post_step, p2.check_state
 
     def hooks():
@@ -213,6 +223,7 @@ def main(argv=None) -> dict:
         "plant_steps": res.counters["plant_steps"], "controller_ticks": len(res),
         "status": res.status,
         "float_path": hasattr(plant, "deriv_floats"),
+        "hot_path": getattr(plant, "hot_path", None),
         "wall_s": round(wall_run, 4),
         "rtf": round(t_end / wall_run, 3),
         "floor_wall_s": round(wall_floor, 4),
@@ -231,6 +242,8 @@ def main(argv=None) -> dict:
             "pin_aba_call_cpu": round(1e6 * _CPU["floor"] / (4 * n_steps), 3),
             "plant_deriv_call": round(1e6 * wall_deriv / n_d, 3),
             "plant_deriv_call_cpu": round(1e6 * _CPU["deriv"] / n_d, 3),
+            "plant_deriv_call_generated_python_cpu": (round(1e6 * _CPU["deriv_py"] / n_d, 3)
+                                                      if fpy else None),
             "plant_deriv_call_reference_law_cpu": (round(1e6 * _CPU["deriv_ref"] / n_d, 3)
                                                    if fref else None),
             "plant_hooks_per_plant_step": round(1e6 * wall_hooks / n_d, 3),

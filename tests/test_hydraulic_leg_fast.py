@@ -286,3 +286,161 @@ def test_deepcopy_gets_its_own_hot_path(robot):
     assert _bits(twin.deriv_floats(0.4, x, (1.0, 2.0))) == \
         _bits(plant.deriv_floats(0.4, x, (1.0, 2.0)))
     assert twin.deriv_floats.__globals__["_data"] is twin._data
+
+
+# ------------------------------------------------------------------ the numba kernel
+# (plants/_hydraulic_leg_numba.py: the hydraulics compiled, one pin.aba in Python)
+
+def _cmp_bits(a, b) -> bool:
+    """Bit-identical entries (a NaN only needs to be a NaN on both sides)."""
+    return all(_bits((x,)) == _bits((y,)) or (math.isnan(x) and math.isnan(y))
+               for x, y in zip(a, b))
+
+
+def test_kernel_is_used_where_it_covers_the_options(robot):
+    """Every option the kernel compiles selects it; an unknown friction law or contact
+    environment keeps the generated pure-Python path (the fallback), with the reason."""
+    for name in CONFIGS:
+        plant = _plant(robot, name)
+        if name == "generic_callables":      # _OddFriction is not a known law
+            assert plant.hot_path == "python: friction law _OddFriction is not compiled"
+            assert plant.deriv_floats is plant._deriv_floats_python
+            assert plant._kernel_params is None
+        else:
+            assert plant.hot_path == "numba", name
+            assert plant.deriv_floats is not plant._deriv_floats_python
+
+    class MyWall(SpringWall):
+        def force_scalar(self, px, py, vx, vy):
+            return 1.0, 2.0, 0.5
+
+    p = HydraulicLeg(robot, contact=MyWall(1e4, (0.0, -0.62)))
+    assert p.hot_path == "python: contact environment MyWall is not compiled"
+    x = p.static_state([-0.2, 1.4]).tolist()
+    assert _bits(p.deriv_floats(0.1, x, (1.0, 2.0))) == \
+        _bits(p._deriv_floats_reference(0.1, x, (1.0, 2.0)))
+
+
+def _option_axes():
+    """Each axis of the options the kernel branches on, with every kind of value."""
+    tanh_j = TanhViscousFriction(d_c=2.0, d_v=3.0, v_s=0.5)
+    return {
+        "cylinder_friction": (None, hyq_cylinder_friction(3), (hyq_cylinder_friction(4), None)),
+        "joint_friction": (None, hyq_joint_friction(), (None, tanh_j)),
+        "foot_force": (None, np.array([4.0, -3.0]), FootLoad((10.0, -20.0), rate=1.0),
+                       lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t))),
+        "matched_disturbance": (
+            None,
+            MatchedDisturbance(((3.75e7, 2 * math.pi / 3, 0.0), (1.25e7, 4 * math.pi / 3, 0.0)),
+                               w1_gain=(1.0, 0.5), w2_gain=(-1.0, 0.2)),
+            lambda t: np.array([[3e6 * math.sin(t), -2e6], [1e6, 4e6 * t]])),
+        "leakage": (None, (LeakageFault(0.5, 1.5e-9, rate=3.0), 0.7e-9),
+                    (lambda t: np.float64(1e-9 * min(t, 1.0)), None)),
+        "contact": (None, SpringWall(1e4, (0.0, -0.62), (0.0, 1.0), damping=20.0)),
+        "end_stops": (True, False),
+        "actuators": (None, "no_leak", "smooth"),
+    }
+
+
+def _combo_plant(robot, kw):
+    kw = dict(kw)
+    act = kw.pop("actuators")
+    if act == "no_leak":
+        act = HydraulicActuators(hyq_cylinder(), hyq_valve(), hyq_fluid(), hyq_mounting(),
+                                 C0=0.0)
+    elif act == "smooth":
+        act = _smooth_valve_actuators()
+    return HydraulicLeg(robot, act, **kw)
+
+
+def _option_combinations(pairwise: bool):
+    """The full product of the option axes (3888 combinations), or a subset of it that holds
+    every pair of values of every two axes (greedy covering, deterministic)."""
+    import itertools
+    axes = _option_axes()
+    names = list(axes)
+    full = list(itertools.product(*(range(len(axes[k])) for k in names)))
+    if pairwise:
+        def pairs(c):
+            return {(i, c[i], j, c[j]) for i in range(len(c)) for j in range(i + 1, len(c))}
+        todo = set().union(*(pairs(c) for c in full))
+        order = np.random.default_rng(11).permutation(len(full))
+        chosen = []
+        while todo:
+            best = max((full[i] for i in order), key=lambda c: len(pairs(c) & todo))
+            chosen.append(best)
+            todo -= pairs(best)
+        full = chosen
+    return [{k: axes[k][i] for k, i in zip(names, c)} for c in full]
+
+
+def _check_kernel_combinations(robot, combos, n_states):
+    rng = np.random.default_rng(3)
+    pool = _states(rng, hyq_actuators(), 25)
+    nan_state = pool[0].copy()
+    nan_state[5] = math.nan
+    pool.append(nan_state)
+    for n, kw in enumerate(combos):
+        plant = _combo_plant(robot, kw)
+        assert plant.hot_path == "numba"
+        for j in range(n_states):
+            x = pool[(n_states * n + j) % len(pool)]
+            t = float((n * 0.37 + j * 0.61) % 2.0)
+            u = (0.0, 0.0) if j % 4 == 0 else tuple(rng.uniform(-14, 14, 2).tolist())
+            xl = x.tolist()
+            r = plant._deriv_floats_reference(t, xl, u)
+            a = plant.deriv_floats(t, xl, u)
+            assert type(a) is tuple and all(type(v) is float for v in a)
+            assert _cmp_bits(a, r), (kw, j, a, r)
+            b = plant._deriv_floats_python(t, xl, u)
+            assert all(p == q or (math.isnan(p) and math.isnan(q)) for p, q in zip(b, r))
+
+
+def test_kernel_bit_identical_to_reference_for_every_pair_of_options(robot):
+    """Every pair of option values (a covering subset of the option product), each plant at
+    wild states (beyond the stops, in the wall, high speeds, pressures outside [0, P_s],
+    dP = 0, saturated and zero inputs, a NaN pressure): the numba path equals the reference
+    bit for bit, and the generated Python fallback equals it (==, _hydraulic_leg_codegen.py)."""
+    combos = _option_combinations(pairwise=True)
+    assert 12 <= len(combos) < 60
+    _check_kernel_combinations(robot, combos, 26)
+
+
+@pytest.mark.slow
+def test_kernel_bit_identical_to_reference_for_every_option_combination(robot):
+    """The same over the full product of the option axes (3888 plants, 3 states each)."""
+    combos = _option_combinations(pairwise=False)
+    assert len(combos) == 3 * 3 * 4 * 3 * 3 * 2 * 2 * 3
+    _check_kernel_combinations(robot, combos, 3)
+
+
+@pytest.mark.parametrize("name", sorted(set(CONFIGS) - {"generic_callables"}))
+def test_kernel_parameter_vector_and_signal_cache(robot, name):
+    """The time-signal slots follow the last t in any order of times, and a plant's kernel
+    parameters are its own (a copy gets a new vector, written by its own calls only)."""
+    import copy
+    plant = _plant(robot, name)
+    assert plant.hot_path == "numba"
+    twin = copy.deepcopy(plant)
+    assert twin._kernel_params is not plant._kernel_params
+    K0 = twin._kernel_params.copy()
+    x = plant.static_state([-0.2, 1.4]).tolist()
+    for t in (0.5, 0.5, 0.2, 0.5, 0.6, 0.2, 0.2, 0.0, 1.5, 0.3):
+        fresh = _plant(robot, name)
+        assert _bits(plant.deriv_floats(t, x, (1.0, -1.0))) == \
+            _bits(fresh._deriv_floats_reference(t, x, (1.0, -1.0)))
+    assert twin._kernel_params.tobytes() == K0.tobytes()
+
+
+@pytest.mark.parametrize("name", ["ch3_scenario_like", "ch4_like"])
+def test_kernel_simulation_2s_bit_identical_to_reference(robot, name):
+    """A 2 s simulate() run on the numba path equals bit for bit the reference plant's run on
+    the array path (20 000 plant steps, 80 000 kernel calls)."""
+    x0 = _plant(robot, name).static_state([-0.2, 1.4])
+    a = simulate(_plant(robot, name), _PD(), t_end=2.0, x0=x0)
+    b = simulate(_plant(robot, name, _ReferenceLeg), _PD(), t_end=2.0, x0=x0)
+    assert a.status == b.status == "completed" and np.ptp(a.x[:, 0]) > 1e-2
+    assert a.x.tobytes() == b.x.tobytes() and a.x_final.tobytes() == b.x_final.tobytes()
+    for key in a.truth:
+        assert a.truth[key].tobytes() == b.truth[key].tobytes(), key
+    assert a.counters["clamped_entries"] == b.counters["clamped_entries"]

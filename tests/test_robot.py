@@ -340,7 +340,7 @@ def test_import_hydrobs_stays_light():
     import subprocess
     import sys
     code = ("import sys, hydrobs; r = hydrobs.load_robot('hyq_leg'); "
-            "bad = [m for m in ('matplotlib', 'meshcat') if m in sys.modules]; "
+            "bad = [m for m in ('matplotlib', 'meshcat', 'numba') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -1,4 +1,6 @@
-"""Generated hot path of :class:`~hydrobs.plants.hydraulic_leg.HydraulicLeg` (private).
+"""Generated pure-Python hot paths of :class:`~hydrobs.plants.hydraulic_leg.HydraulicLeg`
+(private): ``truth_floats`` and the load cell of every plant, and ``deriv_floats`` of a plant
+whose options the numba kernel (``_hydraulic_leg_numba.py``) does not cover.
 
 The plant's right-hand side is written once, readably, in
 ``HydraulicLeg._deriv_floats_reference`` (the law of eqs. 3.1-3.8, 4.1 on plain floats). This

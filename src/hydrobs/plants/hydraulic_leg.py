@@ -47,19 +47,32 @@ written once, readably, on plain floats with the math module (two joints written
 planar foot kinematics identified from the robot at construction (and checked against
 ``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a planar two-link
 chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the reference of
-that law: tests prove it equal to them. At construction the plant compiles the same law
-specialised to its own options and parameters (``_hydraulic_leg_codegen.py``: constants as
-literals, absent options generate no code, friction laws inlined, ``pin.aba`` inputs written
-through memoryviews) and installs it as ``deriv_floats(t, x_list, u_tuple)`` (the simulator's
-float path, see :mod:`hydrobs.sim.loop`); ``deriv`` wraps it. The generated code performs the
-reference's operations in the reference's order, so every value is the reference's
-(``tests/test_hydraulic_leg_fast.py``: values at random and wild states for every option
+that law: tests prove it equal to them. The plant's ``deriv_floats(t, x_list, u_tuple)`` (the
+simulator's float path, see :mod:`hydrobs.sim.loop`; ``deriv`` wraps it) computes the same law
+faster in one of two ways, both performing the reference's operations in the reference's
+order, so every value is the reference's:
+
+* the numba kernel ``_hydraulic_leg_numba.hydraulics`` (``hot_path == "numba"``): everything
+  but the rigid body compiled once for all plants (on-disk cache), the plant's parameters in
+  one float64 vector, time signals evaluated in Python once per stage time and passed in
+  through it, and the one ``pin.aba`` per call in Python on the plant's own ``pin.Data``;
+  bit-identical to the reference. It covers every option except friction laws other than
+  TanhViscousFriction / SimscapeFriction and contact environments other than SpringWall;
+* otherwise the law compiled to Python specialised to the plant's options and parameters
+  (``_hydraulic_leg_codegen.py``: constants as literals, absent options generate no code,
+  ``pin.aba`` inputs written through memoryviews; ``hot_path == "python: <reason>"``; also
+  kept as ``_deriv_floats_python``).
+
+``tests/test_hydraulic_leg_fast.py`` checks both at random and wild states for every option
 combination, and whole simulations bit-identical to one integrating the reference on the
-array path). ``truth``, the load cell of ``measure``, ``check_state`` and ``post_step`` have
-fast paths of the same kind; the simulator records ``truth`` through ``truth_flat``. Time
-signals are cached for the last t. Measured (CPU time, 2 shared cores): one ``deriv_floats``
-call about 2.0 us bare and 2.6-2.9 us with the chapter-3 options (the readable reference law:
-3.7-4.6 us), against 0.77 us for one bare ``pin.aba``.
+array path. ``truth``, the load cell of ``measure``, ``check_state`` and ``post_step`` have
+generated or hand-written fast paths of the same kind; the simulator records ``truth``
+through ``truth_flat``. Time signals are cached for the last t. Measured (CPU time, 2 shared
+cores, chapter-3 options): one ``deriv_floats`` call about 1.8 us with the kernel, 2.8 us
+generated Python, 4.4 us the readable reference law, against 0.78 us for one bare
+``pin.aba``. Importing numba and loading the cached kernel costs about 0.3-0.5 s once per
+process at the first plant (about 1.4 s more to compile when the cache is cold);
+``import hydrobs`` itself does not import numba.
 
 Pressure clamps (``post_step``, optional, counted): after each step pressures are clipped to
 [p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
@@ -555,11 +568,12 @@ class HydraulicLeg(Plant):
         """:meth:`deriv` on plain floats: x a sequence of 8 floats, u of 2 floats; returns a
         tuple of 8 floats (the simulator's float path; same values as ``deriv``).
 
-        Each instance replaces this method at construction by code generated for its own
-        options and parameters (``_hydraulic_leg_codegen.py``; the source is in
-        ``self._fast_src``), which computes :meth:`_deriv_floats_reference` with the same
-        operations in the same order, about twice as fast. This class-level version (used
-        only by subclasses that override nothing) is the reference itself."""
+        Each instance replaces this method at construction by the numba kernel of its
+        hydraulics plus one ``pin.aba`` (``_hydraulic_leg_numba.py``) or, for options the
+        kernel does not cover, by Python code generated for its own options and parameters
+        (``_hydraulic_leg_codegen.py``; the source is in ``self._fast_src``); both compute
+        :meth:`_deriv_floats_reference` with the same operations in the same order
+        (``self.hot_path`` says which). This class-level version is the reference itself."""
         return self._deriv_floats_reference(t, x, u)
 
     def _deriv_floats_reference(self, t: float, x, u, _detail: dict | None = None) -> tuple:
