@@ -15,9 +15,8 @@ Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated
   plus one ``pin.aba``, ``hot_path`` = "numba"; the generated pure-Python law it falls back
   to; the readable reference law both are tested against), the loop's own RK4 overhead per
   plant step (same loop on a trivial 8-state plant, array path and float path), the plant
-  hooks per step (post_step,
-  check_state), and the controller side per tick (measure, step, saturate, truth as the loop
-  records it: ``truth_flat`` when the plant has it).
+  hooks per step (post_step, check_state), and the controller side per tick (measure, step,
+  saturate, truth as the loop records it: ``truth_flat`` when the plant has it).
 
 Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3),
 and the CPU-time versions (``rtf_cpu``, ``floor_ratio_cpu``) are less sensitive to other load.
