@@ -174,6 +174,22 @@ def _root_expr(d: str, dl: float, S: _Src) -> str:
     return f"(_sqrt({d}) if {d} >= 0.0 else -_sqrt(-{d}))"
 
 
+def _end_stop(S: _Src, j: int, st, L: float) -> None:
+    """Emit the end-stop force ``Fs{j}`` of cylinder j (``Fs{j} = 0.0`` already emitted):
+    a spring-damper past either stop that only pushes back, max(f, 0.0) / min(f, 0.0) written
+    out (same result, NaN included)."""
+    lit = S.lit
+    k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
+    S(f"if xp{j} < 0.0:")
+    S(f"    Fs{j} = {lit(-k_st)} * xp{j} - {lit(d_st)} * cd{j}")
+    S(f"    if 0.0 > Fs{j}:")
+    S(f"        Fs{j} = 0.0")
+    S(f"elif xp{j} > {lit(L)}:")
+    S(f"    Fs{j} = {lit(-k_st)} * (xp{j} - {lit(L)}) - {lit(d_st)} * cd{j}")
+    S(f"    if 0.0 < Fs{j}:")
+    S(f"        Fs{j} = 0.0")
+
+
 def _body_fast(S: _Src, P: dict) -> None:
     """The right-hand side of one plant, as code: the reference's operations in the
     reference's order, with the single-use intermediates written into the expressions that use
@@ -226,17 +242,8 @@ def _body_fast(S: _Src, P: dict) -> None:
         if law is not None:
             e += f" - ({_friction_expr(S, law, f'cd{j}', f'_xa{j}')})"
         if st is not None:
-            k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
-            # max(f, 0.0) / min(f, 0.0) written out (same result, NaN included)
             S(f"Fs{j} = 0.0")
-            S(f"if xp{j} < 0.0:")
-            S(f"    Fs{j} = {lit(-k_st)} * xp{j} - {lit(d_st)} * cd{j}")
-            S(f"    if 0.0 > Fs{j}:")
-            S(f"        Fs{j} = 0.0")
-            S(f"elif xp{j} > {lit(L)}:")
-            S(f"    Fs{j} = {lit(-k_st)} * (xp{j} - {lit(L)}) - {lit(d_st)} * cd{j}")
-            S(f"    if 0.0 < Fs{j}:")
-            S(f"        Fs{j} = 0.0")
+            _end_stop(S, j, st, L)
             e += f" + Fs{j}"
         line = f"tau{j} = J{j} * ({e})"
         law = P["jf"][j - 1]
@@ -382,16 +389,7 @@ def _body(S: _Src, P: dict, truth: bool) -> None:
             S(f"Fa{j} = 0.0")
         S(f"Fs{j} = 0.0")
         if st is not None:
-            k_st, d_st = st[2 * (j - 1)], st[2 * (j - 1) + 1]
-            # max(f, 0.0) / min(f, 0.0) written out (same result, NaN included)
-            S(f"if xp{j} < 0.0:")
-            S(f"    Fs{j} = {lit(-k_st)} * xp{j} - {lit(d_st)} * cd{j}")
-            S(f"    if 0.0 > Fs{j}:")
-            S(f"        Fs{j} = 0.0")
-            S(f"elif xp{j} > {lit(L)}:")
-            S(f"    Fs{j} = {lit(-k_st)} * (xp{j} - {lit(L)}) - {lit(d_st)} * cd{j}")
-            S(f"    if 0.0 < Fs{j}:")
-            S(f"        Fs{j} = 0.0")
+            _end_stop(S, j, st, L)
         law = P["jf"][j - 1]
         if law is not None:
             S(f"tf{j} = {_friction_expr(S, law, f'v{j}', '_x')}")
