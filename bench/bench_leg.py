@@ -176,7 +176,8 @@ def main(argv=None) -> dict:
         for i in range(n_d):
             fref(i * 5e-5, xsl, usl)
 
-    wall_deriv_ref = _best(derivs_ref, args.repeat, "deriv_ref")[0] if fref else math.nan
+    if fref:                       # its CPU time is reported (_CPU["deriv_ref"])
+        _best(derivs_ref, args.repeat, "deriv_ref")
     fpy = getattr(p2, "_deriv_floats_python", None)
 
     def derivs_py():

@@ -63,8 +63,9 @@ def test_hyq_torque_sign():
     assert tau[0] > 0 > tau[1]
 
 
-def test_power_consistency_hyq(rng=np.random.default_rng(3)):
+def test_power_consistency_hyq():
     """tau^T q_dot = F^T c_dot with c_dot from a finite difference of c along the motion."""
+    rng = np.random.default_rng(3)
     act = hyq_actuators()
     h = 1e-6
     for _ in range(200):

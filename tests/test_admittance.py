@@ -154,7 +154,6 @@ def test_configurations_and_bad_input():
 def test_alpha2_dot_modes_agree_without_injection(leg):
     """With the observer exactly on the measurement (no output injection) and x4_hat'
     = 0, the derivative along the observer equals the derivative along the model."""
-    import hydrobs as hb
     from hydrobs.control.admittance import AdmittanceController
     robot, act = leg
     ref = ConstantReference([0.0, -0.595])

@@ -97,7 +97,7 @@ from .._validation import as_vector, check_positive
 from ..errors import ParameterError
 from ..sim.interfaces import Controller
 from ..estimation.matched_disturbance import MatchedState, matched_disturbance_step
-from .admittance_filter import AdmittanceFilter, AdmittanceParams, AdmittanceState
+from .admittance_filter import AdmittanceFilter, AdmittanceParams
 
 __all__ = ["BacksteppingGains", "AdmittanceControllerParams", "ConstantReference",
            "PiecewiseLinearReference", "InnerLoop", "inner_loop", "alpha2_directional_derivative",

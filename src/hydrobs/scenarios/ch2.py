@@ -69,7 +69,7 @@ and its total variation over that of the truth (1 = as smooth as the truth).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np

@@ -92,7 +92,6 @@ BCA        0.182 / 0.173    0.210 / 0.182    1.069 / 0.292    1.184 / 0.307
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -478,7 +477,7 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
     """Reproduce chapter 3 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
     import hydrobs
     from ..report.tables import write_metrics_json
-    from ..sim.result import atomic_write, jsonable
+    from ..sim.result import atomic_write
     out_dir = Path(out_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)

@@ -321,7 +321,6 @@ class RunScene:
         import_meshcat()
         import meshcat.geometry as mg
         import meshcat.transformations as tf
-        import pinocchio as pin
         from pinocchio.visualize import MeshcatVisualizer
 
         E = self.extent
