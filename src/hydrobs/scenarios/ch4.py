@@ -285,7 +285,9 @@ def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
     try:
         return hydrobs.simulate(plant, ctrl, t_end=case.t_end if t_end is None else t_end,
                                 dt_plant=1e-4, dt_ctrl=case.dt_ctrl, x0=x0, progress=progress,
-                                name=f"ch4 {case.name} {cname}")
+                                name=f"ch4 {case.name} {cname}",
+                                meta=dict(case.meta, robot="hyq_leg", case=case.name,
+                                          controller=cname))
     except SimulationDivergedError as exc:
         return exc.partial_result
 
