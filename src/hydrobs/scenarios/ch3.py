@@ -533,7 +533,7 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
                         for n, ok in v.items() if not ok)
         md.append(f"Case `{cname}`: thesis ranking checks failed: "
                   f"{'; '.join(failed) if failed else 'none'}.\n")
-        dd = faults["detection_delay_s"]
+        dd = [None if d is None else round(d, 4) for d in faults["detection_delay_s"]]
         md.append(f"Case `{cname}`: thresholds rho = {np.round(rho, 1).tolist()} N/s; detection "
                   f"delays {dd} s; false alarms before onset "
                   f"{faults['false_alarm']}; identification max relative error in the faulty "
