@@ -159,8 +159,9 @@ def tables_markdown(chapter: str, cases: Mapping[str, Any], *, title: str | None
     ``ours / thesis`` ("–" where a value is absent). ``notes``: optional text per case (e.g.
     why a number differs from the thesis), printed under its table."""
     out = [f"# {title or chapter}\n",
-           "Statistics of the error over each window: max |e|, mean |e|, std of e "
-           "(population), RMSE. Cells read `ours / thesis`; `–` = not given.\n"]
+           "Statistics of the error over each window: max |e|, mean |e|, std of |e| "
+           "(population, as the thesis's tables: RMSE^2 = mean^2 + std^2), RMSE. Cells read "
+           "`ours / thesis`; `–` = not given.\n"]
     for name, case in cases.items():
         headers = ["Controller", "Signal", "Window", "Max", "Mean", "Std", "RMSE", "Unit"]
         out.append(f"## {name}\n")
