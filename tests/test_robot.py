@@ -345,24 +345,22 @@ def test_import_hydrobs_stays_light():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-README_SNIPPET = """
-import numpy as np
-import hydrobs
-
-leg = hydrobs.load_robot("hyq_leg")   # or "mini_excavator", "ur5", "panda", a URDF path
-q = np.array([-0.55, 1.10])           # HFE, KFE joint angles [rad]
-v = np.array([0.3, -0.2])             # joint velocities [rad/s]
-print("M(q) =\\n", leg.M(q))           # inertia matrix [kg m^2]
-print("C(q, v) =\\n", leg.C(q, v))     # Coriolis matrix [kg m^2/s]
-print("G(q) =", leg.G(q))             # gravity torque [N m]
-print("foot (x, y) =", leg.task_pose(q))  # [m], hip at the origin
-"""
+def _readme_python_blocks() -> list[str]:
+    """The ```python blocks of README.md, in order (the README is the source, not a copy)."""
+    import re
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
 def test_readme_snippet(capsys):
-    """The ten-line example proposed for README.md runs and prints the closed-form values."""
+    """The README's examples run as written; the ten-line one prints the closed-form values."""
+    blocks = _readme_python_blocks()
+    assert len(blocks) >= 2, "README.md lost its examples"
     ns: dict = {}
-    exec(compile(README_SNIPPET, "README", "exec"), ns)
+    exec(compile(blocks[0], "README.md", "exec"), ns)
+    ns_obs = {"np": np, "hydrobs": hydrobs}    # the observer example reuses the imports
+    exec(compile(blocks[1], "README.md", "exec"), ns_obs)
+    assert np.all(np.isfinite(ns_obs["est"].d_hat))
     out = capsys.readouterr().out
     assert "M(q) =" in out and "G(q) =" in out and "foot (x, y) =" in out
     M, C, G = leg_closed_form(ns["q"], ns["v"])
