@@ -342,22 +342,21 @@ class RunScene:
                                           transparent=opacity < 1.0)
 
         ov_root = vis["overlays"]
+
+        def slab(name, line, thick, opacity):
+            """A slab of the given thickness on the solid side of a line (wall, surface)."""
+            c, L = self._line_extent(line)
+            T = _frame_of_line(to_world(c - 0.5 * thick * line.normal),
+                               to_world(line.direction), to_world(line.normal))
+            ov_root[name].set_object(mg.Box([L, 0.6 * E, thick]), mat(name, opacity))
+            ov_root[name].set_transform(T)
+            overlays.append(name)
+            return c, L
+
         if ov.wall is not None:
-            c, L = self._line_extent(ov.wall)
-            thick = 0.02 * E
-            T = _frame_of_line(to_world(c - 0.5 * thick * ov.wall.normal),
-                               to_world(ov.wall.direction), to_world(ov.wall.normal))
-            ov_root["wall"].set_object(mg.Box([L, 0.6 * E, thick]), mat("wall", 0.45))
-            ov_root["wall"].set_transform(T)
-            overlays.append("wall")
+            slab("wall", ov.wall, 0.02 * E, 0.45)
         if ov.surface is not None:
-            c, L = self._line_extent(ov.surface)
-            thick = 0.03 * E
-            T = _frame_of_line(to_world(c - 0.5 * thick * ov.surface.normal),
-                               to_world(ov.surface.direction), to_world(ov.surface.normal))
-            ov_root["surface"].set_object(mg.Box([L, 0.6 * E, thick]), mat("surface", 0.6))
-            ov_root["surface"].set_transform(T)
-            overlays.append("surface")
+            c, L = slab("surface", ov.surface, 0.03 * E, 0.6)
             if ov.band is not None:
                 Tb = _frame_of_line(to_world(c), to_world(ov.surface.direction),
                                     to_world(ov.surface.normal))
