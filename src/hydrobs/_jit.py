@@ -1,0 +1,130 @@
+"""numba at the edge: one source for every compiled law.
+
+A *law* is a plain Python function of floats and named records (``typing.NamedTuple``) marked
+with :func:`jitable`. Called from Python it is that function, unchanged (the readable
+reference the tests read); called from a compiled *kernel* numba compiles the same source.
+A *kernel* (:func:`kernel`) is a function that numba compiles on its first call; its
+uncompiled form is ``kernel.py_func``, which calls the laws as Python functions, so the
+compiled path and the reference run the same code.
+
+numba is optional (the ``[fast]`` extra): without it, or with ``HYDROBS_JIT=0`` in the
+environment, :func:`jitable` returns the function itself and :func:`kernel` a thin wrapper
+whose call *is* ``py_func``. ``import hydrobs`` never imports this module.
+
+Compiled kernels are cached on disk under ``HYDROBS_CACHE_DIR`` (default
+``~/.cache/hydrobs/numba``) in a folder keyed by a hash of hydrobs's own sources: numba's
+cache checks only the kernel's file, not the laws it calls, so without the key an edited law
+could be served stale machine code.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+from pathlib import Path
+from typing import Callable
+
+__all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir"]
+
+
+@functools.lru_cache(maxsize=None)
+def _numba():
+    if os.environ.get("HYDROBS_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    try:
+        import numba
+    except ImportError:
+        return None
+    numba.config.CACHE_DIR = str(cache_dir())
+    return numba
+
+
+def numba_available() -> bool:
+    """True if numba can be imported (whatever ``HYDROBS_JIT`` says)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def jit_enabled() -> bool:
+    """True if laws and kernels are compiled in this process (numba present, not disabled)."""
+    return _numba() is not None
+
+
+@functools.lru_cache(maxsize=None)
+def _source_hash() -> str:
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for p in sorted(root.rglob("*.py")):
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """The on-disk cache folder of compiled kernels for this version of the sources."""
+    base = os.environ.get("HYDROBS_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "hydrobs", "numba")
+    return Path(base) / _source_hash()
+
+
+def jitable(fn: Callable) -> Callable:
+    """Mark ``fn`` as a law: a plain Python function that compiled kernels may call.
+
+    Returns ``fn`` itself (registered with numba when numba is there), so a Python call costs
+    nothing extra and the tests read the very function the kernels compile."""
+    nb = _numba()
+    if nb is None:
+        return fn
+    from numba.extending import register_jitable
+    return register_jitable(fn)
+
+
+class _PyKernel:
+    """A kernel without numba: calling it calls ``py_func``."""
+
+    def __init__(self, fn: Callable) -> None:
+        self.py_func = fn
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, *args, **kwargs):
+        return self.py_func(*args, **kwargs)
+
+
+def kernel(fn: Callable | None = None, *, cache: bool = True):
+    """Compile ``fn`` with numba (``nopython``, no fastmath: IEEE semantics, so the compiled
+    results equal ``fn.py_func``'s to the bit where the operations are the same) on its first
+    call; ``kernel.py_func`` is the uncompiled function. ``cache=False`` for kernels built at
+    run time (closures over a user's law), which numba cannot cache."""
+
+    def wrap(f):
+        nb = _numba()
+        if nb is None:
+            return _PyKernel(f)
+        return nb.njit(cache=cache)(f)
+
+    return wrap(fn) if fn is not None else wrap
+
+
+def entry_point(k, *example_args) -> Callable:
+    """A direct caller of kernel ``k`` compiled for the types of ``example_args``.
+
+    numba's dispatcher resolves the argument types on every call (about 0.3 us per call for a
+    few floats, 3-5 us for named-tuple records); a hot loop that always passes the same types
+    calls the compiled entry point instead, which only unboxes (0.25-0.5 us). The caller
+    promises to pass arguments of the example's types (a wrong type raises or is converted by
+    numba's unboxing, as the dispatcher would after type resolution). Without numba this is
+    ``k.py_func``."""
+    py = getattr(k, "py_func", k)
+    if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
+        return py
+    k(*example_args)                      # compile (or load from the cache) for these types
+    types = tuple(k.typeof_pyval(a) for a in example_args)
+    for s, cres in k.overloads.items():
+        if tuple(s) == types:
+            return cres.entry_point
+    return k                                # pragma: no cover - numba resolved other types
