@@ -41,6 +41,11 @@ def as_matrix(name: str, x, shape: tuple[int, int]) -> np.ndarray:
 
 
 def check_finite_scalar(name: str, value) -> float:
+    """``value`` as a finite float. A bool or a string is refused, not converted: ``True``
+    would silently be 1 and ``"0.1"`` hides a parsing step the caller should make."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ParameterError(f"{name} must be a real number, got {type(value).__name__} "
+                             f"{value!r}; pass a float (e.g. {name}=1.0)")
     try:
         v = float(value)
     except (TypeError, ValueError):
