@@ -1,25 +1,32 @@
-"""The generated hot path of HydraulicLeg (plants/_hydraulic_leg_codegen.py) against the
-readable reference law (HydraulicLeg._deriv_floats_reference, itself tested against the array
-forms of hydrobs.actuators and robot.forward_dynamics in test_hydraulic_leg.py): the same
-numbers at random and wild states for every option combination, bit for bit where every term
-is kept, and whole simulations that are bit-identical to one integrating the reference on
-the simulator's array path."""
+"""The HydraulicLeg kernel, compiled and as its py_func (the readable reference, itself tested
+against the array forms of hydrobs.actuators and robot.forward_dynamics in
+test_hydraulic_leg.py): bit for bit at random and wild states for every pair of option
+values, whole 2 s simulations bit-identical, the pluggable friction and contact laws (a
+user's law compiled, or run in Python when numba cannot compile it), the time-signal cache,
+copies and subclasses."""
 
 from __future__ import annotations
 
+import copy
+import itertools
 import math
+import re
 import struct
+import subprocess
+import sys
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 import hydrobs
-from hydrobs.actuators import (HydraulicActuators, LeakageFault, TanhViscousFriction,
-                               hyq_actuators, hyq_cylinder, hyq_cylinder_friction, hyq_fluid,
-                               hyq_joint_friction, hyq_mounting, hyq_valve)
-from hydrobs.plants._hydraulic_leg_codegen import TRUTH_LAYOUT, build_fast_paths
-from hydrobs.plants.contact import SpringWall
-from hydrobs.plants.hydraulic_leg import FootLoad, HydraulicLeg, MatchedDisturbance
+from hydrobs.actuators import (FrictionLaw, HydraulicActuators, LeakageFault,
+                               SimscapeFriction, TanhViscousFriction, hyq_actuators,
+                               hyq_cylinder, hyq_cylinder_friction, hyq_fluid,
+                               hyq_joint_friction, hyq_mounting, hyq_valve, laws)
+from hydrobs.plants.contact import ContactLaw, SpringWall
+from hydrobs.plants.hydraulic_leg import (TRUTH_LAYOUT, FootLoad, HydraulicLeg, LegTruth,
+                                          MatchedDisturbance, make_rhs, rhs_kernel)
 from hydrobs.sim import Controller, simulate
 
 
@@ -29,7 +36,7 @@ def robot():
 
 
 class _OddFriction:
-    """A friction law of no known type (called, not inlined)."""
+    """A friction law of no known type, with force_scalar only (a method: runs in Python)."""
 
     def force_scalar(self, v):
         return 3.0 * v + 2.0 * math.atan(v)
@@ -72,15 +79,18 @@ CONFIGS = {
 }
 
 
-def _plant(robot, name, cls=HydraulicLeg):
-    kw = dict(CONFIGS[name])
-    act = kw.pop("actuators", None)
+def _actuators(act):
     if act == "no_leak":
-        act = HydraulicActuators(hyq_cylinder(), hyq_valve(), hyq_fluid(), hyq_mounting(),
-                                 C0=0.0)
-    elif act == "smooth":
-        act = _smooth_valve_actuators()
-    return cls(robot, act, **kw)
+        return HydraulicActuators(hyq_cylinder(), hyq_valve(), hyq_fluid(), hyq_mounting(),
+                                  C0=0.0)
+    if act == "smooth":
+        return _smooth_valve_actuators()
+    return act
+
+
+def _plant(robot, name, cls=HydraulicLeg, **extra):
+    kw = dict(CONFIGS[name])
+    return cls(robot, _actuators(kw.pop("actuators", None)), **kw, **extra)
 
 
 def _states(rng, act, n):
@@ -108,217 +118,110 @@ def _bits(seq) -> bytes:
     return struct.pack(f"{len(seq)}d", *seq)
 
 
+def _same_bits(a, b) -> bool:
+    """Bit-identical entries (a NaN only needs to be a NaN on both sides)."""
+    return len(a) == len(b) and all(
+        _bits((x,)) == _bits((y,)) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
+
+
+def _compare_paths(fast, ref, states, ts, rng, truth=True):
+    """fast (compiled) and ref (compiled=False: the kernel's py_func) plants agree bit for bit
+    on deriv_floats, deriv, truth_flat, the load cell and the hooks."""
+    for k, x in enumerate(states):
+        t = float(ts[k % len(ts)])
+        u = tuple(rng.uniform(-14, 14, 2).tolist()) if k % 7 else (0.0, 0.0)
+        xl = x.tolist()
+        a = fast.deriv_floats(t, xl, u)
+        b = ref.deriv_floats(t, xl, u)
+        assert type(a) is tuple and all(type(v) is float for v in a)
+        assert _same_bits(a, b), (k, a, b)
+        np.testing.assert_array_equal(fast.deriv(t, x, np.array(u)), np.array(b))
+        assert _bits(xl) == x.tobytes()                 # inputs untouched
+        if truth:
+            assert _same_bits(fast.truth_flat(t, xl, u), ref.truth_flat(t, xl, u)), k
+        assert _same_bits(fast._load_cell_floats(xl), ref._load_cell_floats(xl))
+        assert fast.check_state(t, x) == ref._check_state_full(t, x)
+        assert fast.check_state(t, xl) == ref._check_state_full(t, x)
+        xa, xb = x.tolist(), x.copy()
+        assert fast.post_step(xa) == ref._post_step_full(xb)
+        assert _bits(xa) == xb.tobytes()
+
+
 @pytest.mark.parametrize("name", sorted(CONFIGS))
-def test_generated_deriv_equals_reference(robot, name):
-    """deriv_floats (generated) == the reference at every entry; with every term kept
-    (full=True) bit for bit, the sign of zeros included; deriv (array path) the same."""
-    plant = _plant(robot, name)
-    ref_plant = _plant(robot, name)
-    full, _, _, _ = build_fast_paths(ref_plant._fast_params(), full=True)
-    assert plant.deriv_floats is not HydraulicLeg.deriv_floats
+def test_compiled_kernel_equals_its_py_func(robot, name):
+    """The compiled kernel (hot_path "compiled") and its py_func (compiled=False) give the
+    same bits for every output at random and wild states; a friction object with only
+    force_scalar (a method) runs the py_func with the reason in hot_path."""
+    fast, ref = _plant(robot, name), _plant(robot, name, compiled=False)
+    assert ref.hot_path == "python: compiled=False"
+    if name == "generic_callables":
+        assert fast.hot_path.startswith("python: ") and "_OddFriction.force_scalar" in \
+            fast.hot_path
+    else:
+        assert fast.hot_path == "compiled", fast.hot_path
+        assert fast._kernel is rhs_kernel()          # the one cached built-in kernel
     rng = np.random.default_rng(sum(map(ord, name)))
     ts = list(rng.uniform(0, 2, 30)) + [0.0, 0.3, 0.3, 1.5, 1.5, 0.2]
-    for k, x in enumerate(_states(rng, plant.actuators, 60)):
-        t = float(ts[k % len(ts)])
-        u = rng.uniform(-14, 14, 2) if k % 7 else np.zeros(2)
-        xl, ul = x.tolist(), tuple(u.tolist())
-        ref = ref_plant._deriv_floats_reference(t, xl, ul)
-        fast = plant.deriv_floats(t, xl, ul)
-        assert isinstance(fast, tuple) and all(type(a) is float for a in fast)
-        assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(fast, ref)), \
-            (name, k, fast, ref)
-        assert _bits(full(t, xl, ul)) == _bits(ref), (name, k)
-        np.testing.assert_array_equal(plant.deriv(t, x, u), np.array(ref))
-        assert xl == x.tolist() and ul == tuple(u.tolist())     # inputs untouched
+    _compare_paths(fast, ref, _states(rng, fast.actuators, 60), ts, rng)
+    a, b = fast.truth(0.4, fast.static_state([-0.2, 1.4]), np.ones(2)), \
+        ref.truth(0.4, fast.static_state([-0.2, 1.4]), np.ones(2))
+    assert list(a) == [k for k, _ in TRUTH_LAYOUT] == list(LegTruth._fields)
+    for key in a:
+        assert a[key].shape == b[key].shape and a[key].tobytes() == b[key].tobytes(), key
+    assert fast.static_state([-0.2, 1.4], t=0.7).tobytes() == \
+        ref.static_state([-0.2, 1.4], t=0.7).tobytes()
 
 
-@pytest.mark.parametrize("name", sorted(CONFIGS))
-def test_generated_truth_measure_and_hooks_equal_reference(robot, name):
-    """truth (generated, flat) and the load cell bit for bit against the reference forms;
-    check_state and post_step (fast paths) answer as the full checks do."""
-    plant = _plant(robot, name)
-    ref = _plant(robot, name)
-    rng = np.random.default_rng(7 + len(name))
-    for k, x in enumerate(_states(rng, plant.actuators, 40)):
-        t = float(rng.uniform(0, 2))
+def test_the_kernel_itself_compiled_and_uncompiled(robot):
+    """One kernel call, compiled on the packed record and as py_func on the NamedTuples: the
+    same pressure rates and the same output record (every field, detail on)."""
+    from hydrobs.plants import _records
+    from hydrobs.plants.hydraulic_leg import LegOut, LegRecord
+    plant = _plant(robot, "ch4_like")
+    k = plant._kernel
+    rng = np.random.default_rng(5)
+    for x in _states(rng, plant.actuators, 25):
+        u = tuple(rng.uniform(-14, 14, 2).tolist())
+        s = ((1e-9, 2e-10), (1e6, -2e5), (3e5, 0.0), (10.0, -10.0))
+        rc, rp = np.zeros(1, plant._record.dtype), np.zeros(1, plant._record.dtype)
+        for r in (rc, rp):
+            _records.fill(r["params"], plant._params)
+        a = k(rc, tuple(x.tolist()), u, s, True)
+        views = _records.views(rp["out"], LegOut, {"truth": LegTruth})
+        b = k.py_func((LegRecord(plant._params, views),), tuple(x.tolist()), u, s, True)
+        assert _bits(a) == _bits(b) and len(a) == 4
+        assert rc.tobytes() == rp.tobytes()
+        assert np.all(rc["out"]["truth"]["C_t"] == (1e-9, 2e-10))
+        assert _bits(a) == _bits(rc["out"]["P1_dot"][0].tolist() + rc["out"]["P2_dot"][0].tolist())
+
+
+def test_internal_signals_equal_the_array_api(robot):
+    """The kernel's intermediate signals against the array forms of hydrobs.actuators."""
+    plant = _plant(robot, "ch3_scenario_like")
+    act = plant.actuators
+    rng = np.random.default_rng(8)
+    for x in _states(rng, act, 10):
         u = rng.uniform(-14, 14, 2)
-        a, b = plant.truth(t, x, u), ref._truth_reference(t, x, u)
-        assert list(a) == list(b) == [key for key, _ in TRUTH_LAYOUT]
-        for key in a:
-            assert a[key].shape == b[key].shape and a[key].tobytes() == b[key].tobytes(), key
-        flat = plant.truth_flat(t, x.tolist(), tuple(u.tolist()))
-        assert _bits(flat) == np.concatenate([b[key] for key in b]).tobytes()
-        assert _bits(plant._load_cell_floats(x.tolist())) == _bits(ref._load_cell(x))
-        y = plant.measure(t, x)
-        np.testing.assert_array_equal(y["F"], ref._load_cell(x))
-        np.testing.assert_array_equal(y["q"], x[:2])
-        assert plant.check_state(t, x) == ref._check_state_full(t, x)
-        assert plant.check_state(t, x.tolist()) == ref._check_state_full(t, x)
-        xa, xb = x.tolist(), x.copy()
-        assert plant.post_step(xa) == ref._post_step_full(xb)
-        assert xa == xb.tolist()
-
-
-def test_safe_joint_box_is_inside_the_valid_set(robot):
-    """The box of check_state's fast path: every angle inside passes the full check, and the
-    box reaches to within a few margins of the true limits."""
-    plant = HydraulicLeg(robot)
-    p_lo, p_hi, a1, b1, a2, b2 = plant._q_safe
-    assert (p_lo, p_hi) == plant._pbad
-    x = plant.static_state([-0.2, 1.4])
-    for i, (a, b) in enumerate(((a1, b1), (a2, b2))):
-        assert a < b
-        for q in np.linspace(a, b, 2001)[1:-1]:
-            xs = x.copy()
-            xs[i] = q
-            assert plant._check_state_full(0.0, xs) is None
-        for q in (a - 1e-5, b + 1e-5):     # just outside: fails (the box is tight)
-            xs = x.copy()
-            xs[i] = q
-            assert plant._check_state_full(0.0, xs) is not None, (i, q)
-
-
-def test_time_signal_cache_in_any_order(robot):
-    plant = _plant(robot, "ch3_scenario_like")
-    x = plant.static_state([-0.2, 1.4]).tolist()
-    for t in (0.5, 0.5, 0.2, 0.5, 0.6, 0.2, 0.2, 0.0):
-        fresh = _plant(robot, "ch3_scenario_like")
-        assert _bits(plant.deriv_floats(t, x, (1.0, -1.0))) == \
-            _bits(fresh._deriv_floats_reference(t, x, (1.0, -1.0)))
-        assert _bits(plant.truth_flat(t, x, (1.0, -1.0))) == \
-            _bits(np.concatenate(list(fresh._truth_reference(t, np.array(x),
-                                                              np.array([1.0, -1.0])).values())))
-
-
-class _PD(Controller):
-    """Fixed-gain PD on the joint angles (backward-difference velocity), sinusoids."""
-
-    def __init__(self, dt=1e-3):
-        self.dt = dt
-
-    def reset(self, t0, y0):
-        self.q_prev = np.array(y0["q"], dtype=float)
-
-    def step(self, t, y):
-        q = y["q"]
-        v = (q - self.q_prev) / self.dt
-        self.q_prev = q
-        s = math.sin(math.pi * t)
-        e = np.array([-0.2 + 0.3 * s, 1.4 + 0.3 * math.sin(math.pi * t + 1)]) - q
-        return 60.0 * e - 1.0 * v, {"e": e}
-
-
-class _ReferenceLeg(HydraulicLeg):
-    """The same plant with the reference law everywhere: deriv on the array path from the
-    readable float law, the reference truth and load cell, the full hooks."""
-
-    deriv_floats = None        # no float path: the simulator takes the array path
-
-    def deriv(self, t, x, u):
-        return np.array(self._deriv_floats_reference(t, x.tolist(), tuple(u.tolist())))
-
-    def truth(self, t, x, u):
-        return self._truth_reference(t, x, u)
-
-    def measure(self, t, x):
-        return {"q": x[0:2].copy(), "P1": x[4:6].copy(), "P2": x[6:8].copy(),
-                "F": np.array(self._load_cell(x))}
-
-    def check_state(self, t, x):
-        return self._check_state_full(t, x)
-
-    def post_step(self, x):
-        return self._post_step_full(x)
-
-
-@pytest.mark.parametrize("name", ["ch3_like_callable_load", "ch3_scenario_like", "ch4_like",
-                                  "generic_callables"])
-def test_simulation_bit_identical_to_reference_on_array_path(robot, name):
-    """A simulate() run of the plant (float path, generated law, flat truth) equals bit for bit
-    one of the reference plant on the array path (and the plant's own array path)."""
-    t_end = 0.3
-    runs = [simulate(_plant(robot, name), _PD(), t_end=t_end,
-                     x0=_plant(robot, name).static_state([-0.2, 1.4])),
-            simulate(_plant(robot, name), _PD(), t_end=t_end, use_floats=False,
-                     x0=_plant(robot, name).static_state([-0.2, 1.4])),
-            simulate(_plant(robot, name, _ReferenceLeg), _PD(), t_end=t_end,
-                     x0=_plant(robot, name).static_state([-0.2, 1.4]))]
-    a = runs[0]
-    assert a.status == "completed" and np.ptp(a.x[:, 0]) > 1e-3
-    for b in runs[1:]:
-        for attr in ("t", "x", "u", "u_cmd", "x_final"):
-            assert getattr(a, attr).tobytes() == getattr(b, attr).tobytes(), attr
-        for group in ("y", "truth", "logs"):
-            ga, gb = getattr(a, group), getattr(b, group)
-            assert list(ga) == list(gb), group
-            for key in ga:
-                assert ga[key].tobytes() == gb[key].tobytes(), (group, key)
-        assert a.counters["clamped_entries"] == b.counters["clamped_entries"]
-        assert a.counters["saturated_entries"] == b.counters["saturated_entries"]
-
-
-def test_subclass_overriding_deriv_floats_or_truth_keeps_its_own(robot):
-    class Mine(HydraulicLeg):
-        def deriv_floats(self, t, x, u):
-            return (0.0,) * 8
-
-        def truth(self, t, x, u):
-            return {"z": np.zeros(1)}
-
-    p = Mine(robot)
-    assert p.deriv_floats(0.0, [0.0] * 8, (0.0, 0.0)) == (0.0,) * 8
-    assert "truth_flat" not in vars(p) and "deriv_floats" not in vars(p)
-    res = simulate(p, _PD(), t_end=0.002, x0=HydraulicLeg(robot).static_state([-0.2, 1.4]))
-    assert list(res.truth) == ["z"]
-
-
-def test_hyq_actuators_default_plant_generates(robot):
-    p = HydraulicLeg(robot, hyq_actuators(4))
-    assert "def deriv_floats" in p._fast_src and "_aba(" in p._fast_src
-
-
-def test_deepcopy_gets_its_own_hot_path(robot):
-    import copy
-    plant = _plant(robot, "ch3_scenario_like")
-    twin = copy.deepcopy(plant)
-    assert twin.deriv_floats is not plant.deriv_floats and twin._data is not plant._data
-    x = plant.static_state([-0.2, 1.4]).tolist()
-    assert _bits(twin.deriv_floats(0.4, x, (1.0, 2.0))) == \
-        _bits(plant.deriv_floats(0.4, x, (1.0, 2.0)))
-    assert twin.deriv_floats.__globals__["_data"] is twin._data
-
-
-# ------------------------------------------------------------------ the numba kernel
-# (plants/_hydraulic_leg_numba.py: the hydraulics compiled, one pin.aba in Python)
-
-def _cmp_bits(a, b) -> bool:
-    """Bit-identical entries (a NaN only needs to be a NaN on both sides)."""
-    return all(_bits((x,)) == _bits((y,)) or (math.isnan(x) and math.isnan(y))
-               for x, y in zip(a, b))
-
-
-def test_kernel_is_used_where_it_covers_the_options(robot):
-    """Every option the kernel compiles selects it; an unknown friction law or contact
-    environment keeps the generated pure-Python path (the fallback), with the reason."""
-    for name in CONFIGS:
-        plant = _plant(robot, name)
-        if name == "generic_callables":      # _OddFriction is not a known law
-            assert plant.hot_path == "python: friction law _OddFriction is not compiled"
-            assert plant.deriv_floats is plant._deriv_floats_python
-            assert plant._kernel_params is None
-        else:
-            assert plant.hot_path == "numba", name
-            assert plant.deriv_floats is not plant._deriv_floats_python
-
-    class MyWall(SpringWall):
-        def force_scalar(self, px, py, vx, vy):
-            return 1.0, 2.0, 0.5
-
-    p = HydraulicLeg(robot, contact=MyWall(1e4, (0.0, -0.62)))
-    assert p.hot_path == "python: contact environment MyWall is not compiled"
-    x = p.static_state([-0.2, 1.4]).tolist()
-    assert _bits(p.deriv_floats(0.1, x, (1.0, 2.0))) == \
-        _bits(p._deriv_floats_reference(0.1, x, (1.0, 2.0)))
+        t = float(rng.uniform(0, 2))
+        s = plant.internal_signals(t, x, u)
+        q, v, P1, P2 = x[:2], x[2:4], x[4:6], x[6:8]
+        us = np.clip(u, -12, 12)
+        np.testing.assert_array_equal(s["u"], us)
+        np.testing.assert_array_equal(s["c"], act.mounting.lengths(q))
+        np.testing.assert_array_equal(s["J_a"], act.jacobian(q))
+        np.testing.assert_array_equal(s["x_p"], act.piston_positions(q))
+        for a, b in zip((s["V1"], s["V2"]), act.volumes(q)):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip((s["Q1"], s["Q2"]), act.flows(us, P1, P2)):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(s["q_L"], act.leakage(P1, P2, s["C_t"]))
+        P1d, P2d = act.pressure_rates(q, v, P1, P2, us, s["C_t"], s["w1"], s["w2"])
+        np.testing.assert_array_equal(s["P1_dot"], P1d)
+        np.testing.assert_array_equal(s["P2_dot"], P2d)
+        np.testing.assert_array_equal(s["x3"], act.load_force(P1, P2))
+        np.testing.assert_array_equal(s["F"], plant.measure(t, x)["F"])
+        np.testing.assert_array_equal(s["F"], s["x3"] - s["F_a"] + s["F_stop"])
+        np.testing.assert_array_equal(s["tau_f"], hyq_joint_friction().force(v))
 
 
 def _option_axes():
@@ -342,21 +245,9 @@ def _option_axes():
     }
 
 
-def _combo_plant(robot, kw):
-    kw = dict(kw)
-    act = kw.pop("actuators")
-    if act == "no_leak":
-        act = HydraulicActuators(hyq_cylinder(), hyq_valve(), hyq_fluid(), hyq_mounting(),
-                                 C0=0.0)
-    elif act == "smooth":
-        act = _smooth_valve_actuators()
-    return HydraulicLeg(robot, act, **kw)
-
-
 def _option_combinations(pairwise: bool):
     """The full product of the option axes (3888 combinations), or a subset of it that holds
     every pair of values of every two axes (greedy covering, deterministic)."""
-    import itertools
     axes = _option_axes()
     names = list(axes)
     full = list(itertools.product(*(range(len(axes[k])) for k in names)))
@@ -374,73 +265,339 @@ def _option_combinations(pairwise: bool):
     return [{k: axes[k][i] for k, i in zip(names, c)} for c in full]
 
 
-def _check_kernel_combinations(robot, combos, n_states):
+def _check_combinations(robot, combos, n_states):
     rng = np.random.default_rng(3)
     pool = _states(rng, hyq_actuators(), 25)
     nan_state = pool[0].copy()
     nan_state[5] = math.nan
     pool.append(nan_state)
     for n, kw in enumerate(combos):
-        plant = _combo_plant(robot, kw)
-        assert plant.hot_path == "numba"
-        for j in range(n_states):
-            x = pool[(n_states * n + j) % len(pool)]
-            t = float((n * 0.37 + j * 0.61) % 2.0)
-            u = (0.0, 0.0) if j % 4 == 0 else tuple(rng.uniform(-14, 14, 2).tolist())
-            xl = x.tolist()
-            r = plant._deriv_floats_reference(t, xl, u)
-            a = plant.deriv_floats(t, xl, u)
-            assert type(a) is tuple and all(type(v) is float for v in a)
-            assert _cmp_bits(a, r), (kw, j, a, r)
-            b = plant._deriv_floats_python(t, xl, u)
-            assert all(p == q or (math.isnan(p) and math.isnan(q)) for p, q in zip(b, r))
+        kw = dict(kw)
+        act = _actuators(kw.pop("actuators"))
+        fast = HydraulicLeg(robot, act, **kw)
+        ref = HydraulicLeg(robot, act, **kw, compiled=False)
+        assert fast.hot_path == "compiled"
+        states = [pool[(n_states * n + j) % len(pool)] for j in range(n_states)]
+        ts = [float((n * 0.37 + j * 0.61) % 2.0) for j in range(n_states)]
+        _compare_paths(fast, ref, states, ts, rng, truth=n % 2 == 0)
 
 
-def test_kernel_bit_identical_to_reference_for_every_pair_of_options(robot):
+def test_kernel_bit_identical_to_py_func_for_every_pair_of_options(robot):
     """Every pair of option values (a covering subset of the option product), each plant at
     wild states (beyond the stops, in the wall, high speeds, pressures outside [0, P_s],
-    dP = 0, saturated and zero inputs, a NaN pressure): the numba path equals the reference
-    bit for bit, and the generated Python fallback equals it (==, _hydraulic_leg_codegen.py)."""
+    dP = 0, saturated and zero inputs, a NaN pressure)."""
     combos = _option_combinations(pairwise=True)
     assert 12 <= len(combos) < 60
-    _check_kernel_combinations(robot, combos, 26)
+    _check_combinations(robot, combos, 26)
 
 
 @pytest.mark.slow
-def test_kernel_bit_identical_to_reference_for_every_option_combination(robot):
+def test_kernel_bit_identical_to_py_func_for_every_option_combination(robot):
     """The same over the full product of the option axes (3888 plants, 3 states each)."""
     combos = _option_combinations(pairwise=False)
     assert len(combos) == 3 * 3 * 4 * 3 * 3 * 2 * 2 * 3
-    _check_kernel_combinations(robot, combos, 3)
+    _check_combinations(robot, combos, 3)
 
 
-@pytest.mark.parametrize("name", sorted(set(CONFIGS) - {"generic_callables"}))
-def test_kernel_parameter_vector_and_signal_cache(robot, name):
-    """The time-signal slots follow the last t in any order of times, and a plant's kernel
-    parameters are its own (a copy gets a new vector, written by its own calls only)."""
-    import copy
-    plant = _plant(robot, name)
-    assert plant.hot_path == "numba"
-    twin = copy.deepcopy(plant)
-    assert twin._kernel_params is not plant._kernel_params
-    K0 = twin._kernel_params.copy()
+# ------------------------------------------------------------------------- pluggable laws
+class ViscousParams(NamedTuple):
+    d_c: float
+    d_v: float
+
+
+def _user_tanh(p, v):
+    """The tanh + viscous law of TanhViscousFriction (v_s = 1), written by a user."""
+    return p.d_v * v + p.d_c * math.tanh(v / 1.0)
+
+
+class _Gain:
+    """A Python object a law may call (numba cannot)."""
+
+    def __init__(self, k):
+        self.k = k
+
+    def __call__(self, v):
+        return self.k * v
+
+
+_GAIN = _Gain(50.0)
+
+
+def _python_only_law(v):
+    return _GAIN(v) + 5.0 * math.tanh(v / 1.0)
+
+
+def _compiled_user_law(v):
+    return 50.0 * v + 5.0 * math.tanh(v / 1.0)
+
+
+def _x0_and_u(plant):
+    x = plant.static_state([-0.2, 1.4])
+    x[2:4] = [0.7, -0.4]
+    return x.tolist(), (2.0, -3.0)
+
+
+def test_user_friction_laws_compiled_and_in_python_equal_the_builtin(robot):
+    """A user's f(v), a FrictionLaw(fn, params) and a law numba cannot compile (it calls a
+    Python object) give the numbers of the built-in TanhViscousFriction(5, 50, 1) they
+    restate, bit for bit; hot_path says which ran."""
+    builtin = HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(3),
+                           joint_friction=hyq_cylinder_friction(3))
+    users = {
+        "f(v)": _compiled_user_law,
+        "FrictionLaw": FrictionLaw(_user_tanh, ViscousParams(5.0, 50.0)),
+        "python-only": _python_only_law,
+    }
+    x, u = _x0_and_u(builtin)
+    rng = np.random.default_rng(9)
+    states = _states(rng, builtin.actuators, 20)
+    for name, law in users.items():
+        p = HydraulicLeg(robot, cylinder_friction=law, joint_friction=law)
+        if name == "python-only":
+            assert p.hot_path.startswith("python: numba cannot compile the laws"), p.hot_path
+        else:
+            assert p.hot_path == "compiled", (name, p.hot_path)
+            assert p._kernel is not rhs_kernel()                  # a kernel of its own
+            assert p._kernel is HydraulicLeg(robot, cylinder_friction=law,
+                                             joint_friction=law)._kernel   # built once
+        for k, xs in enumerate(states):
+            t, xl = 0.1 * k, xs.tolist()
+            assert _same_bits(p.deriv_floats(t, xl, u), builtin.deriv_floats(t, xl, u)), name
+            assert _same_bits(p.truth_flat(t, xl, u), builtin.truth_flat(t, xl, u)), name
+        np.testing.assert_array_equal(p.measure(0.0, np.array(x))["F"],
+                                      builtin.measure(0.0, np.array(x))["F"])
+
+
+def test_user_friction_law_beside_builtin_ones(robot):
+    """Per joint a mix: a user law on one cylinder and none, or a built-in one, on the other
+    (one compiled kernel), against the built-in equivalent."""
+    tv = hyq_cylinder_friction(3)
+    cases = [((_compiled_user_law, None), (tv, None)),
+             ((SimscapeFriction(10.0, 5.0, 50.0, 0.01), _compiled_user_law),
+              (SimscapeFriction(10.0, 5.0, 50.0, 0.01), tv)),
+             ((FrictionLaw(_user_tanh, ViscousParams(5.0, 50.0)), _compiled_user_law), (tv, tv))]
+    rng = np.random.default_rng(4)
+    states = _states(rng, hyq_actuators(), 15)
+    for mine, theirs in cases:
+        p = HydraulicLeg(robot, cylinder_friction=mine, joint_friction=(None, mine[0]))
+        b = HydraulicLeg(robot, cylinder_friction=theirs, joint_friction=(None, theirs[0]))
+        assert p.hot_path == "compiled", p.hot_path
+        for k, xs in enumerate(states):
+            xl = xs.tolist()
+            assert _same_bits(p.deriv_floats(0.1, xl, (1.0, 2.0)),
+                              b.deriv_floats(0.1, xl, (1.0, 2.0)))
+    # two user laws with records of different types on the two cylinders: one kernel too
+    K = NamedTuple("K", [("k", float)])
+    mine = (FrictionLaw(_user_tanh, ViscousParams(5.0, 50.0)), FrictionLaw(_user_gain, K(2.0)))
+    p = HydraulicLeg(robot, cylinder_friction=mine)
+    assert p.hot_path == "compiled", p.hot_path
+    ref = HydraulicLeg(robot, cylinder_friction=mine, compiled=False)
+    for xs in states:
+        assert _same_bits(p.deriv_floats(0.0, xs.tolist(), (1.0, 2.0)),
+                          ref.deriv_floats(0.0, xs.tolist(), (1.0, 2.0)))
+
+
+def _user_gain(p, v):
+    return p.k * v
+
+
+class WallParams(NamedTuple):
+    y: float
+    k: float
+
+
+def _floor(p, px, py, vx, vy):
+    """A floor at height p.y: the spring wall law restated by a user."""
+    delta = (p.y - py) * 1.0
+    if delta <= 0.0:
+        return 0.0, 0.0, delta
+    f = p.k * delta
+    return 0.0 * f, f, delta
+
+
+def test_user_contact_laws(robot):
+    wall = SpringWall(1e4, (0.0, -0.62), (0.0, 1.0))
+    builtin = HydraulicLeg(robot, contact=wall)
+    forms = {"ContactLaw": ContactLaw(_floor, WallParams(-0.62, 1e4)),
+             "function": lambda px, py, vx, vy: _floor(WallParams(-0.62, 1e4), px, py, vx, vy)}
+
+    class MyWall(SpringWall):
+        def force_scalar(self, px, py, vx, vy):
+            return super().force_scalar(px, py, vx, vy)
+
+    rng = np.random.default_rng(6)
+    states = _states(rng, hyq_actuators(), 20)
+    for name, c in list(forms.items()) + [("subclass", MyWall(1e4, (0.0, -0.62)))]:
+        p = HydraulicLeg(robot, contact=c)
+        if name == "subclass":     # an overridden force_scalar is the law, run in Python
+            assert p.hot_path.startswith("python: ") and "MyWall.force_scalar" in p.hot_path
+        else:
+            assert p.hot_path == "compiled", (name, p.hot_path)
+        for k, xs in enumerate(states):
+            xl = xs.tolist()
+            assert _same_bits(p.deriv_floats(0.2, xl, (1.0, -1.0)),
+                              builtin.deriv_floats(0.2, xl, (1.0, -1.0))), (name, k)
+            assert _same_bits(p.truth_flat(0.2, xl, (1.0, -1.0)),
+                              builtin.truth_flat(0.2, xl, (1.0, -1.0))), (name, k)
+    assert builtin.truth(0.0, np.r_[0.0, 0.6, 0, 0, 8e6, 8e6, 8e6, 8e6],
+                         np.zeros(2))["F_contact"][1] > 0
+
+
+class NoParamsLike(NamedTuple):
+    z: float
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(cylinder_friction=lambda v: "x"), "must return a force"),
+    (dict(joint_friction=(None, lambda a, b: a)), "failed (TypeError"),
+    (dict(cylinder_friction=FrictionLaw(lambda p, v: math.nan, ViscousParams(1.0, 1.0))),
+     "finite"),
+    (dict(contact=lambda px, py, vx, vy: (1.0, 2.0)), "(F_x, F_y, delta)"),
+    (dict(contact=ContactLaw(_floor, NoParamsLike(0.0))), "failed (AttributeError"),
+])
+def test_bad_user_laws_are_refused_at_construction(robot, kw, fragment):
+    with pytest.raises(hydrobs.ParameterError, match=re.escape(fragment)):
+        HydraulicLeg(robot, **kw)
+
+
+def test_numba_disabled_runs_the_same_kernel_in_python(robot):
+    """With HYDROBS_JIT=0 the plant runs the kernel's py_func and says so; same bits."""
+    code = ("import hydrobs, struct; from hydrobs.plants.hydraulic_leg import HydraulicLeg\n"
+            "from hydrobs.actuators import hyq_cylinder_friction\n"
+            "p = HydraulicLeg(hydrobs.load_robot('hyq_leg'), "
+            "cylinder_friction=hyq_cylinder_friction(4))\n"
+            "x = p.static_state([-0.2, 1.4]).tolist(); x[2] = 0.5\n"
+            "print(p.hot_path); print(struct.pack('8d', *p.deriv_floats(0.0, x, (1.0, 2.0)))"
+            ".hex())\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**__import__("os").environ, "HYDROBS_JIT": "0"}, check=True)
+    hot, hexbits = r.stdout.strip().rsplit("\n", 1)
+    assert hot == "python: numba is not installed or HYDROBS_JIT=0"
+    p = HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(4))
+    x = p.static_state([-0.2, 1.4]).tolist()
+    x[2] = 0.5
+    assert _bits(p.deriv_floats(0.0, x, (1.0, 2.0))).hex() == hexbits
+
+
+def test_make_rhs_is_the_one_law():
+    """The kernels of the plant are make_rhs's function, compiled once per set of laws."""
+    k = rhs_kernel()
+    assert k is rhs_kernel(laws.friction_law, laws.friction_law, laws.spring_wall)
+    assert k.py_func.__code__ is make_rhs(laws.friction_law, laws.friction_law,
+                                          laws.spring_wall).__code__
+
+
+# ------------------------------------------------------------------ caches, copies, classes
+def test_time_signal_cache_in_any_order(robot):
+    plant = _plant(robot, "ch3_scenario_like")
     x = plant.static_state([-0.2, 1.4]).tolist()
     for t in (0.5, 0.5, 0.2, 0.5, 0.6, 0.2, 0.2, 0.0, 1.5, 0.3):
-        fresh = _plant(robot, name)
+        fresh = _plant(robot, "ch3_scenario_like", compiled=False)
         assert _bits(plant.deriv_floats(t, x, (1.0, -1.0))) == \
-            _bits(fresh._deriv_floats_reference(t, x, (1.0, -1.0)))
-    assert twin._kernel_params.tobytes() == K0.tobytes()
+            _bits(fresh.deriv_floats(t, x, (1.0, -1.0)))
+        fresh = _plant(robot, "ch3_scenario_like")
+        assert _bits(plant.truth_flat(t, x, (1.0, -1.0))) == \
+            _bits(fresh.truth_flat(t, x, (1.0, -1.0)))
+
+
+def test_safe_joint_box_is_inside_the_valid_set(robot):
+    """The box of check_state's fast path: every angle inside passes the full check, and the
+    box reaches to within a few margins of the true limits."""
+    plant = HydraulicLeg(robot)
+    p_lo, p_hi, a1, b1, a2, b2 = plant._q_safe
+    assert (p_lo, p_hi) == plant._pbad
+    x = plant.static_state([-0.2, 1.4])
+    for i, (a, b) in enumerate(((a1, b1), (a2, b2))):
+        assert a < b
+        for q in np.linspace(a, b, 2001)[1:-1]:
+            xs = x.copy()
+            xs[i] = q
+            assert plant._check_state_full(0.0, xs) is None
+        for q in (a - 1e-5, b + 1e-5):     # just outside: fails (the box is tight)
+            xs = x.copy()
+            xs[i] = q
+            assert plant._check_state_full(0.0, xs) is not None, (i, q)
+
+
+def test_deepcopy_gets_its_own_hot_path(robot):
+    plant = _plant(robot, "ch3_scenario_like")
+    twin = copy.deepcopy(plant)
+    assert twin.deriv_floats is not plant.deriv_floats and twin._data is not plant._data
+    assert twin._record is not plant._record and twin.hot_path == plant.hot_path
+    x = plant.static_state([-0.2, 1.4]).tolist()
+    assert _bits(twin.deriv_floats(0.4, x, (1.0, 2.0))) == \
+        _bits(plant.deriv_floats(0.4, x, (1.0, 2.0)))
+    mine = twin._record.tobytes()
+    plant.deriv_floats(0.9, x, (-3.0, 2.0))          # writes only its own buffers
+    assert twin._record.tobytes() == mine != plant._record.tobytes()
+
+
+def test_subclass_overriding_deriv_floats_or_truth_keeps_its_own(robot):
+    class Mine(HydraulicLeg):
+        def deriv_floats(self, t, x, u):
+            return (0.0,) * 8
+
+        def truth(self, t, x, u):
+            return {"z": np.zeros(1)}
+
+    p = Mine(robot)
+    assert p.deriv_floats(0.0, [0.0] * 8, (0.0, 0.0)) == (0.0,) * 8
+    assert "truth_flat" not in vars(p) and "deriv_floats" not in vars(p)
+    res = simulate(p, _PD(), t_end=0.002, x0=HydraulicLeg(robot).static_state([-0.2, 1.4]))
+    assert list(res.truth) == ["z"]
+    # the class-level deriv_floats (super()) is the instance's own law
+    q = HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(3))
+    x = q.static_state([-0.1, 1.2]).tolist()
+    assert _bits(HydraulicLeg.deriv_floats(q, 0.3, x, (1.0, 2.0))) == \
+        _bits(q.deriv_floats(0.3, x, (1.0, 2.0)))
+
+
+# -------------------------------------------------------------------------- simulations
+class _PD(Controller):
+    """Fixed-gain PD on the joint angles (backward-difference velocity), sinusoids."""
+
+    def __init__(self, dt=1e-3):
+        self.dt = dt
+
+    def reset(self, t0, y0):
+        self.q_prev = np.array(y0["q"], dtype=float)
+
+    def step(self, t, y):
+        q = y["q"]
+        v = (q - self.q_prev) / self.dt
+        self.q_prev = q
+        s = math.sin(math.pi * t)
+        e = np.array([-0.2 + 0.3 * s, 1.4 + 0.3 * math.sin(math.pi * t + 1)]) - q
+        return 60.0 * e - 1.0 * v, {"e": e}
+
+
+def _assert_same_run(a, b):
+    for attr in ("t", "x", "u", "u_cmd", "x_final"):
+        assert getattr(a, attr).tobytes() == getattr(b, attr).tobytes(), attr
+    for group in ("y", "truth", "logs"):
+        ga, gb = getattr(a, group), getattr(b, group)
+        assert list(ga) == list(gb), group
+        for key in ga:
+            assert ga[key].tobytes() == gb[key].tobytes(), (group, key)
+    assert a.counters["clamped_entries"] == b.counters["clamped_entries"]
+    assert a.counters["saturated_entries"] == b.counters["saturated_entries"]
 
 
 @pytest.mark.parametrize("name", ["ch3_scenario_like", "ch4_like"])
-def test_kernel_simulation_2s_bit_identical_to_reference(robot, name):
-    """A 2 s simulate() run on the numba path equals bit for bit the reference plant's run on
-    the array path (20 000 plant steps, 80 000 kernel calls)."""
+def test_simulation_2s_compiled_bit_identical_to_py_func(robot, name):
+    """A 2 s simulate() run of the compiled plant (float path) equals bit for bit the run of
+    the py_func plant (20 000 plant steps, 80 000 kernel calls, truth recorded)."""
     x0 = _plant(robot, name).static_state([-0.2, 1.4])
     a = simulate(_plant(robot, name), _PD(), t_end=2.0, x0=x0)
-    b = simulate(_plant(robot, name, _ReferenceLeg), _PD(), t_end=2.0, x0=x0)
+    b = simulate(_plant(robot, name, compiled=False), _PD(), t_end=2.0, x0=x0)
     assert a.status == b.status == "completed" and np.ptp(a.x[:, 0]) > 1e-2
-    assert a.x.tobytes() == b.x.tobytes() and a.x_final.tobytes() == b.x_final.tobytes()
-    for key in a.truth:
-        assert a.truth[key].tobytes() == b.truth[key].tobytes(), key
-    assert a.counters["clamped_entries"] == b.counters["clamped_entries"]
+    _assert_same_run(a, b)
+
+
+def test_simulation_float_path_equals_array_path(robot):
+    x0 = _plant(robot, "generic_callables").static_state([-0.2, 1.4])
+    for name in ("generic_callables", "ch4_like"):
+        a = simulate(_plant(robot, name), _PD(), t_end=0.3, x0=x0)
+        b = simulate(_plant(robot, name), _PD(), t_end=0.3, x0=x0, use_floats=False)
+        assert a.status == "completed" and np.ptp(a.x[:, 0]) > 1e-3
+        _assert_same_run(a, b)

@@ -26,6 +26,11 @@ End stops: outside [0, stroke] a stiff spring-damper pushes the piston back,
 F_stop = -k_stop (x_p - x_end) - d_stop x_p_dot (only while beyond the stop and only pushing
 back); it is an optional safety net of the plants, not part of the thesis model.
 
+The laws are :func:`~hydrobs.actuators.laws.chamber_volumes`,
+:func:`~hydrobs.actuators.laws.load_force` and :func:`~hydrobs.actuators.laws.end_stop_force`
+over the cylinder's record (:meth:`Cylinder.record`, a
+:class:`~hydrobs.actuators.laws.CylinderParams`); the methods here apply them entry by entry.
+
 Symbols
 -------
 =========  ==========  ======================================
@@ -49,6 +54,8 @@ import numpy as np
 
 from .._validation import check_finite_scalar, check_nonnegative, check_positive
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 
 
 def _check_area(name: str, value) -> float:
@@ -138,8 +145,15 @@ class Cylinder:
                 f"V02 = {V02:g} m^3 is too small: at the extended stop V_2 = V02 - A2*(stroke - "
                 f"x_ref) = {V2_min:g} m^3 <= 0. V02 must exceed {A2 * (stroke - x_ref):g} m^3 "
                 f"(is x_ref, the position where V_2 = V02, at mid-stroke?)")
-        check_nonnegative("k_stop", self.k_stop, "N/m")
-        check_nonnegative("d_stop", self.d_stop, "N s/m")
+        k_stop = check_nonnegative("k_stop", self.k_stop, "N/m")
+        d_stop = check_nonnegative("d_stop", self.d_stop, "N s/m")
+        object.__setattr__(self, "_record", laws.CylinderParams(
+            A1=A1, A2=A2, V01=V01, V02=V02, x_ref=x_ref, stroke=stroke, k_stop=k_stop,
+            d_stop=d_stop))
+
+    def record(self) -> laws.CylinderParams:
+        """The cylinder as the laws' record."""
+        return self._record
 
     @classmethod
     def from_bore_rod(cls, bore: float, rod: float, stroke: float, *, dead_length: float,
@@ -162,23 +176,17 @@ class Cylinder:
     def volumes(self, x_p):
         """Chamber volumes (V_1, V_2) [m^3] at piston position x_p [m] (eq. 3.6; scalars or
         arrays)."""
-        y = np.asarray(x_p, dtype=float) - self.x_ref
-        return self.V01 + self.A1 * y, self.V02 - self.A2 * y
+        rec = self._record
+        return elementwise(lambda x: laws.chamber_volumes(rec, x), x_p, nout=2)
 
     def force(self, P1, P2):
         """Hydraulic (load) force F = A_1 P_1 - A_2 P_2 [N] (eq. 3.5); positive extends."""
-        return self.A1 * np.asarray(P1, dtype=float) - self.A2 * np.asarray(P2, dtype=float)
+        return elementwise(laws.load_force, self.A1, self.A2, P1, P2)
 
     def end_stop_force(self, x_p: float, x_p_dot: float) -> float:
         """End-stop force [N] (positive extends): zero inside [0, stroke]; beyond a stop a
-        spring-damper that only pushes back."""
-        if x_p < 0.0:
-            f = -self.k_stop * x_p - self.d_stop * x_p_dot
-            return f if f > 0.0 else 0.0
-        if x_p > self.stroke:
-            f = -self.k_stop * (x_p - self.stroke) - self.d_stop * x_p_dot
-            return f if f < 0.0 else 0.0
-        return 0.0
+        spring-damper that only pushes back (x_p_dot = c_dot [m/s])."""
+        return laws.end_stop_force(self._record, float(x_p), float(x_p_dot))
 
     def in_stroke(self, x_p) -> np.ndarray:
         """True where 0 <= x_p <= stroke."""

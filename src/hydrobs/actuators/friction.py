@@ -18,8 +18,15 @@ The Stribeck term peaks at v = v_brk with value F_brk - F_C, so F(v_brk) = F_brk
 (up to tanh(10) = 1 - 4e-9; tested).
 
 Both laws are odd in v and give the force that *opposes* the motion as a positive number for
-positive v: the plant subtracts it. ``force(v)`` works on arrays; ``force_scalar(v)`` is the
-same law on one float with the math module (the plants' hot path); tests prove them equal.
+positive v: the plant subtracts it.
+
+Each law is written once, in :mod:`hydrobs.actuators.laws` (:func:`~.laws.tanh_viscous_friction`,
+:func:`~.laws.simscape_friction`), over a record. A friction object exposes that function as
+``law`` and its parameters as ``record()``, so a compiled kernel calls ``law(record, v)``;
+``force_scalar(v)`` is the same call on one float and ``force(v)`` applies it entry by entry to
+arrays. :class:`FrictionLaw` wraps a user's own law ``fn(params, v)`` in the same form (the
+plants compile it with numba when they can), and :func:`friction_law_params` gives the one
+record type (:class:`~.laws.FrictionLawParams`) in which every built-in law fits.
 
 Symbols
 -------
@@ -38,13 +45,13 @@ v_brk     v_brk     breakaway velocity [m/s]
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-
-import numpy as np
+from typing import Callable
 
 from .._validation import check_nonnegative, check_positive
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 
 
 @dataclass(frozen=True)
@@ -66,24 +73,28 @@ class TanhViscousFriction:
     v_s: float = 1.0
 
     def __post_init__(self) -> None:
-        check_nonnegative("d_c", self.d_c, "N")
-        check_nonnegative("d_v", self.d_v, "N s/m")
-        check_positive("v_s", self.v_s, "m/s")
+        d_c = check_nonnegative("d_c", self.d_c, "N")
+        d_v = check_nonnegative("d_v", self.d_v, "N s/m")
+        v_s = check_positive("v_s", self.v_s, "m/s")
+        object.__setattr__(self, "_record", laws.TanhViscousParams(d_c=d_c, d_v=d_v, v_s=v_s))
+
+    #: the law, ``law(record, v)`` (:func:`hydrobs.actuators.laws.tanh_viscous_friction`)
+    law = staticmethod(laws.tanh_viscous_friction)
+
+    def record(self) -> laws.TanhViscousParams:
+        """The parameters as the law's record."""
+        return self._record
 
     def force(self, v):
         """Friction force [N] (or torque [N m]) at velocity v (array or scalar)."""
-        v = np.asarray(v, dtype=float)
-        return self.d_v * v + self.d_c * np.tanh(v / self.v_s)
+        return elementwise(self.force_scalar, v)
 
     def force_scalar(self, v: float) -> float:
-        """Same as :meth:`force` for one float (hot path)."""
-        return self.d_v * v + self.d_c * math.tanh(v / self.v_s)
+        """The law at one velocity v (a float)."""
+        return laws.tanh_viscous_friction(self._record, v)
 
     def to_dict(self) -> dict:
         return {"type": "TanhViscousFriction", "d_c": self.d_c, "d_v": self.d_v, "v_s": self.v_s}
-
-
-_SQRT_2E = math.sqrt(2.0 * math.e)
 
 
 @dataclass(frozen=True)
@@ -113,16 +124,25 @@ class SimscapeFriction:
         if F_brk < F_c:
             raise ParameterError(f"F_brk = {F_brk:g} N < F_c = {F_c:g} N: the breakaway force "
                                  f"must be >= the Coulomb force (did you swap them?)")
-        check_nonnegative("f_v", self.f_v, "N s/m")
+        f_v = check_nonnegative("f_v", self.f_v, "N s/m")
         v_brk = check_positive("v_brk", self.v_brk, "m/s")
         if v_brk > 10.0:
             raise ParameterError(f"v_brk = {v_brk:g} m/s is outside the plausible range (0, 10] "
                                  f"m/s; it looks like mm/s passed as m/s: multiply by 1e-3")
+        object.__setattr__(self, "_record", laws.SimscapeParams(F_brk=F_brk, F_c=F_c, f_v=f_v,
+                                                                v_brk=v_brk))
+
+    #: the law, ``law(record, v)`` (:func:`hydrobs.actuators.laws.simscape_friction`)
+    law = staticmethod(laws.simscape_friction)
+
+    def record(self) -> laws.SimscapeParams:
+        """The parameters as the law's record."""
+        return self._record
 
     @property
     def v_St(self) -> float:
         """Stribeck velocity threshold v_brk sqrt(2) [m/s]."""
-        return self.v_brk * math.sqrt(2.0)
+        return self.v_brk * laws._SQRT_2
 
     @property
     def v_Coul(self) -> float:
@@ -131,20 +151,80 @@ class SimscapeFriction:
 
     def force(self, v):
         """Friction force [N] at velocity v [m/s] (array or scalar)."""
-        v = np.asarray(v, dtype=float)
-        x = v / self.v_St
-        return (_SQRT_2E * (self.F_brk - self.F_c) * np.exp(-x * x) * x
-                + self.F_c * np.tanh(v / self.v_Coul) + self.f_v * v)
+        return elementwise(self.force_scalar, v)
 
     def force_scalar(self, v: float) -> float:
-        """Same as :meth:`force` for one float (hot path)."""
-        x = v / self.v_St
-        return (_SQRT_2E * (self.F_brk - self.F_c) * math.exp(-x * x) * x
-                + self.F_c * math.tanh(v / self.v_Coul) + self.f_v * v)
+        """The law at one velocity v [m/s] (a float)."""
+        return laws.simscape_friction(self._record, v)
 
     def to_dict(self) -> dict:
         return {"type": "SimscapeFriction", "F_brk": self.F_brk, "F_c": self.F_c,
                 "f_v": self.f_v, "v_brk": self.v_brk}
 
 
-__all__ = ["TanhViscousFriction", "SimscapeFriction"]
+@dataclass(frozen=True)
+class FrictionLaw:
+    """A user's own friction law F = fn(params, v) [N or N m] in the form of the built-in ones.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(params, v) -> force``, written with the ``math`` module on floats (numba compiles
+        it into the plants' kernels when it can; mark it with :func:`hydrobs._jit.jitable` or
+        leave it plain).
+    params : NamedTuple
+        Its parameters, a ``typing.NamedTuple`` of floats.
+    """
+
+    fn: Callable
+    params: tuple
+
+    def __post_init__(self) -> None:
+        if not callable(self.fn):
+            raise ParameterError(f"fn must be a function fn(params, v) -> force, got "
+                                 f"{type(self.fn).__name__}")
+        fields = getattr(self.params, "_fields", None)
+        if not isinstance(self.params, tuple) or not fields:
+            raise ParameterError(f"params must be a typing.NamedTuple of floats (at least one "
+                                 f"field), got {type(self.params).__name__}")
+
+    @property
+    def law(self) -> Callable:
+        """``law(record, v)``: the user's function."""
+        return self.fn
+
+    def record(self) -> tuple:
+        """The parameters (the user's NamedTuple)."""
+        return self.params
+
+    def force(self, v):
+        """Friction force at velocity v (array or scalar)."""
+        return elementwise(self.force_scalar, v)
+
+    def force_scalar(self, v: float) -> float:
+        """The law at one velocity v (a float)."""
+        return self.fn(self.params, v)
+
+    def to_dict(self) -> dict:
+        return {"type": "FrictionLaw", "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
+                "params": {k: float(getattr(self.params, k)) for k in self.params._fields}}
+
+
+def friction_law_params(law) -> laws.FrictionLawParams:
+    """A built-in friction law (an object whose ``law`` is one of the built-in law functions,
+    e.g. TanhViscousFriction or SimscapeFriction; None for no friction) as the one record
+    type of :func:`hydrobs.actuators.laws.friction_law`."""
+    tv = laws.TanhViscousParams(0.0, 0.0, 1.0)
+    ss = laws.SimscapeParams(0.0, 0.0, 0.0, 1.0)
+    if law is None:
+        return laws.FrictionLawParams(laws.FRICTION_NONE, tv, ss)
+    fn = getattr(law, "law", None)
+    if fn is laws.tanh_viscous_friction:
+        return laws.FrictionLawParams(laws.FRICTION_TANH_VISCOUS, law.record(), ss)
+    if fn is laws.simscape_friction:
+        return laws.FrictionLawParams(laws.FRICTION_SIMSCAPE, tv, law.record())
+    raise ParameterError(f"{type(law).__name__} is not a built-in friction law; use "
+                         f"TanhViscousFriction, SimscapeFriction or None")
+
+
+__all__ = ["TanhViscousFriction", "SimscapeFriction", "FrictionLaw", "friction_law_params"]

@@ -21,6 +21,11 @@ lie in [P_r, P_s] (tested). In R_1, R_2 the differences are clamped at 0 (docume
 R is a non-negative gain; a measured pressure a little above P_s gives R = 0, not NaN); the
 plant's orifice law uses the signed root instead (valve.py), identical inside the range.
 
+The laws are written once, as scalar functions in :mod:`hydrobs.actuators.laws`
+(:func:`~.laws.pressure_rates`, :func:`~.laws.control_terms`, :func:`~.laws.valve_flows`,
+:func:`~.laws.internal_leakage`, :func:`~.laws.chamber_volumes`, :func:`~.laws.load_force`);
+the functions and methods here apply them entry by entry to arrays (one cylinder per entry).
+
 Units: f_1 [N/(s V)], f_2 [N/s], f_3 [N/(s m^3/(s sqrt(Pa)))] = [N sqrt(Pa) / m^3],
 f and x3_dot [N/s]; u [V]; P [Pa]; V [m^3]; A [m^2]; q_dot [rad/s]; J_a [m/rad]; w [Pa/s].
 
@@ -48,6 +53,8 @@ import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 from .cylinder import Cylinder
 from .valve import ServoValve
 
@@ -94,9 +101,8 @@ def pressure_rates(P1, P2, V1, V2, A1, A2, c_dot, Q1, Q2, q_L, beta_e, w1=0.0, w
     arguments so the signature reads as the equation does.
     """
     del P1, P2
-    P1_dot = beta_e / np.asarray(V1, dtype=float) * (-A1 * np.asarray(c_dot) - q_L + Q1) + w1
-    P2_dot = beta_e / np.asarray(V2, dtype=float) * (A2 * np.asarray(c_dot) + q_L - Q2) + w2
-    return P1_dot, P2_dot
+    return elementwise(laws.pressure_rates, beta_e, V1, V2, A1, A2, c_dot, Q1, Q2, q_L, w1, w2,
+                       nout=2)
 
 
 def control_terms(u, P1, P2, c_dot, V1, V2, A1, A2, beta_e, k, P_s, P_r, C0):
@@ -107,19 +113,8 @@ def control_terms(u, P1, P2, c_dot, V1, V2, A1, A2, beta_e, k, P_s, P_r, C0):
     [m^3/(s V sqrt(Pa))]; P_s, P_r [Pa]; C0 [m^3/(s Pa)]. Returns f_1 [N/(s V)], f_2 [N/s],
     f_3 [N sqrt(Pa)/m^3] with x3_dot = f_1 u - f_2 - f_3 C_t + f.
     """
-    u = np.asarray(u, dtype=float)
-    P1 = np.asarray(P1, dtype=float)
-    P2 = np.asarray(P2, dtype=float)
-    pos = u >= 0.0
-    R1 = np.where(pos, np.sqrt(np.maximum(P_s - P1, 0.0)), np.sqrt(np.maximum(P1 - P_r, 0.0)))
-    R2 = np.where(pos, np.sqrt(np.maximum(P2 - P_r, 0.0)), np.sqrt(np.maximum(P_s - P2, 0.0)))
-    g1 = A1 * beta_e / np.asarray(V1, dtype=float)
-    g2 = A2 * beta_e / np.asarray(V2, dtype=float)
-    dP = P1 - P2
-    f1 = g1 * k * R1 + g2 * k * R2
-    f2 = g1 * (A1 * c_dot + C0 * dP) + g2 * (A2 * c_dot + C0 * dP)
-    f3 = (g1 + g2) * np.sqrt(np.abs(dP)) * np.sign(dP)
-    return f1, f2, f3
+    return elementwise(laws.control_terms, u, beta_e, V1, V2, A1, A2, c_dot, P1, P2, k, P_s,
+                       P_r, C0, nout=3)
 
 
 def _per_cylinder(name, value, n, cls):
@@ -181,6 +176,7 @@ class HydraulicActuators:
             raise ParameterError(f"C0 = {C0.tolist()} m^3/(s Pa) must lie in [0, 1e-9] "
                                  f"(Table 3-2: 1e-15)")
         object.__setattr__(self, "C0", tuple(C0.tolist()))
+        object.__setattr__(self, "_cyl_records", tuple(c.record() for c in cyl))
         arr = {
             "A1": [c.A1 for c in cyl], "A2": [c.A2 for c in cyl], "V01": [c.V01 for c in cyl],
             "V02": [c.V02 for c in cyl], "x_ref": [c.x_ref for c in cyl],
@@ -244,12 +240,13 @@ class HydraulicActuators:
 
     def volumes(self, q):
         """Chamber volumes (V_1, V_2), each (n,) [m^3] at joint angles q [rad]."""
-        y = self.piston_positions(q) - self._x_ref
-        return self._V01 + self._A1 * y, self._V02 - self._A2 * y
+        x_p = np.broadcast_to(np.asarray(self.piston_positions(q), dtype=float), (self.n,))
+        V = [laws.chamber_volumes(c, x) for c, x in zip(self._cyl_records, x_p.tolist())]
+        return np.array([a for a, _ in V]), np.array([b for _, b in V])
 
     def load_force(self, P1, P2) -> np.ndarray:
         """x_3 = A_1 P_1 - A_2 P_2 (n,) [N] (eq. 3.5)."""
-        return self._A1 * np.asarray(P1, dtype=float) - self._A2 * np.asarray(P2, dtype=float)
+        return elementwise(laws.load_force, self._A1, self._A2, P1, P2)
 
     def joint_torque(self, q, F) -> np.ndarray:
         """tau = J_a^T F (n,) [N m] for cylinder forces F (n,) [N] (positive extends)."""
@@ -261,13 +258,13 @@ class HydraulicActuators:
         u = self._vec("u", u)
         P1 = self._vec("P1", P1)
         P2 = self._vec("P2", P2)
-        Q = [v.flows(u[i], P1[i], P2[i]) for i, v in enumerate(self.valves)]
-        return (np.array([float(a) for a, _ in Q]), np.array([float(b) for _, b in Q]))
+        Q = [laws.valve_flows(v.record(), a, b, c)
+             for v, a, b, c in zip(self.valves, u.tolist(), P1.tolist(), P2.tolist())]
+        return np.array([a for a, _ in Q]), np.array([b for _, b in Q])
 
     def leakage(self, P1, P2, C_t=0.0) -> np.ndarray:
-        """Internal leakage q_L (n,) [m^3/s], eq. 3.7."""
-        dP = np.asarray(P1, dtype=float) - np.asarray(P2, dtype=float)
-        return self._C0 * dP + np.asarray(C_t, dtype=float) * np.sign(dP) * np.sqrt(np.abs(dP))
+        """Internal leakage q_L (n,) [m^3/s], eq. 3.7 (C_t [m^3/(s sqrt(Pa))])."""
+        return elementwise(laws.internal_leakage, self._C0, C_t, P1, P2)
 
     def pressure_rates(self, q, q_dot, P1, P2, u, C_t=0.0, w1=0.0, w2=0.0):
         """(P1_dot, P2_dot), each (n,) [Pa/s], eq. 3.6 with the orifice law of eq. 3.8 and the
@@ -286,7 +283,12 @@ class HydraulicActuators:
     def control_terms(self, q, q_dot, P1, P2, u):
         """(f_1, f_2, f_3), each (n,), of eq. 3.11 at joint angles q [rad], velocities q_dot
         [rad/s], pressures P1, P2 [Pa] and valve command u [V] (only sgn u is used).
-        Units: f_1 [N/(s V)], f_2 [N/s], f_3 [N sqrt(Pa)/m^3]."""
+        The laws are written once, as scalar functions in :mod:`hydrobs.actuators.laws`
+(:func:`~.laws.pressure_rates`, :func:`~.laws.control_terms`, :func:`~.laws.valve_flows`,
+:func:`~.laws.internal_leakage`, :func:`~.laws.chamber_volumes`, :func:`~.laws.load_force`);
+the functions and methods here apply them entry by entry to arrays (one cylinder per entry).
+
+Units: f_1 [N/(s V)], f_2 [N/s], f_3 [N sqrt(Pa)/m^3]."""
         q = self._vec("q", q)
         q_dot = self._vec("q_dot", q_dot)
         P1 = self._vec("P1", P1)
@@ -299,7 +301,11 @@ class HydraulicActuators:
 
     def matched_disturbance(self, w1, w2) -> np.ndarray:
         """f = A_1 w_1 - A_2 w_2 (n,) [N/s] for pressure-rate errors w1, w2 [Pa/s]."""
-        return self._A1 * np.asarray(w1, dtype=float) - self._A2 * np.asarray(w2, dtype=float)
+        return elementwise(laws.load_force, self._A1, self._A2, w1, w2)
+
+    def records(self) -> tuple:
+        """Per cylinder i, the laws' records ``(CylinderParams, ValveParams)``."""
+        return tuple((c.record(), v.record()) for c, v in zip(self.cylinders, self.valves))
 
     def to_dict(self) -> dict:
         return {"cylinders": [c.to_dict() for c in self.cylinders],

@@ -27,6 +27,12 @@ Equations (one cylinder; thesis numbers)
     F_a = d_v v + d_c tanh(v / v_s)                                     (3.3) friction
     F_a = sqrt(2e)(F_brk - F_c) exp(-(v/v_St)^2) v/v_St + F_c tanh(v/v_Coul) + f_v v
                                                                          Simscape friction
+    delta = (p_w - p) . n,  F_c = max(k delta - d (p_dot . n), 0) n (delta > 0), else 0
+                                                                         spring wall (4.1)
+
+A plant that offers several friction laws at one place (the leg's cylinders and joints) uses
+:class:`FrictionLawParams` and :func:`friction_law`: one record type for every built-in law,
+the law selected by its ``kind``, so records of different laws fit one array of records.
 
 The operation order of each line is the one the plant has always used, so results did not
 move when the laws moved here. Units: SI (Pa, m, m^2, m^3, m^3/s, N, V, rad).
@@ -43,7 +49,9 @@ __all__ = ["CylinderParams", "ValveParams", "TriangleMountParams", "TanhViscousP
            "SimscapeParams", "signed_root", "triangle_mount", "chamber_volumes", "valve_flows",
            "internal_leakage", "pressure_rates", "load_force", "control_terms", "end_stop_force",
            "tanh_viscous_friction", "simscape_friction", "no_friction", "saturate",
-           "CylinderRates", "cylinder_rates"]
+           "CylinderRates", "cylinder_rates", "FrictionLawParams", "FRICTION_NONE",
+           "FRICTION_TANH_VISCOUS", "FRICTION_SIMSCAPE", "friction_law", "SpringWallParams",
+           "spring_wall"]
 
 
 class CylinderParams(NamedTuple):
@@ -98,6 +106,35 @@ class SimscapeParams(NamedTuple):
     f_v: float
     v_brk: float
 
+
+class FrictionLawParams(NamedTuple):
+    """One of the built-in friction laws as one record type: ``kind`` selects the law
+    (:data:`FRICTION_NONE`, :data:`FRICTION_TANH_VISCOUS`, :data:`FRICTION_SIMSCAPE`) and the
+    record of that law is the one read (the other holds any numbers, zeros by convention)."""
+
+    kind: float
+    tanh_viscous: TanhViscousParams
+    simscape: SimscapeParams
+
+
+class SpringWallParams(NamedTuple):
+    """A unilateral spring(-damper) wall in the plane: a point (point_x, point_y) [m] of its
+    surface, the unit normal (normal_x, normal_y) into free space, stiffness [N/m], damping
+    [N s/m] while penetrating."""
+
+    point_x: float
+    point_y: float
+    normal_x: float
+    normal_y: float
+    stiffness: float
+    damping: float
+
+
+#: :attr:`FrictionLawParams.kind` of no friction, of :func:`tanh_viscous_friction` and of
+#: :func:`simscape_friction`.
+FRICTION_NONE = 0.0
+FRICTION_TANH_VISCOUS = 1.0
+FRICTION_SIMSCAPE = 2.0
 
 _SQRT_2E = math.sqrt(2.0 * math.e)
 _SQRT_2 = math.sqrt(2.0)
@@ -232,6 +269,32 @@ def simscape_friction(p, v):
 def no_friction(p, v):
     """No friction: 0."""
     return 0.0
+
+
+@jitable
+def friction_law(f, v):
+    """The built-in friction law that ``f`` (:class:`FrictionLawParams`) selects, at v."""
+    if f.kind == FRICTION_TANH_VISCOUS:
+        return tanh_viscous_friction(f.tanh_viscous, v)
+    if f.kind == FRICTION_SIMSCAPE:
+        return simscape_friction(f.simscape, v)
+    return 0.0
+
+
+@jitable
+def spring_wall(w, p_x, p_y, v_x, v_y):
+    """(F_x, F_y [N], delta [m]): the force of wall ``w`` (:class:`SpringWallParams`) on a
+    point at (p_x, p_y) [m] moving at (v_x, v_y) [m/s], and its penetration delta (> 0 inside
+    the wall). The damper acts only while penetrating and the wall never pulls."""
+    nx = w.normal_x
+    ny = w.normal_y
+    delta = (w.point_x - p_x) * nx + (w.point_y - p_y) * ny
+    if delta <= 0.0:
+        return 0.0, 0.0, delta
+    f = w.stiffness * delta - w.damping * (v_x * nx + v_y * ny)
+    if f <= 0.0:
+        return 0.0, 0.0, delta
+    return f * nx, f * ny, delta
 
 
 class CylinderRates(NamedTuple):

@@ -35,17 +35,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from .._validation import check_finite_scalar, check_nonnegative
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 
 
 def internal_leakage(C_t, P1, P2, C0=0.0):
     """Leakage flow q_L [m^3/s] from chamber 1 to chamber 2 (eq. 3.7) for coefficients
-    C_t [m^3/(s sqrt(Pa))], C0 [m^3/(s Pa)] and pressures P1, P2 [Pa] (broadcastable)."""
-    dP = np.asarray(P1, dtype=float) - np.asarray(P2, dtype=float)
-    return C0 * dP + np.asarray(C_t, dtype=float) * np.sign(dP) * np.sqrt(np.abs(dP))
+    C_t [m^3/(s sqrt(Pa))], C0 [m^3/(s Pa)] and pressures P1, P2 [Pa] (broadcastable): the law
+    :func:`hydrobs.actuators.laws.internal_leakage` entry by entry."""
+    return elementwise(laws.internal_leakage, C0, C_t, P1, P2)
 
 
 def check_leakage_coefficient(name: str, value) -> float:

@@ -11,7 +11,12 @@ HyQ leg (chapters 3-4), triangle mounts [MODEL_DATA.md sec. 1, from the HyQ robo
 
     c_i = sqrt(a_i^2 + b_i^2 - 2 a_i b_i cos theta_i)                 (law of cosines)
     J_a,ii = dc_i/dq_i = s_i a_i b_i sin theta_i / c_i                (J_a diagonal)
+    J_a,ii' = d^2c_i/dq_i^2 = (a_i b_i cos theta_i - J_a,ii^2) / c_i
     x_p,i = c_i - c_min,i  (c_min = 0.281 m, rod fully retracted), x_p in [0, stroke].
+
+    The law is :func:`hydrobs.actuators.laws.triangle_mount` over the mount's record
+    (:meth:`TriangleMount.record`, a :class:`~hydrobs.actuators.laws.TriangleMountParams`);
+    the array methods apply it entry by entry.
 
 Excavator (chapter 5), eq. 5.7 with Table 5-2 (bucket through a four-bar):
 
@@ -62,6 +67,8 @@ import numpy as np
 
 from .._validation import as_vector, check_finite_scalar, check_positive
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 
 
 def _check_length(name: str, value, hi: float = 20.0) -> float:
@@ -109,21 +116,31 @@ class TriangleMount:
         if a == b:
             raise ParameterError(f"a = b = {a:g} m: the cylinder length would vanish at theta = 0; "
                                  f"the triangle sides must differ")
-        _check_angle("theta0", self.theta0)
+        theta0 = _check_angle("theta0", self.theta0)
         if self.sign not in (1, -1):
             raise ParameterError(f"sign = {self.sign!r} must be +1 or -1")
-        _check_length("c_min", self.c_min)
+        c_min = _check_length("c_min", self.c_min)
+        object.__setattr__(self, "_record", laws.TriangleMountParams(
+            a=a, b=b, theta0=theta0, sign=float(self.sign), c_min=c_min))
+
+    def record(self) -> laws.TriangleMountParams:
+        """The mount as the laws' record (sign as a float)."""
+        return self._record
 
     def length(self, q):
         """Cylinder length c [m] at joint angle q [rad] (scalar or array)."""
-        th = self.theta0 + self.sign * np.asarray(q, dtype=float)
-        return np.sqrt(self.a ** 2 + self.b ** 2 - 2.0 * self.a * self.b * np.cos(th))
+        rec = self._record
+        return elementwise(lambda x: laws.triangle_mount(rec, x)[0], q)
 
     def jacobian(self, q):
         """dc/dq [m/rad] at joint angle q [rad]."""
-        th = self.theta0 + self.sign * np.asarray(q, dtype=float)
-        c = np.sqrt(self.a ** 2 + self.b ** 2 - 2.0 * self.a * self.b * np.cos(th))
-        return self.sign * self.a * self.b * np.sin(th) / c
+        rec = self._record
+        return elementwise(lambda x: laws.triangle_mount(rec, x)[1], q)
+
+    def jacobian_derivative(self, q):
+        """d^2c/dq^2 [m/rad^2] at joint angle q [rad]."""
+        rec = self._record
+        return elementwise(lambda x: laws.triangle_mount(rec, x)[2], q)
 
 
 @dataclass(frozen=True)
@@ -145,11 +162,11 @@ class HyQLegMounting:
             if not isinstance(getattr(self, name), TriangleMount):
                 raise ParameterError(f"{name} must be a TriangleMount, got "
                                      f"{type(getattr(self, name)).__name__}")
-        # scalar constants for the hot path (plants read them directly)
-        object.__setattr__(self, "_consts", (
-            self.hfe.a ** 2 + self.hfe.b ** 2, 2.0 * self.hfe.a * self.hfe.b, self.hfe.theta0,
-            float(self.hfe.sign), self.kfe.a ** 2 + self.kfe.b ** 2,
-            2.0 * self.kfe.a * self.kfe.b, self.kfe.theta0, float(self.kfe.sign)))
+
+    @property
+    def mounts(self) -> tuple[TriangleMount, TriangleMount]:
+        """(hfe, kfe): the mount of each joint, in joint order."""
+        return (self.hfe, self.kfe)
 
     @property
     def c_min(self) -> np.ndarray:
@@ -159,12 +176,20 @@ class HyQLegMounting:
     def lengths(self, q) -> np.ndarray:
         """Cylinder lengths c (2,) [m] at joint angles q (2,) [rad]."""
         q = as_vector("q", q, 2)
-        return np.array([float(self.hfe.length(q[0])), float(self.kfe.length(q[1]))])
+        return np.array([laws.triangle_mount(m.record(), float(qi))[0]
+                         for m, qi in zip(self.mounts, q)])
 
     def jacobian(self, q) -> np.ndarray:
         """Diagonal entries (2,) of J_a = dc/dq [m/rad]."""
         q = as_vector("q", q, 2)
-        return np.array([float(self.hfe.jacobian(q[0])), float(self.kfe.jacobian(q[1]))])
+        return np.array([laws.triangle_mount(m.record(), float(qi))[1]
+                         for m, qi in zip(self.mounts, q)])
+
+    def jacobian_derivative(self, q) -> np.ndarray:
+        """Diagonal entries (2,) of dJ_a/dq = d^2c/dq^2 [m/rad^2]."""
+        q = as_vector("q", q, 2)
+        return np.array([laws.triangle_mount(m.record(), float(qi))[2]
+                         for m, qi in zip(self.mounts, q)])
 
     def jacobian_matrix(self, q) -> np.ndarray:
         """J_a (2, 2) [m/rad] (diagonal)."""

@@ -26,6 +26,11 @@ For the control-oriented gains R_1, R_2 of eq. 3.11 (controllers), see
 :func:`hydrobs.actuators.hydraulics.control_terms`, which clamps the differences at 0 instead
 (R must stay >= 0 there).
 
+The law itself is :func:`hydrobs.actuators.laws.valve_flows` (with
+:func:`~hydrobs.actuators.laws.signed_root`) over the valve's record
+(:meth:`ServoValve.record`, a :class:`~hydrobs.actuators.laws.ValveParams`); the array
+methods here apply it entry by entry.
+
 Properties (tested): Q(0) = 0; sgn Q = sgn u when the pressures lie inside [P_r, P_s];
 non-decreasing in u; odd under the mirror symmetry u -> -u, P_1 -> P_s + P_r - P_1,
 P_2 -> P_s + P_r - P_2; finite for any finite pressures.
@@ -50,10 +55,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from .._validation import check_nonnegative, check_positive
 from ..errors import ParameterError
+from . import laws
+from ._arrays import elementwise
 
 
 def check_pressure(name: str, value, *, lo: float = 1e5, hi: float = 1e8) -> float:
@@ -76,10 +81,7 @@ def check_pressure(name: str, value, *, lo: float = 1e5, hi: float = 1e8) -> flo
 def signed_sqrt(x, delta: float = 0.0):
     """r(x) = sgn(x) sqrt(|x|) (delta = 0) or x / (x^2 + delta^2)^(1/4) (delta > 0);
     numpy arrays or scalars; never the root of a negative number."""
-    x = np.asarray(x, dtype=float)
-    if delta > 0.0:
-        return x / np.sqrt(np.sqrt(x * x + delta * delta))
-    return np.sign(x) * np.sqrt(np.abs(x))
+    return elementwise(laws.signed_root, x, float(delta))
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,12 @@ class ServoValve:
                 f"({q_max / (1e-3 / 60):.3g} L/min) at u_max and P_s, outside the plausible range "
                 f"(0, 0.1] m^3/s. It looks like the Table 4-2 misprint k = 1.395e-4; the product "
                 f"k_q*k_u of Table 3-2 is 1.395e-9 m^3/(s V sqrt(Pa)).")
+        object.__setattr__(self, "_record", laws.ValveParams(
+            k=k_q * k_u, P_s=P_s, P_r=P_r, u_max=u_max, dp_smooth=float(self.dp_smooth)))
+
+    def record(self) -> laws.ValveParams:
+        """The valve as the laws' record (k = k_q k_u, P_s, P_r, u_max, dp_smooth)."""
+        return self._record
 
     @property
     def k(self) -> float:
@@ -142,19 +150,13 @@ class ServoValve:
     def flows(self, u, P1, P2):
         """(Q_1, Q_2) [m^3/s] of eq. 3.8 for voltage u [V] and chamber pressures P1, P2 [Pa]
         (scalars or broadcastable arrays); u is used as given (saturate it first)."""
-        u = np.asarray(u, dtype=float)
-        P1 = np.asarray(P1, dtype=float)
-        P2 = np.asarray(P2, dtype=float)
-        d = self.dp_smooth
-        pos = u >= 0.0
-        r1 = np.where(pos, signed_sqrt(self.P_s - P1, d), signed_sqrt(P1 - self.P_r, d))
-        r2 = np.where(pos, signed_sqrt(P2 - self.P_r, d), signed_sqrt(self.P_s - P2, d))
-        ku = self.k * u
-        return ku * r1, ku * r2
+        rec = self._record
+        return elementwise(lambda u_, P1_, P2_: laws.valve_flows(rec, u_, P1_, P2_), u, P1, P2,
+                           nout=2)
 
     def saturate(self, u):
         """u clipped to [-u_max, u_max] [V] (eq. 3.46)."""
-        return np.clip(np.asarray(u, dtype=float), -self.u_max, self.u_max)
+        return elementwise(laws.saturate, u, self.u_max)
 
     def to_dict(self) -> dict:
         return {"k_q": self.k_q, "k_u": self.k_u, "P_s": self.P_s, "P_r": self.P_r,

@@ -2,7 +2,9 @@
 
 * :class:`TorqueDrivenArm` (``arm.py``): any Manipulator under joint torques with a lumped
   disturbance (chapter 2).
-* ``HydraulicLeg`` (``hydraulic_leg.py``): the valve-controlled HyQ leg (chapters 3-4).
+* ``HydraulicLeg`` (``hydraulic_leg.py``): the valve-controlled HyQ leg (chapters 3-4), one
+  compiled right-hand-side kernel over the laws of :mod:`hydrobs.actuators.laws`, the planar
+  foot kinematics (``planar.py``) and a contact law (``contact.py``).
 * ``ForceDrivenExcavator`` (``excavator.py``): the mini excavator under cylinder forces
   (chapter 5).
 

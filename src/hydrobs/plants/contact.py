@@ -12,6 +12,12 @@ i.e. a unilateral spring (stiffness k, thesis case 2: 10 000 N/m) with an option
 d that only acts while penetrating and never pulls (d = 0 by default, the pure spring of the
 thesis). F_c is the force *acting on the robot*, in thesis-plane coordinates (x forward, y up).
 
+The law is :func:`hydrobs.actuators.laws.spring_wall` over the wall's record
+(:meth:`SpringWall.record`, a :class:`~hydrobs.actuators.laws.SpringWallParams`); the plants
+call it in their compiled kernels, ``force_scalar`` calls it on floats. :class:`ContactLaw`
+wraps a user's own contact law ``fn(params, p_x, p_y, v_x, v_y) -> (F_x, F_y, delta)`` in the
+same form.
+
 Example: a floor at height y_w under the foot is ``SpringWall(stiffness=1e4, point=(0, y_w),
 normal=(0, 1))``; a vertical wall in front of the leg at x_w is ``point=(x_w, 0),
 normal=(-1, 0)``.
@@ -33,10 +39,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .._validation import as_vector, check_nonnegative, check_positive
+from ..actuators import laws
 from ..errors import ParameterError
 
 
@@ -62,8 +70,8 @@ class SpringWall:
     damping: float = 0.0
 
     def __post_init__(self) -> None:
-        check_positive("stiffness", self.stiffness, "N/m")
-        check_nonnegative("damping", self.damping, "N s/m")
+        k = check_positive("stiffness", self.stiffness, "N/m")
+        d = check_nonnegative("damping", self.damping, "N s/m")
         p = as_vector("point", self.point, 2)
         n = as_vector("normal", self.normal, 2)
         norm = math.hypot(n[0], n[1])
@@ -72,11 +80,20 @@ class SpringWall:
                                  f"from the wall into free space, e.g. (0, 1) for a floor")
         object.__setattr__(self, "point", (float(p[0]), float(p[1])))
         object.__setattr__(self, "normal", (float(n[0] / norm), float(n[1] / norm)))
+        object.__setattr__(self, "_record", laws.SpringWallParams(
+            self.point[0], self.point[1], self.normal[0], self.normal[1], k, d))
+
+    #: the law, ``law(record, p_x, p_y, v_x, v_y)`` (:func:`hydrobs.actuators.laws.spring_wall`)
+    law = staticmethod(laws.spring_wall)
+
+    def record(self) -> laws.SpringWallParams:
+        """The wall as the law's record."""
+        return self._record
 
     def penetration(self, p) -> float:
         """delta = (p_w - p) . n [m] (positive inside the wall) for a point p (2,) [m]."""
         p = as_vector("p", p, 2)
-        return ((self.point[0] - p[0]) * self.normal[0] + (self.point[1] - p[1]) * self.normal[1])
+        return laws.spring_wall(self._record, float(p[0]), float(p[1]), 0.0, 0.0)[2]
 
     def force(self, p, p_dot=(0.0, 0.0)) -> np.ndarray:
         """Contact force F_c (2,) [N] on the robot at position p (2,) [m], velocity p_dot
@@ -87,19 +104,60 @@ class SpringWall:
         return np.array([fx, fy])
 
     def force_scalar(self, px: float, py: float, vx: float, vy: float):
-        """(F_x, F_y, delta) for one point, plain floats (hot path)."""
-        nx, ny = self.normal
-        delta = (self.point[0] - px) * nx + (self.point[1] - py) * ny
-        if delta <= 0.0:
-            return 0.0, 0.0, delta
-        f = self.stiffness * delta - self.damping * (vx * nx + vy * ny)
-        if f <= 0.0:
-            return 0.0, 0.0, delta
-        return f * nx, f * ny, delta
+        """(F_x, F_y, delta) for one point, plain floats: the law."""
+        return laws.spring_wall(self._record, px, py, vx, vy)
 
     def to_dict(self) -> dict:
         return {"type": "SpringWall", "stiffness": self.stiffness, "point": list(self.point),
                 "normal": list(self.normal), "damping": self.damping}
 
 
-__all__ = ["SpringWall"]
+@dataclass(frozen=True)
+class ContactLaw:
+    """A user's own contact environment in the form of :class:`SpringWall`.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(params, p_x, p_y, v_x, v_y) -> (F_x, F_y, delta)``: the force [N] on the robot at
+        the task point (p_x, p_y) [m] moving at (v_x, v_y) [m/s], and a penetration [m] to
+        record (truth). Written with the ``math`` module on floats, numba compiles it into
+        the plants' kernels when it can.
+    params : NamedTuple
+        Its parameters, a ``typing.NamedTuple`` of floats.
+    """
+
+    fn: Callable
+    params: tuple
+
+    def __post_init__(self) -> None:
+        if not callable(self.fn):
+            raise ParameterError(f"fn must be a function fn(params, p_x, p_y, v_x, v_y) -> "
+                                 f"(F_x, F_y, delta), got {type(self.fn).__name__}")
+        if not isinstance(self.params, tuple) or not getattr(self.params, "_fields", None):
+            raise ParameterError(f"params must be a typing.NamedTuple of floats (at least one "
+                                 f"field), got {type(self.params).__name__}")
+
+    @property
+    def law(self) -> Callable:
+        """``law(record, p_x, p_y, v_x, v_y)``: the user's function."""
+        return self.fn
+
+    def record(self) -> tuple:
+        return self.params
+
+    def force_scalar(self, px: float, py: float, vx: float, vy: float):
+        return self.fn(self.params, px, py, vx, vy)
+
+    def force(self, p, p_dot=(0.0, 0.0)) -> np.ndarray:
+        p = as_vector("p", p, 2)
+        v = as_vector("p_dot", p_dot, 2)
+        fx, fy, _ = self.force_scalar(float(p[0]), float(p[1]), float(v[0]), float(v[1]))
+        return np.array([fx, fy])
+
+    def to_dict(self) -> dict:
+        return {"type": "ContactLaw", "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
+                "params": {k: float(getattr(self.params, k)) for k in self.params._fields}}
+
+
+__all__ = ["SpringWall", "ContactLaw"]

@@ -13,7 +13,7 @@ F_a the cylinder friction (eq. 3.3 tanh + viscous, or the Simscape law of chapte
 the optional end-stop force (cylinder.py), tau_f the joint friction (B_v q_dot + B_c tanh q_dot
 of eq. 3.2), J the foot (task) Jacobian and F_ext = F_d(t) + F_c the force acting *on the foot*
 (thesis plane, x forward, y up): the given foot load F_d(t) (eq. 3.2 enters it as -J^T F_d in
-tau_d, i.e. +J^T F_d on the right) plus the contact force of the optional spring wall
+tau_d, i.e. +J^T F_d on the right) plus the contact force of the optional contact environment
 (contact.py; eq. 4.1 +J^T F_c).
 
 Hydraulics per cylinder (eqs. 3.6-3.8): chamber pressures P_1 (cap side) and P_2 (rod side),
@@ -41,38 +41,53 @@ State, input, measurements
   end-stop force when a stop is hit (the load cell sits in the rod and sees whatever the
   piston transmits).
 
-Hot path: ``deriv`` is called 40 000 times per simulated second (RK4 at 1e-4 s). The law is
-written once, readably, on plain floats with the math module (two joints written out) in
-``_deriv_floats_reference``: one ``pin.aba`` on the plant's own ``pin.Data`` and closed-form
-planar foot kinematics identified from the robot at construction (and checked against
-``robot.task_pose`` / ``robot.task_jacobian`` there; a robot that is not a planar two-link
-chain raises ModelError). The array forms in :mod:`hydrobs.actuators` are the reference of
-that law: tests prove it equal to them. The plant's ``deriv_floats(t, x_list, u_tuple)`` (the
-simulator's float path, see :mod:`hydrobs.sim.loop`; ``deriv`` wraps it) computes the same law
-faster in one of two ways, both performing the reference's operations in the reference's
-order, so every value is the reference's:
+One right-hand side, written once
+---------------------------------
+The whole law except the rigid body is one function, the kernel ``rhs`` made by
+:func:`make_rhs`: a loop over the cylinders that calls the scalar laws of
+:mod:`hydrobs.actuators.laws` on each cylinder's records (:func:`~.laws.cylinder_rates`,
+the friction laws, :func:`~.laws.end_stop_force`), then the foot force through
+:func:`~hydrobs.plants.planar.planar_foot` and the contact law. It returns the pressure
+rates and writes the inputs of ``pin.aba`` (q, q_dot, tau), the pressure rates, the load
+cells and, on request, every intermediate signal (:class:`LegOut`, :class:`LegTruth`) into
+one output record. The plant's parameters travel as one tree of named records
+(:class:`LegParams`).
 
-* the numba kernel ``_hydraulic_leg_numba.hydraulics`` (``hot_path == "numba"``): everything
-  but the rigid body compiled once for all plants (on-disk cache), the plant's parameters in
-  one float64 vector, time signals evaluated in Python once per stage time and passed in
-  through it, and the one ``pin.aba`` per call in Python on the plant's own ``pin.Data``;
-  bit-identical to the reference. It covers every option except friction laws other than
-  TanhViscousFriction / SimscapeFriction and contact environments other than SpringWall;
-* otherwise the law compiled to Python specialised to the plant's options and parameters
-  (``_hydraulic_leg_codegen.py``: constants as literals, absent options generate no code,
-  ``pin.aba`` inputs written through memoryviews; ``hot_path == "python: <reason>"``; also
-  kept as ``_deriv_floats_python``).
+:func:`hydrobs._jit.kernel` compiles ``rhs`` with numba (cached on disk); ``rhs.py_func`` is the
+readable reference, the same code calling the same laws in Python. Its one record argument
+``R`` holds the parameters (``R[0].params``) and the output (``R[0].out``): called compiled,
+a structured array with the same field names as the records (an array is unboxed in constant
+time), called uncompiled a 1-tuple of the NamedTuples (the outputs as numpy views into that
+same array); the kernel reads ``R[0].params.cyl[i].A1`` from either. The plant's ``deriv_floats(t, x, u)`` (the simulator's float
+path, see :mod:`hydrobs.sim.loop`; ``deriv`` wraps it) makes one kernel call through its
+:func:`~hydrobs._jit.entry_point` and one ``pin.aba`` on the plant's own ``pin.Data``. Time
+signals (foot load, matched disturbance, leakage faults) are evaluated in Python once per new
+time and passed in (RK4 asks for each stage time twice). ``truth``, the load cell of
+``measure`` and ``static_state`` call the same kernel; ``check_state`` calls the mounting law.
 
-``tests/test_hydraulic_leg_fast.py`` checks both at random and wild states for every option
-combination, and whole simulations bit-identical to one integrating the reference on the
-array path. ``truth``, the load cell of ``measure``, ``check_state`` and ``post_step`` have
-generated or hand-written fast paths of the same kind; the simulator records ``truth``
-through ``truth_flat``. Time signals are cached for the last t. Measured (CPU time, 2 shared
-cores, chapter-3 options): one ``deriv_floats`` call about 1.8 us with the kernel, 2.8 us
-generated Python, 4.4 us the readable reference law, against 0.78 us for one bare
-``pin.aba``. Importing numba and loading the cached kernel costs about 0.3-0.5 s once per
-process at the first plant (about 1.4 s more to compile when the cache is cold);
-``import hydrobs`` itself does not import numba.
+Pluggable laws
+--------------
+``cylinder_friction`` and ``joint_friction`` take, per joint (one law for both, or a pair):
+
+* None (no friction) or a built-in law object (:class:`~hydrobs.actuators.TanhViscousFriction`,
+  :class:`~hydrobs.actuators.SimscapeFriction`): the cached compiled kernel;
+* a user's law: a function ``f(v) -> force``, a :class:`~hydrobs.actuators.FrictionLaw`
+  ``(fn, params)`` with ``fn(params, v) -> force``, or any object with ``law`` and
+  ``record()``; or an object with only ``force_scalar(v)``.
+
+``contact`` takes None, a :class:`~hydrobs.plants.contact.SpringWall` (built in), a
+:class:`~hydrobs.plants.contact.ContactLaw` ``(fn, params)`` with
+``fn(params, p_x, p_y, v_x, v_y) -> (F_x, F_y, delta)``, a function
+``f(p_x, p_y, v_x, v_y) -> (F_x, F_y, delta)``, or an object with ``force_scalar`` of that form.
+
+A user's law is compiled into a kernel of its own (``kernel(..., cache=False)``, built once per
+law and process) when numba can compile it; otherwise (a method, a callable object, a function
+numba cannot type, numba absent, ``HYDROBS_JIT=0``, or ``compiled=False``) the plant runs the
+same kernel's ``py_func`` with the Python law. ``plant.hot_path`` says which: ``"compiled"`` or
+``"python: <reason>"``. Both give the same numbers bit for bit (IEEE arithmetic, no fastmath;
+``math.sqrt`` is correctly rounded, ``sin``/``cos``/``tanh``/``exp`` call the same C library)
+except on non-finite input, where the math module raises (``math.cos(inf)``) and the compiled
+kernel returns NaN (the simulator reports either as a divergence).
 
 Pressure clamps (``post_step``, optional, counted): after each step pressures are clipped to
 [p_lo, p_hi], by default [P_r, P_s] of each valve: the anti-cavitation check valves to tank
@@ -89,7 +104,7 @@ thesis     code              meaning [unit]
 q, q_dot   q1, q2, v1, v2    joint angles [rad], velocities [rad/s]
 P_1, P_2   P1_*, P2_*        chamber pressures [Pa]
 x_3        x3                hydraulic force A_1 P_1 - A_2 P_2 [N]
-F          F                 load-cell force x_3 - F_a [N]
+F          F                 load-cell force x_3 - F_a + F_stop [N]
 F_a        F_a               cylinder friction [N]
 F_d, F_c   F_d, F_contact    foot load, contact force on the foot [N]
 C_t        C_t               leakage fault coefficients [m^3/(s sqrt(Pa))]
@@ -102,30 +117,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from .._jit import entry_point, jit_enabled, kernel
 from .._validation import as_vector, check_range
 from ..actuators.hydraulics import HydraulicActuators
+from ..actuators.laws import (control_terms, cylinder_rates, end_stop_force, friction_law,
+                              load_force, saturate, spring_wall, triangle_mount)
 from ..actuators.leakage import check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
 from ..sim.interfaces import Plant
-from ._hydraulic_leg_codegen import TRUTH_LAYOUT, build_fast_paths
+from . import _records
+from ._records import fixed_tuple
+from ._pluggable import contact_law, friction_laws
+from .planar import PlanarLegParams, identify_planar_leg, planar_foot
 
-_sqrt = math.sqrt
-_sin = math.sin
-_cos = math.cos
-
-
-def _root(d: float, dl2: float) -> float:
-    """Signed (optionally regularised) square root of valve.py, on one float."""
-    if dl2 > 0.0:
-        return d / _sqrt(_sqrt(d * d + dl2))
-    return _sqrt(d) if d >= 0.0 else -_sqrt(-d)
+#: (name, length) of the entries of ``truth`` / ``truth_flat``, in order.
+TRUTH_LAYOUT = (("F_d", 2), ("F_contact", 2), ("F_ext", 2), ("penetration", 1), ("C_t", 2),
+                ("w1", 2), ("w2", 2), ("x3", 2), ("F_a", 2), ("F_stop", 2), ("tau_ext", 2),
+                ("d", 2), ("x3_dot", 2), ("f", 2), ("f_w", 2))
 
 
 def _floats(a) -> list:
@@ -137,30 +152,223 @@ def _two_floats(a) -> tuple[float, float]:
     return float(a[0]), float(a[1])
 
 
-def _four_floats(w) -> tuple[float, float, float, float]:
+def _four_floats(w):
     (a, b), (c, d) = w
-    return float(a), float(b), float(c), float(d)
+    return (float(a), float(b)), (float(c), float(d))
 
 
-def _friction_pair(name: str, value):
-    """None, one friction law (used for both joints) or two of them -> two scalar callables."""
-    if value is None:
-        return (None, None), None, (None, None)
-    laws = tuple(value) if isinstance(value, (tuple, list)) else (value, value)
-    if len(laws) != 2:
-        raise ParameterError(f"{name} must be one friction law or two (one per joint), got "
-                             f"{len(laws)}")
-    fns = []
-    for law in laws:
-        if law is None:
-            fns.append(None)
-            continue
-        if not hasattr(law, "force_scalar"):
-            raise ParameterError(f"{name}: {type(law).__name__} has no force_scalar(v); use "
-                                 f"TanhViscousFriction or SimscapeFriction")
-        fns.append(law.force_scalar)
-    desc = [law.to_dict() if hasattr(law, "to_dict") else repr(law) for law in laws]
-    return tuple(fns), desc, laws
+# ------------------------------------------------------------------------------ the records
+class LegParams(NamedTuple):
+    """Every parameter of the right-hand side: per cylinder i the laws' records ``cyl[i]``
+    (:class:`~hydrobs.actuators.laws.CylinderParams`), ``valve[i]``, ``mount[i]``
+    (:class:`~hydrobs.actuators.laws.TriangleMountParams`), the laminar leakage ``C0[i]``
+    [m^3/(s Pa)] and the friction records ``cyl_friction[i]``, ``joint_friction[i]`` (of the
+    plant's friction laws); the bulk modulus ``beta_e`` [Pa]; whether the end stops act; the
+    foot (``has_foot``: a foot load or a contact; ``leg``, the planar chain) and the contact
+    (``has_contact``, ``contact``: its law's record)."""
+
+    cyl: tuple
+    valve: tuple
+    mount: tuple
+    C0: tuple
+    beta_e: float
+    end_stops: bool
+    cyl_friction: tuple
+    joint_friction: tuple
+    has_foot: bool
+    leg: PlanarLegParams
+    has_contact: bool
+    contact: tuple
+
+
+class LegTruth(NamedTuple):
+    """The true signals of :meth:`HydraulicLeg.truth` (arrays; keys and lengths of
+    :data:`TRUTH_LAYOUT`, in its order)."""
+
+    F_d: object
+    F_contact: object
+    F_ext: object
+    penetration: object
+    C_t: object
+    w1: object
+    w2: object
+    x3: object
+    F_a: object
+    F_stop: object
+    tau_ext: object
+    d: object
+    x3_dot: object
+    f: object
+    f_w: object
+
+
+class LegOut(NamedTuple):
+    """What the kernel writes (arrays of n entries): the ``pin.aba`` inputs q, v, tau; the
+    pressure rates P1_dot, P2_dot [Pa/s]; the load cells F [N]; with ``detail``, the intermediate signals c [m], J_a [m/rad], c_dot [m/s], x_p [m],
+    V1, V2 [m^3], Q1, Q2, q_L [m^3/s], tau_f [N m], the saturated input u [V] and ``truth``
+    (:class:`LegTruth`)."""
+
+    q: object
+    v: object
+    tau: object
+    P1_dot: object
+    P2_dot: object
+    F: object
+    c: object
+    J_a: object
+    c_dot: object
+    x_p: object
+    V1: object
+    V2: object
+    Q1: object
+    Q2: object
+    q_L: object
+    tau_f: object
+    u: object
+    truth: LegTruth
+
+
+class LegRecord(NamedTuple):
+    """The kernel's record argument: the parameters (:class:`LegParams`, read) and the output
+    (:class:`LegOut`, written)."""
+
+    params: LegParams
+    out: LegOut
+
+
+def _out_dtype(n: int) -> np.dtype:
+    """The structured dtype of :class:`LegOut` for n cylinders (``truth``: the fields of
+    :data:`TRUTH_LAYOUT` in its order, so its memory reads as one flat truth row)."""
+    truth = np.dtype([(name, np.float64, (size,)) for name, size in TRUTH_LAYOUT])
+    return np.dtype([(name, np.float64, (n,)) for name in LegOut._fields[:-1]]
+                    + [("truth", truth)])
+
+
+# ------------------------------------------------------------------------------ the kernel
+def make_rhs(cylinder_friction, joint_friction, contact):
+    """The leg's right-hand side for these laws: ``cylinder_friction(record, c_dot)`` [N],
+    ``joint_friction(record, q_dot)`` [N m], ``contact(record, p_x, p_y, v_x, v_y)`` ->
+    (F_x, F_y, delta) (jitable functions; :func:`~hydrobs.actuators.laws.friction_law` and
+    :func:`~hydrobs.actuators.laws.spring_wall` for the built-in ones)."""
+
+    def rhs(R, x, u, s, detail):
+        """One evaluation of the leg's law except the rigid body.
+
+        ``R``: the record, ``R[0].params`` a :class:`LegParams` (read), ``R[0].out`` a
+        :class:`LegOut` (written); ``x``: the state [q (n), q_dot (n), P1 (n), P2 (n)];
+        ``u``: the valve voltages (n) [V], saturated here; ``s = (C_t, w1, w2, F_d)``: the time
+        signals at this instant (n, n, n, 2); ``detail``: also write the intermediate signals
+        and ``truth``. (``R`` is a one-element container: a structured array for the compiled
+        kernel, a 1-tuple of a :class:`LegRecord` for the reference.) The foot force acts
+        through the planar two-link chain of joints 0, 1. Returns the pressure rates
+        (P1_dot, P2_dot) [Pa/s] as one tuple: x_dot[2n:4n].
+        """
+        p = R[0].params
+        o = R[0].out
+        n = len(p.cyl)
+        C_t, w1, w2, F_d = s
+        # the cylinders: eqs. 3.5-3.8 (cylinder_rates), friction (3.3), end stops, tau (3.1)
+        for i in range(n):
+            cyl = p.cyl[i]
+            valve = p.valve[i]
+            q = x[i]
+            v = x[n + i]
+            P1 = x[2 * n + i]
+            P2 = x[3 * n + i]
+            u_i = saturate(u[i], valve.u_max)
+            r = cylinder_rates(cyl, valve, p.mount[i], p.beta_e, p.C0[i], q, v, P1, P2, u_i,
+                               C_t[i], w1[i], w2[i])
+            F_a = cylinder_friction(p.cyl_friction[i], r.c_dot)
+            F_stop = 0.0
+            if p.end_stops:
+                F_stop = end_stop_force(cyl, r.x_p, r.c_dot)
+            tau_f = joint_friction(p.joint_friction[i], v)
+            F = r.x_3 - F_a + F_stop                      # what the load cell reads (4.2)
+            o.q[i] = q
+            o.v[i] = v
+            o.tau[i] = r.J_a * F - tau_f
+            o.P1_dot[i] = r.P1_dot
+            o.P2_dot[i] = r.P2_dot
+            o.F[i] = F
+            if detail:
+                o.c[i] = r.c
+                o.J_a[i] = r.J_a
+                o.c_dot[i] = r.c_dot
+                o.x_p[i] = r.x_p
+                o.V1[i] = r.V1
+                o.V2[i] = r.V2
+                o.Q1[i] = r.Q1
+                o.Q2[i] = r.Q2
+                o.q_L[i] = r.q_L
+                o.tau_f[i] = tau_f
+                o.u[i] = u_i
+                tr = o.truth
+                tr.C_t[i] = C_t[i]
+                tr.w1[i] = w1[i]
+                tr.w2[i] = w2[i]
+                tr.x3[i] = r.x_3
+                tr.F_a[i] = F_a
+                tr.F_stop[i] = F_stop
+                # f = x3_dot - (f_1 u - f_2), eqs. 3.10-3.11, for this plant's own actuators
+                f1, f2, _ = control_terms(u_i, p.beta_e, r.V1, r.V2, cyl.A1, cyl.A2, r.c_dot,
+                                          P1, P2, valve.k, valve.P_s, valve.P_r, p.C0[i])
+                x3_dot = load_force(cyl.A1, cyl.A2, r.P1_dot, r.P2_dot)
+                tr.x3_dot[i] = x3_dot
+                tr.f[i] = x3_dot - f1 * u_i + f2
+                tr.f_w[i] = load_force(cyl.A1, cyl.A2, w1[i], w2[i])
+        # the force on the foot, tau += J^T (F_d + F_c) (eqs. 3.2, 4.1)
+        F_cx = 0.0
+        F_cy = 0.0
+        pen = 0.0
+        tau_e0 = 0.0
+        tau_e1 = 0.0
+        if p.has_foot:
+            p_x, p_y, J11, J12, J21, J22 = planar_foot(p.leg, x[0], x[1])
+            if p.has_contact:
+                v0 = x[n]
+                v1 = x[n + 1]
+                F_cx, F_cy, pen = contact(p.contact, p_x, p_y, J11 * v0 + J12 * v1,
+                                          J21 * v0 + J22 * v1)
+            F_x = F_d[0] + F_cx
+            F_y = F_d[1] + F_cy
+            tau_e0 = J11 * F_x + J21 * F_y
+            tau_e1 = J12 * F_x + J22 * F_y
+            o.tau[0] += tau_e0
+            o.tau[1] += tau_e1
+        if detail:
+            tr = o.truth
+            tr.F_d[0] = F_d[0]
+            tr.F_d[1] = F_d[1]
+            tr.F_contact[0] = F_cx
+            tr.F_contact[1] = F_cy
+            tr.F_ext[0] = F_d[0] + F_cx
+            tr.F_ext[1] = F_d[1] + F_cy
+            tr.penetration[0] = pen
+            tr.tau_ext[0] = tau_e0
+            tr.tau_ext[1] = tau_e1
+            # d of eq. 3.4: M q_ddot + C q_dot + G + d = J_a^T x_3
+            for i in range(n):
+                tr.d[i] = o.J_a[i] * (tr.F_a[i] - tr.F_stop[i]) + o.tau_f[i] - tr.tau_ext[i]
+        return fixed_tuple(o.P1_dot) + fixed_tuple(o.P2_dot)
+
+    return rhs
+
+
+_KERNELS: dict = {}
+
+
+def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, contact=spring_wall):
+    """The kernel of :func:`make_rhs` for these laws, built once per process (and, for the
+    built-in laws, compiled once and cached on disk; a user's laws: ``cache=False``)."""
+    key = (cylinder_friction, joint_friction, contact)
+    k = _KERNELS.get(key)
+    if k is None:
+        builtin = key == (friction_law, friction_law, spring_wall)
+        k = _KERNELS[key] = kernel(make_rhs(*key), cache=builtin)
+    return k
+
+
+_COMPILE_ERRORS: dict = {}
 
 
 @dataclass(frozen=True)
@@ -277,7 +485,8 @@ class HydraulicLeg(Plant):
         The true actuator parameters (default :func:`~hydrobs.actuators.hyq_actuators`); the
         mounting must be a :class:`~hydrobs.actuators.HyQLegMounting`.
     cylinder_friction : friction law or (law, law), optional
-        Cylinder friction F_a(c_dot) [N] (e.g. ``hyq_cylinder_friction(3)``); None = none.
+        Cylinder friction F_a(c_dot) [N] (e.g. ``hyq_cylinder_friction(3)``, or a user's law,
+        see the module docstring); None = none.
     joint_friction : friction law or (law, law), optional
         Joint friction tau_f(q_dot) [N m] (e.g. ``hyq_joint_friction()``); None = none.
     foot_force : FootLoad, callable t -> (2,) or array (2,), optional
@@ -285,20 +494,26 @@ class HydraulicLeg(Plant):
         fastest (plain floats); other callables are converted each call.
     matched_disturbance : MatchedDisturbance or callable t -> (w1 (2,), w2 (2,)), optional
         Pressure-rate disturbances of the two chambers [Pa/s] per cylinder.
-
-    Time signals (foot_force, matched_disturbance, leakage) must be functions of t alone: the
-    plant caches their values for the last t it saw (RK4 asks for each stage time twice).
     leakage : (C_t1, C_t2), optional
         Leakage fault coefficient per cylinder [m^3/(s sqrt(Pa))]: None, a float, or a callable
         t -> float (e.g. :class:`~hydrobs.actuators.LeakageFault`).
-    contact : SpringWall, optional
-        Contact environment at the foot.
+    contact : SpringWall or a contact law, optional
+        Contact environment at the foot (see the module docstring).
     end_stops : bool
         Model the cylinder end stops (spring-damper beyond [0, stroke]).
     clamp_pressures : bool
         Clamp pressures to ``pressure_limits`` in :meth:`post_step` (counted).
     pressure_limits : (p_lo, p_hi), optional
         Clamp range [Pa]; default (max P_r, min P_s) of the two valves.
+    pressure_margin : float
+        Divergence margin of :meth:`check_state` (pressures outside
+        [-margin P_s, (1 + margin) P_s]).
+    compiled : bool
+        Run the compiled kernel when it can be compiled (default); False runs its
+        ``py_func`` (the reference). ``hot_path`` says which runs.
+
+    Time signals (foot_force, matched_disturbance, leakage) must be functions of t alone: the
+    plant caches their values for the last t it saw (RK4 asks for each stage time twice).
     """
 
     state_labels = ("q1", "q2", "v1", "v2", "P1_hfe", "P1_kfe", "P2_hfe", "P2_kfe")
@@ -312,7 +527,7 @@ class HydraulicLeg(Plant):
                  matched_disturbance: Callable[[float], tuple] | None = None,
                  leakage=None, contact=None, end_stops: bool = True,
                  clamp_pressures: bool = True, pressure_limits=None,
-                 pressure_margin: float = 0.5) -> None:
+                 pressure_margin: float = 0.5, compiled: bool = True) -> None:
         self.robot = robot
         if getattr(robot, "nq", None) != 2 or getattr(robot, "nv", None) != 2:
             raise ModelError(f"HydraulicLeg needs a two-joint robot (nq = nv = 2), got "
@@ -331,7 +546,7 @@ class HydraulicLeg(Plant):
         q_lo = getattr(robot, "q_min", None)
         q_hi = getattr(robot, "q_max", None)
         if q_lo is not None and q_hi is not None:
-            for i, mount in enumerate((act.mounting.hfe, act.mounting.kfe)):
+            for i, mount in enumerate(act.mounting.mounts):
                 th = sorted(mount.theta0 + mount.sign * float(v) for v in (q_lo[i], q_hi[i]))
                 if not (0.0 < th[0] and th[1] < math.pi):
                     raise ParameterError(
@@ -340,49 +555,25 @@ class HydraulicLeg(Plant):
                         f"{th[1]:.4g} rad must stay inside (0, pi)); the mounting does not fit "
                         f"this robot's angle convention (HyQ hind leg: q = 0 straight down)")
         self._model = robot.model
-        self._data = robot.model.createData()
-        self._qb = np.zeros(2)
-        self._vb = np.zeros(2)
-        self._tb = np.zeros(2)
-
-        # --- constants for the hot path ---------------------------------------------------
-        m = act.mounting
-        self._mc = (m.hfe.a ** 2 + m.hfe.b ** 2, m.hfe.a * m.hfe.b, m.hfe.theta0,
-                    float(m.hfe.sign), m.hfe.c_min,
-                    m.kfe.a ** 2 + m.kfe.b ** 2, m.kfe.a * m.kfe.b, m.kfe.theta0,
-                    float(m.kfe.sign), m.kfe.c_min)
-        c1, c2 = act.cylinders
+        n = self._n = 2
         v1, v2 = act.valves
-        self._cyl = (c1.A1, c1.A2, c1.V01, c1.V02, c1.x_ref, c1.stroke,
-                     c2.A1, c2.A2, c2.V01, c2.V02, c2.x_ref, c2.stroke)
-        self._stops = ((c1.k_stop, c1.d_stop, c2.k_stop, c2.d_stop) if end_stops else None)
-        self._val = (v1.k, v1.P_s, v1.P_r, v1.dp_smooth ** 2,
-                     v2.k, v2.P_s, v2.P_r, v2.dp_smooth ** 2)
         self._umax = (v1.u_max, v2.u_max)
-        self._beta = act.beta_e
-        self._C0 = tuple(act.C0)
 
-        self._cf, cf_desc, self._cf_laws = _friction_pair("cylinder_friction", cylinder_friction)
-        self._jf, jf_desc, self._jf_laws = _friction_pair("joint_friction", joint_friction)
-
-        # foot force
+        # the laws: friction and contact (built-in or the user's), time signals
+        cf = friction_laws("cylinder_friction", cylinder_friction, n)
+        jf = friction_laws("joint_friction", joint_friction, n)
         self._Fd_fn, self._Fd_const = None, (0.0, 0.0)
-        self._Fd_raw, self._Fd_native = None, False
         if foot_force is not None:
             if callable(foot_force):
-                self._check_vec2("foot_force(0)", foot_force(0.0))
-                self._Fd_raw = foot_force
+                as_vector("foot_force(0)", foot_force(0.0), 2)
                 if isinstance(foot_force, FootLoad):
                     self._Fd_fn = foot_force
-                    self._Fd_native = True
-                else:   # user callables may return arrays: hand the hot path two floats
+                else:   # user callables may return arrays: hand the kernel two floats
                     self._Fd_fn = lambda t, _f=foot_force: _two_floats(_f(t))
             else:
                 f = as_vector("foot_force", foot_force, 2)
                 self._Fd_const = (float(f[0]), float(f[1]))
-        # matched disturbance
-        self._w_fn = self._w_raw = None
-        self._w_native = type(matched_disturbance) is MatchedDisturbance
+        self._w_fn = None
         if matched_disturbance is not None:
             if not callable(matched_disturbance):
                 raise ParameterError("matched_disturbance must be a callable t -> (w1, w2), each "
@@ -393,22 +584,29 @@ class HydraulicLeg(Plant):
                                  f" [Pa/s], got an array of shape {w.shape}")
             if not np.all(np.isfinite(w)):
                 raise NonFiniteError("matched_disturbance(0) is not finite")
-            self._w_fn = lambda t, _f=matched_disturbance: _four_floats(_f(t))
-            self._w_raw = matched_disturbance
-        # leakage
+            self._w_fn = (matched_disturbance if type(matched_disturbance) is MatchedDisturbance
+                          else (lambda t, _f=matched_disturbance: _four_floats(_f(t))))
         self._lk = self._leakage(leakage)
-        # contact
-        if contact is not None and not hasattr(contact, "force_scalar"):
+        if contact is not None and isinstance(contact, (int, float, np.ndarray)):
             raise ParameterError(f"contact must be a contact environment such as SpringWall, got "
                                  f"{type(contact).__name__}")
+        ct, has_contact = contact_law(contact)
         self.contact = contact
-        self._has_foot = (foot_force is not None) or (contact is not None)
 
-        self._sig_t = math.nan     # time-signal cache (NaN never equals a time)
-        self._sig = ()
-
-        # planar foot kinematics, identified from the robot and checked
-        self._leg = self._identify_leg(robot)
+        # the parameters of the kernel, as one tree of records
+        self._leg = identify_planar_leg(robot)
+        self._params = LegParams(
+            cyl=tuple(c.record() for c in act.cylinders),
+            valve=tuple(v.record() for v in act.valves),
+            mount=tuple(m.record() for m in act.mounting.mounts),
+            C0=tuple(float(c) for c in act.C0), beta_e=float(act.beta_e),
+            end_stops=bool(end_stops), cyl_friction=cf.records, joint_friction=jf.records,
+            has_foot=(foot_force is not None) or has_contact, leg=self._leg,
+            has_contact=has_contact, contact=ct.records)
+        self._laws = (cf.law, jf.law, ct.law)
+        self.compiled = bool(compiled)
+        self._why_python = (None if self.compiled else "compiled=False") or \
+            cf.why_python or jf.why_python or ct.why_python
 
         # pressure limits
         self.clamp_pressures = bool(clamp_pressures)
@@ -423,76 +621,138 @@ class HydraulicLeg(Plant):
         margin = check_range("pressure_margin", pressure_margin, 0.0, 10.0)
         ps = max(v1.P_s, v2.P_s)
         self._pbad = (-margin * ps, (1.0 + margin) * ps)
-        self._desc = {"cylinder_friction": cf_desc, "joint_friction": jf_desc,
+        self._desc = {"cylinder_friction": cf.desc, "joint_friction": jf.desc,
                       "foot_force": None if foot_force is None else
                       (foot_force.to_dict() if hasattr(foot_force, "to_dict") else
                        repr(foot_force) if callable(foot_force) else list(self._Fd_const)),
                       "matched_disturbance": None if matched_disturbance is None else
                       (matched_disturbance.to_dict() if hasattr(matched_disturbance, "to_dict")
                        else repr(matched_disturbance)),
-                      "leakage": self._leak_desc,
-                      "contact": contact.to_dict() if hasattr(contact, "to_dict") else
-                      (None if contact is None else repr(contact)),
+                      "leakage": self._leak_desc, "contact": ct.desc,
                       "end_stops": bool(end_stops), "clamp_pressures": self.clamp_pressures,
                       "pressure_limits": [lo, hi]}
         self._q_safe = self._safe_joint_box()
+        self._install_hot_path()
 
-        self._install_fast_paths()
+    # ------------------------------------------------------------------------- the hot path
+    #: what :meth:`_install_hot_path` builds (not copied by deepcopy / pickle: rebuilt)
+    _HOT = ("_data", "_record", "_o", "_kernel", "hot_path", "deriv_floats", "truth_flat",
+            "_eval", "_signals_at", "_load_cell_floats", "_signals_const")
 
-    _GENERATED = ("deriv_floats", "truth_flat", "_truth_floats", "_load_cell_floats",
-                  "_fast_src", "_deriv_floats_python", "_kernel_params", "hot_path")
-
-    def _install_fast_paths(self) -> None:
-        """Install the hot paths for this instance. ``deriv_floats`` (unless a subclass
-        overrides it): the numba kernel of the hydraulics plus one ``pin.aba``
-        (``_hydraulic_leg_numba.py``) when the kernel covers the plant's options, else the
-        generated pure-Python law (``_hydraulic_leg_codegen.py``, kept as
-        ``_deriv_floats_python``); ``hot_path`` says which ("numba" or "python: <reason>").
-        ``truth_flat`` (unless a subclass overrides ``truth``) and the load cell are generated
-        Python (called once per controller tick)."""
-        P = self._fast_params()
-        fast_d, fast_t, self._load_cell_floats, self._fast_src = build_fast_paths(P)
-        self._deriv_floats_python = fast_d
-        self._truth_floats = fast_t
-        from . import _hydraulic_leg_numba as nb      # lazily: `import hydrobs` stays light
-        why = nb.unsupported(P)
-        self._kernel_params = None
+    def _install_hot_path(self) -> None:
+        """Build this instance's calls of the kernel: ``_eval(t, x, u, detail)`` (one kernel
+        call, the output in ``self._o``), ``deriv_floats`` (the kernel plus one ``pin.aba``;
+        unless a subclass overrides it) and ``truth_flat`` (unless a subclass overrides
+        ``truth``); ``hot_path`` says whether the compiled kernel runs."""
+        n = self._n
+        self._data = self._model.createData()
+        params = self._params
+        rec = self._record = np.zeros(1, [("params", _records.record_dtype(params)),
+                                          ("out", _out_dtype(n))])
+        _records.fill(rec["params"], params)
+        o = self._o = _records.views(rec["out"], LegOut, {"truth": LegTruth})
+        k = self._kernel = rhs_kernel(*self._laws)
+        why = self._why_python or (None if jit_enabled() else
+                                   "numba is not installed or HYDROBS_JIT=0")
+        x0 = (0.0,) * (4 * n)
+        signals = self._signals_fn()
+        const = self._signals_const
+        sig = signals(0.0)
+        call = None
         if why is None:
-            fast_d, self._kernel_params = nb.build_deriv_floats(P)
-            self.hot_path = "numba"
+            R = rec
+            key = (k, R.dtype)
+            if key not in _COMPILE_ERRORS:
+                try:
+                    call = entry_point(k, R, x0, (0.0,) * n, sig, False)
+                except Exception as exc:      # a user's law numba cannot compile
+                    if self._laws == (friction_law, friction_law, spring_wall):
+                        raise
+                    msg = str(exc).strip().splitlines()
+                    _COMPILE_ERRORS[key] = f"{type(exc).__name__}: {msg[0] if msg else ''}"
+            if call is None:
+                why = f"numba cannot compile the laws ({_COMPILE_ERRORS[key]})"
+        if call is None:
+            R, call = (LegRecord(params, o),), k.py_func
+        self.hot_path = "compiled" if why is None else f"python: {why}"
+
+        model, data, aba = self._model, self._data, pin.aba
+        qv, vv, tv = o.q, o.v, o.tau
+        tflat = np.ndarray((sum(size for _, size in TRUTH_LAYOUT),), np.float64, buffer=rec,
+                           offset=rec.dtype.fields["out"][1] + _out_dtype(n).fields["truth"][1])
+        F = o.F
+        sig_t = -math.inf if const else math.nan    # the time of ``sig`` (NaN: none yet)
+
+        def signals_at(t):
+            nonlocal sig_t, sig
+            if t != sig_t and not const:
+                sig = signals(t)
+                sig_t = t
+            return sig
+
+        def evaluate(t, x, u, detail):
+            return call(R, tuple(x), tuple(u), signals_at(t), detail)
+
+        # x_dot = (q_dot, aba(q, q_dot, tau), P1_dot, P2_dot); the state is a tuple on the
+        # simulator's float path (a list converts)
+        if const:
+            def deriv_floats(t, x, u):
+                r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
+                a0, a1 = aba(model, data, qv, vv, tv).tolist()
+                return (x[2], x[3], a0, a1, *r)
         else:
-            self.hot_path = f"python: {why}"
+            def deriv_floats(t, x, u):
+                nonlocal sig_t, sig
+                if t != sig_t:
+                    sig = signals(t)
+                    sig_t = t
+                r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
+                a0, a1 = aba(model, data, qv, vv, tv).tolist()
+                return (x[2], x[3], a0, a1, *r)
+
+        def truth_flat(t, x, u):
+            call(R, tuple(x), tuple(u), signals_at(t), True)
+            return tflat.tolist()
+
+        def load_cell(x):
+            call(R, tuple(x), (0.0,) * n, sig, False)
+            return F.tolist()
+
+        self._eval = evaluate
+        self._signals_at = signals_at
+        self._load_cell_floats = load_cell
         if type(self).deriv_floats is HydraulicLeg.deriv_floats:
-            self.deriv_floats = fast_d
+            self.deriv_floats = deriv_floats
         if type(self).truth is HydraulicLeg.truth:
             # the simulator's flat truth recording (hydrobs.sim.loop): one row per tick
-            self.truth_flat = fast_t
+            self.truth_flat = truth_flat
 
     def __getstate__(self) -> dict:
-        # copies (copy.deepcopy, pickle) recompile the hot path on their own pin.Data and
-        # buffers instead of sharing this instance's
-        return {k: v for k, v in self.__dict__.items() if k not in self._GENERATED}
+        # copies (copy.deepcopy, pickle) build their own hot path, pin.Data and buffers
+        return {k: v for k, v in self.__dict__.items() if k not in self._HOT}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._install_fast_paths()
+        self._install_hot_path()
 
-    def _fast_params(self) -> dict:
-        """The plant's parameters for the code generator (one dict of plain values)."""
-        return {"umax": self._umax, "mc": self._mc, "cyl": self._cyl, "stops": self._stops,
-                "val": self._val, "beta": self._beta, "C0": self._C0,
-                "leak": ((self._lk[0], self._lk[1]), (self._lk[2], self._lk[3])),
-                "w_fn": self._w_raw, "w_native": self._w_native, "Fd_fn": self._Fd_raw,
-                "Fd_native": self._Fd_native, "Fd_const": self._Fd_const,
-                "cf": self._cf_laws, "jf": self._jf_laws, "contact": self.contact,
-                "has_foot": self._has_foot, "leg": self._leg, "model": self._model,
-                "data": self._data, "qb": self._qb, "vb": self._vb, "tb": self._tb}
+    def _signals_fn(self):
+        """signals(t) -> (C_t, w1, w2, F_d) at t, plain floats (the kernel's ``s``); sets
+        ``_signals_const`` (True: no time signal, the same value at every t)."""
+        lk1, c1, lk2, c2 = self._lk
+        w_fn, Fd_fn, Fd = self._w_fn, self._Fd_fn, self._Fd_const
+        zero = (0.0, 0.0)
+        self._signals_const = lk1 is None and lk2 is None and w_fn is None and Fd_fn is None
+        if self._signals_const:
+            s = ((c1, c2), zero, zero, Fd)
+            return lambda t: s
+
+        def signals(t):
+            C_t = (c1 if lk1 is None else float(lk1(t)), c2 if lk2 is None else float(lk2(t)))
+            w1, w2 = (zero, zero) if w_fn is None else w_fn(t)
+            return (C_t, w1, w2, Fd if Fd_fn is None else Fd_fn(t))
+        return signals
 
     # ------------------------------------------------------------------ construction helpers
-    @staticmethod
-    def _check_vec2(name, value) -> np.ndarray:
-        return as_vector(name, value, 2)
-
     def _leakage(self, leakage):
         if leakage is None:
             self._leak_desc = None
@@ -516,266 +776,22 @@ class HydraulicLeg(Plant):
         self._leak_desc = desc
         return tuple(out)
 
-    @staticmethod
-    def _identify_leg(robot):
-        """Planar 2R foot kinematics p = p_h + R(s q1) (u1 + R(s q2) u2) from task_pose."""
-        tp = robot.task_pose
-        p00 = np.asarray(tp(np.array([0.0, 0.0])), dtype=float)
-        p0pi = np.asarray(tp(np.array([0.0, math.pi])), dtype=float)
-        ppi0 = np.asarray(tp(np.array([math.pi, 0.0])), dtype=float)
-        ph = 0.5 * (p00 + ppi0)
-        u1 = 0.5 * (p00 + p0pi) - ph
-        u2 = 0.5 * (p00 - p0pi)
-        p0h = np.asarray(tp(np.array([0.0, 0.5 * math.pi])), dtype=float) - ph - u1
-        cross = u2[0] * p0h[1] - u2[1] * p0h[0]
-        s = 1.0 if cross > 0 else -1.0
-        leg = (float(u1[0]), float(u1[1]), float(u2[0]), float(u2[1]), s,
-               float(ph[0]), float(ph[1]))
-        rng = np.random.default_rng(0)
-        for _ in range(5):
-            q = rng.uniform(-math.pi, math.pi, 2)
-            p, J = HydraulicLeg._leg_kinematics(leg, q[0], q[1])
-            p_ref = np.asarray(tp(q), dtype=float)
-            J_ref = np.asarray(robot.task_jacobian(q), dtype=float)
-            if (np.max(np.abs(np.asarray(p) - p_ref)) > 1e-9
-                    or np.max(np.abs(np.asarray(J) - J_ref)) > 1e-9):
-                raise ModelError("HydraulicLeg needs a planar two-link leg (both joint axes "
-                                 "normal to the thesis plane); the robot's task_pose does not "
-                                 "match a planar 2R chain")
-        return leg
-
-    @staticmethod
-    def _leg_kinematics(leg, q1, q2):
-        """Foot position (2,) and task Jacobian (2, 2) from the identified planar chain."""
-        u1x, u1y, u2x, u2y, s, phx, phy = leg
-        c, sn = math.cos(s * q1), math.sin(s * q1)
-        r1x, r1y = c * u1x - sn * u1y, sn * u1x + c * u1y
-        c, sn = math.cos(s * (q1 + q2)), math.sin(s * (q1 + q2))
-        r2x, r2y = c * u2x - sn * u2y, sn * u2x + c * u2y
-        p = (phx + r1x + r2x, phy + r1y + r2y)
-        J = ((-s * (r1y + r2y), -s * r2y), (s * (r1x + r2x), s * r2x))
-        return p, J
-
-    # ------------------------------------------------------------------------- the hot path
+    # ----------------------------------------------------------------------------- interface
     def deriv(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_dot (8,) at time t [s], state x (8,), valve voltages u (2,) [V] (clipped to
         +-u_max)."""
-        return np.array(self.deriv_floats(
-            t, x.tolist() if type(x) is np.ndarray else [float(a) for a in x],
-            u.tolist() if type(u) is np.ndarray else (float(u[0]), float(u[1]))))
+        return np.array(self.deriv_floats(t, _floats(x), tuple(_floats(u))))
 
     def deriv_floats(self, t: float, x, u) -> tuple:
-        """:meth:`deriv` on plain floats: x a sequence of 8 floats, u of 2 floats; returns a
-        tuple of 8 floats (the simulator's float path; same values as ``deriv``).
-
-        Each instance replaces this method at construction by the numba kernel of its
-        hydraulics plus one ``pin.aba`` (``_hydraulic_leg_numba.py``) or, for options the
-        kernel does not cover, by Python code generated for its own options and parameters
-        (``_hydraulic_leg_codegen.py``; the source is in ``self._fast_src``); both compute
-        :meth:`_deriv_floats_reference` with the same operations in the same order
-        (``self.hot_path`` says which). This class-level version is the reference itself."""
-        return self._deriv_floats_reference(t, x, u)
-
-    def _deriv_floats_reference(self, t: float, x, u, _detail: dict | None = None) -> tuple:
-        """The right-hand side on plain floats, written out readably: the reference the
-        generated hot path is tested against (bit for bit with ``full=True``). With
-        ``_detail`` (a dict) it also stores the intermediate signals there."""
-        q1, q2, v1, v2, p11, p12, p21, p22 = x
-        u1, u2 = u
-        um1, um2 = self._umax
-        if u1 > um1:
-            u1 = um1
-        elif u1 < -um1:
-            u1 = -um1
-        if u2 > um2:
-            u2 = um2
-        elif u2 < -um2:
-            u2 = -um2
-
-        # mounting kinematics: c = sqrt(a^2 + b^2 - 2ab cos th), J_a = sign ab sin th / c
-        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
-        th = th01 + sg1 * q1
-        c1 = _sqrt(sa1 - 2.0 * ab1 * _cos(th))
-        J1 = sg1 * ab1 * _sin(th) / c1
-        th = th02 + sg2 * q2
-        c2 = _sqrt(sa2 - 2.0 * ab2 * _cos(th))
-        J2 = sg2 * ab2 * _sin(th) / c2
-        cd1 = J1 * v1
-        cd2 = J2 * v2
-
-        # chamber volumes (cylinder.py)
-        A11, A21, V011, V021, xr1, L1, A12, A22, V012, V022, xr2, L2 = self._cyl
-        xp1 = c1 - cm1
-        xp2 = c2 - cm2
-        V11 = V011 + A11 * (xp1 - xr1)
-        V21 = V021 - A21 * (xp1 - xr1)
-        V12 = V012 + A12 * (xp2 - xr2)
-        V22 = V022 - A22 * (xp2 - xr2)
-
-        # valve flows, eq. 3.8 (signed root; u = 0 gives no flow)
-        k1, Ps1, Pr1, dl1, k2, Ps2, Pr2, dl2 = self._val
-        if u1 >= 0.0:
-            da, db = Ps1 - p11, p21 - Pr1
-        else:
-            da, db = p11 - Pr1, Ps1 - p21
-        if dl1 > 0.0:
-            Q11 = k1 * u1 * _root(da, dl1)
-            Q21 = k1 * u1 * _root(db, dl1)
-        else:
-            Q11 = k1 * u1 * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))
-            Q21 = k1 * u1 * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))
-        if u2 >= 0.0:
-            da, db = Ps2 - p12, p22 - Pr2
-        else:
-            da, db = p12 - Pr2, Ps2 - p22
-        if dl2 > 0.0:
-            Q12 = k2 * u2 * _root(da, dl2)
-            Q22 = k2 * u2 * _root(db, dl2)
-        else:
-            Q12 = k2 * u2 * (_sqrt(da) if da >= 0.0 else -_sqrt(-da))
-            Q22 = k2 * u2 * (_sqrt(db) if db >= 0.0 else -_sqrt(-db))
-
-        # time signals (functions of t only), cached for the last t: RK4 evaluates each
-        # stage time twice (k2/k3 at t + h/2; k4 of one step and k1 of the next at t_k+1)
-        if t == self._sig_t:
-            Ct1, Ct2, w11, w12, w21, w22, Fdx, Fdy = self._sig
-        else:
-            f_c1, Ct1, f_c2, Ct2 = self._lk
-            if f_c1 is not None:
-                Ct1 = f_c1(t)
-            if f_c2 is not None:
-                Ct2 = f_c2(t)
-            if self._w_fn is not None:
-                w11, w12, w21, w22 = self._w_fn(t)
-            else:
-                w11 = w12 = w21 = w22 = 0.0
-            if self._Fd_fn is not None:
-                Fdx, Fdy = self._Fd_fn(t)
-            else:
-                Fdx, Fdy = self._Fd_const
-            self._sig_t = t
-            self._sig = (Ct1, Ct2, w11, w12, w21, w22, Fdx, Fdy)
-
-        # internal leakage, eq. 3.7
-        C01, C02 = self._C0
-        dP1 = p11 - p21
-        dP2 = p12 - p22
-        qL1 = C01 * dP1 + (Ct1 * _sqrt(dP1) if dP1 >= 0.0 else -Ct1 * _sqrt(-dP1))
-        qL2 = C02 * dP2 + (Ct2 * _sqrt(dP2) if dP2 >= 0.0 else -Ct2 * _sqrt(-dP2))
-
-        # pressure dynamics, eq. 3.6
-        beta = self._beta
-        P11d = beta / V11 * (-A11 * cd1 - qL1 + Q11) + w11
-        P21d = beta / V21 * (A21 * cd1 + qL1 - Q21) + w21
-        P12d = beta / V12 * (-A12 * cd2 - qL2 + Q12) + w12
-        P22d = beta / V22 * (A22 * cd2 + qL2 - Q22) + w22
-
-        # cylinder forces: hydraulic - friction + end stop
-        x31 = A11 * p11 - A21 * p21
-        x32 = A12 * p12 - A22 * p22
-        fc1, fc2 = self._cf
-        Fa1 = fc1(cd1) if fc1 is not None else 0.0
-        Fa2 = fc2(cd2) if fc2 is not None else 0.0
-        Fs1 = Fs2 = 0.0
-        st = self._stops
-        if st is not None:
-            if xp1 < 0.0:
-                Fs1 = max(-st[0] * xp1 - st[1] * cd1, 0.0)
-            elif xp1 > L1:
-                Fs1 = min(-st[0] * (xp1 - L1) - st[1] * cd1, 0.0)
-            if xp2 < 0.0:
-                Fs2 = max(-st[2] * xp2 - st[3] * cd2, 0.0)
-            elif xp2 > L2:
-                Fs2 = min(-st[2] * (xp2 - L2) - st[3] * cd2, 0.0)
-        jf1, jf2 = self._jf
-        tf1 = jf1(v1) if jf1 is not None else 0.0
-        tf2 = jf2(v2) if jf2 is not None else 0.0
-        tau1 = J1 * (x31 - Fa1 + Fs1) - tf1
-        tau2 = J2 * (x32 - Fa2 + Fs2) - tf2
-
-        # force on the foot through the task Jacobian (closed-form planar chain)
-        Fcx = Fcy = 0.0
-        pen = 0.0
-        if self._has_foot:
-            u1x, u1y, u2x, u2y, s, phx, phy = self._leg
-            a = s * q1
-            cs, sn = _cos(a), _sin(a)
-            r1x = cs * u1x - sn * u1y
-            r1y = sn * u1x + cs * u1y
-            a = s * (q1 + q2)
-            cs, sn = _cos(a), _sin(a)
-            r2x = cs * u2x - sn * u2y
-            r2y = sn * u2x + cs * u2y
-            j11 = -s * (r1y + r2y)
-            j12 = -s * r2y
-            j21 = s * (r1x + r2x)
-            j22 = s * r2x
-            if self.contact is not None:
-                Fcx, Fcy, pen = self.contact.force_scalar(
-                    phx + r1x + r2x, phy + r1y + r2y, j11 * v1 + j12 * v2, j21 * v1 + j22 * v2)
-            Fx = Fdx + Fcx
-            Fy = Fdy + Fcy
-            tau1 += j11 * Fx + j21 * Fy
-            tau2 += j12 * Fx + j22 * Fy
-
-        qb, vb, tb = self._qb, self._vb, self._tb
-        qb[0] = q1
-        qb[1] = q2
-        vb[0] = v1
-        vb[1] = v2
-        tb[0] = tau1
-        tb[1] = tau2
-        a0, a1 = pin.aba(self._model, self._data, qb, vb, tb).tolist()
-        if _detail is not None:
-            # f = x3_dot - (f_1 u - f_2) with f_1, f_2 of eq. 3.11 (clamped roots, hydraulics.py)
-            fl = []
-            for (g1, g2, k, uu, Ps, Pr, pa, pb, A1, A2, cd, C0, dP, xd) in (
-                    (A11 * beta / V11, A21 * beta / V21, k1, u1, Ps1, Pr1, p11, p21, A11, A21,
-                     cd1, C01, dP1, A11 * P11d - A21 * P21d),
-                    (A12 * beta / V12, A22 * beta / V22, k2, u2, Ps2, Pr2, p12, p22, A12, A22,
-                     cd2, C02, dP2, A12 * P12d - A22 * P22d)):
-                if uu >= 0.0:
-                    R1, R2 = _sqrt(max(Ps - pa, 0.0)), _sqrt(max(pb - Pr, 0.0))
-                else:
-                    R1, R2 = _sqrt(max(pa - Pr, 0.0)), _sqrt(max(Ps - pb, 0.0))
-                f1u = (g1 * R1 + g2 * R2) * k * uu
-                f2 = g1 * (A1 * cd + C0 * dP) + g2 * (A2 * cd + C0 * dP)
-                fl.append((xd, xd - f1u + f2))
-            _detail.update(x3_dot=(fl[0][0], fl[1][0]), f=(fl[0][1], fl[1][1]),
-                           f_w=(A11 * w11 - A21 * w21, A12 * w12 - A22 * w22),
-                           tau_ext=(tau1 - J1 * (x31 - Fa1 + Fs1) + tf1,
-                                    tau2 - J2 * (x32 - Fa2 + Fs2) + tf2))
-            _detail.update(
-                c=(c1, c2), J_a=(J1, J2), c_dot=(cd1, cd2), V1=(V11, V12), V2=(V21, V22),
-                Q1=(Q11, Q12), Q2=(Q21, Q22), q_L=(qL1, qL2), C_t=(Ct1, Ct2),
-                w1=(w11, w12), w2=(w21, w22), x3=(x31, x32), F_a=(Fa1, Fa2),
-                F_stop=(Fs1, Fs2), tau_f=(tf1, tf2), tau=(tau1, tau2), F_d=(Fdx, Fdy),
-                F_contact=(Fcx, Fcy), penetration=pen, u=(u1, u2))
-        return (v1, v2, a0, a1, P11d, P12d, P21d, P22d)
-
-    # --------------------------------------------------------------------------- interface
-    def _load_cell(self, x) -> tuple[float, float]:
-        """Load-cell forces x3 - F_a + F_stop [N] (eq. 4.2) at state x (plain floats)."""
-        q1, q2, v1, v2, p11, p12, p21, p22 = _floats(x)
-        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
-        A11, A21, _, _, _, L1, A12, A22, _, _, _, L2 = self._cyl
-        out = []
-        for (sa, ab, th0, sg, cm, q, v, A1, A2, pa, pb, L, fc, i) in (
-                (sa1, ab1, th01, sg1, cm1, q1, v1, A11, A21, p11, p21, L1, self._cf[0], 0),
-                (sa2, ab2, th02, sg2, cm2, q2, v2, A12, A22, p12, p22, L2, self._cf[1], 2)):
-            th = th0 + sg * q
-            c = _sqrt(sa - 2.0 * ab * _cos(th))
-            cd = sg * ab * _sin(th) / c * v
-            F = A1 * pa - A2 * pb - (fc(cd) if fc is not None else 0.0)
-            st = self._stops
-            if st is not None:
-                xp = c - cm
-                if xp < 0.0:
-                    F += max(-st[i] * xp - st[i + 1] * cd, 0.0)
-                elif xp > L:
-                    F += min(-st[i] * (xp - L) - st[i + 1] * cd, 0.0)
-            out.append(F)
-        return out[0], out[1]
+        """:meth:`deriv` on plain floats: x a sequence of 8 floats, u a tuple of 2 floats;
+        returns a tuple of 8 floats (the simulator's float path; same values as ``deriv``):
+        one call of the kernel (compiled, or its ``py_func``: ``hot_path``) and one
+        ``pin.aba``. Each instance installs this as a closure over its own buffers at
+        construction; the class-level method (for subclasses calling ``super()``) does the
+        same through :meth:`_eval`."""
+        r = self._eval(t, x, u, False)
+        a = pin.aba(self._model, self._data, self._o.q, self._o.v, self._o.tau).tolist()
+        return (x[2], x[3], *a, *r)
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}: views
@@ -788,42 +804,28 @@ class HydraulicLeg(Plant):
     def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
         """True internal signals (arrays):
 
-        - "F_d" (2,) [N]: the given foot load; "F_contact" (2,) [N]: spring-wall force;
+        - "F_d" (2,) [N]: the given foot load; "F_contact" (2,) [N]: contact force;
           "F_ext" (2,) [N]: their sum, the total force on the foot; "penetration" (1,) [m];
         - "C_t" (2,) [m^3/(s sqrt(Pa))]: leakage fault coefficients; "w1", "w2" (2,) [Pa/s];
         - "x3" (2,) [N] hydraulic force; "F_a" (2,) [N] cylinder friction; "F_stop" (2,) [N];
         - "tau_ext" (2,) [N m] = J^T F_ext; "d" (2,) [N m]: the lumped mismatched disturbance
           of eq. 3.4 for this plant's own rigid-body model, d = J_a^T (F_a - F_stop) + tau_f
-          - J^T F_ext, so that M q_ddot + C q_dot + G + d = J_a^T x3 holds exactly;
+          - J^T F_ext, so that M q_ddot + C q_dot + G + d = J_a^T x3 holds;
         - "x3_dot" (2,) [N/s] and "f" (2,) [N/s]: the lumped matched disturbance of eq. 3.10
           for this plant's own actuator parameters, f = x3_dot - (f_1 u - f_2) (leakage
           fault, w and orifice effects together); "f_w" (2,) = A_1 w_1 - A_2 w_2 [N/s].
         """
-        a = np.array(self._truth_floats(t, _floats(x), _floats(u)))
-        return {"F_d": a[0:2], "F_contact": a[2:4], "F_ext": a[4:6], "penetration": a[6:7],
-                "C_t": a[7:9], "w1": a[9:11], "w2": a[11:13], "x3": a[13:15], "F_a": a[15:17],
-                "F_stop": a[17:19], "tau_ext": a[19:21], "d": a[21:23], "x3_dot": a[23:25],
-                "f": a[25:27], "f_w": a[27:29]}
+        self._eval(t, _floats(x), _floats(u), True)
+        return {name: np.array(getattr(self._o.truth, name)) for name in LegTruth._fields}
 
-    def _truth_reference(self, t: float, x, u) -> dict[str, np.ndarray]:
-        """:meth:`truth` from the reference right-hand side (tests)."""
-        det: dict = {}
-        self._deriv_floats_reference(t, _floats(x), _floats(u), det)
-        J1, J2 = det["J_a"]
-        Fa1, Fa2 = det["F_a"]
-        Fs1, Fs2 = det["F_stop"]
-        tf1, tf2 = det["tau_f"]
-        te1, te2 = det["tau_ext"]
-        Fd, Fc = det["F_d"], det["F_contact"]
-        arr = np.array
-        return {"F_d": arr(Fd), "F_contact": arr(Fc),
-                "F_ext": arr((Fd[0] + Fc[0], Fd[1] + Fc[1])),
-                "penetration": arr((det["penetration"],)), "C_t": arr(det["C_t"]),
-                "w1": arr(det["w1"]), "w2": arr(det["w2"]), "x3": arr(det["x3"]),
-                "F_a": arr(det["F_a"]), "F_stop": arr(det["F_stop"]),
-                "tau_ext": arr((te1, te2)),
-                "d": arr((J1 * (Fa1 - Fs1) + tf1 - te1, J2 * (Fa2 - Fs2) + tf2 - te2)),
-                "x3_dot": arr(det["x3_dot"]), "f": arr(det["f"]), "f_w": arr(det["f_w"])}
+    def internal_signals(self, t: float, x, u) -> dict[str, np.ndarray]:
+        """Every signal the kernel computes at (t, x, u): the :class:`LegOut` entries (pin.aba
+        inputs, pressure rates, load cells, c, J_a, c_dot, x_p, V1, V2, Q1, Q2, q_L, tau_f, the
+        saturated u) and the truth (arrays, copies), for tests and inspection."""
+        self._eval(t, _floats(x), _floats(u), True)
+        out = {name: np.array(getattr(self._o, name)) for name in LegOut._fields[:-1]}
+        out.update((name, np.array(getattr(self._o.truth, name))) for name in LegTruth._fields)
+        return out
 
     def saturate(self, u: np.ndarray) -> tuple[np.ndarray, int]:
         """Clip valve voltages to +-u_max [V] (eq. 3.46); return them and the clipped count."""
@@ -831,16 +833,12 @@ class HydraulicLeg(Plant):
         if a.shape != (2,):
             raise ShapeError(f"u must have shape (2,) (one valve voltage per joint), got "
                              f"{a.shape}")
-        u1, u2 = a.tolist()
-        um1, um2 = self._umax
-        n = 0
-        if u1 > um1 or u1 < -um1:
-            u1 = um1 if u1 > 0 else -um1
-            n += 1
-        if u2 > um2 or u2 < -um2:
-            u2 = um2 if u2 > 0 else -um2
-            n += 1
-        return np.array((u1, u2)), n
+        out, n = [], 0
+        for ui, um in zip(a.tolist(), self._umax):
+            if ui > um or ui < -um:
+                n += 1
+            out.append(saturate(ui, um))
+        return np.array(out), n
 
     def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
         """First pressure outside [-margin P_s, (1 + margin) P_s], folded mount or piston more
@@ -857,19 +855,33 @@ class HydraulicLeg(Plant):
             return None
         return self._check_state_full(t, x)
 
+    def _mount_check(self, i: int, q: float) -> str | None:
+        """Why joint angle q [rad] of joint i fails the divergence check (the mounting law
+        gives the piston position), or None."""
+        m, L = self._params.mount[i], self._params.cyl[i].stroke
+        th = m.theta0 + m.sign * q
+        if not (0.0 < th < math.pi):
+            return (f"joint {self.state_labels[i]} = {q:.4g} rad has folded its cylinder mount "
+                    f"(opening angle {th:.4g} rad outside (0, pi)); the leg left its workspace")
+        x_p = triangle_mount(m, q)[0] - m.c_min
+        if not (-0.25 * L <= x_p <= 1.25 * L):
+            return (f"piston {i + 1} at x_p = {x_p:.4g} m is far beyond its end stops "
+                    f"[0, {L:g}] m (joint {self.state_labels[i]} = {q:.4g} rad)")
+        return None
+
     def _safe_joint_box(self, margin: float = 1e-6) -> tuple:
         """(p_lo, p_hi, q1_lo, q1_hi, q2_lo, q2_hi): pressure limits of :meth:`check_state`
         and, per joint, an open interval of angles inside which neither the folding nor the
         piston check can fail. The valid set of one joint is an interval (c(theta) grows
         monotonically on (0, pi)); its ends follow from c^2 = a^2 + b^2 - 2ab cos theta, are
-        moved ``margin`` rad inwards and then verified with the full check's own formulas
-        (an interval whose ends pass contains only passing angles)."""
+        moved ``margin`` rad inwards and then verified with the full check itself (an
+        interval whose ends pass contains only passing angles)."""
         box = list(self._pbad)
-        for i in range(2):
-            sa, ab, th0, sg, cm = self._mc[5 * i: 5 * i + 5]
-            L = self._cyl[5 + 6 * i]
+        for i in range(self._n):
+            m, L = self._params.mount[i], self._params.cyl[i].stroke
+            sa, ab = m.a * m.a + m.b * m.b, m.a * m.b
             th_lo, th_hi = 0.0, math.pi
-            c_lo, c_hi = cm - 0.25 * L, cm + 1.25 * L
+            c_lo, c_hi = m.c_min - 0.25 * L, m.c_min + 1.25 * L
             if c_lo > 0.0:
                 arg = (sa - c_lo * c_lo) / (2.0 * ab)
                 th_lo = max(th_lo, math.acos(arg) if -1.0 <= arg <= 1.0 else
@@ -878,17 +890,10 @@ class HydraulicLeg(Plant):
             th_hi = min(th_hi, math.acos(arg) if -1.0 <= arg <= 1.0 else
                         (0.0 if arg > 1.0 else math.pi))
             th_lo, th_hi = th_lo + margin, th_hi - margin
-            q_a, q_b = sorted(((th_lo - th0) / sg, (th_hi - th0) / sg))
+            q_a, q_b = sorted(((th_lo - m.theta0) / m.sign, (th_hi - m.theta0) / m.sign))
             q_a, q_b = q_a + margin, q_b - margin
-
-            def ok(q):
-                th = th0 + sg * q
-                if not (0.0 < th < math.pi):
-                    return False
-                xp = _sqrt(sa - 2.0 * ab * _cos(th)) - cm
-                return -0.25 * L <= xp <= 1.25 * L
-
-            if not (q_a < q_b and ok(q_a) and ok(q_b)):
+            if not (q_a < q_b and self._mount_check(i, q_a) is None
+                    and self._mount_check(i, q_b) is None):
                 q_a, q_b = math.inf, -math.inf      # no fast path for this joint
             box += [q_a, q_b]
         return tuple(box)
@@ -901,20 +906,14 @@ class HydraulicLeg(Plant):
             if not (lo <= p <= hi):
                 return i, (f"pressure {self.state_labels[i]} = {p:.4g} Pa is far outside "
                            f"[0, P_s] (limit [{lo:.3g}, {hi:.3g}] Pa)")
-        sa1, ab1, th01, sg1, cm1, sa2, ab2, th02, sg2, cm2 = self._mc
-        th = (th01 + sg1 * x[0], th02 + sg2 * x[1])
-        for i in range(2):
-            if not (0.0 < th[i] < math.pi):
-                return i, (f"joint {self.state_labels[i]} = {x[i]:.4g} rad has folded its "
-                           f"cylinder mount (opening angle {th[i]:.4g} rad outside (0, pi)); "
-                           f"the leg left its workspace")
-        xp = (_sqrt(sa1 - 2.0 * ab1 * _cos(th[0])) - cm1,
-              _sqrt(sa2 - 2.0 * ab2 * _cos(th[1])) - cm2)
-        for i in range(2):
-            L = self._cyl[5 + 6 * i]
-            if not (-0.25 * L <= xp[i] <= 1.25 * L):
-                return i, (f"piston {i + 1} at x_p = {xp[i]:.4g} m is far beyond its end stops "
-                           f"[0, {L:g}] m (joint {self.state_labels[i]} = {x[i]:.4g} rad)")
+        for i in range(self._n):       # folding first (both joints), then the pistons
+            m = self._params.mount[i]
+            if not (0.0 < m.theta0 + m.sign * x[i] < math.pi):
+                return i, self._mount_check(i, x[i])
+        for i in range(self._n):
+            why = self._mount_check(i, x[i])
+            if why is not None:
+                return i, why
         return None
 
     def post_step(self, x: np.ndarray) -> int:
@@ -955,18 +954,13 @@ class HydraulicLeg(Plant):
         q = as_vector("q", q, 2)
         act = self.actuators
         G = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
-        x0 = np.concatenate([q, np.zeros(2), np.zeros(4)])
-        det: dict = {}
-        self._deriv_floats_reference(t, x0.tolist(), (0.0, 0.0), det)
-        _, J = self._leg_kinematics(self._leg, q[0], q[1])
-        Fx = det["F_d"][0] + det["F_contact"][0]
-        Fy = det["F_d"][1] + det["F_contact"][1]
-        tau_ext = np.array([J[0][0] * Fx + J[1][0] * Fy, J[0][1] * Fx + J[1][1] * Fy])
-        x3 = (G - tau_ext) / act.jacobian(q)
+        self._eval(t, [q[0], q[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (0.0, 0.0), True)
+        x3 = (G - np.array(self._o.truth.tau_ext)) / np.array(self._o.J_a)
         P2v = (0.5 * (act.P_s + act.P_r) if P2 is None
                else np.broadcast_to(np.asarray(P2, dtype=float), (2,)))
         P1v = (x3 + act.A2 * P2v) / act.A1
         return np.concatenate([q, np.zeros(2), P1v, P2v])
 
 
-__all__ = ["HydraulicLeg", "FootLoad", "MatchedDisturbance"]
+__all__ = ["HydraulicLeg", "FootLoad", "MatchedDisturbance", "LegParams", "LegOut",
+           "LegTruth", "LegRecord", "TRUTH_LAYOUT", "make_rhs", "rhs_kernel"]
