@@ -18,10 +18,16 @@ is made, so that it is explicit, named and tested:
     ``x_{k+1} = expm(A dt) x_k + (int_0^dt expm(A s) ds) (b a_k + l y_k)``: stable for every
     bandwidth. Linear laws only.
 
+The laws themselves are written once, as jitable functions (:mod:`hydrobs._jit`) over one
+channel's floats or over arrays: :func:`chain_observer_rates` (the continuous observer) and
+:func:`chain_observer_update` (one period with the matrices of :func:`chain_matrices`); the
+pure :func:`chain_observer_step` and the observers' classes call them with arrays, compiled
+controller ticks with floats.
+
 The known acceleration ``a_k`` (``f1 u + f2``, evaluated by the caller at the start of the period)
 is held over the period for every method: the cores take it as a number, not as a function.
 
-Stability (issue 4): the discretized error dynamics of a linear(ized) observer are
+Stability: the discretized error dynamics of a linear(ized) observer are
 ``e_{k+1} = Phi e_k + (truncation and disturbance terms)`` with ``Phi`` the transition matrix of
 the method (``I + dt A`` for Euler). :func:`check_stable_bandwidth` computes the spectral radius
 of ``Phi`` and raises :class:`~hydrobs.errors.ParameterError` naming the largest stable bandwidth
@@ -51,6 +57,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg import expm
 
+from .._jit import jitable
 from .._validation import check_positive
 from ..errors import ParameterError
 
@@ -221,28 +228,66 @@ def _chain_matrices(r: int, omega: float, dt: float, method: str):
     return Phi, np.ascontiguousarray(Gam[:, 0]), np.ascontiguousarray(Gam[:, 1])
 
 
+@jitable
+def chain_observer_rates(x, y, a_known, gains, out) -> None:
+    """The continuous law of the r-th order linear extended-state observer, written into
+    ``out[0..r-1]`` (``r = len(gains)``, ``gains[i] = C(r, i + 1) omega^(i + 1)``,
+    ``e = y - x[0]``)::
+
+        out[i]     = x[i+1] + gains[i] e                  (i < r - 2)
+        out[r-2]   = a_known + x[r-1] + gains[r-2] e
+        out[r-1]   = gains[r-1] e
+
+    Entries are floats (a compiled kernel passes one channel) or arrays of one common shape."""
+    r = len(gains)
+    e = y - x[0]
+    for i in range(r - 1):
+        if i == r - 2:
+            out[i] = a_known + x[i + 1] + gains[i] * e
+        else:
+            out[i] = x[i + 1] + gains[i] * e
+    out[r - 1] = gains[r - 1] * e
+
+
+@jitable
+def chain_observer_update(x, y, a_known, Phi, g_a, g_y, out) -> None:
+    """The discrete law: one period ``out = Phi x + g_a a_known + g_y y`` of the r-th order
+    observer with the matrices of :func:`chain_matrices` (``out`` must not alias ``x``).
+    Entries are floats (a compiled kernel passes one channel) or arrays of one common shape."""
+    r = len(g_a)
+    for i in range(r):
+        acc = g_a[i] * a_known + g_y[i] * y
+        for j in range(r):
+            if Phi[i, j] != 0.0:
+                acc = acc + Phi[i, j] * x[j]
+        out[i] = acc
+
+
+def chain_matrices(r: int, omega: float, dt: float, method: str = "euler"):
+    """The discrete matrices ``(Phi, g_a, g_y)`` of :func:`chain_observer_update` for an r-th
+    order observer (all poles at ``-omega``) at period ``dt`` with ``method`` (read-only arrays,
+    cached)."""
+    return _chain_matrices(int(r), float(omega), float(dt), method)
+
+
 def chain_observer_step(states: tuple, y, a_known, omega: float, dt: float,
                         method: str = "euler") -> tuple:
     """One period of the r-th order linear extended-state observer (pure function).
 
     ``states = (xi_1, ..., xi_r)`` with xi_1 the estimate of the measured quantity and xi_r the
-    extended (disturbance) state; continuous law, with e = y - xi_1 and l_i = C(r, i) omega^i::
+    extended (disturbance) state; continuous law (:func:`chain_observer_rates`), with
+    e = y - xi_1 and l_i = C(r, i) omega^i::
 
         xi_i'     = xi_{i+1} + l_i e                 (i < r - 1)
         xi_{r-1}' = xi_r + a_known + l_{r-1} e
         xi_r'     = l_r e
 
-    discretized with ``method`` (inputs held). Arrays of any common shape; returns a new tuple.
+    discretized with ``method`` (inputs held; :func:`chain_observer_update`). Arrays of any
+    common shape; returns a new tuple.
     """
     r = len(states)
     Phi, g_a, g_y = _chain_matrices(r, float(omega), float(dt), method)
-    y = np.asarray(y, dtype=float)
-    a_known = np.asarray(a_known, dtype=float)
-    out = []
-    for i in range(r):
-        acc = g_a[i] * a_known + g_y[i] * y
-        for j in range(r):
-            if Phi[i, j] != 0.0:
-                acc = acc + Phi[i, j] * states[j]
-        out.append(acc)
+    out = [None] * r
+    chain_observer_update(tuple(states), np.asarray(y, dtype=float),
+                          np.asarray(a_known, dtype=float), Phi, g_a, g_y, out)
     return tuple(out)

@@ -31,8 +31,13 @@ Linear part per channel: ``A = [[-3w, 1, 0], [-3w^2, 0, 1], [-w^3, 0, 0]]`` (tri
 The known acceleration ``a_known = f1(x1) u + f2(x1, x2_hat)`` is computed by the caller (for a
 manipulator: ABA ``forward_dynamics(q, v_hat, u)``), which is what makes the core reusable on other
 models (the chapter-5 excavator, eq. 5.10-5.12, passes ``M^-1 (J_a^T u - C q_dot_hat - G)``).
-Discretization at the controller period: see :mod:`hydrobs.estimation.discretization` (Euler by
-default; ``omega * dt < 2`` required for Euler, ``< 2.785`` for RK4; ``"zoh"`` always stable).
+The law is written once: :func:`~hydrobs.estimation.discretization.chain_observer_rates`
+(continuous, :func:`eso_deriv`) and
+:func:`~hydrobs.estimation.discretization.chain_observer_update` (one period,
+:func:`eso_step`) with r = 3, jitable, so compiled controller ticks (chapter 3) run the very
+functions these pure forms call. Discretization at the controller period: see
+:mod:`hydrobs.estimation.discretization` (Euler by default; ``omega * dt < 2`` required for
+Euler, ``< 2.785`` for RK4; ``"zoh"`` always stable).
 
 Symbols
 -------
@@ -58,9 +63,9 @@ import numpy as np
 
 from .._validation import check_positive
 from .base import JointObserver
-from .discretization import (METHODS, binomial_gains, chain_error_matrix, chain_observer_step,
-                             check_dt, check_method, check_stable_bandwidth,
-                             largest_stable_bandwidth)
+from .discretization import (METHODS, binomial_gains, chain_error_matrix,
+                             chain_observer_rates, chain_observer_step, check_dt, check_method,
+                             check_stable_bandwidth, largest_stable_bandwidth)
 
 __all__ = ["ESOState", "ESOParams", "ESO", "eso_gains", "eso_error_matrix", "eso_deriv",
            "eso_step", "eso_max_stable_omega"]
@@ -86,11 +91,10 @@ def eso_error_matrix(omega: float) -> np.ndarray:
 
 def eso_deriv(state: ESOState, y, a_known, omega: float) -> ESOState:
     """Right-hand side of eq. 2.4 (the continuous law)."""
-    e = np.asarray(y, dtype=float) - state.x1_hat
-    l1, l2, l3 = eso_gains(omega)
-    return ESOState(state.x2_hat + l1 * e,
-                    np.asarray(a_known, dtype=float) + state.x3_hat + l2 * e,
-                    l3 * e)
+    out = [None] * 3
+    chain_observer_rates(tuple(state), np.asarray(y, dtype=float),
+                         np.asarray(a_known, dtype=float), eso_gains(omega), out)
+    return ESOState(*out)
 
 
 def eso_step(state: ESOState, y, a_known, omega: float, dt: float,

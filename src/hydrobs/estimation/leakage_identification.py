@@ -34,27 +34,50 @@ hat z          ``z_hat``           prediction (3.24) [N/s]
 Discretization: explicit Euler at the controller period ``dt`` (documented choice; the thesis
 runs it in continuous time inside Simulink). The identification is active only where the
 switching term ``s_i`` of eq. 3.33 is 1 (Remark 3); elsewhere ``C_hat_i`` is held.
+
+The laws are :func:`load_force_rate_prediction` and :func:`identification_rate`, jitable
+(:mod:`hydrobs._jit`): the compiled chapter-3 tick calls them with floats, the functions below
+with arrays.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .._jit import jitable
 from .._validation import as_vector, check_positive
+from ..errors import ParameterError
 
-__all__ = ["leakage_prediction", "leakage_identification_rate", "leakage_identification_step"]
+__all__ = ["leakage_prediction", "leakage_identification_rate", "leakage_identification_step",
+           "load_force_rate_prediction", "identification_rate"]
+
+
+@jitable
+def load_force_rate_prediction(f_1_u, f_2, f_3, C_hat):
+    """The law (3.24): ``z_hat = f_1 u - f_2 - f_3 C_hat`` [N/s] (floats, or arrays elementwise)."""
+    return f_1_u - f_2 - f_3 * C_hat
+
+
+@jitable
+def identification_rate(C_hat, z, f_1_u, f_2, f_3, Gamma):
+    """The law (3.25): ``dC_hat/dt = -Gamma f_3 (z - z_hat)`` [m^3/(s sqrt(Pa)) per s]
+    (floats, or arrays elementwise)."""
+    return -Gamma * f_3 * (z - load_force_rate_prediction(f_1_u, f_2, f_3, C_hat))
 
 
 def leakage_prediction(f_1_u, f_2, f_3, C_hat) -> np.ndarray:
-    """Prediction model (3.24): ``z_hat = f_1 u - f_2 - f_3 C_hat`` [N/s] (elementwise, f_3 diagonal)."""
-    return np.asarray(f_1_u, float) - np.asarray(f_2, float) - np.asarray(f_3, float) * np.asarray(C_hat, float)
+    """Prediction model (3.24): ``z_hat = f_1 u - f_2 - f_3 C_hat`` [N/s] (elementwise, f_3
+    diagonal)."""
+    return load_force_rate_prediction(np.asarray(f_1_u, float), np.asarray(f_2, float),
+                                      np.asarray(f_3, float), np.asarray(C_hat, float))
 
 
 def leakage_identification_rate(C_hat, z, f_1_u, f_2, f_3, Gamma) -> np.ndarray:
     """Adaptation law (3.25): ``dC_hat/dt = -Gamma f_3 (z - z_hat)`` per actuator
     [m^3/(s sqrt(Pa)) per s]. ``Gamma`` is a scalar or one value per actuator."""
-    z_tilde = np.asarray(z, float) - leakage_prediction(f_1_u, f_2, f_3, C_hat)
-    return -np.asarray(Gamma, float) * np.asarray(f_3, float) * z_tilde
+    return identification_rate(np.asarray(C_hat, float), np.asarray(z, float),
+                               np.asarray(f_1_u, float), np.asarray(f_2, float),
+                               np.asarray(f_3, float), np.asarray(Gamma, float))
 
 
 def leakage_identification_step(C_hat, z, f_1_u, f_2, f_3, Gamma, dt, active=None) -> np.ndarray:
@@ -65,7 +88,7 @@ def leakage_identification_step(C_hat, z, f_1_u, f_2, f_3, Gamma, dt, active=Non
     check_positive("dt", dt, "s")
     g = np.broadcast_to(np.asarray(Gamma, float), (n,))
     if np.any(g <= 0) or not np.all(np.isfinite(g)):
-        raise ValueError(f"Gamma = {g.tolist()} must be finite and > 0 (thesis: 1e-28)")
+        raise ParameterError(f"Gamma = {g.tolist()} must be finite and > 0 (thesis: 1e-28)")
     rate = leakage_identification_rate(C_hat, as_vector("z", z, n), f_1_u, f_2, f_3, g)
     if active is not None:
         rate = np.where(np.asarray(active, bool), rate, 0.0)

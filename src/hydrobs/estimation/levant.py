@@ -31,6 +31,11 @@ Discretization at the sample period tau = dt, f sampled (``method``):
     plain explicit Euler. For n >= 2 it loses one order: the measured first-derivative error of
     the second-order differentiator is O(L dt), not O(L dt^2) (tests/test_levant.py shows both).
 
+The law is written once, in :func:`levant_rates` (the recursion) and :func:`levant_update`
+(one period, in place); both are jitable (:mod:`hydrobs._jit`): a compiled kernel calls them
+with one channel's states (floats), :func:`levant_deriv`, :func:`levant_step` and
+:class:`LevantDifferentiator` with arrays (one channel per entry).
+
 Accuracy after the finite-time transient (Levant 2003, Theorem 7 and its discrete-sampling
 corollary; with ``"taylor"`` for n >= 2):
 
@@ -59,12 +64,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import jitable
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError, ShapeError
 from .discretization import check_dt, check_method
 
 __all__ = ["LEVANT_LAMBDAS", "LevantParams", "LevantDifferentiator", "levant_deriv",
-           "levant_step"]
+           "levant_step", "levant_rates", "levant_update"]
 
 #: Levant (2003) gains lambda_0..lambda_5
 LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
@@ -72,23 +78,53 @@ LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
 LEVANT_METHODS = ("taylor", "euler")
 
 
+@jitable
+def levant_rates(z, f, L, lambdas, out) -> None:
+    """The law: right-hand side (z_0', ..., z_n') of the recursive differentiator written into
+    ``out[0..n]``; ``n = len(z) - 1``, ``lambdas[k]`` = lambda_k.
+
+    Entries are floats (a compiled kernel passes one channel: ``z`` a 1-D array) or arrays of
+    one common shape (the array API passes one channel per entry); ``f`` and ``L`` likewise.
+    """
+    n = len(z) - 1
+    prev = f              # the signal the i-th stage differentiates: f, then v_0, v_1, ...
+    for i in range(n):
+        k = n - i         # lambda_k, L^(1/(k+1)), power k/(k+1)
+        s = z[i] - prev
+        v = -lambdas[k] * L ** (1.0 / (k + 1)) * abs(s) ** (k / (k + 1.0)) * np.sign(s) \
+            + z[i + 1]
+        out[i] = v
+        prev = v
+    out[n] = -lambdas[0] * L * np.sign(z[n] - prev)
+
+
+@jitable
+def levant_update(z, f, L, dt, lambdas, taylor, dz) -> None:
+    """The law: one sample period of the differentiator, ``z`` updated in place; ``taylor``
+    True for the Livne-Levant discretization, False for plain Euler; ``dz`` is scratch of
+    ``len(z)`` entries (receives the rates). Entries as :func:`levant_rates`.
+
+    Ascending order in place is exact: ``z_i+`` reads ``z_i`` and the higher ``z_(i+j)``, none
+    of which has been written yet."""
+    levant_rates(z, f, L, lambdas, dz)
+    n = len(z) - 1
+    for i in range(n + 1):
+        zi = z[i] + dt * dz[i]
+        if taylor:
+            c = dt
+            for j in range(2, n - i + 1):
+                c = c * dt / j
+                zi = zi + c * z[i + j]
+        z[i] = zi
+
+
 def levant_deriv(z: tuple, f, L, lambdas=LEVANT_LAMBDAS) -> tuple:
     """Right-hand side (z_0', ..., z_n') of the recursive differentiator; ``n = len(z) - 1``.
 
     ``z`` entries, ``f`` and ``L`` broadcast elementwise (one channel per entry).
     """
-    n = len(z) - 1
-    f = np.asarray(f, dtype=float)
-    out = []
-    prev = f              # the signal the i-th stage differentiates: f, then v_0, v_1, ...
-    for i in range(n):
-        k = n - i         # lambda_k, L^(1/(k+1)), power k/(k+1)
-        s = z[i] - prev
-        v = -lambdas[k] * np.power(L, 1.0 / (k + 1)) * np.power(np.abs(s), k / (k + 1.0)) \
-            * np.sign(s) + z[i + 1]
-        out.append(v)
-        prev = v
-    out.append(-lambdas[0] * L * np.sign(z[n] - prev))
+    out = [None] * len(z)
+    levant_rates(tuple(z), np.asarray(f, dtype=float), _as_gain(L), lambdas, out)
     return tuple(out)
 
 
@@ -96,18 +132,15 @@ def levant_step(z: tuple, f, L, dt: float, lambdas=LEVANT_LAMBDAS,
                 method: str = "taylor") -> tuple:
     """One sample period of the differentiator (pure function); ``method`` "taylor" (Livne and
     Levant 2014, default) or "euler"."""
-    dz = levant_deriv(z, f, L, lambdas)
-    n = len(z) - 1
-    out = []
-    for i in range(n + 1):
-        zi = z[i] + dt * dz[i]
-        if method == "taylor":
-            c = dt
-            for j in range(2, n - i + 1):
-                c = c * dt / j
-                zi = zi + c * z[i + j]
-        out.append(zi)
-    return tuple(out)
+    zl = list(z)
+    levant_update(zl, np.asarray(f, dtype=float), _as_gain(L), dt, lambdas, method == "taylor",
+                  [None] * len(zl))
+    return tuple(zl)
+
+
+def _as_gain(L) -> np.ndarray:
+    # an array, also for a scalar L: L ** p is then numpy's power, as for the other entries
+    return np.asarray(L, dtype=float)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,9 @@ Levant's differentiator in chapter 3, x2_hat from the ESMO in chapter 4) or by t
 used in f2 appears fully in x5_hat (``df2/dx2 * delta``), see THESIS_NOTES.md chapter 3.
 
 Discretization: Euler (default, ``omega dt < 2``), RK4 (``< 2.785``) or exact ZOH, as the ESO
-(:mod:`hydrobs.estimation.discretization`; the known rate is held over the period).
+(:mod:`hydrobs.estimation.discretization`; the known rate is held over the period). The law is
+:func:`~hydrobs.estimation.discretization.chain_observer_update` with r = 2 (jitable: the
+compiled chapter-3 tick calls it per channel, :func:`matched_disturbance_step` with arrays).
 
 Symbols
 -------
