@@ -143,3 +143,66 @@ def test_jsonable():
     assert out["a"] == [0, 1, 2] and out["b"] == [1.5, "nan"] and out["3"] is True
     assert isinstance(out["c"], str)
     json.dumps(out, allow_nan=False)
+
+
+@pytest.mark.parametrize("compress", [True, False])
+def test_save_every_and_compress(tmp_path, res, compress):
+    """every=m keeps rows 0, m, 2m, ... of every sampled array, the final state whole; the
+    metadata records m and the format version; both file forms load."""
+    p = res.save(tmp_path / "dec", every=3, compress=compress)
+    back = SimResult.load(p)
+    assert back.every == 3 and res.every == 1
+    for f in ("t", "x", "u", "u_cmd"):
+        assert np.array_equal(getattr(back, f), getattr(res, f)[::3])
+    for g in ("y", "logs", "truth"):
+        for k, v in getattr(res, g).items():
+            assert np.array_equal(getattr(back, g)[k], v[::3])
+            assert getattr(back, g)[k].dtype == v.dtype
+    assert np.array_equal(back.x_final, res.x_final) and back.t_final == res.t_final
+    assert back.counters == json.loads(json.dumps(result_mod.jsonable(res.counters)))
+    with np.load(p) as z:
+        md = json.loads(bytes(z["__meta__"]).decode())
+    assert md["every"] == 3 and md["format_version"] == result_mod.FORMAT_VERSION
+    # saving a decimated result again composes the factors
+    again = SimResult.load(back.save(tmp_path / "dec2", every=2))
+    assert again.every == 6 and np.array_equal(again.t, res.t[::6])
+
+
+def test_compress_false_writes_a_plain_zip_and_bad_every(tmp_path, res):
+    import zipfile
+    small = res.save(tmp_path / "a", compress=True)
+    plain = res.save(tmp_path / "b", compress=False)
+    with zipfile.ZipFile(plain) as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_STORED}
+    with zipfile.ZipFile(small) as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ParameterError, match="every"):
+            res.save(tmp_path / "c", every=bad)
+    assert not (tmp_path / "c.npz").exists()
+
+
+def test_plant_rate_record_is_decimated_too(tmp_path):
+    r = simulate(Osc(), PD(), t_end=0.01, x0=[0.1, -0.2, 0.0, 0.0], record_plant_rate=True)
+    back = SimResult.load(r.save(tmp_path / "p", every=4))
+    assert np.array_equal(back.t_plant, r.t_plant[::4])
+    assert np.array_equal(back.x_plant, r.x_plant[::4])
+
+
+def test_loads_format_version_1(tmp_path, res):
+    """A file of format version 1 (no ``every``) loads with every == 1."""
+    p = res.save(tmp_path / "v1")
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    md = json.loads(bytes(arrays["__meta__"]).decode())
+    md["format_version"] = 1
+    del md["every"]
+    arrays["__meta__"] = np.frombuffer(json.dumps(md).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "old.npz", **arrays)
+    back = SimResult.load(tmp_path / "old.npz")
+    assert back.every == 1 and np.array_equal(back.x, res.x)
+    md["format_version"] = 99
+    arrays["__meta__"] = np.frombuffer(json.dumps(md).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "future.npz", **arrays)
+    with pytest.raises(ParameterError, match="format version"):
+        SimResult.load(tmp_path / "future.npz")

@@ -386,3 +386,41 @@ def test_float_path_wrong_length_is_a_shape_error():
             return (0.0, 0.0)
     with pytest.raises(ShapeError, match="deriv_floats returned 2"):
         simulate(Short(), Const(), t_end=0.01, x0=[0.0, 0.0, 0.0])
+
+
+def test_progress_callable_is_rate_limited_and_called_at_the_end(monkeypatch):
+    """A callable progress gets (t_sim, t_end), at most every 0.2 s of wall time (a fake clock
+    that each controller tick advances by 1 ms: 2 s of "wall time" in all) and once at the
+    end; it never changes the run."""
+    import hydrobs.sim.loop as loop_mod
+
+    class FakeTime:
+        now = 0.0
+
+        @classmethod
+        def perf_counter(cls):
+            return cls.now
+
+    class Slow(Const):
+        def step(self, t, y):
+            FakeTime.now += 1e-3
+            return super().step(t, y)
+
+    calls = []
+    monkeypatch.setattr(loop_mod, "time", FakeTime)
+    res = simulate(ForcedPendulum(), Slow(), t_end=2.0, x0=[1.0, 0.0],
+                   progress=lambda t, t_end: calls.append((FakeTime.now, t, t_end)))
+    monkeypatch.undo()
+    assert calls[-1][1:] == (2.0, 2.0)
+    walls = [c[0] for c in calls[:-1]]
+    assert 5 <= len(walls) <= 10 and all(b - a >= 0.2 for a, b in zip(walls, walls[1:]))
+    assert all(0.0 < c[1] < 2.0 for c in calls[:-1])
+    assert [c[1] for c in calls] == sorted(c[1] for c in calls)
+    ref = simulate(ForcedPendulum(), Const(), t_end=2.0, x0=[1.0, 0.0])
+    assert res.x.tobytes() == ref.x.tobytes()
+    # a stopped run reports its last time once
+    calls.clear()
+    with pytest.raises(SimulationDivergedError):
+        simulate(Blowup(), Const(), t_end=2.0, x0=[1.0, 0.0],
+                 progress=lambda t, t_end: calls.append((t, t_end)))
+    assert calls and 0.99 < calls[-1][0] < 1.01 and calls[-1][1] == 2.0

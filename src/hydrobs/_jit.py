@@ -37,7 +37,34 @@ def _numba():
     except ImportError:
         return None
     numba.config.CACHE_DIR = str(cache_dir())
+    _prune_cache()
     return numba
+
+
+#: how many source versions keep their compiled kernels on disk
+KEEP_VERSIONS = 4
+
+
+def _prune_cache() -> None:
+    """Remove the kernel folders of source versions unused for a day, beyond the newest
+    :data:`KEEP_VERSIONS` (every edit of the sources makes a new one); the current one is
+    always kept, and so is any folder another process may still be using today."""
+    import shutil
+    cur = cache_dir()
+    try:
+        cur.mkdir(parents=True, exist_ok=True)
+        os.utime(cur)
+        others = sorted((p for p in cur.parent.iterdir() if p.is_dir() and p != cur),
+                        key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        return
+    import time
+    for p in others[KEEP_VERSIONS - 1:]:
+        try:
+            if time.time() - p.stat().st_mtime > 86400.0:
+                shutil.rmtree(p, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def numba_available() -> bool:

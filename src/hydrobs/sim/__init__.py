@@ -1,17 +1,20 @@
-"""Simulation: the multi-rate sample-and-hold loop, results and metrics.
+"""Simulation: the multi-rate sample-and-hold loop, its integrators, results and metrics.
 
 ``simulate(plant, controller, t_end=..., x0=...)`` runs a :class:`Plant` under a sampled
-:class:`Controller` (RK4 plant steps, zero-order hold, see :mod:`hydrobs.sim.loop`) and returns
-a :class:`SimResult` (:mod:`hydrobs.sim.result`); :mod:`hydrobs.sim.metrics` computes the
-thesis-table statistics.
+:class:`Controller` (zero-order hold, see :mod:`hydrobs.sim.loop`) with a chosen integrator
+(:class:`RK4`, the default, or the error-controlled :class:`DormandPrince54`, see
+:mod:`hydrobs.sim.integrators`) and returns a :class:`SimResult` (:mod:`hydrobs.sim.result`);
+:mod:`hydrobs.sim.metrics` computes the thesis-table statistics.
 """
 
 from . import metrics
+from .integrators import RK4, DormandPrince54, Integrator
 from .interfaces import Controller, Plant
 from .loop import SimulationInterrupted, simulate
 from .metrics import error_metrics, first_crossing, metrics_table, overshoot, peak, time_to_band
 from .result import SimResult
 
 __all__ = ["Controller", "Plant", "SimResult", "SimulationInterrupted", "simulate", "metrics",
+           "Integrator", "RK4", "DormandPrince54",
            "error_metrics", "time_to_band", "peak", "overshoot", "first_crossing",
            "metrics_table"]

@@ -24,15 +24,18 @@ class Plant:
     """Base class of the "true" systems. Subclasses set the label tuples and implement
     :meth:`deriv` and :meth:`measure`; the other methods have working defaults.
 
-    Optional fast path: a plant may also define ``deriv_floats(t, x, u) -> sequence of floats``
-    (``x`` a list, ``u`` a tuple of Python floats; the same values as :meth:`deriv`). The
-    simulator then integrates on Python floats (bit-identical results, no array round trips);
-    on that path :meth:`post_step` and :meth:`check_state` receive the state as a list of
-    floats, so they must use index access only (see :mod:`hydrobs.sim.loop`).
+    Optional fast path: a plant may also define ``deriv_floats(t, x, u) -> tuple of floats``
+    (``x`` a tuple of Python floats, read-only, ``u`` the held input as a tuple of Python
+    floats; the same values as :meth:`deriv`; another sequence type is accepted and converted).
+    The simulator then integrates on Python floats without array round trips (bit-identical
+    results); on that path :meth:`post_step` and :meth:`check_state` receive the state as a
+    list of floats, so they must use index access or unpacking only (see
+    :mod:`hydrobs.sim.loop`).
 
     Optional flat truth: ``truth_layout`` (a tuple of ``(key, shape)`` pairs) with
     ``truth_flat(t, x, u) -> sequence of floats`` (the entries of :meth:`truth` raveled and
-    concatenated in layout order) lets the simulator record the truth of a tick as one row.
+    concatenated in layout order; ``x`` and ``u`` tuples of Python floats) lets the simulator
+    record the truth of a tick as one row.
 
     Attributes
     ----------
@@ -76,9 +79,10 @@ class Plant:
         return None
 
     def post_step(self, x: np.ndarray) -> int:
-        """Project the state after an integration step (for example clamp pressures to their
-        physical range) in place; return the number of entries clamped (counted). Default:
-        nothing."""
+        """Project the state after an accepted integration step (for example clamp pressures
+        to their physical range) in place; return the number of entries changed (counted as
+        ``clamped_entries``; 0 must mean that ``x`` was left unchanged, the simulator then
+        keeps its own copy). Default: nothing."""
         return 0
 
     def params(self) -> Mapping[str, object]:

@@ -2,72 +2,95 @@
 
 Semantics (written down exactly, as Drake's ``ZeroOrderHold`` does)
 ------------------------------------------------------------------
-* Time is an integer plant-step counter ``k``; ``t_k = k / f_plant`` with
+* Time is an integer plant-clock counter ``k``; ``t_k = k / f_plant`` with
   ``f_plant = 1 / dt_plant`` rounded to an integer when it is one (within 1e-9, as for the
   thesis's 1e-4 s), so ``t_k`` is the double nearest to the exact ``k * dt_plant`` and time
   never accumulates round-off (100 s at 1e-4 s ends at exactly ``t = 100.0``).
 * The controller period is ``dt_ctrl = r * dt_plant`` with an integer ``r`` (within 1e-9
-  relative, else :class:`ParameterError`). Controller tick ``i`` is plant step ``k = i r``.
+  relative, else :class:`ParameterError`). Controller tick ``i`` is clock count ``k = i r``.
 * At t = 0: ``y0 = plant.measure(0, x0)``, ``controller.reset(0, y0)``, then at every tick
   ``t_i`` (including t = 0): ``y = plant.measure(t_i, x)``; ``u_cmd, logs = controller.step(t_i,
   y)``; ``u, n = plant.saturate(u_cmd)`` (``n`` clipped entries are counted); the sample
   ``(t_i, x, u, u_cmd, y, logs, plant.truth(t_i, x, u))`` is recorded; then ``u`` is held
-  constant (zero-order hold) over the ``r`` plant steps to the next tick. The controller is not
-  called at ``t_end`` (a 100 s run at 1 kHz makes 100 000 calls, samples at 0 ... 99.999 s); the
-  state at ``t_end`` is ``result.x_final`` (``result.t_final == t_end``).
-* Plant step: classical fixed-step RK4 (4 ``deriv`` calls, stage times ``t_k``,
-  ``t_k + h/2``, ``t_k + h/2``, ``t_{k+1}``, input held). After each step the new state is
-  checked for NaN/inf (a fast dot-product test, confirmed entry by entry), then
-  ``plant.post_step(x)`` may clamp it in place (counted) and ``plant.check_state(t, x)`` may
-  report a physical divergence. Any bad value stops the run with
-  :class:`~hydrobs.errors.SimulationDivergedError` naming the time, the subsystem ("plant" or
-  "controller"), the index and label, and carrying the partial :class:`SimResult` (every sample
-  recorded before the failure; ``x_final`` = last good state). A non-finite controller output
-  is the same error with subsystem "controller" (the failing tick is not recorded).
+  constant (zero-order hold) while the integrator carries the state to the next tick. The
+  controller is not called at ``t_end`` (a 100 s run at 1 kHz makes 100 000 calls, samples at
+  0 ... 99.999 s); the state at ``t_end`` is ``result.x_final`` (``result.t_final == t_end``).
+* Plant integration (:mod:`hydrobs.sim.integrators`): by default classical fixed-step RK4 with
+  ``h = dt_plant`` (4 ``deriv`` calls per step, stage times ``t_k``, ``t_k + h/2``,
+  ``t_k + h/2``, ``t_{k+1}``); ``integrator=DormandPrince54(rtol, atol)`` chooses its steps
+  by error control within each hold interval, restarted at each tick, never stepping across
+  one (then ``dt_plant`` is only the clock's resolution). Either way no stage time leaves the
+  hold interval and the input is the held one.
+* After each accepted step the new state is checked for NaN/inf (a fast sum test, confirmed
+  entry by entry), then ``plant.post_step(x)`` may project it in place (clamped entries
+  counted) and ``plant.check_state(t, x)`` may report a physical divergence. Any bad value
+  stops the run with :class:`~hydrobs.errors.SimulationDivergedError` naming the time, the
+  subsystem ("plant" or "controller"), the index and label, and carrying the partial
+  :class:`SimResult` (every sample recorded before the failure; ``x_final`` / ``t_final`` = last
+  good state and its time). A non-finite controller output is the same error with subsystem
+  "controller" (the failing tick is not recorded).
 * Ctrl-C (KeyboardInterrupt) during the loop: by default (``on_interrupt="raise"``) a
   :class:`SimulationInterrupted` (a KeyboardInterrupt subclass, so a command-line run still
   stops) is raised carrying ``partial_result`` (status "interrupted"); with
   ``on_interrupt="return"`` that partial result is returned instead.
-* Deterministic: no randomness and no wall-clock dependence, so the same inputs give
-  bit-identical arrays (only ``counters["wall_time_s"]`` differs between runs).
+* Deterministic: no randomness and no wall-clock dependence of the numbers, so the same inputs
+  give bit-identical arrays (only ``counters["wall_time_s"]`` differs between runs; the
+  progress hook is called on wall-clock time but cannot change the run).
 
-Float path: a plant may also define ``deriv_floats(t, x, u) -> sequence of floats`` taking
-``x`` as a list and ``u`` as a tuple of Python floats (same values as ``deriv``). The loop then
-runs the same RK4 formulas on lists of floats, in the same operation order, so the results are
-bit-identical to the array path while skipping the array round trips that dominate a small
-state (8 entries). On this path ``post_step`` and ``check_state`` receive the state as a list
-of floats (index access; ``post_step`` assigns entries in place), so a plant with
-``deriv_floats`` must accept lists in its hooks.
+State, float path and array path (:mod:`hydrobs.sim.plant_calls`): the loop keeps the state as
+a tuple of Python floats. A plant may define ``deriv_floats(t, x, u) -> sequence of floats``
+(``x`` a tuple of floats, ``u`` the held input as a tuple of floats; same values as
+``deriv``); the loop then calls it directly (the float path). Otherwise (or with
+``use_floats=False``) it calls ``deriv(t, x, u)`` with an array made from the tuple and the
+held input as a read-only array (the array path). The integrators compute on the tuples with
+the same kernels on both paths, so the two give bit-identical results. ``post_step`` gets a
+mutable copy of the new state (a list on the float path, an array on the array path) that it
+may change in place, ``check_state`` that same object after it; ``measure`` and ``truth`` get
+the state as an array.
 
 Flat truth: a plant may also define ``truth_layout`` (a tuple of ``(key, shape)`` pairs) and
-``truth_flat(t, x, u) -> sequence of floats`` (``x`` a list, ``u`` a tuple of Python floats):
-the entries of ``truth(t, x, u)`` raveled and concatenated in layout order (same values). The
-loop then records the truth of a tick as one row of one array, instead of one write per key,
+``truth_flat(t, x, u) -> sequence of floats`` (``x``, ``u`` tuples of floats, on both paths):
+the entries of ``truth(t, x, u)`` raveled and concatenated in
+layout order (same values). The loop then records the truth of a tick as one row of one array
 and splits it into the ``truth`` dict of named arrays at the end; ``truth`` itself is not
 called.
 
-Speed: the inner loop makes 4 ``deriv`` calls and about 12 small array operations per plant
-step, with every attribute lookup hoisted; the hooks ``post_step`` / ``check_state`` are only
-called when the plant overrides them. Recording happens at the controller rate into arrays
-allocated once from the first sample.
+Progress: ``progress=True`` prints a line to stderr about every 5 % of the ticks and at the
+end; a callable ``progress(t_sim, t_end)`` is called at most every :data:`PROGRESS_INTERVAL_S`
+of wall time (the loop looks at the clock every few ticks, not at every one) and once when the
+run ends, however it ends.
+
+Structure: :func:`simulate` is a scheduler over the controller ticks; the pieces are helpers:
+the integrator's stepper (:mod:`~hydrobs.sim.integrators`), the
+:class:`~hydrobs.sim.recorder.Recorder` (arrays allocated once, one row per tick), the state
+checker and right-hand side (:mod:`~hydrobs.sim.plant_calls`), the input stage (shape and NaN
+checks, saturation count), the progress reporter and the result builder (result, divergence
+error, interruption). Per tick the loop writes the state into its row of the record (the array
+the plant's ``measure`` reads), buffers the input and flat-truth rows for block writes, and
+calls ``post_step`` / ``check_state`` only when the plant overrides them.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import sys
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError, ShapeError, SimulationDivergedError
+from .integrators import (Clock, Integrator, _Diverged, _StepsInterrupted,
+                          resolve_integrator)
 from .interfaces import Controller, Plant
+from .plant_calls import PlantRHS, StateChecker
+from .recorder import Recorder
 from .result import SimResult, jsonable, library_versions
 
 _REL_TOL = 1e-9
+#: shortest wall-clock interval [s] between two calls of a progress callable
+PROGRESS_INTERVAL_S = 0.2
 
 
 class SimulationInterrupted(KeyboardInterrupt):
@@ -79,14 +102,7 @@ class SimulationInterrupted(KeyboardInterrupt):
         self.partial_result = partial_result
 
 
-def _overrides(obj: Any, name: str) -> bool:
-    """True if ``obj`` defines ``name`` other than the do-nothing default of :class:`Plant`."""
-    meth = getattr(type(obj), name, None)
-    if meth is None:
-        return False
-    return meth is not getattr(Plant, name)
-
-
+# ------------------------------------------------------------------------ checks, clock
 def _integer_ratio(name: str, value: float, what: str, fix: str) -> int:
     n = round(value)
     if n < 1 or abs(value - n) > _REL_TOL * max(abs(value), 1.0):
@@ -94,163 +110,8 @@ def _integer_ratio(name: str, value: float, what: str, fix: str) -> int:
     return int(n)
 
 
-def _alloc(group: str, sample: Mapping[str, Any], n: int) -> dict[str, np.ndarray]:
-    if not isinstance(sample, Mapping):
-        raise ShapeError(f"{group} must be a dict of named arrays, got {type(sample).__name__}")
-    out = {}
-    for k, v in sample.items():
-        a = np.asarray(v)
-        if a.dtype.kind not in "biuf":
-            raise ShapeError(f"{group}[{k!r}] has dtype {a.dtype}; record only numbers or bools")
-        out[str(k)] = np.zeros((n,) + a.shape, dtype=bool if a.dtype.kind == "b" else float)
-    return out
-
-
-def _flat_layout(layout) -> tuple[list, int]:
-    """[(key, shape, offset, size)], total width of a ``truth_layout``."""
-    out, off = [], 0
-    try:
-        for key, shape in layout:
-            shape = (int(shape),) if np.ndim(shape) == 0 else tuple(int(n) for n in shape)
-            size = int(np.prod(shape)) if shape else 1
-            out.append((str(key), shape, off, size))
-            off += size
-    except (TypeError, ValueError):
-        raise ShapeError(f"plant.truth_layout must be a tuple of (key, shape) pairs, got "
-                         f"{layout!r}") from None
-    return out, off
-
-
-def _record(group: str, store: dict[str, np.ndarray], sample: Mapping[str, Any], i: int,
-            t: float) -> None:
-    if len(sample) != len(store):
-        raise ShapeError(f"{group} at t = {t:g} s has keys {sorted(sample)}, but the first sample "
-                         f"had {sorted(store)}; return the same keys at every call")
-    for k, arr in store.items():
-        arr[i] = sample[k]
-
-
-class _StepsInterrupted(KeyboardInterrupt):
-    """Ctrl-C inside the float path's plant steps, with the last completed step."""
-
-    def __init__(self, xl, k_done, n_cl):
-        super().__init__()
-        self.xl, self.k_done, self.n_cl = xl, k_done, n_cl
-
-
-@functools.lru_cache(maxsize=None)
-def _float_advancer(nx: int):
-    """The float path's plant-step loop for an ``nx``-entry state, with the RK4 arithmetic
-    written out entry by entry (generated once per state size, like ``collections.namedtuple``
-    does), which halves the loop's own cost against list comprehensions. Each entry uses the
-    operation order of the array path (``x + h2 * k1``; ``x + h6 * (k1 + k4) + h3 * (k2 +
-    k3)``), so both paths give bit-identical states.
-
-    ``advance(f, xl, ul, k, k_end, rate, h, h2, h3, h6, post, check, XP)`` integrates steps
-    ``k .. k_end - 1`` and returns ``(xl, k_done, n_clamped, bad)``; ``bad`` is None or
-    ``(t, index, what)`` for the first bad step (``xl``, ``k_done``: the last good state).
-    """
-    X = [f"x{j}" for j in range(nx)]
-
-    def row(fmt):
-        return ", ".join(fmt.format(j=j) for j in range(nx))
-
-    src = f"""
-def advance(f, xl, ul, k, k_end, rate, h, h2, h3, h6, post, check, XP):
-    isf = _isfinite
-    n_cl = 0
-    k_done = k
-    {", ".join(X)}, = xl
-    tn = k / rate
-    try:
-        while k < k_end:
-            tk = tn                 # = k / rate
-            tm = (k + 0.5) / rate
-            k += 1
-            tn = k / rate
-            {row("a{j}")}, = f(tk, xl, ul)
-            {row("b{j}")}, = f(tm, [{row("x{j} + h2 * a{j}")}], ul)
-            {row("c{j}")}, = f(tm, [{row("x{j} + h2 * b{j}")}], ul)
-            {row("d{j}")}, = f(tn, [{row("x{j} + h * c{j}")}], ul)
-            xn = [{row("x{j} + h6 * (a{j} + d{j}) + h3 * (b{j} + c{j})")}]
-            if not isf(sum(xn)):
-                bad = [j for j, a in enumerate(xn) if not isf(a)]
-                if bad:
-                    return xl, k_done, n_cl, (tn, bad[0],
-                                              f"state became non-finite (value {{xn[bad[0]]}})")
-            if post is not None:
-                n_cl += post(xn)
-            if check is not None:
-                r = check(tn, xn)
-                if r is not None:
-                    return xl, k_done, n_cl, (tn, int(r[0]), f"state diverged ({{r[1]}})")
-            xl = xn
-            k_done = k
-            {", ".join(X)}, = xl
-            if XP is not None:
-                XP[k] = xl
-    except KeyboardInterrupt:
-        raise _StepsInterrupted(xl, k_done, n_cl) from None
-    return xl, k_done, n_cl, None
-"""
-    ns = {"_isfinite": math.isfinite, "_StepsInterrupted": _StepsInterrupted}
-    exec(compile(src, f"<hydrobs.sim.loop float RK4, nx={nx}>", "exec"), ns)
-    return ns["advance"]
-
-
-def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
-             dt_plant: float = 1e-4, dt_ctrl: float = 1e-3, progress: bool = False,
-             name: str = "", record_plant_rate: bool = False,
-             meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise",
-             use_floats: bool = True) -> SimResult:
-    """Run ``plant`` under ``controller`` from ``x0`` over [0, ``t_end``] (semantics in the
-    module docstring).
-
-    Parameters
-    ----------
-    plant : Plant
-        The continuous "true" system (``deriv``, ``measure``, optional hooks).
-    controller : Controller
-        Sampled controller; its ``dt`` must equal ``dt_ctrl``.
-    t_end : float
-        Horizon [s]; a whole number of plant steps.
-    x0 : array_like, shape (plant.nx,)
-        Initial true state.
-    dt_plant : float
-        Plant RK4 step [s] (thesis: 1e-4 s).
-    dt_ctrl : float
-        Controller period [s] (thesis: 1e-3 s); an integer multiple of ``dt_plant``.
-    progress : bool
-        Print a progress line to stderr about every 5 %.
-    name : str
-        Run name (recorded; used in progress lines and file names by the scenarios).
-    record_plant_rate : bool
-        Also record the state after every plant step (``result.t_plant``, ``result.x_plant``).
-    meta : dict, optional
-        Free-form JSON-able scenario data stored in ``result.meta`` (``"robot"`` is filled from
-        ``plant.params()["robot"]`` when absent).
-    on_interrupt : {"raise", "return"}
-        What Ctrl-C does: raise :class:`SimulationInterrupted` (default) or return the partial
-        result.
-
-    use_floats : bool
-        Use the plant's ``deriv_floats`` when it has one (the float path, see the module
-        docstring); False forces the array path (same numbers, bit for bit).
-
-    Returns
-    -------
-    SimResult
-        Status "completed" (or "interrupted" with ``on_interrupt="return"``).
-
-    Raises
-    ------
-    ParameterError
-        Bad step sizes, horizon, rate ratio or controller period (before any integration).
-    SimulationDivergedError
-        Non-finite/diverging plant state or non-finite controller output, with the partial
-        result.
-    """
-    # ------------------------------------------------------------------ checks (before running)
+def _labels(plant, controller, on_interrupt: str) -> tuple[list[str], list[str]]:
+    """The state and input labels, after checking the two parts' methods."""
     for attr in ("deriv", "measure", "state_labels", "input_labels"):
         if not hasattr(plant, attr):
             raise ParameterError(f"plant {type(plant).__name__} has no {attr!r}; derive it "
@@ -262,12 +123,13 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     if on_interrupt not in ("raise", "return"):
         raise ParameterError(f"on_interrupt = {on_interrupt!r}; use 'raise' or 'return'")
     x_labels = [str(s) for s in plant.state_labels]
-    u_labels = [str(s) for s in plant.input_labels]
-    nx, nu = len(x_labels), len(u_labels)
-    if nx == 0:
+    if not x_labels:
         raise ParameterError(f"plant {type(plant).__name__} has no state_labels; give one label "
                              "per state entry")
-    x = as_vector("x0", x0, nx).copy()
+    return x_labels, [str(s) for s in plant.input_labels]
+
+
+def _clock(dt_plant: float, dt_ctrl: float, t_end: float, controller) -> Clock:
     h = check_positive("dt_plant", dt_plant, "s", "The thesis uses 1e-4 s.")
     dt_c = check_positive("dt_ctrl", dt_ctrl, "s", "The thesis uses 1e-3 s.")
     t_end = check_positive("t_end", t_end, "s")
@@ -287,205 +149,287 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     rate = 1.0 / h
     if abs(rate - round(rate)) <= _REL_TOL * rate:
         rate = float(round(rate))
-    n_ticks = -(-n_steps // ratio)
+    return Clock(rate=rate, dt_plant=h, dt_ctrl=dt_c, ratio=ratio, n_steps=n_steps,
+                 n_ticks=-(-n_steps // ratio), t_end=t_end)
 
-    # ------------------------------------------------------------------ storage
-    T = np.empty(n_ticks)
-    X = np.empty((n_ticks, nx))
-    U = np.empty((n_ticks, nu))
-    UC = np.empty((n_ticks, nu))
-    XP = np.empty((n_steps + 1, nx)) if record_plant_rate else None
-    if XP is not None:
-        XP[0] = x
-    ys = logs_s = truth_s = None
-    truth_flat = getattr(plant, "truth_flat", None) if hasattr(plant, "truth") else None
-    TR = None
-    if truth_flat is not None:
-        tr_layout, tr_width = _flat_layout(getattr(plant, "truth_layout", None) or ())
-        TR = np.empty((n_ticks, tr_width))
-    counters: dict[str, Any] = {"plant_steps": 0, "controller_calls": 0, "saturated_ticks": 0,
-                                "saturated_entries": 0, "clamped_entries": 0}
-    p_params = dict(plant.params()) if hasattr(plant, "params") else {}
-    c_params = dict(controller.params()) if hasattr(controller, "params") else {}
-    params = {"plant": jsonable(p_params), "controller": jsonable(c_params),
-              "plant_type": f"{type(plant).__module__}.{type(plant).__qualname__}",
-              "controller_type": f"{type(controller).__module__}.{type(controller).__qualname__}",
-              "rates": {"dt_plant": h, "dt_ctrl": dt_c, "t_end": t_end, "ratio": ratio,
-                        "integrator": "RK4 (classical, fixed step)", "hold": "zero-order"},
-              "x0": x.tolist()}
-    meta_d = dict(jsonable(dict(meta or {})))
-    if "robot" not in meta_d and p_params.get("robot") is not None:
-        meta_d["robot"] = jsonable(p_params["robot"])
-    wall0 = time.perf_counter()
 
-    def build(status: str, message: str, n: int, k_last: int, x_last: np.ndarray) -> SimResult:
-        counters["plant_steps"] = k_last
-        counters["wall_time_s"] = time.perf_counter() - wall0
+# ------------------------------------------------------------------------ per-tick helpers
+class _Inputs:
+    """Controller output -> ``(u_cmd, uc_row, u, uh, u_row)``: the command as a float array
+    (shape and NaN checked) and as a list of floats, the saturated held input as an array
+    (a read-only copy when the plant receives it as an array: array path, or ``truth`` as a
+    dict), the same in the form the plant's right-hand side takes, and as a tuple of floats
+    (recorded, and given to ``truth_flat``); saturations counted."""
+
+    def __init__(self, plant, u_labels: list[str], floats: bool, truth_dict: bool) -> None:
+        self.saturate = plant.saturate if hasattr(plant, "saturate") else None
+        self.labels = u_labels
+        self.shape = (len(u_labels),)
+        self.floats = floats
+        self.read_only = not floats or truth_dict
+        self.ticks = self.entries = 0
+
+    def __call__(self, t: float, u_cmd):
+        u_cmd = np.asarray(u_cmd, dtype=float)
+        if u_cmd.shape != self.shape:
+            raise ShapeError(f"controller.step returned an input of shape {u_cmd.shape} at "
+                             f"t = {t:g} s; the plant takes shape ({len(self.labels)},) "
+                             f"({', '.join(self.labels)})")
+        uc_row = u_cmd.tolist()
+        if not math.isfinite(sum(uc_row)):      # a finite sum: all finite
+            bad = np.flatnonzero(~np.isfinite(u_cmd))
+            if bad.size:
+                raise _Diverged(t, "controller", int(bad[0]),
+                                f"output became non-finite (u_cmd = {uc_row})")
+        if self.saturate is not None:
+            u, n_clip = self.saturate(u_cmd)
+            if n_clip:
+                self.ticks += 1
+                self.entries += int(n_clip)
+            if self.read_only:
+                u = np.array(u, dtype=float)
+                u.flags.writeable = False      # the held input: the plant must not change it
+            elif type(u) is not np.ndarray or u.dtype != np.float64:
+                u = np.asarray(u, dtype=float)
+            u_row = u.tolist()
+        else:
+            u_row = uc_row
+            if self.read_only:
+                u = u_cmd.copy()
+                u.flags.writeable = False
+            else:
+                u = u_cmd
+        u_row = tuple(u_row)
+        return u_cmd, uc_row, u, u_row if self.floats else u, u_row
+
+
+class _Progress:
+    """``progress=True``: a line on stderr about every 5 % of the ticks and at the end;
+    ``progress=callable``: ``progress(t_sim, t_end)`` at most every
+    :data:`PROGRESS_INTERVAL_S` of wall time and once at the end. ``next`` is the tick at which
+    the loop next calls :meth:`update`."""
+
+    def __init__(self, progress, clock: Clock, t_end: float, label: str, wall0: float) -> None:
+        self.cb = progress if callable(progress) else None
+        self.printing = bool(progress) and self.cb is None
+        self.t_end, self.label, self.wall0 = t_end, label, wall0
+        self.n = clock.n_ticks
+        self.every = max(1, self.n // 20)
+        self.stride = 1
+        self.last_call = wall0
+        self.next = self.every if self.printing else (1 if self.cb else self.n + 1)
+
+    def update(self, i: int, t: float) -> int:
+        now = time.perf_counter()
+        if self.printing:
+            wall = now - self.wall0
+            print(f"{self.label}: {100.0 * i / self.n:5.1f} %  t = {t:.3f} / {self.t_end:g} s  "
+                  f"({wall:.1f} s wall, {t / wall:.2f}x real time)", file=sys.stderr, flush=True)
+            return i + self.every
+        if now - self.last_call >= PROGRESS_INTERVAL_S:
+            self.cb(t, self.t_end)
+            self.last_call = now
+        # look at the clock again after about a tenth of the interval
+        rate = i / max(now - self.wall0, 1e-9)
+        self.stride = max(1, min(int(0.1 * PROGRESS_INTERVAL_S * rate), 100_000))
+        return i + self.stride
+
+    def finish(self, t: float, completed: bool) -> None:
+        if self.cb is not None:
+            self.cb(t, self.t_end)
+        elif self.printing and completed:
+            wall = time.perf_counter() - self.wall0
+            print(f"{self.label}: 100.0 %  t = {self.t_end:g} s  ({wall:.1f} s wall, "
+                  f"{self.t_end / wall:.2f}x real time)", file=sys.stderr, flush=True)
+
+
+class _Results:
+    """Builds the :class:`SimResult` of a run (any status) and its divergence error."""
+
+    def __init__(self, plant, controller, clock: Clock, integ: Integrator, labels: dict,
+                 x0: list, name: str, meta, rec: Recorder, stepper, checker: StateChecker,
+                 inputs: _Inputs, wall0: float) -> None:
+        self.clock, self.integ, self.labels, self.name = clock, integ, labels, name
+        self.rec, self.stepper, self.checker, self.inputs, self.wall0 = (rec, stepper, checker,
+                                                                         inputs, wall0)
+        p_params = dict(plant.params()) if hasattr(plant, "params") else {}
+        c_params = dict(controller.params()) if hasattr(controller, "params") else {}
+        self.params = {
+            "plant": jsonable(p_params), "controller": jsonable(c_params),
+            "plant_type": f"{type(plant).__module__}.{type(plant).__qualname__}",
+            "controller_type": f"{type(controller).__module__}.{type(controller).__qualname__}",
+            "rates": {"dt_plant": clock.dt_plant, "dt_ctrl": clock.dt_ctrl,
+                      "t_end": clock.t_end, "ratio": clock.ratio,
+                      "integrator": jsonable(integ.describe()), "hold": "zero-order"},
+            "x0": list(x0)}
+        self.meta = dict(jsonable(dict(meta or {})))
+        if "robot" not in self.meta and p_params.get("robot") is not None:
+            self.meta["robot"] = jsonable(p_params["robot"])
+
+    def counters(self, n_calls: int) -> dict[str, Any]:
+        st = self.stepper.stats()
+        c = {"plant_steps": st["steps"], "controller_calls": n_calls,
+             "saturated_ticks": self.inputs.ticks, "saturated_entries": self.inputs.entries,
+             "clamped_entries": self.checker.clamped, "integrator": self.integ.name,
+             "integrator_settings": jsonable(self.integ.settings())}
+        c.update({f"integrator_{k}": v for k, v in st.items()})
+        c["wall_time_s"] = time.perf_counter() - self.wall0
+        return c
+
+    def result(self, status: str, message: str, n: int, n_calls: int, t_final: float,
+               x_final) -> SimResult:
+        clock = self.clock
+        n_plant = self.stepper.stats()["steps"] if self.rec.XP is not None else None
+        a = self.rec.arrays(n, n_plant)
         return SimResult(
-            t=T[:n].copy(), x=X[:n].copy(), u=U[:n].copy(), u_cmd=UC[:n].copy(),
-            y={k: v[:n].copy() for k, v in (ys or {}).items()},
-            logs={k: v[:n].copy() for k, v in (logs_s or {}).items()},
-            truth=({k: v[:n].copy() for k, v in (truth_s or {}).items()} if TR is None else
-                   {k: TR[:n, off:off + size].reshape((n,) + shape).copy()
-                    for k, shape, off, size in tr_layout}),
-            labels={"x": x_labels, "u": u_labels}, status=status, message=message,
-            counters=dict(counters), params=params, versions=library_versions(), meta=meta_d,
-            name=name, t_final=k_last / rate, x_final=np.array(x_last),
-            t_plant=(np.arange(k_last + 1) / rate) if XP is not None else None,
-            x_plant=XP[:k_last + 1].copy() if XP is not None else None)
+            t=np.arange(n) * clock.ratio / clock.rate, x=a["x"], u=a["u"], u_cmd=a["u_cmd"],
+            y=a["y"], logs=a["logs"], truth=a["truth"], labels=self.labels, status=status,
+            message=message, counters=self.counters(n_calls), params=self.params,
+            versions=library_versions(), meta=self.meta, name=self.name, t_final=t_final,
+            x_final=np.array(x_final, dtype=float),
+            t_plant=np.arange(n_plant + 1) / clock.rate if n_plant is not None else None,
+            x_plant=a["x_plant"])
 
-    def diverged(t: float, subsystem: str, index: int, what: str, n_rec: int, k_last: int,
-                 x_last: np.ndarray) -> SimulationDivergedError:
-        label = (x_labels if subsystem == "plant" else u_labels)[index]
-        var = "x" if subsystem == "plant" else "u_cmd"
-        msg = (f"{subsystem} {what} at t = {t:.6g} s: {var}[{index}] ({label}); the run stopped "
-               f"and err.partial_result holds the {n_rec} samples recorded before. "
+    def diverged(self, d: _Diverged, n: int, n_calls: int, x, t: float
+                 ) -> SimulationDivergedError:
+        label = self.labels["x" if d.subsystem == "plant" else "u"][d.index]
+        var = "x" if d.subsystem == "plant" else "u_cmd"
+        msg = (f"{d.subsystem} {d.what} at t = {d.t:.6g} s: {var}[{d.index}] ({label}); the run "
+               f"stopped and err.partial_result holds the {n} samples recorded before. "
                + ("Check the gains and the plant parameters, or reduce dt_plant."
-                  if subsystem == "plant" else "Check the controller's gains and inputs."))
-        return SimulationDivergedError(msg, time=t, subsystem=subsystem, index=index,
-                                       partial_result=build("diverged", msg, n_rec, k_last, x_last))
+                  if d.subsystem == "plant" else "Check the controller's gains and inputs."))
+        x_last, t_last = (x, t) if d.x_last is None else (d.x_last, d.t_last)
+        part = self.result("diverged", msg, n, n_calls, t_last, x_last)
+        return SimulationDivergedError(msg, time=d.t, subsystem=d.subsystem, index=d.index,
+                                       partial_result=part)
 
-    deriv = plant.deriv
-    fast = getattr(plant, "deriv_floats", None) if use_floats else None
-    advance = _float_advancer(nx) if fast is not None else None
-    measure = plant.measure
-    saturate = plant.saturate if hasattr(plant, "saturate") else None
-    truth = plant.truth if hasattr(plant, "truth") else None
-    post = plant.post_step if _overrides(plant, "post_step") else None
-    check = plant.check_state if _overrides(plant, "check_state") else None
-    isfinite = math.isfinite
-    h2, h3, h6 = 0.5 * h, h / 3.0, h / 6.0
-    report_every = max(1, n_ticks // 20) if progress else n_ticks + 1
-    label = name or type(plant).__name__
 
-    n_rec = k_done = 0
-    xl = None            # the state as a list of floats inside a tick on the float path
-    x_fl = None          # the state at the tick as a list of floats, when known
+# ------------------------------------------------------------------------ the scheduler
+def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
+             dt_plant: float = 1e-4, dt_ctrl: float = 1e-3,
+             integrator: Integrator | None = None,
+             progress: bool | Callable[[float, float], Any] = False,
+             name: str = "", record_plant_rate: bool = False,
+             meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise",
+             use_floats: bool = True) -> SimResult:
+    """Run ``plant`` under ``controller`` from ``x0`` over [0, ``t_end``] (semantics in the
+    module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+        The continuous "true" system (``deriv``, ``measure``, optional hooks).
+    controller : Controller
+        Sampled controller; its ``dt`` must equal ``dt_ctrl``.
+    t_end : float
+        Horizon [s]; a whole number of ``dt_plant``.
+    x0 : array_like, shape (plant.nx,)
+        Initial true state.
+    dt_plant : float
+        Plant clock period [s] (thesis: 1e-4 s): the RK4 step; with an adaptive integrator
+        only the resolution of the clock (the tick times and ``t_end`` are multiples of it).
+    dt_ctrl : float
+        Controller period [s] (thesis: 1e-3 s); an integer multiple of ``dt_plant``; the hold
+        interval.
+    integrator : Integrator, optional
+        :class:`~hydrobs.sim.integrators.RK4` (None: ``RK4(dt_plant)``, the thesis's) or
+        :class:`~hydrobs.sim.integrators.DormandPrince54` (error-controlled).
+    progress : bool or callable
+        True: print a progress line to stderr about every 5 % of the run. A callable
+        ``progress(t_sim, t_end)`` is called at most every 0.2 s of wall time and once at the
+        end (also when the run stops early), e.g. to update one line per job.
+    name : str
+        Run name (recorded; used in progress lines and file names by the scenarios).
+    record_plant_rate : bool
+        Also record the state after every plant step (``result.t_plant``, ``result.x_plant``);
+        fixed-step integrators only.
+    meta : dict, optional
+        Free-form JSON-able scenario data stored in ``result.meta`` (``"robot"`` is filled from
+        ``plant.params()["robot"]`` when absent).
+    on_interrupt : {"raise", "return"}
+        What Ctrl-C does: raise :class:`SimulationInterrupted` (default) or return the partial
+        result.
+    use_floats : bool
+        Use the plant's ``deriv_floats`` when it has one (the float path, see the module
+        docstring); False forces the array path (same numbers, bit for bit).
+
+    Returns
+    -------
+    SimResult
+        Status "completed" (or "interrupted" with ``on_interrupt="return"``); ``counters``
+        hold the plant steps, controller calls, saturated and clamped entries and the
+        integrator's name, settings and statistics (``integrator_steps``,
+        ``integrator_rejected_steps``, ``integrator_deriv_calls``, ...).
+
+    Raises
+    ------
+    ParameterError
+        Bad step sizes, horizon, rate ratio, controller period or integrator (before any
+        integration).
+    SimulationDivergedError
+        Non-finite/diverging plant state or non-finite controller output, with the partial
+        result.
+    """
+    x_labels, u_labels = _labels(plant, controller, on_interrupt)
+    x = tuple(as_vector("x0", x0, len(x_labels)).tolist())
+    clock = _clock(dt_plant, dt_ctrl, t_end, controller)
+    integ = resolve_integrator(integrator).for_clock(clock, record_plant_rate=record_plant_rate)
+    rhs = PlantRHS(plant, x_labels, use_floats)
+    checker = StateChecker(plant, rhs.floats)
+    has_truth = hasattr(plant, "truth")
+    truth_flat = getattr(plant, "truth_flat", None) if has_truth else None
+    rec = Recorder(clock.n_ticks, len(x_labels), len(u_labels),
+                   truth=plant.truth if has_truth else None, truth_flat=truth_flat,
+                   truth_layout=getattr(plant, "truth_layout", None) or (),
+                   n_plant=clock.n_steps if record_plant_rate else None)
+    if rec.XP is not None:
+        rec.XP[0] = x
+    stepper = integ.stepper(rhs, checker, clock, rec.XP)
+    inputs = _Inputs(plant, u_labels, rhs.floats, has_truth and truth_flat is None)
+    wall0 = time.perf_counter()
+    out = _Results(plant, controller, clock, integ, {"x": x_labels, "u": u_labels}, list(x),
+                   name, meta, rec, stepper, checker, inputs, wall0)
+    prog = _Progress(progress, clock, clock.t_end, name or type(plant).__name__, wall0)
+
+    measure, step, advance, X = plant.measure, controller.step, stepper.advance, rec.X
+    rate, ratio, n_steps = clock.rate, clock.ratio, clock.n_steps
+    next_report = prog.next
+    n_rec = n_calls = 0
+    t = 0.0
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            y = measure(0.0, x)
+            y = measure(0.0, np.array(x))
             controller.reset(0.0, y)
-            for i in range(n_ticks):
+            for i in range(clock.n_ticks):
                 k0 = i * ratio
                 t = k0 / rate
+                X[i] = x                   # the state at the tick, recorded and measured
+                xa = X[i]
                 if i:
-                    y = measure(t, x)
-                u_cmd, logs = controller.step(t, y)
-                counters["controller_calls"] += 1
-                u_cmd = np.asarray(u_cmd, dtype=float)
-                if u_cmd.shape != (nu,):
-                    raise ShapeError(f"controller.step returned an input of shape {u_cmd.shape} "
-                                     f"at t = {t:g} s; the plant takes shape ({nu},) "
-                                     f"({', '.join(u_labels)})")
-                if not isfinite(sum(u_cmd.tolist())):      # a finite sum: all finite
-                    bad = np.flatnonzero(~np.isfinite(u_cmd))
-                    if bad.size:
-                        raise diverged(t, "controller", int(bad[0]),
-                                       f"output became non-finite (u_cmd = {u_cmd.tolist()})",
-                                       n_rec, k_done, x)
-                if saturate is not None:
-                    u, n_clip = saturate(u_cmd)
-                    u = np.array(u, dtype=float)
-                else:
-                    u, n_clip = u_cmd.copy(), 0
-                if n_clip:
-                    counters["saturated_ticks"] += 1
-                    counters["saturated_entries"] += int(n_clip)
-                u.flags.writeable = False      # the held input: the plant must not change it
-                ul = tuple(u.tolist())
-                if TR is not None:
-                    if x_fl is None:
-                        x_fl = x.tolist()
-                    tr = truth_flat(t, x_fl, ul)
-                    if len(tr) != tr_width:
-                        raise ShapeError(f"plant.truth_flat returned {len(tr)} values at t = "
-                                         f"{t:g} s; plant.truth_layout has {tr_width}")
-                    TR[i] = tr
-                else:
-                    tr = truth(t, x, u) if truth is not None else {}
-                if i == 0:
-                    ys = _alloc("plant.measure()", y, n_ticks)
-                    logs_s = _alloc("controller logs", logs, n_ticks)
-                    if TR is None:
-                        truth_s = _alloc("plant.truth()", tr, n_ticks)
-                T[i] = t
-                X[i] = x
-                U[i] = u
-                UC[i] = u_cmd
-                _record("plant.measure()", ys, y, i, t)
-                _record("controller logs", logs_s, logs, i, t)
-                if TR is None:
-                    _record("plant.truth()", truth_s, tr, i, t)
+                    y = measure(t, xa)
+                u_cmd, logs = step(t, y)
+                n_calls += 1
+                u_cmd, uc_row, u, uh, u_row = inputs(t, u_cmd)
+                rec.record(i, t, x, xa, u, u_row, uc_row, y, logs)
                 n_rec = i + 1
-                if progress and (i % report_every == 0) and i:
-                    wall = time.perf_counter() - wall0
-                    print(f"{label}: {100.0 * i / n_ticks:5.1f} %  t = {t:.3f} / {t_end:g} s  "
-                          f"({wall:.1f} s wall, {t / wall:.2f}x real time)", file=sys.stderr,
-                          flush=True)
-
-                # ---------------------------------------------- plant steps, input held
-                k_end = min(k0 + ratio, n_steps)
-                k = k0
-                if fast is None:
-                    while k < k_end:
-                        tk = k / rate
-                        tm = (k + 0.5) / rate
-                        k += 1
-                        tn = k / rate
-                        k1 = deriv(tk, x, u)
-                        k2 = deriv(tm, x + h2 * k1, u)
-                        k3 = deriv(tm, x + h2 * k2, u)
-                        k4 = deriv(tn, x + h * k3, u)
-                        xn = x + h6 * (k1 + k4) + h3 * (k2 + k3)
-                        if not isfinite(xn @ xn):
-                            bad = np.flatnonzero(~np.isfinite(xn))
-                            if bad.size:
-                                raise diverged(tn, "plant", int(bad[0]),
-                                               f"state became non-finite (value {xn[bad[0]]})",
-                                               n_rec, k_done, x)
-                        if post is not None:
-                            n_cl = post(xn)
-                            if n_cl:
-                                counters["clamped_entries"] += int(n_cl)
-                        if check is not None:
-                            r = check(tn, xn)
-                            if r is not None:
-                                raise diverged(tn, "plant", int(r[0]), f"state diverged ({r[1]})",
-                                               n_rec, k_done, x)
-                        x = xn
-                        k_done = k
-                        if XP is not None:
-                            XP[k] = x
-                    x_fl = None
-                else:
-                    xl = x.tolist() if x_fl is None else x_fl
-                    if i == 0:
-                        n_out = len(fast(t, xl, ul))
-                        if n_out != nx:
-                            raise ShapeError(f"plant.deriv_floats returned {n_out} values; the "
-                                             f"state has {nx} ({', '.join(x_labels)})")
-                    xl, k_done, n_cl, bad = advance(fast, xl, ul, k, k_end, rate,
-                                                    h, h2, h3, h6, post, check, XP)
-                    if n_cl:
-                        counters["clamped_entries"] += int(n_cl)
-                    if bad is not None:
-                        raise diverged(bad[0], "plant", bad[1], bad[2], n_rec, k_done,
-                                       np.array(xl))
-                    x = np.array(xl)
-                    x_fl = xl
-                    xl = None
+                if i >= next_report:
+                    next_report = prog.update(i, t)
+                k1 = k0 + ratio
+                x = advance(x, uh, k0, k1 if k1 < n_steps else n_steps)
+    except _Diverged as d:
+        err = out.diverged(d, n_rec, n_calls, x, t)
+        prog.finish(err.partial_result.t_final, completed=False)
+        raise err from None
     except KeyboardInterrupt as exc:
-        if isinstance(exc, _StepsInterrupted):       # inside the float path's steps
-            xl, k_done = exc.xl, exc.k_done
-            counters["clamped_entries"] += exc.n_cl
-        msg = f"interrupted at t = {k_done / rate:.6g} s after {n_rec} samples"
-        res = build("interrupted", msg, n_rec, k_done, x if xl is None else np.array(xl))
+        if isinstance(exc, _StepsInterrupted):       # inside the integrator's steps
+            x, t = exc.x_last, exc.t_last
+        msg = f"interrupted at t = {t:.6g} s after {n_rec} samples"
+        res = out.result("interrupted", msg, n_rec, n_calls, t, x)
+        prog.finish(t, completed=False)
         if on_interrupt == "return":
-            print(f"{label}: {msg}", file=sys.stderr, flush=True)
+            print(f"{prog.label}: {msg}", file=sys.stderr, flush=True)
             return res
         raise SimulationInterrupted(msg, res) from None
-    if progress:
-        wall = time.perf_counter() - wall0
-        print(f"{label}: 100.0 %  t = {t_end:g} s  ({wall:.1f} s wall, "
-              f"{t_end / wall:.2f}x real time)", file=sys.stderr, flush=True)
-    return build("completed", "", n_rec, k_done, x)
+    t_final = n_steps / rate
+    prog.finish(t_final, completed=True)
+    return out.result("completed", "", n_rec, n_calls, t_final, x)

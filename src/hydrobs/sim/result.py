@@ -20,21 +20,29 @@ truth      {name: (N, ..)}  true internal signals (``plant.truth``), never seen 
 
 Beside them: ``name``, ``labels`` ({"x": [...], "u": [...]}), ``status`` ("completed",
 "diverged", "interrupted"), ``message``, ``counters`` (plant steps, controller calls,
-saturated and clamped entries), ``params`` ({"plant": ..., "controller": ..., "rates": ...}),
+saturated and clamped entries, the integrator's name, settings and step statistics),
+``params`` ({"plant": ..., "controller": ..., "rates": {..., "integrator": {...}}}),
 ``versions`` (hydrobs, numpy, python, pinocchio when loaded), ``meta`` (free-form JSON:
 scenario data a viewer or report needs, e.g. ``{"robot": "hyq_leg", "wall_x": 0.2}``),
 ``t_final`` / ``x_final`` (time and state at the end of the integration; for a diverged run the
-last finite state) and, when recorded at the plant rate, ``t_plant`` / ``x_plant``.
+last finite state), when recorded at the plant rate, ``t_plant`` / ``x_plant``, and ``every``
+(1 for a run; m for a result loaded from a file saved with ``every=m``: the rows are every m-th
+sample).
 
 File format
 -----------
-:meth:`SimResult.save` writes ONE ``.npz`` file (numpy's zip of ``.npy`` arrays, no pickles):
-arrays under the keys ``t``, ``x``, ``u``, ``u_cmd``, ``x_final``, ``t_plant``, ``x_plant`` and
-``y/<name>``, ``logs/<name>``, ``truth/<name>``; every non-array field as one UTF-8 JSON document
-stored as a uint8 array under ``__meta__``. The file is written to a temporary file in the same
-directory and moved over the final name with :func:`os.replace`, so a crash mid-write never
-leaves a truncated file under the final name. :meth:`SimResult.load` reads it back with
-``allow_pickle=False``.
+:meth:`SimResult.save` writes ONE ``.npz`` file (numpy's zip of ``.npy`` arrays, no pickles;
+deflate-compressed by default, ``compress=False`` for a plain zip): arrays under the keys
+``t``, ``x``, ``u``, ``u_cmd``, ``x_final``, ``t_plant``, ``x_plant`` and ``y/<name>``,
+``logs/<name>``, ``truth/<name>``; every non-array field as one UTF-8 JSON document stored as a
+uint8 array under ``__meta__`` (with ``format``, ``format_version`` and ``every``). With
+``every=m`` only every m-th sample is written (rows 0, m, 2m, ... of every sampled array, and
+of ``t_plant`` / ``x_plant``); ``x_final``, ``t_final``, counters and parameters are kept
+whole, and the loaded result has ``every == m`` (compute metrics at the full rate before
+saving a decimated copy). The file is written to a temporary file in the same directory and
+moved over the final name with :func:`os.replace`, so a crash mid-write never leaves a
+truncated file under the final name. :meth:`SimResult.load` reads both forms (and files of
+format version 1, which had no ``every``) with ``allow_pickle=False``.
 """
 
 from __future__ import annotations
@@ -55,7 +63,8 @@ import numpy as np
 from ..errors import ParameterError
 
 FORMAT = "hydrobs.SimResult"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_READABLE_VERSIONS = (1, 2)
 STATUSES = ("completed", "diverged", "interrupted")
 _GROUPS = ("y", "logs", "truth")
 _META_KEY = "__meta__"
@@ -136,7 +145,7 @@ class SimResult:
     labels: dict[str, list[str]] = field(default_factory=dict)
     status: str = "completed"
     message: str = ""
-    counters: dict[str, int] = field(default_factory=dict)
+    counters: dict[str, Any] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     versions: dict[str, str] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
@@ -145,6 +154,7 @@ class SimResult:
     x_final: np.ndarray | None = None
     t_plant: np.ndarray | None = None
     x_plant: np.ndarray | None = None
+    every: int = 1
 
     # ------------------------------------------------------------------ access helpers
     def __len__(self) -> int:
@@ -205,9 +215,10 @@ class SimResult:
             raise KeyError(f"no {group} label {label!r}; labels are {labels}") from None
 
     # ------------------------------------------------------------------ persistence
-    def _metadata(self) -> dict[str, Any]:
+    def _metadata(self, every: int) -> dict[str, Any]:
         return {
-            "format": FORMAT, "format_version": FORMAT_VERSION, "name": self.name,
+            "format": FORMAT, "format_version": FORMAT_VERSION, "every": every,
+            "name": self.name,
             "labels": jsonable(self.labels), "status": self.status, "message": self.message,
             "counters": jsonable(self.counters), "params": jsonable(self.params),
             "versions": jsonable(self.versions), "meta": jsonable(self.meta),
@@ -215,28 +226,43 @@ class SimResult:
             "keys": {g: list(getattr(self, g)) for g in _GROUPS},
         }
 
-    def save(self, path: str | os.PathLike) -> Path:
+    def save(self, path: str | os.PathLike, *, every: int = 1, compress: bool = True) -> Path:
         """Write the run to ``path`` (``.npz`` appended if missing) atomically; return the
-        path. See the module docstring for the format."""
+        path. ``every``: keep every ``every``-th sample (rows 0, every, 2 every, ...; the final
+        state is always kept); ``compress``: deflate the arrays (default) or store them plain
+        (faster to write and read, larger). See the module docstring for the format."""
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise ParameterError(f"every = {every!r} must be a whole number >= 1 (keep every "
+                                 "every-th sample; 1 keeps all)")
+        every = int(every) * self.every
+        step = every // self.every
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
-        arrays: dict[str, np.ndarray] = {"t": self.t, "x": self.x, "u": self.u,
-                                         "u_cmd": self.u_cmd}
-        for opt in ("x_final", "t_plant", "x_plant"):
+
+        def rows(a):
+            return np.asarray(a) if step == 1 else np.asarray(a)[::step]
+
+        arrays: dict[str, np.ndarray] = {"t": rows(self.t), "x": rows(self.x),
+                                         "u": rows(self.u), "u_cmd": rows(self.u_cmd)}
+        if self.x_final is not None:
+            arrays["x_final"] = np.asarray(self.x_final)
+        for opt in ("t_plant", "x_plant"):
             v = getattr(self, opt)
             if v is not None:
-                arrays[opt] = np.asarray(v)
+                arrays[opt] = rows(v)
         for g in _GROUPS:
             for k, v in getattr(self, g).items():
-                arrays[f"{g}/{k}"] = np.asarray(v)
-        meta = json.dumps(self._metadata(), allow_nan=False).encode("utf-8")
+                arrays[f"{g}/{k}"] = rows(v)
+        meta = json.dumps(self._metadata(every), allow_nan=False).encode("utf-8")
         arrays[_META_KEY] = np.frombuffer(meta, dtype=np.uint8)
-        return atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        if compress:
+            return atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        return atomic_write(path, lambda f: np.savez(f, **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SimResult":
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save` (compressed or not, any ``every``)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no run file {str(path)!r}")
@@ -248,6 +274,10 @@ class SimResult:
             if md.get("format") != FORMAT:
                 raise ParameterError(f"{str(path)!r} has format {md.get('format')!r}, "
                                      f"expected {FORMAT!r}")
+            if md.get("format_version") not in _READABLE_VERSIONS:
+                raise ParameterError(f"{str(path)!r} has format version "
+                                     f"{md.get('format_version')!r}; this hydrobs reads "
+                                     f"versions {list(_READABLE_VERSIONS)}: update hydrobs")
             arrays = {k: z[k] for k in z.files if k != _META_KEY}
         groups = {g: {k: arrays[f"{g}/{k}"] for k in md["keys"][g]} for g in _GROUPS}
         return cls(t=arrays["t"], x=arrays["x"], u=arrays["u"], u_cmd=arrays["u_cmd"],
@@ -255,7 +285,7 @@ class SimResult:
                    counters=md["counters"], params=md["params"], versions=md["versions"],
                    meta=md["meta"], name=md["name"], t_final=md["t_final"],
                    x_final=arrays.get("x_final"), t_plant=arrays.get("t_plant"),
-                   x_plant=arrays.get("x_plant"))
+                   x_plant=arrays.get("x_plant"), every=int(md.get("every", 1)))
 
     # ------------------------------------------------------------------ pandas
     def to_dataframe(self):
