@@ -22,7 +22,8 @@ def __getattr__(name):
     if name in ("load_robot", "Manipulator"):
         from . import robot
         return getattr(robot, name)
-    if name in ("actuators", "plants", "estimation", "control", "sim", "scenarios", "report", "viz"):
+    if name in ("actuators", "plants", "estimation", "control", "sim", "scenarios", "report", "viz",
+                "sweep"):
         return importlib.import_module(f".{name}", __name__)
     if name == "simulate":
         from .sim import simulate
