@@ -1,26 +1,24 @@
-"""Speed benchmark of the simulation engine on the hydraulic HyQ leg; prints JSON.
+"""Speed of hydrobs on the chapter-3 hydraulic leg, against the bare Pinocchio floor and against
+what a SciPy user writes instead; prints JSON. Every ratio is measured in this one process.
 
-Figures (thesis rates: plant RK4 at 1e-4 s, controller at 1e-3 s, 10 s simulated):
+(a) ``closed_loop``: the chapter-3 FTC closed loop at its scenario rates (plant RK4 at 1e-4 s,
+    controller at 1e-4 s, table-case plant with every disturbance, detection thresholds from a
+    short healthy calibration): real-time factor (simulated s per CPU s), cost per tick.
+(b) ``replay``: the chapter-3 plant driven by the valve commands recorded from a 1 kHz BC2 run
+    (so only the plant integration is timed: a tracking, non-saturating loop), RK4 at 1e-4 s:
+    real-time factor and the ratio to the floor, the same number of bare ``pin.aba`` calls
+    (4 per plant step) timed here.
+(c) ``peer``: on the replay of (b) ("smooth") and on a stress case ("non_smooth": a stiff PD
+    valve loop that saturates the valves and clamps the chamber pressures), the CPU time per
+    simulated second of each integrator at its cheapest setting whose error against a converged
+    reference (RK4 at 2e-6 s) stays within the case's tolerance (smooth: 1e-8 rad and 0.01 bar;
+    non-smooth: 1e-5 rad and 0.1 bar), over the settings listed in ``SETTINGS``: hydrobs's RK4 and
+    Dormand-Prince 5(4), and SciPy's ``solve_ivp`` (LSODA and BDF) restarted over each hold
+    interval on the same ``plant.deriv`` (pressure clamps applied at the end of each interval,
+    the closest a SciPy user gets to the plant's post-step clamp).
 
-* ``rtf``: real-time factor of the whole run (simulated s per wall s) of
-  ``HydraulicLeg`` (chapter-3 joint and cylinder friction, foot load
-  F_d = [10, -20](1 - e^-t) N, end stops and pressure clamps on, leakage off; truth recorded)
-  under a fixed-gain PD controller (joint-angle error to valve voltage, velocity by backward
-  difference) tracking sinusoids; target >= 5.
-* ``floor_rtf``: the same number of bare ``pin.aba`` calls (4 per plant step) timed in the same
-  process, the floor of this design; ``floor_ratio`` = run wall time / floor wall time,
-  target <= 5.
-* ``cost_per_tick_us``: wall time per controller tick (10 plant steps + the controller side).
-* a breakdown: one ``deriv`` call (the plant's hot path: the numba kernel of the hydraulics
-  plus one ``pin.aba``, ``hot_path`` = "numba"; the generated pure-Python law it falls back
-  to; the readable reference law both are tested against), the loop's own RK4 overhead per
-  plant step (same loop on a trivial 8-state plant, array path and float path), the plant
-  hooks per step (post_step, check_state), and the controller side per tick (measure, step,
-  saturate, truth as the loop records it: ``truth_flat`` when the plant has it).
-
-Wall times on a shared machine vary; each figure is the best of ``--repeat`` runs (default 3),
-and the CPU-time versions (``rtf_cpu``, ``floor_ratio_cpu``) are less sensitive to other load.
-Run: ``python bench/bench_leg.py [--t-end 10] [--repeat 3]``.
+CPU times (``time.process_time``), best of ``--repeat``. Run:
+``python bench/bench_leg.py [--t-end 1.0] [--repeat 3] [--quick]``.
 """
 
 from __future__ import annotations
@@ -35,232 +33,214 @@ import numpy as np
 import pinocchio as pin
 
 import hydrobs
-from hydrobs.actuators import hyq_cylinder_friction, hyq_joint_friction
-from hydrobs.plants import HydraulicLeg
-from hydrobs.sim import Controller, Plant, simulate
+from hydrobs.sim import Controller, simulate
+
+BAR = 1e5
 
 
-class PDValve(Controller):
-    """u = K_p (q_d - q) - K_d v_hat [V], v_hat the backward difference of q; q_d sinusoids
-    around a mid-range posture."""
+class Replay(Controller):
+    """Plays back a recorded input sequence, one row per tick."""
 
-    def __init__(self, dt: float = 1e-3, K_p: float = 40.0, K_d: float = 1.0) -> None:
-        self.dt, self.K_p, self.K_d = dt, K_p, K_d
-
-    def q_d(self, t: float) -> np.ndarray:
-        return np.array([-0.2 + 0.3 * math.sin(2 * math.pi * 0.5 * t),
-                         1.4 + 0.3 * math.sin(2 * math.pi * 0.5 * t + 1.0)])
+    def __init__(self, u, dt: float) -> None:
+        self.u = np.asarray(u, dtype=float)
+        self.dt = dt
 
     def reset(self, t0, y0):
-        self.q_prev = np.array(y0["q"], dtype=float)
+        self.i = 0
 
     def step(self, t, y):
-        q = y["q"]
-        v_hat = (q - self.q_prev) / self.dt
-        self.q_prev = q
-        e = self.q_d(t) - q
-        return self.K_p * e - self.K_d * v_hat, {"e": e}
-
-    def params(self):
-        return {"K_p": self.K_p, "K_d": self.K_d}
+        u = self.u[min(self.i, len(self.u) - 1)]
+        self.i += 1
+        return u, {}
 
 
-def foot_load(t: float) -> tuple[float, float]:
-    """F_d(t) = [10, -20](1 - e^-t) N (chapter 3), on floats: the plant evaluates time signals
-    twice per plant step, and a numpy version (``np.array([10, -20]) * (1 - exp(-t))``) costs
-    about 10 % of the whole run."""
-    s = 1.0 - math.exp(-t)
-    return 10.0 * s, -20.0 * s
+class StiffPD(Controller):
+    """Stress case: u = K_p (q_d - q) with a high gain, so the valves saturate and the chamber
+    pressures hit their clamps (not a controller anyone should use)."""
+
+    def __init__(self, dt: float = 1e-3, K_p: float = 400.0) -> None:
+        self.dt, self.K_p = dt, K_p
+
+    def reset(self, t0, y0):
+        pass
+
+    def step(self, t, y):
+        q_d = np.array([-0.2 + 0.3 * math.sin(math.pi * t), 1.4 + 0.3 * math.sin(math.pi * t + 1)])
+        return self.K_p * (q_d - y["q"]), {}
 
 
-class Trivial(Plant):
-    """8 states, x_dot = constant zero array: isolates the loop's own cost."""
-
-    state_labels = tuple(f"x{i}" for i in range(8))
-    input_labels = ("u1", "u2")
-
-    def __init__(self):
-        self._z = np.zeros(8)
-
-    def deriv(self, t, x, u):
-        return self._z
-
-    def measure(self, t, x):
-        return {"q": x[:2].copy()}
-
-
-class TrivialFloats(Trivial):
-    """The same on the float path (``deriv_floats``)."""
-
-    _zt = (0.0,) * 8
-
-    def deriv_floats(self, t, x, u):
-        return self._zt
-
-
-_CPU: dict = {}
-
-
-def _best(fn, repeat, key=None):
-    """Best wall time of ``repeat`` calls (and, under ``key``, the best CPU time)."""
-    best = best_cpu = math.inf
-    out = None
+def _cpu(fn, repeat: int):
+    best, out = math.inf, None
     for _ in range(repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0 = time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
-    if key:
-        _CPU[key] = best_cpu
+        best = min(best, time.process_time() - t0)
     return best, out
+
+
+def _error(x, ref):
+    """(max joint-angle error [rad], max pressure error [bar]) between two state histories."""
+    x, ref = np.asarray(x), np.asarray(ref)
+    return float(np.max(np.abs(x[:, :2] - ref[:, :2]))), float(np.max(np.abs(x[:, 4:] - ref[:, 4:])) / BAR)
+
+
+def scipy_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, method: str, rtol: float):
+    """solve_ivp restarted over each hold interval, the controller sampled at the ticks."""
+    from scipy.integrate import solve_ivp
+    n = int(round(t_end / dt_ctrl))
+    x = np.array(x0, dtype=float)
+    X = np.empty((n + 1, x.size))
+    X[0] = x
+    ctrl.reset(0.0, plant.measure(0.0, x))
+    nfev = 0
+    for i in range(n):
+        t = i * dt_ctrl
+        u, _ = ctrl.step(t, plant.measure(t, x))
+        u, _ = plant.saturate(np.asarray(u, dtype=float))
+        sol = solve_ivp(lambda tt, xx: plant.deriv(tt, xx, u), (t, t + dt_ctrl), x, method=method,
+                        rtol=rtol, atol=rtol * np.maximum(np.abs(x), 1e-3))
+        nfev += sol.nfev
+        x = sol.y[:, -1].copy()
+        plant.post_step(x)
+        X[i + 1] = x
+    return X, {"nfev": nfev}
+
+
+def hydrobs_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, integrator, dt_plant: float):
+    res = simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=dt_plant, dt_ctrl=dt_ctrl,
+                   integrator=integrator)
+    X = np.vstack([res.x, res.x_final[None, :]])
+    return X, {k: v for k, v in res.counters.items() if k.startswith("integrator")}
+
+
+SETTINGS = {
+    "RK4": [1e-4, 5e-5, 2.5e-5, 1e-5, 5e-6],                    # dt [s]
+    "DormandPrince54": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],   # rtol
+    "LSODA": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],             # rtol
+    "BDF": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],
+}
+TOLERANCES = {"smooth": (1e-8, 0.01), "non_smooth": (1e-5, 0.1)}   # (rad, bar)
+
+
+def _setup(robot):
+    from hydrobs.scenarios import ch3
+    plant = ch3.build_plant(robot, ch3.CASES["tables"])
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    return ch3, plant, x0
+
+
+def closed_loop(robot, t_end: float, repeat: int) -> dict:
+    """(a): the FTC closed loop at the chapter-3 rates."""
+    ch3, plant, x0 = _setup(robot)
+    rho, _ = ch3.calibrate_thresholds(robot, t_end=min(2.0, t_end) + 1.0)
+    ctrl = ch3.build_controller(robot, "FTC", rho=rho)
+    run = lambda: simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=ch3.DT_PLANT,  # noqa: E731
+                           dt_ctrl=ctrl.dt)
+    cpu, res = _cpu(run, repeat)
+    n = res.counters["controller_calls"]
+    return {"t_end_s": t_end, "dt_plant_s": ch3.DT_PLANT, "dt_ctrl_s": ctrl.dt,
+            "cpu_s": cpu, "rtf": t_end / cpu, "cpu_per_tick_us": cpu / n * 1e6,
+            "saturated_ticks": res.counters["saturated_ticks"],
+            "clamped_entries": res.counters["clamped_entries"]}
+
+
+def recorded_commands(robot, t_end: float):
+    """Valve commands of a 1 kHz BC2 run on the table case (a tracking loop)."""
+    ch3, plant, x0 = _setup(robot)
+    ctrl = ch3.build_controller(robot, "BC2", dt=1e-3)
+    res = simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=1e-4, dt_ctrl=1e-3)
+    return res.u.copy(), res.counters
+
+
+def replay(robot, u, t_end: float, repeat: int) -> dict:
+    """(b): the plant under the recorded commands, RK4 at 1e-4, against the pin.aba floor."""
+    ch3, plant, x0 = _setup(robot)
+    run = lambda: simulate(plant, Replay(u, 1e-3), t_end=t_end, x0=x0,  # noqa: E731
+                           dt_plant=1e-4, dt_ctrl=1e-3)
+    cpu, res = _cpu(run, repeat)
+    model = robot.model
+    data = model.createData()
+    q, v, tau = x0[:2].copy(), np.zeros(2), np.zeros(2)
+    n_aba = 4 * res.counters["plant_steps"]
+
+    def floor():
+        for _ in range(n_aba):
+            pin.aba(model, data, q, v, tau)
+    floor_cpu, _ = _cpu(floor, repeat)
+    return {"t_end_s": t_end, "cpu_s": cpu, "rtf": t_end / cpu, "floor_cpu_s": floor_cpu,
+            "floor_rtf": t_end / floor_cpu, "floor_ratio": cpu / floor_cpu,
+            "cpu_per_plant_step_us": cpu / res.counters["plant_steps"] * 1e6,
+            "pin_aba_us": floor_cpu / n_aba * 1e6,
+            "saturated_ticks": res.counters["saturated_ticks"],
+            "clamped_entries": res.counters["clamped_entries"]}
+
+
+def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) -> dict:
+    """(c): each integrator at its cheapest setting within the case's tolerance."""
+    from hydrobs.sim import RK4, DormandPrince54
+    ch3, plant, x0 = _setup(robot)
+    dt_c = 1e-3
+    ref, _ = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), 2e-6)
+    tol_q, tol_p = TOLERANCES[case]
+    out = {"tolerance": {"rad": tol_q, "bar": tol_p}, "reference": "RK4 at 2e-6 s",
+           "t_end_s": t_end, "methods": {}}
+    for method, settings in SETTINGS.items():
+        tried = []
+        for s in settings:
+            if method == "RK4":
+                fn = lambda: hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), s)  # noqa
+            elif method == "DormandPrince54":
+                fn = lambda: hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c,  # noqa: E731
+                                         DormandPrince54(rtol=s, atol=s * 1e-3), 1e-6)
+            else:
+                fn = lambda: scipy_run(plant, make_ctrl(), x0, t_end, dt_c, method, s)  # noqa
+            t0 = time.process_time()
+            try:
+                X, info = fn()
+            except Exception as e:          # a setting that fails is reported, not fatal
+                tried.append({"setting": s, "error": f"{type(e).__name__}: {e}"[:200]})
+                continue
+            cpu1 = time.process_time() - t0
+            eq, ep = _error(X, ref)
+            row = {"setting": s, "err_rad": eq, "err_bar": ep, "cpu_s": cpu1, **info}
+            tried.append(row)
+            if eq <= tol_q and ep <= tol_p:
+                if repeat > 1:
+                    row["cpu_s"], _ = _cpu(fn, repeat)
+                row["cpu_per_sim_s"] = row["cpu_s"] / t_end
+                break
+            if quick or cpu1 > 60.0:        # too slow to refine further
+                break
+        ok = [r for r in tried if "cpu_per_sim_s" in r]
+        out["methods"][method] = {"cheapest": ok[0] if ok else None, "tried": tried}
+    best = {m: v["cheapest"]["cpu_per_sim_s"] for m, v in out["methods"].items()
+            if v["cheapest"] is not None}
+    ours = [best[m] for m in ("RK4", "DormandPrince54") if m in best]
+    theirs = [best[m] for m in ("LSODA", "BDF") if m in best]
+    out["speedup_vs_fastest_scipy"] = (min(theirs) / min(ours)) if ours and theirs else None
+    return out
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--t-end", type=float, default=10.0)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--t-end", type=float, default=1.0, help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, help="best of N (CPU time)")
+    ap.add_argument("--quick", action="store_true", help="short runs, fewer settings")
     args = ap.parse_args(argv)
-    t_end, dt_p, dt_c = args.t_end, 1e-4, 1e-3
-    n_steps = round(t_end / dt_p)
-    n_ticks = round(t_end / dt_c)
-
+    t_end = 0.2 if args.quick else args.t_end
+    repeat = 2 if args.quick else args.repeat      # the first run of each may compile
     robot = hydrobs.load_robot("hyq_leg")
-
-    def make_plant():
-        return HydraulicLeg(robot, cylinder_friction=hyq_cylinder_friction(3),
-                            joint_friction=hyq_joint_friction(),
-                            foot_force=foot_load)
-
-    plant = make_plant()
-    x0 = plant.static_state([-0.2, 1.4])
-
-    def run():
-        return simulate(make_plant(), PDValve(), t_end=t_end, x0=x0, dt_plant=dt_p,
-                        dt_ctrl=dt_c)
-
-    wall_run, res = _best(run, args.repeat, "run")
-
-    # floor: the same number of bare pin.aba calls on the same model
-    model, data = robot.model, robot.model.createData()
-    q, v, tau = np.array([-0.2, 1.4]), np.zeros(2), np.array([1.0, -2.0])
-    aba = pin.aba
-
-    def floor():
-        for _ in range(4 * n_steps):
-            aba(model, data, q, v, tau)
-
-    wall_floor, _ = _best(floor, args.repeat, "floor")
-
-    # breakdown
-    xs = res.x[len(res) // 2].copy()
-    us = np.array(res.u[len(res) // 2])
-    n_d = 100_000
-    p2 = make_plant()
-
-    fd = getattr(p2, "deriv_floats", None)
-    fref = getattr(p2, "_deriv_floats_reference", None)
-    xsl, usl = xs.tolist(), tuple(us.tolist())
-
-    def derivs():
-        # a new t at every call, as in the run (the plant caches time signals per t)
-        if fd is not None:
-            for i in range(n_d):
-                fd(i * 5e-5, xsl, usl)
-        else:
-            for i in range(n_d):
-                p2.deriv(i * 5e-5, xs, us)
-
-    wall_deriv, _ = _best(derivs, args.repeat, "deriv")
-
-    def derivs_ref():
-        for i in range(n_d):
-            fref(i * 5e-5, xsl, usl)
-
-    if fref:                       # its CPU time is reported (_CPU["deriv_ref"])
-        _best(derivs_ref, args.repeat, "deriv_ref")
-    fpy = getattr(p2, "_deriv_floats_python", None)
-
-    def derivs_py():
-        for i in range(n_d):
-            fpy(i * 5e-5, xsl, usl)
-
-    if fpy is not None:
-        _best(derivs_py, args.repeat, "deriv_py")
-    hp, hc = p2.post_step, p2.check_state
-
-    def hooks():
-        for i in range(n_d):
-            hp(xsl)
-            hc(0.5, xsl)
-
-    wall_hooks, _ = _best(hooks, args.repeat)
-    wall_triv, _ = _best(lambda: simulate(Trivial(), PDValve(), t_end=t_end, x0=np.zeros(8),
-                                          dt_plant=dt_p, dt_ctrl=dt_c), args.repeat)
-    wall_triv_f, _ = _best(lambda: simulate(TrivialFloats(), PDValve(), t_end=t_end,
-                                            x0=np.zeros(8), dt_plant=dt_p, dt_ctrl=dt_c),
-                           args.repeat)
-    c = PDValve()
-    c.reset(0.0, p2.measure(0.0, xs))
-    n_c = 5_000
-
-    tflat = getattr(p2, "truth_flat", None)
-
-    def ctrl_side():
-        for i in range(n_c):
-            y = p2.measure(0.5, xs)
-            u_cmd, _ = c.step(0.5, y)
-            u, _ = p2.saturate(u_cmd)
-            if tflat is not None:
-                tflat(0.5, xsl, tuple(u.tolist()))
-            else:
-                p2.truth(0.5, xs, u)
-
-    wall_ctrl, _ = _best(ctrl_side, args.repeat)
-
-    out = {
-        "benchmark": "hydraulic HyQ leg, PD valve controller, RK4",
-        "t_end_s": t_end, "dt_plant_s": dt_p, "dt_ctrl_s": dt_c,
-        "plant_steps": res.counters["plant_steps"], "controller_ticks": len(res),
-        "status": res.status,
-        "float_path": hasattr(plant, "deriv_floats"),
-        "hot_path": getattr(plant, "hot_path", None),
-        "wall_s": round(wall_run, 4),
-        "rtf": round(t_end / wall_run, 3),
-        "floor_wall_s": round(wall_floor, 4),
-        "floor_rtf": round(t_end / wall_floor, 3),
-        "floor_ratio": round(wall_run / wall_floor, 3),
-        "cpu_s": round(_CPU["run"], 4),
-        "floor_cpu_s": round(_CPU["floor"], 4),
-        "rtf_cpu": round(t_end / _CPU["run"], 3),
-        "floor_ratio_cpu": round(_CPU["run"] / _CPU["floor"], 3),
-        "cost_per_tick_us": round(1e6 * wall_run / n_ticks, 2),
-        "cost_per_tick_us_cpu": round(1e6 * _CPU["run"] / n_ticks, 2),
-        "cost_per_plant_step_us": round(1e6 * wall_run / n_steps, 3),
-        "cost_per_plant_step_us_cpu": round(1e6 * _CPU["run"] / n_steps, 3),
-        "breakdown_us": {
-            "pin_aba_call": round(1e6 * wall_floor / (4 * n_steps), 3),
-            "pin_aba_call_cpu": round(1e6 * _CPU["floor"] / (4 * n_steps), 3),
-            "plant_deriv_call": round(1e6 * wall_deriv / n_d, 3),
-            "plant_deriv_call_cpu": round(1e6 * _CPU["deriv"] / n_d, 3),
-            "plant_deriv_call_generated_python_cpu": (round(1e6 * _CPU["deriv_py"] / n_d, 3)
-                                                      if fpy else None),
-            "plant_deriv_call_reference_law_cpu": (round(1e6 * _CPU["deriv_ref"] / n_d, 3)
-                                                   if fref else None),
-            "plant_hooks_per_plant_step": round(1e6 * wall_hooks / n_d, 3),
-            "loop_overhead_per_plant_step_array_path": round(1e6 * wall_triv / n_steps, 3),
-            "loop_overhead_per_plant_step_float_path": round(1e6 * wall_triv_f / n_steps, 3),
-            "controller_side_per_tick": round(1e6 * wall_ctrl / n_c, 2),
-        },
-        "targets": {"rtf_min": 5.0, "floor_ratio_max": 5.0},
-        "meets_targets": bool(t_end / wall_run >= 5.0 and wall_run / wall_floor <= 5.0),
-        "meets_targets_cpu": bool(t_end / _CPU["run"] >= 5.0
-                                  and _CPU["run"] / _CPU["floor"] <= 5.0),
-        "repeat": args.repeat,
-        "versions": {"hydrobs": hydrobs.__version__, "numpy": np.__version__,
-                     "pinocchio": pin.__version__, "python": platform.python_version()},
-        "machine": platform.machine(),
-    }
-    print(json.dumps(out, indent=2))
+    u, counters = recorded_commands(robot, t_end)
+    out = {"machine": {"python": platform.python_version(), "processor": platform.processor(),
+                       "cpus": __import__("os").cpu_count()},
+           "closed_loop": closed_loop(robot, t_end, repeat),
+           "replay": {**replay(robot, u, t_end, repeat),
+                      "recorded_from": {"saturated_ticks": counters["saturated_ticks"],
+                                        "clamped_entries": counters["clamped_entries"]}},
+           "peer": {"smooth": peer(robot, "smooth", lambda: Replay(u, 1e-3), t_end, repeat,
+                                   args.quick),
+                    "non_smooth": peer(robot, "non_smooth", StiffPD, t_end, repeat, args.quick)}}
+    print(json.dumps(out, indent=1))
     return out
 
 
