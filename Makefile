@@ -1,6 +1,8 @@
 # Quick start: `make demo` reproduces the thesis into out/, `make test` runs the tests.
 # Each target creates (or reuses) its own virtual environment in .venv.
+# `make demo JOBS=N` runs the simulations on N worker processes (default: all cores).
 PYTHON ?= python3
+JOBS ?=
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hydrobs-installed
@@ -13,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/hydrobs reproduce all --out out
+	$(VENV)/bin/hydrobs reproduce all --out out $(if $(JOBS),--jobs $(JOBS))
 
 test: $(STAMP)
 	$(PY) -m pytest -q

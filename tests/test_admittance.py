@@ -9,7 +9,7 @@ from hydrobs.control.admittance import (AdmittanceControllerParams, Backstepping
                                         ConstantReference, PiecewiseLinearReference,
                                         alpha2_directional_derivative, inner_loop,
                                         valve_command)
-from hydrobs.control.admittance_filter import AdmittanceParams
+from hydrobs.control.admittance_filter import AdmittanceFilter, AdmittanceParams
 from hydrobs.errors import ParameterError
 from hydrobs.estimation.contact_force import contact_force
 from hydrobs.plants.hydraulic_leg import HydraulicLeg
@@ -169,3 +169,164 @@ def test_alpha2_dot_modes_agree_without_injection(leg):
         out[mode] = logs["alpha2_dot"]
     np.testing.assert_allclose(out["observer"], out["model"], rtol=1e-9, atol=1e-9)
     assert np.max(np.abs(out["model"])) > 0.0
+
+
+# ------------------------------------------------------------------ the compiled tick
+def _tick_setup(config, **kw):
+    from hydrobs.scenarios import ch4
+    robot, act = hydrobs.load_robot("hyq_leg"), hyq_actuators(4)
+    case = ch4.build_case("case2" if config == "Proposed" else "case1m", quick=True)
+    params = ch4.controller_params(case, config)
+    if kw:
+        from dataclasses import replace
+        params = replace(params, **kw)
+    return robot, act, case, params
+
+
+def _random_state(ctrl, rng):
+    st = ctrl.state
+    q_prev = st["q_prev"].copy()
+    st["x1_hat"][:] = q_prev + rng.normal(0, 2e-4, 2)
+    st["x2_hat"][:] = rng.normal(0, 0.2, 2)
+    st["x4_hat"][:] = rng.normal(0, 20.0, 2)
+    st["x3_hat"][:] = st["x3_hat"] + rng.normal(0, 5.0, 2)
+    st["x5_hat"][:] = rng.normal(0, 1e3, 2)
+    st["e_d"][:] = rng.normal(0, 0.01, 2)
+    st["e_d_dot"][:] = rng.normal(0, 0.05, 2)
+    return {k: v.copy() for k, v in st.items()}
+
+
+@pytest.mark.parametrize("config, kw", [("ESOLCC", {}), ("ESOC", {}), ("Proposed-eta5", {}),
+                                        ("Proposed", {}), ("ESOLCC", {"alpha2_dot": "model"})])
+def test_tick_equals_the_readable_laws(config, kw):
+    """One period of the compiled controller against the readable pure functions (inner_loop,
+    alpha2_directional_derivative, valve_command, the observers' classes) at a random state:
+    command, logs and the advanced state."""
+    from hydrobs.control.admittance import AdmittanceController
+    from hydrobs.control.admittance_filter import AdmittanceState
+    from hydrobs.estimation.esmo_force import ForceChannelObserver, ForceChannelState
+    from hydrobs.estimation.matched_disturbance import MatchedState, matched_disturbance_step
+    from hydrobs.scenarios import ch4
+    robot, act, case, p = _tick_setup(config, **kw)
+    rng = np.random.default_rng(11)
+    ctrl = AdmittanceController(robot, act, p, case.reference)
+    x0 = ch4.initial_state(robot, act, case.reference(0.0)[0])
+    y = {"q": x0[:2], "P1": x0[4:6], "P2": x0[6:8], "F": np.array([-75.0, -22.0])}
+    ctrl.reset(0.0, y)
+    s = _random_state(ctrl, rng)
+    t = 0.37
+    y = {"q": x0[:2] + rng.normal(0, 1e-3, 2), "P1": x0[4:6] + 2e5, "P2": x0[6:8] - 1e5,
+         "F": np.array([-70.0, -25.0])}
+    u, logs = ctrl.step(t, y)
+    # ---- the readable form
+    q, P1, P2 = y["q"], y["P1"], y["P2"]
+    x3 = act.load_force(P1, P2)
+    F = y["F"] if p.load_cells else x3
+    il = inner_loop(robot, act, p.admittance, p.gains, case.reference, t, q, s["x2_hat"],
+                    s["x4_hat"], s["e_d"], s["e_d_dot"])
+    alpha2 = (x3 - F) + il.alpha2_model
+    z3 = x3 - alpha2
+    tau = act.jacobian(q) * F
+    obs = ForceChannelObserver(robot, act, p.observer, p.omega_e1, p.dt, p.eta, p.eps,
+                               p.observer_substeps, p.observer_hold)
+    obs.reset(s["q_prev"])
+    obs.state = ForceChannelState(s["x1_hat"], s["x2_hat"], s["x4_hat"])
+    if p.alpha2_dot == "observer":
+        d = obs.deriv(q, tau)
+        v_dot, x4_dot = d.x2_hat, d.x4_hat
+    else:
+        v_dot, x4_dot = robot.forward_dynamics(q, s["x2_hat"], tau) + s["x4_hat"], np.zeros(2)
+    a2d = alpha2_directional_derivative(
+        robot, act, p.admittance, p.gains, case.reference, t,
+        (q, s["x2_hat"], s["x4_hat"], s["e_d"], s["e_d_dot"]),
+        (s["x2_hat"], v_dot, x4_dot, s["e_d_dot"], il.e_d_ddot), p.derivative_step)
+    _, _, f2 = valve_command(np.ones(2), q, s["x2_hat"], P1, P2, act)
+    num = -s["x5_hat"] + a2d - p.gains.k3 * z3 + f2
+    u_raw, f1, _ = valve_command(num, q, s["x2_hat"], P1, P2, act)
+    np.testing.assert_allclose(logs["alpha2_dot"], a2d, rtol=1e-6, atol=1e-6 * np.abs(a2d).max())
+    np.testing.assert_allclose(logs["u_raw"], u_raw, rtol=1e-6)
+    np.testing.assert_allclose(u, np.clip(u_raw, -12.0, 12.0), rtol=1e-6)
+    for key, ref in (("p", il.p), ("p_c", il.p_c), ("F_c_hat", il.F_c_hat), ("z1", il.z1),
+                     ("z2", il.z2), ("z3", z3), ("alpha2", alpha2), ("e_d", s["e_d"]),
+                     ("x5_hat", s["x5_hat"]), ("friction_meas", x3 - F)):
+        np.testing.assert_allclose(logs[key], ref, rtol=1e-9, atol=1e-9, err_msg=key)
+    # ---- the state after the period
+    md = matched_disturbance_step(MatchedState(s["x3_hat"], s["x5_hat"]), x3, f1 * np.clip(
+        u_raw, -12.0, 12.0) - f2, p.omega_e2, p.dt, "euler")
+    obs._q_prev = s["q_prev"]
+    ob = obs.update(q, tau)
+    adm = AdmittanceFilter(p.admittance, p.dt).step(AdmittanceState(s["e_d"], s["e_d_dot"]),
+                                                    il.F_c_hat)
+    st = ctrl.state
+    for key, ref in (("x3_hat", md.x3_hat), ("x5_hat", md.x5_hat), ("x1_hat", ob.x1_hat),
+                     ("x2_hat", ob.x2_hat), ("x4_hat", ob.x4_hat), ("e_d", adm.e_d),
+                     ("e_d_dot", adm.e_d_dot), ("q_prev", q)):
+        np.testing.assert_allclose(st[key], ref, rtol=1e-7, atol=1e-9, err_msg=key)
+    assert np.max(np.abs(a2d)) > 1.0          # a non-trivial derivative was compared
+
+
+def test_compiled_tick_equals_its_python_form():
+    """The controller with its compiled kernels and with their py_func give the same run."""
+    from hydrobs import _jit
+    from hydrobs.control import admittance as A
+    from hydrobs.scenarios import ch4
+    if not _jit.jit_enabled():
+        pytest.skip("numba not available or HYDROBS_JIT=0")
+    robot, act, case, p = _tick_setup("Proposed-eta5")
+    res = ch4.run_one(case, "Proposed-eta5", robot=robot, actuators=act, t_end=0.02)
+    ys = [{k: res.y[k][i] for k in res.y} for i in range(len(res.t))]
+    runs = []
+    for compiled in (True, False):
+        c = A.AdmittanceController(robot, act, p, case.reference)
+        c.reset(0.0, ys[0])
+        if not compiled:
+            c._k_dir = A.admittance_direction.py_func
+            c._k_tick = A.admittance_tick.py_func
+            c._k_sub = A.admittance_substep.py_func
+        runs.append([c.step(float(t), y) for t, y in zip(res.t, ys)])
+    for (u1, l1), (u2, l2) in zip(*runs):
+        assert np.array_equal(u1, u2)
+        for k in l1:
+            assert np.array_equal(l1[k], l2[k]), k
+    # and the run the simulator recorded is this controller's
+    np.testing.assert_array_equal(np.array([u for u, _ in runs[0]]), res.u_cmd)
+
+
+def test_tick_handles_a_python_reference():
+    """A reference that is only a callable is evaluated in Python, with the same result."""
+    from hydrobs.control.admittance import AdmittanceController
+    robot, act, case, p = _tick_setup("ESOLCC")
+    ref = PiecewiseLinearReference([0, 0.5], [[0.0, -0.595], [0.02, -0.6]], blend=0.2)
+    y = {"q": np.array([-0.55, 1.11]), "P1": np.array([60e5, 61e5]),
+         "P2": np.array([103e5, 102e5]), "F": np.array([-75.0, -22.0])}
+    out = []
+    for r in (ref, lambda t: ref(t)):
+        c = AdmittanceController(robot, act, p, r)
+        c.reset(0.0, y)
+        out.append([c.step(t, y) for t in (0.0, 0.2, 0.3)])
+    for (u1, l1), (u2, l2) in zip(*out):
+        assert np.array_equal(u1, u2)
+        assert np.array_equal(l1["alpha2_dot"], l2["alpha2_dot"])
+    assert np.max(np.abs(out[0][1][1]["alpha2_dot"])) > 0.0
+
+
+def test_copies_run_like_the_original():
+    """A deep copy or a pickle round trip of a running admittance controller continues
+    exactly as the original (its own Pinocchio data, views and entry points rebuilt)."""
+    import copy
+    import pickle
+    from hydrobs.control.admittance import AdmittanceController
+    robot, act, case, p = _tick_setup("Proposed")
+    c = AdmittanceController(robot, act, p, case.reference)
+    y = {"q": np.array([-0.55, 1.11]), "P1": np.array([60e5, 61e5]),
+         "P2": np.array([103e5, 102e5]), "F": np.array([-75.0, -22.0])}
+    c.reset(0.0, y)
+    c.step(0.0, y)
+    twins = [copy.deepcopy(c), pickle.loads(pickle.dumps(c))]
+    y2 = dict(y, q=y["q"] + 1e-4)
+    u, logs = c.step(2e-4, y2)
+    for tw in twins:
+        u2, logs2 = tw.step(2e-4, y2)
+        assert np.array_equal(u, u2)
+        for k in logs:
+            assert np.array_equal(logs[k], logs2[k]), k

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hydrobs.control.admittance_filter import (AdmittanceFilter, AdmittanceParams,
-                                               admittance_step_response)
+                                               AdmittanceState, admittance_step_response)
 from hydrobs.errors import ParameterError, ShapeError
 
 
@@ -74,3 +74,73 @@ def test_bad_parameters():
         AdmittanceFilter(AdmittanceParams.thesis(), 1e-3, "rk45")
     with pytest.raises(ParameterError, match="unstable"):
         AdmittanceFilter(AdmittanceParams.thesis(), 0.2, "euler")
+
+
+def test_accel_signs_of_damping_stiffness_and_force():
+    """Eq. 4.13: M_d e'' = F - C_d e' - K_d e. A positive rate with no force or deflection
+    decelerates (e'' = -C_d e'/M_d < 0): fails if the damping sign flips; likewise the spring
+    pulls back and the force pushes along itself."""
+    par = AdmittanceParams(M_d=[2.0, 4.0], C_d=[40.0, 10.0], K_d=[100.0, 30.0])
+    filt = AdmittanceFilter(par, 1e-3)
+    zero = np.zeros(2)
+    rate = np.array([0.3, -0.2])
+    a = filt.accel(AdmittanceState(zero, rate), zero)
+    np.testing.assert_allclose(a, [-40.0 * 0.3 / 2.0, 10.0 * 0.2 / 4.0], rtol=1e-15)
+    assert np.all(np.sign(a) == -np.sign(rate))
+    e = np.array([0.01, -0.02])
+    np.testing.assert_allclose(filt.accel(AdmittanceState(e, zero), zero),
+                               [-100.0 * 0.01 / 2.0, 30.0 * 0.02 / 4.0], rtol=1e-15)
+    F = np.array([3.0, -8.0])
+    np.testing.assert_allclose(filt.accel(AdmittanceState(zero, zero), F), [1.5, -2.0],
+                               rtol=1e-15)
+    # the filter's one period agrees with the sign: a rate decays under the damping
+    s = filt.step(AdmittanceState(zero, rate), zero)
+    assert np.all(np.abs(s.e_d_dot) < np.abs(rate))
+
+
+def test_one_law_for_eq_4_13_in_the_filter_and_the_inner_loop():
+    """AdmittanceFilter.accel and the chapter-4 inner loop call the same function."""
+    from hydrobs.control import admittance, admittance_filter
+    assert admittance.admittance_accel_law is admittance_filter.admittance_accel_law
+    par = AdmittanceParams(M_d=np.array([[2.0, 0.3], [0.3, 1.0]]), C_d=[40.0, 20.0],
+                           K_d=[100.0, 50.0])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        st = AdmittanceState(rng.normal(0, 0.01, 2), rng.normal(0, 0.1, 2))
+        F = rng.normal(0, 5, 2)
+        ref = np.linalg.solve(par.M_d, F - par.C_d @ st.e_d_dot - par.K_d @ st.e_d)
+        np.testing.assert_allclose(AdmittanceFilter(par, 1e-3).accel(st, F), ref, rtol=1e-12)
+        np.testing.assert_allclose(admittance_filter.admittance_accel(st, F, par), ref,
+                                   rtol=1e-12)
+
+
+def test_step_is_the_discrete_matrices():
+    par = AdmittanceParams.thesis()
+    filt = AdmittanceFilter(par, 1e-3)
+    s = AdmittanceState(np.array([0.01, -0.02]), np.array([0.1, 0.05]))
+    F = np.array([4.0, -1.0])
+    ref = filt.Phi @ np.concatenate((s.e_d, s.e_d_dot)) + filt.Gamma @ F
+    s1 = filt.step(s, F)
+    np.testing.assert_allclose(np.concatenate((s1.e_d, s1.e_d_dot)), ref, rtol=1e-14,
+                               atol=1e-18)
+
+
+def test_compiled_laws_equal_python():
+    from hydrobs import _jit
+    from hydrobs.control.admittance_filter import admittance_accel_law, admittance_filter_update
+    if not _jit.jit_enabled():
+        pytest.skip("numba not available or HYDROBS_JIT=0")
+
+    @_jit.kernel(cache=False)
+    def both(M, C, K, Phi, G, F, e, ed):
+        return admittance_accel_law(M, C, K, F, e, ed), admittance_filter_update(Phi, G, e, ed, F)
+
+    par = AdmittanceParams(M_d=np.array([[2.0, 0.3], [0.3, 1.0]]), C_d=[40.0, 20.0],
+                           K_d=[100.0, 50.0])
+    filt = AdmittanceFilter(par, 1e-3)
+    rng = np.random.default_rng(1)
+    args = (par.M_d, par.C_d, par.K_d, np.ascontiguousarray(filt.Phi),
+            np.ascontiguousarray(filt.Gamma), rng.normal(0, 5, 2), rng.normal(0, .01, 2),
+            rng.normal(0, .1, 2))
+    for x, y in zip(both(*args), both.py_func(*args)):
+        assert np.array_equal(x, y)

@@ -46,6 +46,7 @@ def test_outputs_and_schema(out):
         assert f"{ch2.slug('ESO')}_tau_d_hat" in res.logs
     text = (d / "tables.md").read_text()
     assert "no thesis values" in text and "ESMO (eq. 4.9)" in text
+    assert "(quick mode)" in text.splitlines()[0]
 
 
 def test_numbers_agree_with_theory(out):

@@ -26,6 +26,12 @@ def test_reproduce_ch3_quick(tmp_path):
     text = (out / "tables.md").read_text()
     for n in ("3-3", "3-4", "3-5", "3-6"):
         assert f"Table {n}" in text
+    assert "(quick mode)" in text.splitlines()[0]
+    # wall-clock numbers live in manifest.json, not in the metrics
+    assert "wall" not in json.dumps(doc)
+    man = json.loads((out / "manifest.json").read_text())
+    assert set(man["jobs"]) == {"compile", "calibration", "quick-FTC", "quick-BC2", "quick-BCA",
+                                "report"}
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     for n in range(6, 15):
         assert any(f.startswith(f"fig3-{n}_") for f in figs), (n, figs)

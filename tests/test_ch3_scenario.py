@@ -129,3 +129,27 @@ def test_short_run_regression(short_faulty):
     print(vals)
     for k, v in REGRESSION.items():
         assert vals[k] == pytest.approx(v, rel=1e-3), (k, vals[k], v)
+
+
+def test_shared_prefixes_are_bit_identical(robot):
+    """The prefixes the chapter's module docstring ("Runs") counts as reusable: the healthy
+    calibration is the table run's BC2, the figure case is the table case before its first
+    onset, and FTC without a detection is BC2 (the leakage is exactly 0 before its onset)."""
+    from dataclasses import replace
+    T = 0.05
+    tables = replace(ch3.CASES["tables"], t_end=T)
+    figures = replace(ch3.CASES["figures"], t_end=T)
+    _, cal = ch3.calibrate_thresholds(robot, t_end=T, t_arm=0.0)
+    runs = {"calibration": cal["run"],
+            "tables BC2": ch3.run_case(robot, tables, None, modes=("BC2",))["BC2"],
+            "figures BC2": ch3.run_case(robot, figures, None, modes=("BC2",))["BC2"],
+            "tables FTC": ch3.run_case(robot, tables, np.array([1e12, 1e12]),
+                                       modes=("FTC",))["FTC"]}
+    ref = runs["tables BC2"]
+    for name, r in runs.items():
+        for k in ("t", "x", "u", "u_cmd"):
+            assert np.array_equal(getattr(r, k), getattr(ref, k)), (name, k)
+        for k in ref.logs:
+            assert np.array_equal(r.logs[k], ref.logs[k]), (name, k)
+    # the faults differ only after the onsets: the recorded leakage is 0 in every run
+    assert not np.any(runs["figures BC2"].truth["C_t"]) and not np.any(ref.truth["C_t"])

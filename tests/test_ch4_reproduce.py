@@ -41,6 +41,7 @@ def test_files_and_schema(quick_out):
     assert load_metrics_json(out / "metrics.json") == doc
     md = (out / "tables.md").read_text()
     assert "p_y - p_ideal" in md and "p_y - p_c" in md
+    assert "(quick mode)" in md.splitlines()[0]
     figs = {p.name for p in (out / "figures").glob("*.png")}
     for name in ("case1_contact_force.png", "case1_position.png", "case1_control.png",
                  "case2_contact_force.png", "case2_position.png", "case2_reference.png"):

@@ -49,6 +49,7 @@ def test_outputs_written(quick_out):
     assert len(list((d / "runs").glob("*.npz"))) == 8
     text = (d / "tables.md").read_text()
     assert "min margin" in text and "Proposed controller" in text
+    assert "(quick mode)" in text.splitlines()[0]
 
 
 def test_metrics_regression_and_claims(quick_out):

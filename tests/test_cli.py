@@ -163,3 +163,18 @@ def test_command_line_entry_points():
     p = subprocess.run([sys.executable, "-m", "hydrobs"], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 2 and "reproduce" in p.stdout
+
+
+def test_sweep_subcommand_is_wired(tmp_path, capsys):
+    """`hydrobs sweep` reaches hydrobs.sweep.cli: the builder's parameter table, a spec error
+    as one line with exit code 2 before any run."""
+    assert cli.main(["sweep", "--params", "ch3"]) == 0
+    out = capsys.readouterr().out
+    assert "beta_e" in out or "bulk" in out
+    spec = tmp_path / "bad.toml"
+    spec.write_text('[sweep]\nname = "bad"\nbuilder = "ch3"\n[grid]\nno_such_parameter = [1.0, 2.0]\n')
+    assert cli.main(["sweep", str(spec), "--executor", "serial",
+                     "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_parameter" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "sweep.sqlite").exists()

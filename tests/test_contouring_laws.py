@@ -185,3 +185,139 @@ def test_controller_rejects_bad_parameters(robot):
         BLFContouringController(robot, s.linkage, s.reference, 0.0, omega_e=2500.0)
     with pytest.raises(ParameterError):
         PrescribedBound(k_0=0.001, k_inf=0.005)
+
+
+# ------------------------------------------------------------------ the compiled ticks
+@pytest.mark.parametrize("name", ["Proposed controller", "ESO-DCC", "DCC", "PD-CCC"])
+def test_tick_equals_the_readable_laws(name):
+    """One period of each compiled controller against the readable laws (decoupled_input,
+    blf_normal_law / backstepping_normal_law, the ESO step, contouring_joint_error,
+    pd_ccc_torque, the filtered difference) at a state off the reference."""
+    from hydrobs.estimation.eso import ESOState, eso_step
+    from hydrobs.estimation.filtered_difference import filtered_difference_step
+    from hydrobs.control.pd_ccc import pd_ccc_torque
+    from hydrobs.scenarios.ch5 import build_case, make_controller
+    s = build_case("case2", t_end=0.01)
+    c = make_controller(s, name)
+    robot, T, g = s.robot, task_transform(s.case.theta), c.gains
+    q0 = s.x0[:3]
+    c.reset(0.0, {"q": q0})
+    rng = np.random.default_rng(3)
+    if name != "PD-CCC" and c.velocity == "eso":
+        c._X[0:9] = np.concatenate((q0 + rng.normal(0, 1e-3, 3), rng.normal(0, .2, 3),
+                                    rng.normal(0, 5.0, 3)))
+    X0 = c._X.copy()
+    t = 1.3
+    q = q0 + rng.normal(0, 2e-3, 3)
+    u, logs = c.step(t, {"q": q})
+    ref = s.reference(t)
+    J = robot.task_jacobian(q)
+    if name == "PD-CCC":
+        v = filtered_difference_step(X0[3:6], q, X0[0:3], c.dt, c.velocity_filter)
+    elif c.velocity == "difference":
+        v = filtered_difference_step(X0[12:15], q, X0[9:12], c.dt, c.velocity_filter)
+    else:
+        v = X0[3:6]
+    eps = T @ (ref.r - robot.task_pose(q))
+    eps_dot = T @ (ref.rd - J @ v)
+    np.testing.assert_allclose(logs["eps"], eps, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(logs["eps_dot"], eps_dot, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(logs["v_hat"], v, rtol=1e-14, atol=1e-15)
+    if name == "PD-CCC":
+        eps_q = contouring_joint_error(eps[0], J, T)
+        tau = pd_ccc_torque(ref.q, q, ref.qd - v, eps_q, c.gains)
+        np.testing.assert_allclose(u, np.linalg.solve(s.linkage.jacobian(q).T, tau), rtol=1e-9)
+        return
+    if name == "Proposed controller":
+        u3n = blf_normal_law(t, eps[0], eps_dot[0], c.bound, g.k1, g.k2, c.beta, c.barrier).u3n
+    else:
+        u3n = backstepping_normal_law(eps[0], eps_dot[0], g.k1, g.k2).u3n
+    u3 = np.array([u3n, tangential_angular_pd(eps[1], eps_dot[1], g.k_pt, g.k_dt),
+                   tangential_angular_pd(eps[2], eps_dot[2], g.k_pphi, g.k_dphi)])
+    np.testing.assert_allclose(logs["u3"], u3, rtol=1e-9, atol=1e-9)
+    M, nle = robot.M(q), robot.nle(q, v)
+    tau_f_hat = -M @ X0[6:9] if c.compensate else np.zeros(3)
+    J_a = s.linkage.jacobian(q)
+    u_ref = decoupled_input(M, nle, tau_f_hat, J, robot.task_jacobian_dot_v(q, v), T, u3,
+                            ref.rdd, J_a)
+    np.testing.assert_allclose(u, u_ref, rtol=1e-9)
+    if c.velocity == "eso":
+        a = np.linalg.solve(M, J_a.T @ np.clip(u_ref, -c.force_limits, c.force_limits) - nle)
+        e = eso_step(ESOState(X0[0:3], X0[3:6], X0[6:9]), q, a, c.omega_e, c.dt)
+        np.testing.assert_allclose(c._X[0:9], np.concatenate(e), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["Proposed controller", "DCC", "PD-CCC"])
+def test_compiled_ticks_equal_their_python_form(name):
+    from hydrobs import _jit
+    from hydrobs.control import contouring_blf, pd_ccc
+    from hydrobs.scenarios.ch5 import build_case, make_controller, run_one
+    if not _jit.jit_enabled():
+        pytest.skip("numba not available or HYDROBS_JIT=0")
+    s = build_case("case1", t_end=0.03)
+    res = run_one(s, name, t_end=0.03)
+    runs = []
+    for compiled in (True, False):
+        c = make_controller(s, name)
+        c.reset(0.0, {"q": res.y["q"][0]})
+        if not compiled:
+            if name == "PD-CCC":
+                c._tick = pd_ccc.pd_ccc_tick.py_func
+            else:
+                c._tick = contouring_blf.contouring_tick.py_func
+                c._pre = contouring_blf.difference_estimates.py_func
+        runs.append([c.step(float(t), {"q": q}) for t, q in zip(res.t, res.y["q"])])
+    for (u1, l1), (u2, l2) in zip(*runs):
+        assert np.array_equal(u1, u2)
+        for k in l1:
+            assert np.array_equal(l1[k], l2[k]), k
+    np.testing.assert_array_equal(np.array([u for u, _ in runs[0]]), res.u_cmd)
+
+
+def test_custom_normal_law_runs_in_python():
+    """A subclass with its own normal_law: the law is called from Python between two kernel
+    calls; with the backstepping law it reproduces ESO-DCC."""
+    from hydrobs.control.dcc import ESODCCController
+    from hydrobs.scenarios.ch5 import build_case, make_controller
+
+    class MyLaw(ESODCCController):
+        calls = 0
+
+        def normal_law(self, t, eps_n, eps_n_dot):
+            MyLaw.calls += 1
+            r = backstepping_normal_law(eps_n, eps_n_dot, self.gains.k1, self.gains.k2)
+            return r.u3n, {"alpha": r.alpha, "z": r.z, "barrier": 0.0, "lambda_n": 0.0}
+
+    s = build_case("case1", t_end=0.01)
+    ref = make_controller(s, "ESO-DCC")
+    mine = MyLaw(s.robot.copy(), s.linkage, s.reference, s.case.theta, bound=s.bound)
+    y = {"q": s.x0[:3]}
+    for c in (ref, mine):
+        c.reset(0.0, y)
+    for t in (0.0, 0.001, 0.002):
+        (u1, l1), (u2, l2) = ref.step(t, y), mine.step(t, y)
+        np.testing.assert_allclose(u1, u2, rtol=1e-12)
+        assert l1.keys() == l2.keys()
+    assert MyLaw.calls == 3
+
+
+@pytest.mark.parametrize("name", ["Proposed controller", "DCC", "PD-CCC"])
+def test_copies_run_like_the_original(name):
+    """A deep copy or a pickle round trip of a running controller continues exactly as the
+    original (its own Pinocchio data, views and compiled entry points rebuilt)."""
+    import copy
+    import pickle
+    from hydrobs.scenarios.ch5 import build_case, make_controller
+    s = build_case("case1", t_end=0.01)
+    c = make_controller(s, name)
+    y = {"q": s.x0[:3]}
+    c.reset(0.0, y)
+    c.step(0.0, y)
+    twins = [copy.deepcopy(c), pickle.loads(pickle.dumps(c))]
+    y2 = {"q": s.x0[:3] + np.array([1e-4, -2e-4, 3e-4])}
+    u, logs = c.step(0.001, y2)
+    for tw in twins:
+        u2, logs2 = tw.step(0.001, y2)
+        assert np.array_equal(u, u2)
+        for k in logs:
+            assert np.array_equal(logs[k], logs2[k]), k

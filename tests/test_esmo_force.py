@@ -88,3 +88,58 @@ def test_bad_input(leg):
         ForceChannelObserver(robot, act, "kalman", omega=20.0, dt=1e-3)
     with pytest.raises(ParameterError, match="omega"):
         ForceChannelObserver(robot, act, "eso", omega=-1.0, dt=1e-3)
+
+
+def test_laws_equal_the_joint_space_cores():
+    """force_channel_rates / force_channel_update are the ESMO (eqs. 2.12, 4.9) and ESO cores
+    of hydrobs.estimation.esmo / eso, to the bit."""
+    from hydrobs.estimation.esmo import ESMOState, esmo_deriv, esmo_step
+    from hydrobs.estimation.eso import ESOState, eso_deriv, eso_gains, eso_step
+    from hydrobs.estimation.discretization import chain_matrices
+    from hydrobs.estimation.esmo_force import force_channel_rates, force_channel_update
+    rng = np.random.default_rng(4)
+    w, eta, eps, h = 30.0, 2.0, 1e-3, 2.5e-4
+    g = eso_gains(w)
+    Phi, ga, gy = chain_matrices(3, w, h, "euler")
+    for _ in range(10):
+        x1, x2, x4, y, a = (rng.normal(0, s, 2) for s in (1.0, 0.5, 20.0, 1.0, 30.0))
+        y = x1 + rng.normal(0, 1e-3, 2)
+        d = force_channel_rates(0.0, x1, x2, x4, y, a, w, eta, eps, g)
+        ref = esmo_deriv(ESMOState(x1, x2, x4), y, a, w, eta, eps)
+        for u, v in zip(d, ref):
+            assert np.array_equal(u, v)
+        s = force_channel_update(0.0, x1, x2, x4, y, a, w, eta, eps, g, h, Phi, ga, gy)
+        for u, v in zip(s, esmo_step(ESMOState(x1, x2, x4), y, a, w, eta, h, eps)):
+            assert np.array_equal(u, v)
+        d = force_channel_rates(1.0, x1, x2, x4, y, a, w, eta, eps, g)
+        for u, v in zip(d, eso_deriv(ESOState(x1, x2, x4), y, a, w)):
+            assert np.array_equal(u, v)
+        s = force_channel_update(1.0, x1, x2, x4, y, a, w, eta, eps, g, h, Phi, ga, gy)
+        for u, v in zip(s, eso_step(ESOState(x1, x2, x4), y, a, w, h, "euler")):
+            assert np.array_equal(u, v)
+    # at e = 0 with eps = 0 the switching is 0 (eq. 2.13), not NaN
+    z = np.zeros(2)
+    d = force_channel_rates(0.0, z, z, z, z, z, w, eta, 0.0, g)
+    assert np.all(d[0] == 0.0) and np.all(np.isfinite(d[1]))
+
+
+def test_compiled_laws_equal_python():
+    from hydrobs import _jit
+    from hydrobs.estimation.discretization import chain_matrices
+    from hydrobs.estimation.eso import eso_gains
+    from hydrobs.estimation.esmo_force import force_channel_update
+    if not _jit.jit_enabled():
+        pytest.skip("numba not available or HYDROBS_JIT=0")
+
+    @_jit.kernel(cache=False)
+    def step(law, x1, x2, x4, y, a, w, eta, eps, g, h, Phi, ga, gy):
+        return force_channel_update(law, x1, x2, x4, y, a, w, eta, eps, g, h, Phi, ga, gy)
+
+    rng = np.random.default_rng(5)
+    w, h = 1500.0, 5e-5
+    Phi, ga, gy = chain_matrices(3, w, h, "euler")
+    for law in (0.0, 1.0):
+        args = (law, *(rng.normal(0, 1, 2) for _ in range(5)), w, 1.0, 1e-3, eso_gains(w), h,
+                Phi, ga, gy)
+        for u, v in zip(step(*args), step.py_func(*args)):
+            assert np.array_equal(u, v)

@@ -81,3 +81,30 @@ def test_arm_profile_leaving_the_workable_linkage_range_raises():
         build_case("case1", arm_speed=0.3)                    # opens the arm to q2 = -41 deg
     with pytest.raises(ParameterError, match="joint limits"):
         build_case("case1", arm_speed=0.45)                   # bucket below its URDF limit
+
+
+def test_compiled_reference_equals_python():
+    """surface_flattening_sample compiled and in Python give the same sample, and the
+    generator's __call__ is that law."""
+    from hydrobs import _jit
+    from hydrobs.control.surface_flattening import surface_flattening_sample
+    ref = _reference(CASES["case2"])
+    for t in (0.0, 0.7, 1.0, 2.2, 4.9):
+        out = np.empty(18)
+        surface_flattening_sample(t, *ref.law_constants(), out)
+        s = ref(t)
+        assert np.array_equal(out, np.concatenate((s.q, s.qd, s.qdd, s.r, s.rd, s.rdd)))
+    if not _jit.jit_enabled():
+        return
+
+    @_jit.kernel(cache=False)
+    def f(t, c, out):
+        surface_flattening_sample(t, c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8],
+                                  c[9], c[10], out)
+
+    c = np.array(ref.law_constants())
+    for t in (0.3, 1.5, 4.0):
+        a, b = np.empty(18), np.empty(18)
+        f(t, c, a)
+        f.py_func(t, c, b)
+        assert np.array_equal(a, b)

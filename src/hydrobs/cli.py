@@ -3,25 +3,67 @@
 ::
 
     hydrobs list                                   chapters available to reproduce
-    hydrobs reproduce <chapter|all> [--quick] [--out DIR] [--no-progress]
+    hydrobs reproduce <chapter|all> [--quick] [--out DIR] [--jobs N] [--runs-hz HZ]
+                      [--no-progress]
     hydrobs play RUN.npz [--speed S] [--html OUT.html]
+    hydrobs sweep SPEC.toml [--executor serial|processes|dask] [--scheduler ADDR] [--jobs N]
+                  [--out DIR]                    a parameter sweep (see hydrobs.sweep)
 
-``reproduce`` writes ``DIR/<chapter>/{metrics.json, tables.md, figures/*.png, runs/*.npz}``
-through each chapter's run function (see :mod:`hydrobs.scenarios.registry`), shows progress on
-the terminal and prints a summary. Exit codes: 0 all chapters succeeded, 1 at least one
-failed (under ``all`` the others still run), 2 usage error (unknown chapter, missing file),
-130 interrupted. ``play`` hands over to :func:`hydrobs.viz.play.main_play`.
+``reproduce`` writes ``DIR/<chapter>/{metrics.json, tables.md, figures/*.png, runs/*.npz,
+manifest.json}``. The jobs of all requested chapters (``Chapter.jobs``, see
+:mod:`hydrobs.scenarios.registry`) run together on ``N`` worker processes (default: all cores;
+``--jobs 1`` runs them in this process, same results) and each chapter's report is written
+when its jobs are done (:mod:`hydrobs.runner`); a chapter that declares no jobs runs its
+``run`` function in this process first. The metrics use every recorded sample; the saved
+``runs/*.npz`` keep at most ``HZ`` samples per second (default
+:data:`hydrobs.runner.RUNS_HZ`, 0 = all). Progress: on a terminal a live line per running job and
+a total line with the time left; otherwise one line per job start and end; none with
+``--no-progress``. Then a summary. Exit codes: 0 all chapters succeeded, 1 at least one failed
+(the others still complete), 2 usage error (unknown chapter, missing file, bad ``--jobs``),
+130 interrupted. ``play`` hands over to :func:`hydrobs.viz.play.main_play`, ``sweep`` to
+:func:`hydrobs.sweep.cli.run`.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import time
 import traceback
 from pathlib import Path
 from typing import Sequence
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--jobs {text!r}: give a whole number >= 1 (the "
+                                         "number of worker processes)")
+    return n
+
+
+def _rate(text: str) -> float:
+    try:
+        hz = float(text)
+    except ValueError:
+        hz = -1.0
+    if not (hz >= 0.0) or hz == float("inf"):
+        raise argparse.ArgumentTypeError(f"--runs-hz {text!r}: give a rate >= 0 in Hz (0 = "
+                                         "keep every recorded sample)")
+    return hz
+
+
+def _cores() -> int:
+    """Cores this process may run on (``os.sched_getaffinity``, else ``os.cpu_count``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,12 +78,19 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("chapter", help="chapter id as shown by `hydrobs list` (e.g. ch3), or 'all'")
     r.add_argument("--quick", action="store_true", help="shortened horizons (for tests)")
     r.add_argument("--out", default="out", type=Path, help="output folder (default: out)")
+    r.add_argument("--jobs", "-j", type=_positive_int, default=None, metavar="N",
+                   help="worker processes (default: all cores; 1 = serially in this process)")
+    r.add_argument("--runs-hz", type=_rate, default=None, metavar="HZ",
+                   help="sample rate of the saved runs/*.npz (default 100; 0 = every recorded "
+                   "sample; the metrics always use every sample)")
     r.add_argument("--no-progress", action="store_true", help="no progress lines")
     pl = sub.add_parser("play", help="3D playback of a saved run (Meshcat)")
     pl.add_argument("run", type=Path, help="a runs/*.npz file written by `hydrobs reproduce`")
     pl.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
     pl.add_argument("--html", type=Path, default=None,
                     help="write a self-contained HTML page instead of opening a viewer")
+    from .sweep import cli as sweep_cli
+    sweep_cli.add_parser(sub)
     return p
 
 
@@ -81,12 +130,14 @@ def _cmd_reproduce(args) -> int:
     if not targets and not broken:
         print("hydrobs reproduce: no chapters registered yet; nothing to do", file=sys.stderr)
         return 0
+    from . import runner
     out = Path(args.out)
+    workers = args.jobs or _cores()
     summary: list[tuple[str, str, float, str]] = []
     for mod, err in broken.items():
         print(f"==> {mod}: cannot be imported\n{err}", file=sys.stderr)
         summary.append((mod, "FAILED (import)", 0.0, err.strip().splitlines()[-1]))
-    for ch in targets:
+    for ch in [c for c in targets if c.jobs is None]:       # chapters without jobs
         print(f"==> {ch.id}: {ch.title}" + (" (quick)" if args.quick else ""), file=sys.stderr,
               flush=True)
         t0 = time.perf_counter()
@@ -101,6 +152,16 @@ def _cmd_reproduce(args) -> int:
                             f"{type(exc).__name__}: {exc}".splitlines()[0]))
             continue
         summary.append((ch.id, "ok", time.perf_counter() - t0, str(out / ch.id)))
+    jobbed = [c for c in targets if c.jobs is not None]
+    if jobbed:
+        display = runner.make_display(not args.no_progress)
+        try:
+            hz = runner.RUNS_HZ if args.runs_hz is None else (args.runs_hz or None)
+            summary += runner.reproduce(jobbed, out, quick=args.quick, workers=workers,
+                                        display=display, runs_hz=hz)
+        except KeyboardInterrupt:
+            print("==> interrupted", file=sys.stderr)
+            return 130
     print("\nsummary:", file=sys.stderr)
     for cid, status, wall, info in summary:
         print(f"  {cid:8s} {status:16s} {wall:8.1f} s  {info}", file=sys.stderr)
@@ -142,6 +203,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_reproduce(args)
     if args.command == "play":
         return _cmd_play(args)
+    if args.command == "sweep":
+        from .sweep import cli as sweep_cli
+        return sweep_cli.run(args)
     parser.print_help()
     return 2
 

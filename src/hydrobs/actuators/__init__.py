@@ -13,7 +13,8 @@ from .cylinder import Cylinder
 from .friction import FrictionLaw, SimscapeFriction, TanhViscousFriction
 from .hydraulics import Fluid, HydraulicActuators, control_terms, pressure_rates
 from .leakage import LeakageFault, internal_leakage
-from .mounting import ExcavatorLinkage, HyQLegMounting, TriangleMount
+from .excavator_laws import ExcavatorLinkage
+from .mounting import HyQLegMounting, TriangleMount
 from .presets import (EXCAVATOR_FORCE_LIMITS, HYQ_C0, excavator_linkage, hyl_rough_friction,
                       hyq_actuators, hyq_cylinder, hyq_cylinder_friction, hyq_fluid,
                       hyq_joint_friction, hyq_mounting, hyq_valve)

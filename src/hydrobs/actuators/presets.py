@@ -30,7 +30,8 @@ from ..units import BAR, CM2, CM3, GPA, KN, MM
 from .cylinder import Cylinder
 from .friction import SimscapeFriction, TanhViscousFriction
 from .hydraulics import Fluid, HydraulicActuators
-from .mounting import ExcavatorLinkage, HyQLegMounting, TriangleMount
+from .excavator_laws import ExcavatorLinkage
+from .mounting import HyQLegMounting, TriangleMount
 from .valve import ServoValve
 
 #: Nominal laminar leakage coefficient C_0 [m^3/(s Pa)] (Table 3-2).

@@ -42,6 +42,14 @@ Derivatives that the law needs (the thesis does not say how it obtains them)
   ``(alpha2(s + h s') - alpha2(s - h s')) / (2 h)`` with ``h = 1e-5 s`` (exact to O(h^2), no
   measured signal is differentiated). The rate of the measured friction ``x3 - F`` is unknown
   and taken as 0 (documented gap: at a velocity reversal the Coulomb part jumps).
+  Only what changes along the direction is evaluated at ``s +- h s'``: the rigid-body terms
+  (M, C v + G, J, p, J_dot v at the perturbed angles and velocities) and the reference. (The
+  exact derivative would need dM/dt, d(C v + G)/dt, dJ/dt and the third-order kinematics
+  d(J_dot v)/dt of the task point: four more Pinocchio algorithms, RNEA and kinematics
+  derivatives, each dearer than the two extra evaluations of four calls.)
+* The known acceleration of the observer at the sample, ``M^-1 (J_a^T F - C v_hat - G)``, is
+  solved from the same M and C v_hat + G as the inner loop (no separate ABA); sub-steps after
+  the first (``observer_substeps > 1``) call ABA at their own angle and velocity.
 * ``f1`` depends on the sign of ``u`` (valve ports); since ``f1 > 0`` on both branches,
   ``sgn u = sgn(numerator)``, so f1 is evaluated at the numerator's sign.
 * ``u`` is clipped to the valve limit (+-12 V) inside the controller so that the matched
@@ -52,6 +60,24 @@ Timing (one controller period, :meth:`AdmittanceController.step`)
 At ``t_k``: read the estimates for ``t_k`` (made from data up to ``t_{k-1}``, explicit Euler),
 compute ``F_c_hat``, ``p_c``, ``u_k``; then advance the observers with ``(q_k, F_k, x3_k, u_k)``
 and the admittance filter with ``F_c_hat`` held over the period (exact ZOH).
+
+Laws and hot path
+-----------------
+Each equation is a jitable function (:mod:`hydrobs._jit`): :func:`smoothed_ramp` and
+:func:`piecewise_linear_sample` (the references), :func:`inner_loop_law` (4.12-4.15 up to
+alpha2, with :func:`~hydrobs.control.admittance_filter.admittance_accel_law` for 4.13),
+:func:`directional_difference` (alpha2'), :func:`valve_terms` (f1, f2 of eq. 4.4 through
+:func:`hydrobs.actuators.laws.control_terms`), the observers of
+:mod:`hydrobs.estimation.esmo_force` and :mod:`hydrobs.estimation.discretization` (4.8, 4.11)
+and the filter update. The pure functions :func:`inner_loop`,
+:func:`alpha2_directional_derivative` and :func:`valve_command` call them with the robot's
+checked API. One controller period (:meth:`AdmittanceController.step`) is three rigid-body
+evaluations of four Pinocchio calls each (``computeAllTerms``, ``updateFramePlacement``,
+``getFrameJacobian``, ``getFrameClassicalAcceleration`` on three ``pin.Data`` of the
+controller: at the sample and at ``s +- h s'``), two compiled kernels
+(:func:`admittance_direction`, :func:`admittance_tick`) and, per further observer sub-step,
+one ``pin.aba`` and :func:`admittance_substep`; the kernels' ``py_func`` are their uncompiled
+references.
 
 Configurations (section 4.4.2)
 ------------------------------
@@ -88,20 +114,29 @@ J, J_a          ``J, Ja``           task Jacobian [m/rad], actuator Jacobian [m/
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
+from .._jit import entry_point, jitable, kernel
 from .._validation import as_vector, check_positive
+from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
+                              control_terms, load_force, saturate, triangle_mount)
 from ..errors import ParameterError
+from ..estimation.discretization import chain_matrices, chain_observer_update
+from ..estimation.esmo_force import LAW_CODES, force_channel_rates, force_channel_update
 from ..sim.interfaces import Controller
-from ..estimation.matched_disturbance import MatchedState, matched_disturbance_step
-from .admittance_filter import AdmittanceFilter, AdmittanceParams
+from ._kernels import TaskTerms, matvec_into, solve_square_into, task_coordinates
+from .admittance_filter import (AdmittanceFilter, AdmittanceParams, admittance_accel_law,
+                               admittance_filter_update)
 
 __all__ = ["BacksteppingGains", "AdmittanceControllerParams", "ConstantReference",
            "PiecewiseLinearReference", "InnerLoop", "inner_loop", "alpha2_directional_derivative",
-           "valve_command", "AdmittanceController", "CONFIG_NAMES"]
+           "valve_command", "AdmittanceController", "CONFIG_NAMES", "smoothed_ramp",
+           "piecewise_linear_sample", "inner_loop_law", "directional_difference", "valve_terms"]
 
 #: how alpha2' is formed: along the observer's own right-hand side ("observer") or along the
 #: nominal model with the estimates taken as exact and x4 as constant ("model")
@@ -264,15 +299,60 @@ class AdmittanceControllerParams:
 
 
 # ------------------------------------------------------------------------------ references
+@jitable
+def smoothed_ramp(s, b):
+    """(R, R', R'') of the unit ramp with its kink at s = 0 rounded by the C^2 blend of width
+    b (see :class:`PiecewiseLinearReference`); b = 0 is the sharp ramp."""
+    if b == 0.0 or s >= 0.5 * b:
+        return (max(s, 0.0), 1.0 if s > 0.0 else 0.0, 0.0)
+    if s <= -0.5 * b:
+        return (0.0, 0.0, 0.0)
+    x = (s + 0.5 * b) / b
+    # powers as products (the same rounding compiled and in Python; ``x ** k`` is pow there)
+    x2 = x * x
+    x3 = x2 * x
+    x4 = x2 * x2
+    x5 = x4 * x
+    x6 = x3 * x3
+    R = b * (x6 - 3.0 * x5 + 2.5 * x4)
+    Rd = 6.0 * x5 - 15.0 * x4 + 10.0 * x3
+    Rdd = (30.0 * x4 - 60.0 * x3 + 30.0 * x2) / b
+    return (R, Rd, Rdd)
+
+
+@jitable
+def piecewise_linear_sample(t, p0, times, dv, blend):
+    """The rows (p, p', p'') at t of ``p_0 + sum_i dv_i R_b(t - t_i)``, one (3, n) array
+    (float arrays: p0 (n,), times (k,), dv (k, n); no kink: the constant p0)."""
+    n = p0.shape[0]
+    out = np.zeros((3, n))              # one allocation: the rows p, p', p''
+    p, v, a = out[0], out[1], out[2]
+    for j in range(n):
+        p[j] = p0[j]
+    for i in range(times.shape[0]):
+        R, Rd, Rdd = smoothed_ramp(t - times[i], blend)
+        if R or Rd or Rdd:
+            for j in range(n):
+                p[j] = p[j] + dv[i, j] * R
+                v[j] = v[j] + dv[i, j] * Rd
+                a[j] = a[j] + dv[i, j] * Rdd
+    return out
+
+
 class ConstantReference:
     """p_d(t) = p0 (case 1)."""
 
     def __init__(self, p0) -> None:
         self.p0 = as_vector("p0", p0)
 
+    def law_arrays(self):
+        """(p0, times, dv, blend) of :func:`piecewise_linear_sample` (no kink)."""
+        n = self.p0.shape[0]
+        return self.p0, np.zeros(0), np.zeros((0, n)), 0.0
+
     def __call__(self, t: float):
-        z = np.zeros_like(self.p0)
-        return self.p0.copy(), z, z.copy()
+        """(p_d, p_d', p_d'') at t."""
+        return tuple(piecewise_linear_sample(float(t), *self.law_arrays()))
 
     def as_dict(self) -> dict:
         return {"kind": "constant", "p0": self.p0.tolist()}
@@ -289,7 +369,7 @@ class PiecewiseLinearReference:
     law cannot represent (the alpha2' of a sharp kink is a one-sample spike that saturates the
     valves). Position: ``p(t) = p_0 + sum_i dv_i R_b(t - t_i)`` with dv_i the velocity change
     at kink i and R_b the smoothed ramp ``R_b(s) = b I((s + b/2)/b)``, ``I(x) = x^6 - 3x^5 +
-    2.5x^4`` on [0, 1].
+    2.5x^4`` on [0, 1] (:func:`smoothed_ramp`, :func:`piecewise_linear_sample`).
     """
 
     def __init__(self, times, points, blend: float = 0.0) -> None:
@@ -310,32 +390,20 @@ class PiecewiseLinearReference:
         slopes = np.diff(pts, axis=0) / np.diff(self.times)[:, None]
         n = pts.shape[1]
         v = np.vstack((np.zeros(n), slopes, np.zeros(n)))
-        self._dv = np.diff(v, axis=0)            # velocity change at each kink (one per time)
+        self._dv = np.ascontiguousarray(np.diff(v, axis=0))   # velocity change at each kink
 
     @staticmethod
     def _ramp(s: float, b: float):
         """(R, R', R'') of the smoothed unit ramp at s (kink at s = 0)."""
-        if b == 0.0 or s >= 0.5 * b:
-            return (max(s, 0.0), 1.0 if s > 0.0 else 0.0, 0.0)
-        if s <= -0.5 * b:
-            return (0.0, 0.0, 0.0)
-        x = (s + 0.5 * b) / b
-        R = b * (x ** 6 - 3.0 * x ** 5 + 2.5 * x ** 4)
-        Rd = 6.0 * x ** 5 - 15.0 * x ** 4 + 10.0 * x ** 3
-        Rdd = (30.0 * x ** 4 - 60.0 * x ** 3 + 30.0 * x ** 2) / b
-        return (R, Rd, Rdd)
+        return smoothed_ramp(float(s), float(b))
+
+    def law_arrays(self):
+        """(p0, times, dv, blend) of :func:`piecewise_linear_sample`."""
+        return np.ascontiguousarray(self.points[0]), self.times, self._dv, self.blend
 
     def __call__(self, t: float):
-        p = self.points[0].copy()
-        v = np.zeros_like(p)
-        a = np.zeros_like(p)
-        for ti, dv in zip(self.times, self._dv):
-            R, Rd, Rdd = self._ramp(t - ti, self.blend)
-            if R or Rd or Rdd:
-                p += dv * R
-                v += dv * Rd
-                a += dv * Rdd
-        return p, v, a
+        """(p_d, p_d', p_d'') at t."""
+        return tuple(piecewise_linear_sample(float(t), *self.law_arrays()))
 
     def as_dict(self) -> dict:
         return {"kind": "piecewise_linear", "times": self.times.tolist(),
@@ -343,30 +411,112 @@ class PiecewiseLinearReference:
 
 
 # ------------------------------------------------------------------------------ pure laws
-def _solve(A, b):
-    """A^-1 b; closed form for 2x2 (the leg's hot path), LAPACK otherwise."""
-    if A.shape == (2, 2):
-        a, c, d, e = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
-        det = a * e - c * d
-        return np.array([(e * b[0] - c * b[1]) / det, (a * b[1] - d * b[0]) / det])
-    return np.linalg.solve(A, b)
+def _mounts(actuators):
+    """The triangle mounts of the actuators' mounting, one per joint."""
+    m = actuators.mounting
+    mounts = getattr(m, "mounts", None)
+    if mounts is None:
+        mounts = tuple(getattr(m, k) for k in ("hfe", "kfe") if hasattr(m, k))
+    if len(mounts) != actuators.n or not all(
+            all(hasattr(t, k) for k in ("a", "b", "theta0", "sign", "c_min")) for t in mounts):
+        raise ParameterError(f"the chapter-4 controller needs one triangle mount per joint "
+                             f"(a HyQLegMounting), got {type(m).__name__}")
+    return tuple(mounts)
+
+
+def _mount_record(mount) -> TriangleMountParams:
+    return TriangleMountParams(float(mount.a), float(mount.b), float(mount.theta0),
+                               float(mount.sign), float(mount.c_min))
+
+
+def _hydraulic_table(actuators) -> np.ndarray:
+    """Per joint: a, b, theta0, sign, c_min (mount), A1, A2, V01, V02, x_ref (cylinder),
+    k, P_s, P_r, u_max, C0 (valve, leakage), shape (n, 15)."""
+    rows = []
+    for i, m in enumerate(_mounts(actuators)):
+        c = actuators.cylinders[i]
+        rows.append(tuple(_mount_record(m)) + (c.A1, c.A2, c.V01, c.V02, c.x_ref)
+                    + (actuators.k[i], actuators.P_s[i], actuators.P_r[i], actuators.u_max[i],
+                       actuators.C0[i]))
+    return np.array(rows, dtype=float)
+
+
+@jitable
+def _mount(H, i):
+    return TriangleMountParams(H[i, 0], H[i, 1], H[i, 2], H[i, 3], H[i, 4])
+
+
+@jitable
+def actuator_jacobian_law(H, q):
+    """Diagonal J_a (n,) of the triangle mounts of table H at q (:func:`triangle_mount`)."""
+    n = q.shape[0]
+    Ja = np.empty(n)
+    for i in range(n):
+        Ja[i] = triangle_mount(_mount(H, i), q[i])[1]
+    return Ja
+
+
+@jitable
+def valve_terms(H, i, sign_u, q_i, v_i, P1_i, P2_i, beta_e):
+    """(f1, f2) of eq. 4.4 for joint i of table H (:func:`hydrobs.actuators.laws.control_terms`
+    at c_dot = J_a v and the chamber volumes at the mount's piston position)."""
+    m = _mount(H, i)
+    c, Ja, _ = triangle_mount(m, q_i)
+    cyl = CylinderParams(H[i, 5], H[i, 6], H[i, 7], H[i, 8], H[i, 9], 0.0, 0.0, 0.0)
+    V1, V2 = chamber_volumes(cyl, c - m.c_min)
+    f1, f2, _ = control_terms(sign_u, beta_e, V1, V2, cyl.A1, cyl.A2, Ja * v_i, P1_i, P2_i,
+                              H[i, 10], H[i, 11], H[i, 12], H[i, 14])
+    return f1, f2
+
+
+@jitable
+def inner_loop_law(M, nle, J, p, Jdv, Ja, v_hat, x4_hat, e_d, e_d_dot, p_d, p_d_dot, p_d_ddot,
+                   M_d, C_d, K_d, k1, k2):
+    """Eqs. 4.12-4.15 up to alpha2 (without the measured friction) on float arrays, from the
+    rigid-body terms at (q, v_hat): returns the rows (alpha2_model, p_dot_hat, p_c, p_c_dot,
+    p_c_ddot, z1, z2, alpha1, F_c_hat, e_d_ddot) of one (10, n) array."""
+    n = v_hat.shape[0]
+    out = np.empty((10, n))
+    alpha2_model, p_dot_hat, p_c, p_c_dot, p_c_ddot = out[0], out[1], out[2], out[3], out[4]
+    z1, z2, alpha1, F_c_hat = out[5], out[6], out[7], out[8]
+    tmp = np.empty(n)
+    matvec_into(M, x4_hat, tmp)
+    solve_square_into(J.T, tmp, F_c_hat)                                  # (4.12)
+    e_dd = admittance_accel_law(M_d, C_d, K_d, F_c_hat, e_d, e_d_dot)     # (4.13)
+    matvec_into(J, v_hat, p_dot_hat)
+    for i in range(n):
+        out[9, i] = e_dd[i]
+        p_c[i] = p_d[i] + e_d[i]                                          # (4.14)
+        p_c_dot[i] = p_d_dot[i] + e_d_dot[i]
+        p_c_ddot[i] = p_d_ddot[i] + e_dd[i]
+        z1[i] = p[i] - p_c[i]                                             # (4.15)
+        alpha1[i] = p_c_dot[i] - k1 * z1[i]
+        z2[i] = p_dot_hat[i] - alpha1[i]
+        alpha1_dot = p_c_ddot[i] - k1 * (p_dot_hat[i] - p_c_dot[i])
+        tmp[i] = alpha1_dot - k2 * z2[i] - Jdv[i]
+    solve_square_into(J, tmp, tmp)                                        # q_ddot_c
+    for i in range(n):
+        tmp[i] = tmp[i] - x4_hat[i]
+    matvec_into(M, tmp, alpha2_model)
+    for i in range(n):
+        alpha2_model[i] = (alpha2_model[i] + nle[i]) / Ja[i]   # J_a diagonal: J_a^-T tau
+    return out
+
+
+@jitable
+def directional_difference(f_plus, f_minus, h):
+    """(f(s + h s') - f(s - h s')) / (2 h): the central directional difference [per s]."""
+    n = f_plus.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = (f_plus[i] - f_minus[i]) / (2.0 * h)
+    return out
 
 
 def _actuator_jacobian(actuators, q):
     """Diagonal entries of J_a at q (the mounting's closed form, no validation)."""
     J = np.asarray(actuators.mounting.jacobian(q), dtype=float)
     return np.diag(J).copy() if J.ndim == 2 else J
-
-
-def _f1_f2(actuators, q, Ja, v_hat, P1, P2, u):
-    """(f1, f2) of eq. 4.4 through the actuator engineer's pure ``control_terms``."""
-    from ..actuators.hydraulics import control_terms
-    V1, V2 = actuators.volumes(q)
-    f1, f2, _ = control_terms(u, P1, P2, Ja * v_hat, V1, V2, actuators.A1, actuators.A2,
-                              actuators.beta_e, actuators.k, actuators.P_s, actuators.P_r,
-                              np.asarray(actuators.C0, dtype=float))
-    return f1, f2
-
 
 
 class InnerLoop(NamedTuple):
@@ -388,31 +538,22 @@ class InnerLoop(NamedTuple):
 def inner_loop(robot, actuators, adm: AdmittanceParams, gains: BacksteppingGains,
                reference, t: float, q, v_hat, x4_hat, e_d, e_d_dot) -> InnerLoop:
     """Eqs. 4.12-4.15 up to alpha2 (without the measured friction x3 - F), a pure function of
-    the controller state ``(t, q, v_hat, x4_hat, e_d, e_d_dot)``."""
+    the controller state ``(t, q, v_hat, x4_hat, e_d, e_d_dot)`` (:func:`inner_loop_law` with
+    the robot's checked API)."""
+    f = np.ascontiguousarray
+    q, v_hat, x4_hat = (f(a, dtype=float) for a in (q, v_hat, x4_hat))
+    e_d, e_d_dot = f(e_d, dtype=float), f(e_d_dot, dtype=float)
     M = robot.M(q)
     J = robot.task_jacobian(q)
     p = robot.task_pose(q)
     Jdv = robot.task_jacobian_dot_v(q, v_hat)
     nle = robot.nle(q, v_hat)
-    Ja = _actuator_jacobian(actuators, q)
-    # eq. 4.12: F_c_hat = J^-T M x4_hat (the estimation engineer's contact_force computes the
-    # same with rank checks; a test proves them equal; this is the hot path)
-    F_c_hat = _solve(J.T, M @ x4_hat)
-    # eq. 4.13-4.14
-    e_dd = _solve(adm.M_d, F_c_hat - adm.C_d @ e_d_dot - adm.K_d @ e_d)
-    p_d, p_d_dot, p_d_ddot = reference(t)
-    p_c = p_d + e_d
-    p_c_dot = p_d_dot + e_d_dot
-    p_c_ddot = p_d_ddot + e_dd
-    # eq. 4.15
-    p_dot_hat = J @ v_hat
-    z1 = p - p_c
-    alpha1 = p_c_dot - gains.k1 * z1
-    z2 = p_dot_hat - alpha1
-    alpha1_dot = p_c_ddot - gains.k1 * (p_dot_hat - p_c_dot)
-    q_ddot_c = _solve(J, alpha1_dot - gains.k2 * z2 - Jdv)
-    tau_c = M @ (q_ddot_c - x4_hat) + nle
-    alpha2_model = tau_c / Ja          # J_a diagonal: J_a^-T tau = tau / diag(J_a)
+    Ja = f(_actuator_jacobian(actuators, q))
+    p_d, p_d_dot, p_d_ddot = (f(a, dtype=float) for a in reference(t))
+    r = inner_loop_law(M, nle, J, p, Jdv, Ja, v_hat, x4_hat, e_d, e_d_dot, p_d, p_d_dot,
+                       p_d_ddot, f(adm.M_d), f(adm.C_d), f(adm.K_d), float(gains.k1),
+                       float(gains.k2))
+    alpha2_model, p_dot_hat, p_c, p_c_dot, p_c_ddot, z1, z2, alpha1, F_c_hat, e_dd = r
     return InnerLoop(alpha2_model, p, p_dot_hat, p_c, p_c_dot, p_c_ddot, z1, z2, alpha1,
                      F_c_hat, e_dd)
 
@@ -427,15 +568,272 @@ def alpha2_directional_derivative(robot, actuators, adm, gains, reference, t, st
     minus = [s - h * sd for s, sd in zip(state, state_dot)]
     a_p = inner_loop(robot, actuators, adm, gains, reference, t + h, *plus).alpha2_model
     a_m = inner_loop(robot, actuators, adm, gains, reference, t - h, *minus).alpha2_model
-    return (a_p - a_m) / (2.0 * h)
+    return directional_difference(a_p, a_m, float(h))
 
 
 def valve_command(numerator, q, v_hat, P1, P2, actuators):
     """u = numerator / f1(x1) with f1 evaluated on the valve branch of sgn(numerator)
     (f1 > 0 on both branches, so sgn u = sgn numerator); also returns f1 and f2(x1, x2_hat)."""
-    f1, f2 = _f1_f2(actuators, q, _actuator_jacobian(actuators, q), v_hat, P1, P2, numerator)
+    H = _hydraulic_table(actuators)
+    n = actuators.n
+    num, q, v_hat, P1, P2 = (as_vector(k, a, n) for k, a in (
+        ("numerator", numerator), ("q", q), ("v_hat", v_hat), ("P1", P1), ("P2", P2)))
+    f1, f2 = np.empty(n), np.empty(n)
+    for i in range(n):
+        f1[i], f2[i] = valve_terms(H, i, float(num[i]), float(q[i]), float(v_hat[i]),
+                                   float(P1[i]), float(P2[i]), float(actuators.beta_e))
     f1_safe = np.maximum(f1, 1e-12 * np.max(np.abs(f1)) + 1e-30)
-    return numerator / f1_safe, f1, f2
+    return num / f1_safe, f1, f2
+
+
+# ------------------------------------------------------------------------------ the tick
+class AdmittanceTickConstants(NamedTuple):
+    """The settings of the compiled tick, unpacked by :func:`tick_constants` from one float
+    vector C (scalars, then vectors) and one stack of matrices CM (slices are views)."""
+
+    n: int
+    law: float                 # LAW_CODES of the mismatched observer
+    load_cells: float          # 1.0: F from the load cells, 0.0: x3
+    model_direction: float     # 1.0: alpha2_dot="model"
+    omega1: float              # mismatched observer bandwidth [rad/s]
+    eta: float
+    eps: float
+    substeps: int
+    foh: float                 # 1.0: extrapolate the angle over the sub-steps
+    dt: float                  # controller period [s]
+    k1: float
+    k2: float
+    k3: float
+    h: float                   # step of the directional difference [s]
+    beta_e: float
+    omega2: float
+    ref_law: float             # 1.0: evaluate the reference law in the kernel
+    blend: float
+    gains: np.ndarray          # ESO gains (3,)
+    O_ga: np.ndarray           # ESO Euler vectors at dt / substeps
+    O_gy: np.ndarray
+    D_ga: np.ndarray           # matched observer Euler vectors at dt
+    D_gy: np.ndarray
+    p0: np.ndarray             # reference law: start point and kink times
+    times: np.ndarray
+    H: np.ndarray              # (n, 15) hydraulic table (_hydraulic_table)
+    M_d: np.ndarray
+    C_d: np.ndarray
+    K_d: np.ndarray
+    F_Phi: np.ndarray          # (2n, 2n) admittance filter
+    F_Gam: np.ndarray          # (2n, n)
+    O_Phi: np.ndarray          # (3, 3)
+    D_Phi: np.ndarray          # (2, 2)
+    dv: np.ndarray             # (k, n) velocity changes at the kinks
+
+
+_N_SCALARS = 19
+
+
+@jitable
+def tick_constants(C, CM):
+    """The :class:`AdmittanceTickConstants` of the packed C and CM (layout of
+    ``AdmittanceController._pack``)."""
+    n = int(C[0])
+    k = int(C[1])
+    o = _N_SCALARS
+    return AdmittanceTickConstants(
+        n, C[2], C[3], C[4], C[5], C[6], C[7], int(C[8]), C[9], C[10], C[11], C[12], C[13],
+        C[14], C[15], C[16], C[17], C[18], C[o:o + 3], C[o + 3:o + 6], C[o + 6:o + 9],
+        C[o + 9:o + 11], C[o + 11:o + 13], C[o + 13:o + 13 + n],
+        C[o + 13 + n:o + 13 + n + k], CM[0, :n, :15], CM[1, :n, :n], CM[2, :n, :n],
+        CM[3, :n, :n], CM[4, :2 * n, :2 * n], CM[5, :2 * n, :n], CM[6, :3, :3], CM[7, :2, :2],
+        CM[8, :k, :n])
+
+
+#: controller state S (n entries each): mismatched observer x1_hat, x2_hat, x4_hat; q_prev;
+#: matched observer x3_hat, x5_hat; admittance e_d, e_d_dot
+_S_X1, _S_X2, _S_X4, _S_QP, _S_X3, _S_X5, _S_E, _S_ED = range(8)
+#: work rows W (n entries each): tau_drive, q+, v+, q-, v-, sub-step angle, a_known, v_dot,
+#: x4_dot, e_dd, alpha2_model, F_c_hat, p, p_c, z1, z2, slope
+(_W_TAU, _W_QP, _W_VP, _W_QM, _W_VM, _W_Y, _W_A, _W_VD, _W_X4D, _W_EDD, _W_A2, _W_FC, _W_P,
+ _W_PC, _W_Z1, _W_Z2, _W_SL) = range(17)
+_W_ROWS = 17
+#: output rows: u, then the logs in the order of _LOG_KEYS
+_LOG_KEYS = ("p", "p_c", "p_d", "e_d", "F_c_hat", "v_hat", "x4_hat", "x5_hat", "z1", "z2", "z3",
+             "alpha2", "alpha2_dot", "u_raw", "friction_meas")
+
+
+@jitable
+def _drive_force(c, P1, P2, F, i):
+    """(x3, the force driving the observer) of joint i: F (load cells) or x3."""
+    x3 = load_force(c.H[i, 5], c.H[i, 6], P1[i], P2[i])
+    return x3, (F[i] if c.load_cells != 0.0 else x3)
+
+
+@jitable
+def _reference(c, t, R, j):
+    """Rows (p_d, p_d', p_d'') at t: the law (ref_law) or the given samples R[j] (j = 0: t,
+    1: t + h, 2: t - h)."""
+    if c.ref_law != 0.0:
+        return piecewise_linear_sample(t, c.p0, c.times, c.dv, c.blend)
+    return R[j]
+
+
+@kernel
+def admittance_direction(t, q, P1, P2, F, M, nle, J6, p6, acc6, task_map, phi0, S_map, S, W,
+                         C, CM, R):
+    """First kernel of a period: from the rigid-body terms at (q, v_hat), the centre of the
+    inner loop and the direction s' of the difference; writes the rows of W (perturbed q, v
+    for the two further rigid-body evaluations, the centre's values). Returns False when the
+    observers' state is not finite."""
+    c = tick_constants(C, CM)
+    n = c.n
+    x1, v_hat, x4 = S[_S_X1], S[_S_X2], S[_S_X4]
+    for i in range(n):
+        if not (math.isfinite(v_hat[i]) and math.isfinite(x4[i])
+                and math.isfinite(S[_S_X5, i])):
+            return False
+    Ja = actuator_jacobian_law(c.H, q)
+    tau, a_known = W[_W_TAU], W[_W_A]
+    for i in range(n):
+        tau[i] = Ja[i] * _drive_force(c, P1, P2, F, i)[1]
+        a_known[i] = tau[i] - nle[i]
+    solve_square_into(M, a_known, a_known)          # M^-1 (J_a^T F - C v_hat - G)
+    T = task_coordinates(J6, p6, acc6, q, task_map, phi0, S_map)
+    ref = _reference(c, t, R, 0)
+    r = inner_loop_law(M, nle, T[0], T[1], T[2], Ja, v_hat, x4, S[_S_E], S[_S_ED], ref[0],
+                       ref[1], ref[2], c.M_d, c.C_d, c.K_d, c.k1, c.k2)
+    v_dot, x4_dot = W[_W_VD], W[_W_X4D]
+    if c.model_direction != 0.0:
+        for i in range(n):
+            v_dot[i] = a_known[i] + x4[i]
+            x4_dot[i] = 0.0
+    else:
+        d = force_channel_rates(c.law, x1, v_hat, x4, q, a_known, c.omega1, c.eta, c.eps,
+                                c.gains)
+        for i in range(n):
+            v_dot[i] = d[1, i]
+            x4_dot[i] = d[2, i]
+    h = c.h
+    for i in range(n):
+        W[_W_QP, i] = q[i] + h * v_hat[i]
+        W[_W_VP, i] = v_hat[i] + h * v_dot[i]
+        W[_W_QM, i] = q[i] - h * v_hat[i]
+        W[_W_VM, i] = v_hat[i] - h * v_dot[i]
+        W[_W_EDD, i] = r[9, i]
+        W[_W_A2, i] = r[0, i]
+        W[_W_FC, i] = r[8, i]
+        W[_W_P, i] = T[1][i]
+        W[_W_PC, i] = r[2, i]
+        W[_W_Z1, i] = r[5, i]
+        W[_W_Z2, i] = r[6, i]
+    return True
+
+
+@jitable
+def _alpha2_at(c, t, sign, M, nle, J6, p6, acc6, task_map, phi0, S_map, S, W, R):
+    """alpha2_model at s + sign h s' (time t + sign h) from the rigid-body terms there."""
+    n = c.n
+    h = sign * c.h
+    o = _W_QP if sign > 0.0 else _W_QM
+    qs, vs = W[o], W[o + 1]
+    X = np.empty((3, n))                  # x4, e_d, e_d' at the perturbed state
+    for i in range(n):
+        X[0, i] = S[_S_X4, i] + h * W[_W_X4D, i]
+        X[1, i] = S[_S_E, i] + h * S[_S_ED, i]
+        X[2, i] = S[_S_ED, i] + h * W[_W_EDD, i]
+    T = task_coordinates(J6, p6, acc6, qs, task_map, phi0, S_map)
+    Ja = actuator_jacobian_law(c.H, qs)
+    ref = _reference(c, t + h, R, 1 if sign > 0.0 else 2)
+    return inner_loop_law(M, nle, T[0], T[1], T[2], Ja, vs, X[0], X[1], X[2], ref[0],
+                          ref[1], ref[2], c.M_d, c.C_d, c.K_d, c.k1, c.k2)[0]
+
+
+@kernel
+def admittance_tick(t, q, P1, P2, F, Mp, nlep, J6p, p6p, acc6p, Mm, nlem, J6m, p6m, acc6m,
+                    task_map, phi0, S_map, S, W, C, CM, R, out):
+    """Second kernel of a period: alpha2' from the rigid-body terms at s +- h s', the valve
+    command u (out row 0, the logs in the rows after it), and the state advanced over the
+    period: matched observer (4.11), the mismatched observer's first sub-step, the admittance
+    filter. Returns 0 (state kept) when the command is not finite, 1 when all is well, 2 when
+    the observer's x2_hat became non-finite in its first sub-step (skip the others)."""
+    c = tick_constants(C, CM)
+    n = c.n
+    a_p = _alpha2_at(c, t, 1.0, Mp, nlep, J6p, p6p, acc6p, task_map, phi0, S_map, S, W, R)
+    a_m = _alpha2_at(c, t, -1.0, Mm, nlem, J6m, p6m, acc6m, task_map, phi0, S_map, S, W, R)
+    v_hat = S[_S_X2]
+    u, z3, alpha2, alpha2_dot, u_raw, fric = out[0], out[11], out[12], out[13], out[14], out[15]
+    a2d = directional_difference(a_p, a_m, c.h)
+    X = np.empty((4, n))                  # x3, num, f1, f2
+    for i in range(n):
+        x3i, Fi = _drive_force(c, P1, P2, F, i)
+        X[0, i] = x3i
+        alpha2_dot[i] = a2d[i]
+        fric[i] = x3i - Fi                   # measured cylinder friction (0 without cells)
+        alpha2[i] = fric[i] + W[_W_A2, i]
+        z3[i] = x3i - alpha2[i]
+        X[3, i] = valve_terms(c.H, i, 1.0, q[i], v_hat[i], P1[i], P2[i], c.beta_e)[1]
+        X[1, i] = -S[_S_X5, i] + alpha2_dot[i] - c.k3 * z3[i] + X[3, i]
+        if not math.isfinite(X[1, i]):
+            return 0
+    for i in range(n):
+        X[2, i] = max(valve_terms(c.H, i, X[1, i], q[i], v_hat[i], P1[i], P2[i], c.beta_e)[0],
+                      1e-30)
+        u_raw[i] = X[1, i] / X[2, i]
+        u[i] = saturate(u_raw[i], c.H[i, 13])
+        # the logs of the state at t_k (rows of _LOG_KEYS after u)
+        out[1, i] = W[_W_P, i]
+        out[2, i] = W[_W_PC, i]
+        out[3, i] = W[_W_PC, i] - S[_S_E, i]
+        out[4, i] = S[_S_E, i]
+        out[5, i] = W[_W_FC, i]
+        out[6, i] = v_hat[i]
+        out[7, i] = S[_S_X4, i]
+        out[8, i] = S[_S_X5, i]
+        out[9, i] = W[_W_Z1, i]
+        out[10, i] = W[_W_Z2, i]
+    # ---- advance over [t_k, t_k+1) ----
+    o = np.empty(2)
+    for i in range(n):                             # matched observer, eq. 4.11
+        a_md = X[2, i] * u[i] - X[3, i]
+        chain_observer_update((S[_S_X3, i], S[_S_X5, i]), X[0, i], a_md, c.D_Phi, c.D_ga,
+                              c.D_gy, o)
+        S[_S_X3, i] = o[0]
+        S[_S_X5, i] = o[1]
+    ns = c.substeps
+    for i in range(n):
+        W[_W_SL, i] = ((q[i] - S[_S_QP, i]) / ns if (c.foh != 0.0 and ns > 1) else 0.0 * q[i])
+        S[_S_QP, i] = q[i]
+    ok = _observer_substep(c, q, W[_W_A], S, W, 0)
+    e = admittance_filter_update(c.F_Phi, c.F_Gam, S[_S_E], S[_S_ED], W[_W_FC])
+    for i in range(n):
+        S[_S_E, i] = e[0, i]
+        S[_S_ED, i] = e[1, i]
+    return 1 if ok else 2
+
+
+@jitable
+def _observer_substep(c, q, a_known, S, W, i):
+    """Sub-step i of the mismatched observer at the angle q + i slope (explicit Euler, step
+    dt / substeps); writes the next sub-step's angle into W. False if x2_hat is not finite."""
+    n = c.n
+    y = W[_W_Y]
+    for j in range(n):
+        y[j] = q[j] + i * W[_W_SL, j]
+    x = force_channel_update(c.law, S[_S_X1], S[_S_X2], S[_S_X4], y, a_known, c.omega1, c.eta,
+                             c.eps, c.gains, c.dt / c.substeps, c.O_Phi, c.O_ga, c.O_gy)
+    ok = True
+    for j in range(n):
+        S[_S_X1, j] = x[0, j]
+        S[_S_X2, j] = x[1, j]
+        S[_S_X4, j] = x[2, j]
+        y[j] = q[j] + (i + 1) * W[_W_SL, j]
+        ok = ok and math.isfinite(x[1, j])
+    return ok
+
+
+@kernel
+def admittance_substep(i, q, a_known, S, W, C, CM):
+    """Sub-step i >= 1 of the mismatched observer, with a_known = ABA at the sub-step's angle
+    (W's row y) and the current x2_hat (computed by the caller). False if x2_hat is not
+    finite."""
+    return _observer_substep(tick_constants(C, CM), q, a_known, S, W, i)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -446,8 +844,14 @@ class AdmittanceController(Controller):
     body (``hydrobs.load_robot("hyq_leg")``), ``actuators`` the nominal
     :class:`~hydrobs.actuators.hydraulics.HydraulicActuators` (``hyq_actuators(chapter=4)``),
     ``params`` an :class:`AdmittanceControllerParams`, ``reference`` a callable
-    ``t -> (p_d, p_d', p_d'')``. Measurements used: ``q``, ``P1``, ``P2`` and (load-cell
-    configurations) ``F``. Output: valve voltages (2,), clipped to the valve limit.
+    ``t -> (p_d, p_d', p_d'')`` (a :class:`ConstantReference` or
+    :class:`PiecewiseLinearReference` is evaluated inside the compiled tick, any other callable
+    in Python). Measurements used: ``q``, ``P1``, ``P2`` and (load-cell configurations) ``F``.
+    Output: valve voltages (n,), clipped to the valve limit.
+
+    ``observer`` is the configured :class:`~hydrobs.estimation.esmo_force.ForceChannelObserver`
+    (its parameters, stability check and spectral radius); the controller runs its laws on its
+    own state, :attr:`state` (named views).
     """
 
     def __init__(self, robot, actuators, params: AdmittanceControllerParams, reference) -> None:
@@ -468,14 +872,89 @@ class AdmittanceController(Controller):
             raise ParameterError(f"the admittance matrices are {params.admittance.n}x"
                                  f"{params.admittance.n} but the robot's task dimension is "
                                  f"{robot.task_dim}")
+        if robot.task_dim != robot.nv:
+            raise ParameterError(f"eq. 4.15 needs a square task Jacobian (J^-1): the robot has "
+                                 f"{robot.nv} joints and a {robot.task_dim}-D task")
         self.filter = AdmittanceFilter(params.admittance, params.dt, params.admittance_method)
         self.observer = ForceChannelObserver(
             robot, actuators, law=params.observer, omega=params.omega_e1, dt=params.dt,
             eta=params.eta, eps=params.eps, substeps=params.observer_substeps,
             hold=params.observer_hold)
         self._u_max = np.asarray(actuators.u_max, dtype=float)
-        self._md = None
-        self._adm = None
+        n = self.n
+        self._terms = tuple(TaskTerms(robot) for _ in range(3))   # at s, s + h s', s - h s'
+        self._S = np.zeros((8, n))
+        self._W = np.zeros((_W_ROWS, n))
+        self._fid = self._terms[0].frame_id
+        self._ref_law = hasattr(reference, "law_arrays")
+        self._R = np.zeros((3, 3, n))
+        self._C, self._CM = self._pack()
+        self._shape = (n,)
+        self._ready = False
+        self._bind()
+
+    _UNBOUND = ("_v_hat", "_qp", "_vp", "_qm", "_vm", "_y_sub", "_tau", "_sub_data", "_tail",
+                "_k_dir", "_k_tick", "_k_sub")
+
+    def _bind(self) -> None:
+        """Views of the state and work rows handed to Pinocchio, the sub-steps' Data, the
+        kernels' fixed arguments and (once compiled) their entry points."""
+        S, W = self._S, self._W
+        self._v_hat = S[_S_X2]
+        self._qp, self._vp, self._qm, self._vm = W[_W_QP], W[_W_VP], W[_W_QM], W[_W_VM]
+        self._y_sub, self._tau = W[_W_Y], W[_W_TAU]
+        self._sub_data = self.robot.model.createData()
+        t0 = self._terms[0]
+        self._tail = (t0.task_map, t0.phi0, t0.S, S, W, self._C, self._CM, self._R)
+        if self._ready:
+            self._prepare()
+
+    def __getstate__(self) -> dict:
+        # compiled entry points, Data and views are rebuilt on the copy (_bind)
+        d = dict(self.__dict__)
+        for k in self._UNBOUND:
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
+
+    def _pack(self):
+        """The constants of the kernels: the vector C and the matrix stack CM (layout of
+        :func:`tick_constants`)."""
+        p, n = self.config, self.n
+        if self._ref_law:
+            p0, times, dv, blend = self.reference.law_arrays()
+        else:
+            p0, times, dv, blend = np.zeros(n), np.zeros(0), np.zeros((0, n)), 0.0
+        obs = self.observer
+        O_Phi, O_ga, O_gy = obs.step_matrices
+        D_Phi, D_ga, D_gy = chain_matrices(2, p.omega_e2, p.dt, "euler")
+        scal = (n, len(times), LAW_CODES[p.observer], float(p.load_cells),
+                float(p.alpha2_dot == "model"), p.omega_e1, p.eta, p.eps, p.observer_substeps,
+                float(p.observer_hold == "foh"), p.dt, p.gains.k1, p.gains.k2, p.gains.k3,
+                p.derivative_step, float(self.actuators.beta_e), p.omega_e2,
+                float(self._ref_law), float(blend))
+        assert len(scal) == _N_SCALARS
+        C = np.concatenate([np.asarray(x, dtype=float).ravel() for x in (
+            scal, obs.gains, O_ga, O_gy, D_ga, D_gy, p0, times)])
+        a = p.admittance
+        mats = (_hydraulic_table(self.actuators), a.M_d, a.C_d, a.K_d, self.filter.Phi,
+                self.filter.Gamma, O_Phi, D_Phi, np.asarray(dv, dtype=float))
+        rows = max(m.shape[0] for m in mats)
+        cols = max(m.shape[1] for m in mats)
+        CM = np.zeros((len(mats), max(rows, 1), cols))
+        for i, m in enumerate(mats):
+            CM[i, :m.shape[0], :m.shape[1]] = m
+        return C, CM
+
+    @property
+    def state(self) -> dict:
+        """The controller state as named views: x1_hat, x2_hat, x4_hat (mismatched observer),
+        q_prev, x3_hat, x5_hat (matched observer), e_d, e_d_dot (admittance filter)."""
+        names = ("x1_hat", "x2_hat", "x4_hat", "q_prev", "x3_hat", "x5_hat", "e_d", "e_d_dot")
+        return dict(zip(names, self._S))
 
     def params(self) -> Mapping[str, object]:
         """The configuration (``self.config``) and the reference, JSON-serialisable."""
@@ -483,74 +962,111 @@ class AdmittanceController(Controller):
         d["reference"] = getattr(self.reference, "as_dict", lambda: repr(self.reference))()
         return d
 
-    def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
-        q0 = as_vector("y0['q']", y0["q"], self.n)
-        x3 = self.actuators.load_force(y0["P1"], y0["P2"])
-        self.observer.reset(q0)
-        self._md = MatchedState(x3.copy(), np.zeros(self.n))          # eq. 4.11 state
-        self._adm = self.filter.initial_state()
+    def _prepare(self) -> None:
+        """Compile (or load from the cache) the kernels for this controller's argument types
+        (each runs once on example arguments; the state is restored)."""
+        n = self.n
+        S0, W0 = self._S.copy(), self._W.copy()
+        t0 = self._terms[0]
+        q0 = np.array(S0[_S_QP])
+        z = np.zeros(n)
+        tc = t0.evaluate(q0, self._v_hat)
+        tail = self._tail
+        self._k_dir = entry_point(admittance_direction, *((0.0, q0, z, z, z) + tc + tail))
+        out = np.empty((16, n))
+        self._k_tick = entry_point(admittance_tick, *((0.0, q0, z, z, z) + tc + tc + tail
+                                                      + (out,)))
+        self._k_sub = entry_point(admittance_substep, 1, q0, z, self._S, self._W, self._C,
+                                  self._CM)
+        self._S[:], self._W[:] = S0, W0
+        self._ready = True
 
-    def _drive_force(self, y, x3):
+    def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
+        n = self.n
+        q0 = as_vector("y0['q']", y0["q"], n)
+        P1 = as_vector("y0['P1']", y0["P1"], n)
+        P2 = as_vector("y0['P2']", y0["P2"], n)
         if self.config.load_cells:
-            return as_vector("y['F']", y["F"], self.n)
-        return x3
+            as_vector("y0['F']", y0["F"], n)
+        S = self._S
+        S[:] = 0.0
+        S[_S_X1] = q0
+        S[_S_QP] = q0
+        S[_S_X3] = self.actuators.load_force(P1, P2)   # eq. 4.11 state (x3_hat, x5_hat = 0)
+        if not self._ready:
+            self._prepare()
+
+    def _measured(self, y):
+        """(q, P1, P2, F) as float64 vectors of the joint count (checked: the kernels read
+        them as such)."""
+        n = self.n
+        out = []
+        for k in ("q", "P1", "P2", "F") if self.config.load_cells else ("q", "P1", "P2"):
+            out.append(np.ascontiguousarray(as_vector(f"y[{k!r}]", y[k], n)))
+        if not self.config.load_cells:
+            out.append(out[1])
+        return out
 
     def step(self, t: float, y: Mapping[str, np.ndarray]):
-        p = self.config
-        q = np.asarray(y["q"], dtype=float)
-        P1 = np.asarray(y["P1"], dtype=float)
-        P2 = np.asarray(y["P2"], dtype=float)
-        x3 = self.actuators.load_force(P1, P2)
-        F = self._drive_force(y, x3)
-        friction_meas = x3 - F                   # measured cylinder friction (0 without cells)
-        obs = self.observer
-        v_hat = obs.v_hat.copy()
-        x4_hat = obs.x4_hat.copy()
-        if not (np.all(np.isfinite(v_hat)) and np.all(np.isfinite(x4_hat))
-                and np.all(np.isfinite(self._md.x5_hat))):
+        q, P1, P2 = y["q"], y["P1"], y["P2"]
+        F = y["F"] if self.config.load_cells else P1
+        sh = self._shape
+        if not (type(q) is _ND and q.dtype is _F8 and q.shape == sh and q.flags.c_contiguous
+                and type(P1) is _ND and P1.dtype is _F8 and P1.shape == sh
+                and P1.flags.c_contiguous and type(P2) is _ND and P2.dtype is _F8
+                and P2.shape == sh and P2.flags.c_contiguous and type(F) is _ND
+                and F.dtype is _F8 and F.shape == sh and F.flags.c_contiguous):
+            q, P1, P2, F = self._measured(y)
+        S, W, C, CM, R = self._S, self._W, self._C, self._CM, self._R
+        if not self._ref_law:
+            h = self.config.derivative_step
+            for j, tt in enumerate((t, t + h, t - h)):
+                R[j] = self.reference(tt)
+        t = float(t)
+        # the rigid-body terms at s, then at s +- h s' (TaskTerms.evaluate, written out: four
+        # Pinocchio calls each on the three Data of the controller)
+        model, fid = self.robot.model, self._fid
+        t0, tp, tm = self._terms
+        d = t0.data
+        _cat(model, d, q, self._v_hat)
+        _ufp(model, d, fid)
+        J6c = _gfj(model, d, fid, _LWA)
+        accc = _gca(model, d, fid, _LWA).vector
+        tail = self._tail
+        if not self._k_dir(t, q, P1, P2, F, t0.M, t0.nle, J6c, t0.p, accc, *tail):
             # an observer has diverged: a non-finite input makes the simulator stop with a
             # controller divergence carrying the partial result
             return np.full(self.n, np.nan), {}
-        adm = self._adm
-        il = inner_loop(self.robot, self.actuators, p.admittance, p.gains, self.reference, t,
-                        q, v_hat, x4_hat, adm.e_d, adm.e_d_dot)
-        alpha2 = friction_meas + il.alpha2_model
-        z3 = x3 - alpha2
-        # derivative of alpha2 along the controller state
-        Ja = _actuator_jacobian(self.actuators, q)
-        tau_drive = Ja * F
-        if p.alpha2_dot == "observer":
-            d_obs = obs.deriv(q, tau_drive)
-            v_dot, x4_dot = d_obs.x2_hat, d_obs.x4_hat
-        else:
-            v_dot = self.robot.forward_dynamics(q, v_hat, tau_drive) + x4_hat
-            x4_dot = np.zeros(self.n)
-        state = (q, v_hat, x4_hat, adm.e_d, adm.e_d_dot)
-        state_dot = (v_hat, v_dot, x4_dot, adm.e_d_dot, il.e_d_ddot)
-        alpha2_dot = alpha2_directional_derivative(
-            self.robot, self.actuators, p.admittance, p.gains, self.reference, t, state,
-            state_dot, p.derivative_step)
-        x3_hat, x5_hat = self._md
-        num = -x5_hat + alpha2_dot - p.gains.k3 * z3
-        # u = (f2 - x5_hat + alpha2_dot - k3 z3) / f1: f2 first (independent of the branch)
-        _, f2 = _f1_f2(self.actuators, q, Ja, v_hat, P1, P2, np.ones(self.n))
-        num = num + f2
-        if not np.all(np.isfinite(num)):
+        d = tp.data
+        _cat(model, d, self._qp, self._vp)
+        _ufp(model, d, fid)
+        J6p = _gfj(model, d, fid, _LWA)
+        accp = _gca(model, d, fid, _LWA).vector
+        d = tm.data
+        _cat(model, d, self._qm, self._vm)
+        _ufp(model, d, fid)
+        J6m = _gfj(model, d, fid, _LWA)
+        accm = _gca(model, d, fid, _LWA).vector
+        out = np.empty((16, self.n))
+        status = self._k_tick(t, q, P1, P2, F, tp.M, tp.nle, J6p, tp.p, accp, tm.M, tm.nle, J6m,
+                              tm.p, accm, *tail, out)
+        if status == 0:
             # the law has broken down (e.g. a singular J): hand the simulator a non-finite
             # input, which it reports as a controller divergence with the partial result
             return np.full(self.n, np.nan), {}
-        f1, _ = _f1_f2(self.actuators, q, Ja, v_hat, P1, P2, num)
-        f1 = np.maximum(f1, 1e-30)
-        u_raw = num / f1
-        u = np.clip(u_raw, -self._u_max, self._u_max)
-        # ---- advance the states over [t_k, t_k+1) ----
-        f1_u = f1           # clipping keeps the sign, so the branch (and f1) is the same
-        a_known = f1_u * u - f2
-        self._md = matched_disturbance_step(self._md, x3, a_known, p.omega_e2, p.dt, "euler")
-        obs.update(q, tau_drive)
-        self._adm = self.filter.step(adm, il.F_c_hat)
-        logs = {"p": il.p, "p_c": il.p_c, "p_d": il.p_c - adm.e_d, "e_d": adm.e_d.copy(),
-                "F_c_hat": il.F_c_hat, "v_hat": v_hat, "x4_hat": x4_hat, "x5_hat": x5_hat,
-                "z1": il.z1, "z2": il.z2, "z3": z3, "alpha2": alpha2, "alpha2_dot": alpha2_dot,
-                "u_raw": u_raw, "friction_meas": friction_meas}
-        return u, logs
+        ns = self.config.observer_substeps
+        if ns > 1 and status == 1:
+            model, data, sub = self.robot.model, self._sub_data, self._k_sub
+            y_sub, v_hat, tau = self._y_sub, self._v_hat, self._tau
+            for i in range(1, ns):
+                a = pin.aba(model, data, y_sub, v_hat, tau)
+                if not sub(i, q, a, S, W, C, CM):
+                    break
+        return out[0], dict(zip(_LOG_KEYS, out[1:]))
+
+
+_ND = np.ndarray
+_F8 = np.dtype(np.float64)
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_cat, _ufp = pin.computeAllTerms, pin.updateFramePlacement
+_gfj, _gca = pin.getFrameJacobian, pin.getFrameClassicalAcceleration

@@ -36,6 +36,11 @@ With the thesis's gains M_d = diag(2, 2), C_d = diag(40, 40), K_d = diag(100, 10
 ``s^2 + 20 s + 50`` (poles -2.93 and -17.07 rad/s, damping ratio 1.41, overdamped), so both
 methods are stable at 1 kHz; "zoh" has no discretization error at all for the held input.
 
+Laws (jitable, :mod:`hydrobs._jit`): :func:`admittance_accel_law` is eq. 4.13 solved for
+``e_d''`` -- the one function behind :meth:`AdmittanceFilter.accel`, :func:`admittance_accel`
+and the chapter-4 inner loop (:mod:`hydrobs.control.admittance`, also its compiled tick);
+:func:`admittance_filter_update` is one period ``s_{k+1} = Phi s_k + Gamma F_k``.
+
 Analytic step response (used by the tests): for one axis with mass m, damping c, stiffness k and
 distinct real poles ``s_1, s_2`` of ``m s^2 + c s + k``, a force step F applied at t = 0 from rest::
 
@@ -65,11 +70,14 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
+from .._jit import jitable
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError, ShapeError
+from ._kernels import solve_square_into
 
 __all__ = ["AdmittanceParams", "AdmittanceState", "AdmittanceFilter", "admittance_accel",
-           "admittance_system_matrices", "admittance_step_response", "ADMITTANCE_METHODS"]
+           "admittance_accel_law", "admittance_filter_update", "admittance_system_matrices",
+           "admittance_step_response", "ADMITTANCE_METHODS"]
 
 #: discretization methods of the admittance filter
 ADMITTANCE_METHODS = ("zoh", "euler")
@@ -152,10 +160,50 @@ class AdmittanceState(NamedTuple):
     e_d_dot: np.ndarray
 
 
+@jitable
+def admittance_accel_law(M_d, C_d, K_d, F_c_hat, e_d, e_d_dot):
+    """e_d'' = M_d^-1 (F_c_hat - C_d e_d' - K_d e_d), eq. 4.13 solved for the acceleration
+    (float arrays: M_d, C_d, K_d (n, n); F_c_hat, e_d, e_d_dot (n,))."""
+    n = F_c_hat.shape[0]
+    rhs = np.empty(n)
+    for i in range(n):
+        ce = 0.0
+        ke = 0.0
+        for j in range(n):
+            ce = ce + C_d[i, j] * e_d_dot[j]
+            ke = ke + K_d[i, j] * e_d[j]
+        rhs[i] = F_c_hat[i] - ce - ke
+    solve_square_into(M_d, rhs, rhs)
+    return rhs
+
+
+@jitable
+def admittance_filter_update(Phi, Gamma, e_d, e_d_dot, F_c_hat):
+    """One period of the discretized filter, s_{k+1} = Phi s_k + Gamma F_k with
+    s = [e_d, e_d']: returns the rows (e_d, e_d') at k + 1 of one (2, n) array."""
+    n = e_d.shape[0]
+    out = np.empty((2, n))
+    for i in range(2 * n):
+        acc = 0.0
+        for j in range(n):
+            acc = acc + Phi[i, j] * e_d[j]
+        for j in range(n):
+            acc = acc + Phi[i, n + j] * e_d_dot[j]
+        g = 0.0
+        for j in range(n):
+            g = g + Gamma[i, j] * F_c_hat[j]
+        out[i // n, i % n] = acc + g
+    return out
+
+
 def admittance_accel(state: AdmittanceState, F_c_hat, params: AdmittanceParams) -> np.ndarray:
-    """e_d'' = M_d^-1 (F_c_hat - C_d e_d' - K_d e_d), eq. 4.13 solved for the acceleration."""
-    rhs = np.asarray(F_c_hat, dtype=float) - params.C_d @ state.e_d_dot - params.K_d @ state.e_d
-    return np.linalg.solve(params.M_d, rhs)
+    """e_d'' = M_d^-1 (F_c_hat - C_d e_d' - K_d e_d), eq. 4.13 solved for the acceleration
+    (:func:`admittance_accel_law`)."""
+    n = params.n
+    return admittance_accel_law(params.M_d, params.C_d, params.K_d,
+                                as_vector("F_c_hat", F_c_hat, n),
+                                as_vector("e_d", state.e_d, n),
+                                as_vector("e_d_dot", state.e_d_dot, n))
 
 
 def admittance_system_matrices(params: AdmittanceParams) -> tuple[np.ndarray, np.ndarray]:
@@ -241,14 +289,17 @@ class AdmittanceFilter:
         return AdmittanceState(e.copy(), ed.copy())
 
     def accel(self, state: AdmittanceState, F_c_hat) -> np.ndarray:
+        """e_d'' at the sample, eq. 4.13 (:func:`admittance_accel_law`)."""
         return admittance_accel(state, F_c_hat, self.params)
 
     def step(self, state: AdmittanceState, F_c_hat) -> AdmittanceState:
-        """One period with the force held: s_{k+1} = Phi s_k + Gamma F_k."""
+        """One period with the force held: s_{k+1} = Phi s_k + Gamma F_k
+        (:func:`admittance_filter_update`)."""
         n = self.n
-        s = np.concatenate((state.e_d, state.e_d_dot))
-        s1 = self.Phi @ s + self.Gamma @ np.asarray(F_c_hat, dtype=float)
-        return AdmittanceState(s1[:n], s1[n:])
+        e1, ed1 = admittance_filter_update(
+            self.Phi, self.Gamma, np.asarray(state.e_d, dtype=float),
+            np.asarray(state.e_d_dot, dtype=float), np.asarray(F_c_hat, dtype=float).reshape(n))
+        return AdmittanceState(e1, ed1)
 
     def commanded(self, state: AdmittanceState, F_c_hat, p_d, p_d_dot, p_d_ddot):
         """p_c = p_d + e_d (eq. 4.14) with its first two derivatives at the sample."""

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from .contouring_blf import THESIS_FORCE_LIMITS, ContouringGains, TaskFrameContouringController
+from .._jit import jitable
 
 
 class BacksteppingTerms(NamedTuple):
@@ -45,16 +45,25 @@ class BacksteppingTerms(NamedTuple):
     z: float
 
 
-def backstepping_normal_law(eps_n: float, eps_n_dot: float, k1: float, k2: float,
-                            cross_weight: float = 1.0) -> BacksteppingTerms:
-    """The normal-channel law (5.41); ``cross_weight`` [1/s^2] is the implicit 1 of ``-eps_n``."""
+@jitable
+def backstepping_normal_law(eps_n, eps_n_dot, k1, k2, cross_weight=1.0):
+    """The normal-channel law (5.41); ``cross_weight`` [1/s^2] is the implicit 1 of ``-eps_n``.
+    Returns :class:`BacksteppingTerms` (jitable: the compiled tick of
+    :mod:`hydrobs.control.contouring_blf` calls it)."""
     alpha = -k1 * eps_n
     alpha_dot = -k1 * eps_n_dot
     z = alpha - eps_n_dot
     return BacksteppingTerms(alpha_dot - cross_weight * eps_n + k2 * z, alpha, z)
 
 
+# imported after the law: contouring_blf imports backstepping_normal_law from here
+from .contouring_blf import (LAW_BACKSTEPPING, THESIS_FORCE_LIMITS,  # noqa: E402
+                             ContouringGains, TaskFrameContouringController)
+
+
 class _BacksteppingContouring(TaskFrameContouringController):
+    _law = LAW_BACKSTEPPING
+
     def normal_law(self, t, eps_n, eps_n_dot):
         g = self.gains
         r = backstepping_normal_law(eps_n, eps_n_dot, g.k1, g.k2)

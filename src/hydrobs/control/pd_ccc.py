@@ -21,6 +21,11 @@ Choices where the thesis is silent (it cites [130] for eps_q):
 Gains (Table 5-3): K_p = diag(250000, 100000, 25000), K_D = diag(15000, 1500, 150),
 K_p^CC = diag(50000, 0, 50000).
 
+Laws: :func:`contouring_joint_error` and :func:`pd_ccc_torque` (jitable). One controller
+period is two Pinocchio calls (``computeFrameJacobian`` and the tip's placement: J and r) and
+one compiled kernel, :func:`pd_ccc_tick` (filtered difference, reference generator, errors,
+(5.40), ``J_a^-T``); ``pd_ccc_tick.py_func`` is its uncompiled reference.
+
 Symbols: K_p ``K_p``, K_D ``K_D``, K_p^CC ``K_cc``, eps_q ``eps_q``, q_ref ``q_d``.
 """
 
@@ -30,13 +35,21 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
+import pinocchio as pin
 
+from .._jit import entry_point, jitable, kernel
 from .._validation import as_vector, check_positive
+from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_diagonal
 from ..errors import ParameterError
-from ..estimation.filtered_difference import filtered_difference_step
+from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
 from ..sim.interfaces import Controller
-from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound
+from ._kernels import TaskTerms, matvec, solve_square, task_coordinates
+from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound, prescribed_bound
+from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
 from .task_frame import TaskFrame
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_cfj, _ufp = pin.computeFrameJacobian, pin.updateFramePlacement
 
 
 @dataclass(frozen=True)
@@ -62,15 +75,91 @@ class PDCCCGains:
             object.__setattr__(self, name, tuple(float(v) for v in a))
 
 
+@jitable
+def contouring_joint_error_law(eps_n, J, T):
+    """``eps_q = J^-1 T^-1 [eps_n, 0, 0]^T`` [rad] on float arrays (T^-1 = T^T)."""
+    n = J.shape[0]
+    e = np.zeros(n)
+    e[0] = eps_n
+    return solve_square(J, matvec(T.T, e))
+
+
 def contouring_joint_error(eps_n: float, J: np.ndarray, T: np.ndarray) -> np.ndarray:
     """``eps_q = J^-1 T^-1 [eps_n, 0, 0]^T`` [rad] (the definition documented above)."""
-    return np.linalg.solve(J, T.T @ np.array([eps_n, 0.0, 0.0]))
+    return contouring_joint_error_law(float(eps_n), np.ascontiguousarray(J, dtype=float),
+                                      np.ascontiguousarray(T, dtype=float))
+
+
+@jitable
+def pd_ccc_torque_law(q_d, q, e_dot, eps_q, K_p, K_D, K_cc):
+    """tau of (5.40) [N m] on float arrays (diagonal gains as vectors)."""
+    n = q.shape[0]
+    tau = np.empty(n)
+    for i in range(n):
+        tau[i] = K_p[i] * (q_d[i] - q[i]) + K_D[i] * e_dot[i] + K_cc[i] * eps_q[i]
+    return tau
 
 
 def pd_ccc_torque(q_d, q, e_dot, eps_q, gains: PDCCCGains) -> np.ndarray:
     """tau of (5.40) [N m]."""
-    return (np.asarray(gains.K_p) * (np.asarray(q_d) - np.asarray(q))
-            + np.asarray(gains.K_D) * np.asarray(e_dot) + np.asarray(gains.K_cc) * eps_q)
+    f = np.ascontiguousarray
+    return pd_ccc_torque_law(f(q_d, dtype=float), f(q, dtype=float), f(e_dot, dtype=float),
+                             f(eps_q, dtype=float), np.array(gains.K_p), np.array(gains.K_D),
+                             np.array(gains.K_cc))
+
+
+@jitable
+def _linkage(P):
+    return ExcavatorLinkageParams(P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8], P[9],
+                                  P[10], P[11], P[12], P[13], P[14])
+
+
+#: output rows of :func:`pd_ccc_tick`: the vectors of _VEC_KEYS, u, then (k_n, margin, 0)
+_VEC_KEYS = ("eps", "eps_dot", "eps_q", "tau", "v_hat", "r_d", "q_d")
+_OUT_ROWS = 9
+
+
+@kernel
+def pd_ccc_tick(t, q, J6, p, acc6, X, R, G, T, LP, R_law, task_map, phi0, S, out):
+    """One period of PD-CCC (5.40): X = (q_prev, v_f) updated in place; R the reference
+    sample (written here when ``G[10] != 0``); G = (K_p, K_D, K_cc, dt, ref_law, a, k_0,
+    k_inf, rate) with a the filtered difference's pole; the tip's frame Jacobian J6 and position p at q (acc6 unused)."""
+    n = 3
+    dt, ref_law, a = G[9], G[10], G[11]
+    for i in range(n):
+        X[3 + i] = filtered_difference(X[3 + i], q[i], X[i], dt, a)
+        X[i] = q[i]
+    if ref_law != 0.0:
+        surface_flattening_sample(t, R_law[0], R_law[1], R_law[2], R_law[3], R_law[4],
+                                  R_law[5], R_law[6], R_law[7], R_law[8], R_law[9], R_law[10], R)
+    J, r, _ = task_coordinates(J6, p, acc6, q, task_map, phi0, S)
+    v_f = X[3:6]
+    e = np.empty(n)
+    for i in range(n):
+        e[i] = R[9 + i] - r[i]
+    eps = matvec(T, e)
+    Jv = matvec(J, v_f)
+    e_dot = np.empty(n)
+    for i in range(n):
+        e[i] = R[12 + i] - Jv[i]
+        e_dot[i] = R[3 + i] - v_f[i]
+    eps_dot = matvec(T, e)
+    eps_q = contouring_joint_error_law(eps[0], J, T)
+    tau = pd_ccc_torque_law(R[0:3], q, e_dot, eps_q, G[0:3], G[3:6], G[6:9])
+    ja = linkage_jacobian_diagonal(_linkage(LP), q[0], q[1], q[2])
+    k_n = prescribed_bound(t, G[12], G[13], G[14])[0]
+    for i in range(n):
+        out[0, i] = eps[i]
+        out[1, i] = eps_dot[i]
+        out[2, i] = eps_q[i]
+        out[3, i] = tau[i]
+        out[4, i] = v_f[i]
+        out[5, i] = R[9 + i]
+        out[6, i] = R[i]
+        out[7, i] = tau[i] / ja[i]          # u = J_a^-T tau, J_a diagonal
+    out[8, 0] = k_n
+    out[8, 1] = k_n - abs(eps[0])
+    out[8, 2] = 0.0
 
 
 class PDCCCController(Controller):
@@ -90,31 +179,84 @@ class PDCCCController(Controller):
         self.velocity_filter = check_positive("velocity_filter", velocity_filter, "rad/s")
         self.force_limits = as_vector("force_limits", force_limits, 3)
         self.bound = bound if bound is not None else PrescribedBound()
-        self._q_prev = None
-        self._v_f = None
+        if getattr(robot, "nv", None) != 3 or getattr(robot, "task_dim", None) != 3:
+            raise ParameterError(f"robot {getattr(robot, 'name', robot)!r} must have 3 joints and "
+                                 "a (x, y, phi) task; use hydrobs.load_robot('mini_excavator')")
+        self._terms = TaskTerms(robot)
+        self._X = np.zeros(6)                    # q_prev, v_f
+        self._R = np.zeros(18)
+        self._ref_law = isinstance(reference, SurfaceFlatteningReference)
+        self._R_law = np.array(reference.law_constants() if self._ref_law else (0.0,) * 11)
+        self._LP = np.array(tuple(ExcavatorLinkageParams.from_linkage(linkage)))
+        g, b = self.gains, self.bound
+        self._G = np.array(g.K_p + g.K_D + g.K_cc + (
+            self.dt, float(self._ref_law),
+            filtered_difference_gain(self.velocity_filter, self.dt), b.k_0, b.k_inf, b.rate))
+        self._T = np.ascontiguousarray(self.frame.T)
+        self._acc0 = np.zeros(6)
+        self._tick = None
+        self._bind()
+
+    def _bind(self) -> None:
+        """The kernel's fixed arguments after (t, q, J6) (arrays updated in place), the
+        Pinocchio handles and (once compiled) the entry point."""
+        tm = self._terms
+        self._tail = (tm.p, self._acc0, self._X, self._R, self._G, self._T, self._LP,
+                      self._R_law, tm.task_map, tm.phi0, tm.S)
+        self._pin = (tm.model, tm.data, tm.frame_id)
+
+    def _compile(self, q0) -> None:
+        X0 = self._X.copy()
+        J6, _ = self._terms.jacobian_only(q0)
+        self._tick = entry_point(pd_ccc_tick, *self._tick_args(
+            0.0, q0, J6, None, np.empty((_OUT_ROWS, 3))))
+        self._X[:] = X0
+
+    def __getstate__(self) -> dict:
+        # the entry point and the Pinocchio handles are rebuilt on the copy (_bind)
+        d = dict(self.__dict__)
+        for k in ("_tail", "_pin"):
+            d.pop(k, None)
+        d["_tick"] = None
+        d["_compiled"] = self._tick is not None
+        return d
+
+    def __setstate__(self, state: dict) -> None:
+        compiled = state.pop("_compiled", False)
+        self.__dict__.update(state)
+        self._bind()
+        if compiled:
+            self._compile(np.array(self._X[0:3]))
+
+    def _tick_args(self, t, q, J6, p, out):
+        return (float(t), q, J6) + self._tail + (out,)
 
     def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
         q0 = as_vector("y0['q']", y0["q"], 3)
-        self._q_prev = q0.copy()
-        self._v_f = np.zeros(3)
+        if self._tick is None:
+            self._compile(q0)
+        self._X[0:3] = q0
+        self._X[3:6] = 0.0
 
     def step(self, t, y):
-        q = np.asarray(y["q"], dtype=float)
-        self._v_f = filtered_difference_step(self._v_f, q, self._q_prev, self.dt,
-                                             self.velocity_filter)
-        self._q_prev = q.copy()
-        ref = self.reference(t)
-        T = self.frame.T
-        J = self.robot.task_jacobian(q)
-        eps = T @ (ref.r - self.robot.task_pose(q))
-        eps_dot = T @ (ref.rd - J @ self._v_f)
-        eps_q = contouring_joint_error(float(eps[0]), J, T)
-        tau = pd_ccc_torque(ref.q, q, ref.qd - self._v_f, eps_q, self.gains)
-        u = np.linalg.solve(self.linkage.jacobian(q).T, tau)
-        k_n = float(self.bound.value(t))
-        return u, {"eps": eps, "eps_dot": eps_dot, "eps_q": eps_q, "tau": tau,
-                   "v_hat": self._v_f.copy(), "r_d": ref.r, "p_d": ref.r[:2], "q_d": ref.q, "k_n": k_n,
-                   "margin": k_n - abs(eps[0])}
+        q = y["q"]
+        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (3,)
+                and q.flags.c_contiguous):
+            q = np.ascontiguousarray(as_vector("y['q']", q, 3))
+        if not self._ref_law:
+            ref = self.reference(t)
+            self._R[:] = np.concatenate([np.asarray(a, dtype=float) for a in (
+                ref.q, ref.qd, ref.qdd, ref.r, ref.rd, ref.rdd)])
+        # TaskTerms.jacobian_only written out: computeFrameJacobian, updateFramePlacement
+        model, data, fid = self._pin
+        J6 = _cfj(model, data, q, fid, _LWA)
+        _ufp(model, data, fid)
+        out = np.empty((_OUT_ROWS, 3))
+        self._tick(t, q, J6, *self._tail, out)
+        logs = dict(zip(_VEC_KEYS, out))
+        logs["p_d"] = out[5, :2]
+        logs["k_n"], logs["margin"] = out[8, :2].tolist()
+        return out[7], logs
 
     def params(self):
         return {"name": self.name, "theta": self.frame.theta,

@@ -35,6 +35,12 @@ Arm-speed signal (Fig. 5-7 is not in the text): zero until ``t_start`` (1 s), th
 ``t_start``; the generator returns ``qddot_2 = 0`` on both sides (the reference velocity jumps,
 as in the thesis, where the control forces "abruptly rise at 1 second").
 
+Every formula above is written once as a jitable scalar law (:mod:`hydrobs._jit`):
+:func:`excavator_pose`, :func:`excavator_jacobian`, :func:`excavator_jacobian_dot_v` (5.1-5.3),
+:func:`arm_speed_sample`, :func:`boom_angle_law` (5.37-5.38, NaN where the line cannot be
+reached) and :func:`surface_flattening_sample` (the whole reference at one time); the classes
+below call them, and so do the compiled chapter-5 controller ticks.
+
 Symbols
 -------
 =========  ===============  ==========================================
@@ -55,8 +61,102 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import jitable
 from .._validation import as_vector, check_finite_scalar, check_nonnegative, check_positive
 from ..errors import ParameterError
+
+
+# ------------------------------------------------------------------------------ laws
+@jitable
+def excavator_pose(L1, L2, L3, q1, q2, q3):
+    """``(x, y, phi)`` of eq. 5.1 [m, m, rad]."""
+    a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
+    return (L1 * math.cos(a1) + L2 * math.cos(a2) + L3 * math.cos(a3),
+            L1 * math.sin(a1) + L2 * math.sin(a2) + L3 * math.sin(a3),
+            a3)
+
+
+@jitable
+def excavator_jacobian(L1, L2, L3, q1, q2, q3, J):
+    """``J = dr/dq`` (eq. 5.3) written into the (3, 3) array J."""
+    a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
+    s0, s1, s2 = L1 * math.sin(a1), L2 * math.sin(a2), L3 * math.sin(a3)
+    c0, c1, c2 = L1 * math.cos(a1), L2 * math.cos(a2), L3 * math.cos(a3)
+    J[0, 0] = -(s0 + s1 + s2)
+    J[0, 1] = -(s1 + s2)
+    J[0, 2] = -s2
+    J[1, 0] = c0 + c1 + c2
+    J[1, 1] = c1 + c2
+    J[1, 2] = c2
+    J[2, 0] = 1.0
+    J[2, 1] = 1.0
+    J[2, 2] = 1.0
+
+
+@jitable
+def excavator_jacobian_dot_v(L1, L2, L3, q1, q2, q3, v1, v2, v3):
+    """``Jdot(q, v) v`` of eq. 5.2: (x, y, phi) components."""
+    a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
+    w1, w2, w3 = v1, v1 + v2, v1 + v2 + v3
+    x = -(L1 * math.cos(a1) * w1 ** 2 + L2 * math.cos(a2) * w2 ** 2
+          + L3 * math.cos(a3) * w3 ** 2)
+    y = -(L1 * math.sin(a1) * w1 ** 2 + L2 * math.sin(a2) * w2 ** 2
+          + L3 * math.sin(a3) * w3 ** 2)
+    return x, y, 0.0
+
+
+@jitable
+def arm_speed_sample(t, q2_start, speed, t_start):
+    """(q2, qdot_2, qddot_2) of the arm-speed signal at t (qddot_2 = 0 on both sides of the
+    step)."""
+    if t < t_start:
+        return q2_start, 0.0, 0.0
+    return q2_start + speed * (t - t_start), speed, 0.0
+
+
+@jitable
+def boom_angle_law(q2, phi, L1, L2, L3, theta, x0, y0, branch):
+    """(q1 of eqs. 5.37-5.38 wrapped to (-pi, pi], cos gamma); q1 is NaN when the line cannot
+    be reached (|cos gamma| > 1)."""
+    s2, c2, st, ct = math.sin(q2), math.cos(q2), math.sin(theta), math.cos(theta)
+    gamma_1 = math.atan2(L2 * s2 * st + (L1 + L2 * c2) * ct, (L1 + L2 * c2) * st - L2 * s2 * ct)
+    arg = (((L3 * math.sin(phi) - y0) * ct - (L3 * math.cos(phi) - x0) * st)
+           / math.sqrt(L1 ** 2 + L2 ** 2 + 2.0 * L1 * L2 * c2))
+    if abs(arg) > 1.0:
+        return math.nan, arg
+    q1 = branch * math.acos(arg) - gamma_1
+    return math.atan2(math.sin(q1), math.cos(q1)), arg
+
+
+@jitable
+def surface_flattening_sample(t, L1, L2, L3, theta, x0, y0, phi, q2_start, speed, t_start,
+                              branch, out):
+    """The reference at time t written into ``out`` (18,): q, qd, qdd (joints, eqs. 5.37-5.38
+    and their derivatives), r, rd, rdd (task, eqs. 5.1-5.2), 3 entries each."""
+    q2, qd2, qdd2 = arm_speed_sample(t, q2_start, speed, t_start)
+    q1 = boom_angle_law(q2, phi, L1, L2, L3, theta, x0, y0, branch)[0]
+    q3 = phi - q1 - q2
+    psi = q1 - theta
+    g_psi = L1 * math.cos(psi) + L2 * math.cos(psi + q2)
+    g_q2 = L2 * math.cos(psi + q2)
+    g_psipsi = -L1 * math.sin(psi) - L2 * math.sin(psi + q2)
+    g_x = -L2 * math.sin(psi + q2)          # g_psiq2 = g_q2q2
+    qd1 = -g_q2 * qd2 / g_psi
+    qdd1 = -(g_psipsi * qd1 ** 2 + 2.0 * g_x * qd1 * qd2 + g_x * qd2 ** 2 + g_q2 * qdd2) / g_psi
+    qd3 = -qd1 - qd2
+    qdd3 = -qdd1 - qdd2
+    J = np.empty((3, 3))
+    excavator_jacobian(L1, L2, L3, q1, q2, q3, J)
+    x, y, ph = excavator_pose(L1, L2, L3, q1, q2, q3)
+    dx, dy, dph = excavator_jacobian_dot_v(L1, L2, L3, q1, q2, q3, qd1, qd2, qd3)
+    out[0], out[1], out[2] = q1, q2, q3
+    out[3], out[4], out[5] = qd1, qd2, qd3
+    out[6], out[7], out[8] = qdd1, qdd2, qdd3
+    out[9], out[10], out[11] = x, y, ph
+    drift = (dx, dy, dph)
+    for i in range(3):
+        out[12 + i] = J[i, 0] * qd1 + J[i, 1] * qd2 + J[i, 2] * qd3
+        out[15 + i] = J[i, 0] * qdd1 + J[i, 1] * qdd2 + J[i, 2] * qdd3 + drift[i]
 
 
 @dataclass(frozen=True)
@@ -79,32 +179,22 @@ class ExcavatorKinematics:
 
     def pose(self, q) -> np.ndarray:
         """``r = [x, y, phi]`` of eq. 5.1."""
-        q1, q2, q3 = as_vector("q", q, 3)
-        a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
-        return np.array([self.L1 * math.cos(a1) + self.L2 * math.cos(a2) + self.L3 * math.cos(a3),
-                         self.L1 * math.sin(a1) + self.L2 * math.sin(a2) + self.L3 * math.sin(a3),
-                         a3])
+        q1, q2, q3 = (float(v) for v in as_vector("q", q, 3))
+        return np.array(excavator_pose(self.L1, self.L2, self.L3, q1, q2, q3))
 
     def jacobian(self, q) -> np.ndarray:
         """``J = dr/dq`` (eq. 5.3), (3, 3)."""
-        q1, q2, q3 = as_vector("q", q, 3)
-        a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
-        s = np.array([self.L1 * math.sin(a1), self.L2 * math.sin(a2), self.L3 * math.sin(a3)])
-        c = np.array([self.L1 * math.cos(a1), self.L2 * math.cos(a2), self.L3 * math.cos(a3)])
-        return np.array([[-(s[0] + s[1] + s[2]), -(s[1] + s[2]), -s[2]],
-                         [c[0] + c[1] + c[2], c[1] + c[2], c[2]],
-                         [1.0, 1.0, 1.0]])
+        q1, q2, q3 = (float(v) for v in as_vector("q", q, 3))
+        J = np.empty((3, 3))
+        excavator_jacobian(self.L1, self.L2, self.L3, q1, q2, q3, J)
+        return J
 
     def jacobian_dot_v(self, q, v) -> np.ndarray:
         """``Jdot(q, v) v`` of eq. 5.2 (3,)."""
-        q1, q2, q3 = as_vector("q", q, 3)
-        v1, v2, v3 = as_vector("v", v, 3)
-        a = (q1, q1 + q2, q1 + q2 + q3)
-        w = (v1, v1 + v2, v1 + v2 + v3)
-        L = (self.L1, self.L2, self.L3)
-        x = -sum(L[i] * math.cos(a[i]) * w[i] ** 2 for i in range(3))
-        y = -sum(L[i] * math.sin(a[i]) * w[i] ** 2 for i in range(3))
-        return np.array([x, y, 0.0])
+        q1, q2, q3 = (float(x) for x in as_vector("q", q, 3))
+        v1, v2, v3 = (float(x) for x in as_vector("v", v, 3))
+        return np.array(excavator_jacobian_dot_v(self.L1, self.L2, self.L3, q1, q2, q3,
+                                                 v1, v2, v3))
 
 
 @dataclass(frozen=True)
@@ -165,9 +255,7 @@ class ArmSpeedProfile:
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         """(q2, qdot_2, qddot_2) at time t (qddot_2 = 0 on both sides of the step)."""
-        if t < self.t_start:
-            return self.q2_start, 0.0, 0.0
-        return self.q2_start + self.speed * (t - self.t_start), self.speed, 0.0
+        return arm_speed_sample(float(t), self.q2_start, self.speed, self.t_start)
 
     def q2_range(self, t_end: float) -> tuple[float, float]:
         """Smallest and largest arm angle over [0, t_end] [rad]."""
@@ -192,20 +280,16 @@ def boom_angle(q2: float, phi: float, surface: TargetSurface, kin: ExcavatorKine
     """q1 of eqs. 5.37-5.38 for arm angle ``q2`` and bucket orientation ``phi`` [rad].
 
     Raises ParameterError when the line cannot be reached (|cos gamma| > 1)."""
-    L1, L2, L3 = kin.L1, kin.L2, kin.L3
     th, x0, y0 = surface.theta, surface.x0, surface.y0
-    s2, c2, st, ct = math.sin(q2), math.cos(q2), math.sin(th), math.cos(th)
-    gamma_1 = math.atan2(L2 * s2 * st + (L1 + L2 * c2) * ct, (L1 + L2 * c2) * st - L2 * s2 * ct)
-    arg = (((L3 * math.sin(phi) - y0) * ct - (L3 * math.cos(phi) - x0) * st)
-           / math.sqrt(L1 ** 2 + L2 ** 2 + 2.0 * L1 * L2 * c2))
+    q1, arg = boom_angle_law(float(q2), float(phi), kin.L1, kin.L2, kin.L3, th, x0, y0,
+                             float(branch))
     if abs(arg) > 1.0:
         raise ParameterError(
             f"the target line (theta = {math.degrees(th):g} deg through ({x0:g}, {y0:g}) m) "
             f"cannot be reached with arm angle q2 = {math.degrees(q2):.2f} deg and bucket "
             f"orientation phi = {math.degrees(phi):.2f} deg (cos gamma = {arg:.4f} outside "
             f"[-1, 1]); choose an arm-speed profile that keeps the tip within reach")
-    q1 = branch * math.acos(arg) - gamma_1
-    return math.atan2(math.sin(q1), math.cos(q1))   # wrap to (-pi, pi]
+    return q1
 
 
 @dataclass(frozen=True)
@@ -239,24 +323,19 @@ class SurfaceFlatteningReference:
                                  f"in eq. 5.37; +1 is the boom-up pose)")
         boom_angle(self.arm.q2_start, self.phi, self.surface, self.kinematics, self.branch)
 
+    def law_constants(self) -> tuple:
+        """The arguments after ``t`` of :func:`surface_flattening_sample` (floats)."""
+        kin, s, arm = self.kinematics, self.surface, self.arm
+        return (kin.L1, kin.L2, kin.L3, s.theta, s.x0, s.y0, self.phi, arm.q2_start, arm.speed,
+                arm.t_start, float(self.branch))
+
     def __call__(self, t: float) -> ReferenceSample:
-        kin = self.kinematics
-        q2, qd2, qdd2 = self.arm(t)
-        q1 = boom_angle(q2, self.phi, self.surface, kin, self.branch)
-        q3 = self.phi - q1 - q2
-        psi = q1 - self.surface.theta
-        g_psi = kin.L1 * math.cos(psi) + kin.L2 * math.cos(psi + q2)
-        g_q2 = kin.L2 * math.cos(psi + q2)
-        g_psipsi = -kin.L1 * math.sin(psi) - kin.L2 * math.sin(psi + q2)
-        g_x = -kin.L2 * math.sin(psi + q2)          # g_psiq2 = g_q2q2
-        qd1 = -g_q2 * qd2 / g_psi
-        qdd1 = -(g_psipsi * qd1 ** 2 + 2.0 * g_x * qd1 * qd2 + g_x * qd2 ** 2 + g_q2 * qdd2) / g_psi
-        q = np.array([q1, q2, q3])
-        qd = np.array([qd1, qd2, -qd1 - qd2])
-        qdd = np.array([qdd1, qdd2, -qdd1 - qdd2])
-        J = kin.jacobian(q)
-        return ReferenceSample(q=q, qd=qd, qdd=qdd, r=kin.pose(q), rd=J @ qd,
-                               rdd=J @ qdd + kin.jacobian_dot_v(q, qd))
+        q2 = self.arm(t)[0]
+        boom_angle(q2, self.phi, self.surface, self.kinematics, self.branch)   # reachable?
+        out = np.empty(18)
+        surface_flattening_sample(float(t), *self.law_constants(), out)
+        return ReferenceSample(q=out[0:3], qd=out[3:6], qdd=out[6:9], r=out[9:12],
+                               rd=out[12:15], rdd=out[15:18])
 
     def check_range(self, t_end: float, q_min=None, q_max=None) -> None:
         """Check the reference is defined (and within joint limits, if given) on [0, t_end]."""

@@ -27,6 +27,9 @@ and with the dynamics (5.9) ``M qdd + C v + G + tau_f = J_a^T u`` the closed loo
 where ``d`` collects the velocity and disturbance estimation errors (zero with a perfect
 model and perfect estimates). Note ``eps_ddot = T (rdd_d - rdd)`` because ``T`` is constant.
 
+The law (5.15) is :func:`decoupled_input_law` (jitable, arrays of floats); the checked
+:func:`decoupled_input` and the compiled chapter-5 controller ticks call it.
+
 Symbols
 -------
 =============  =================  ==============================================
@@ -51,7 +54,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._jit import jitable
 from .._validation import as_matrix, as_vector, check_finite_scalar
+from ._kernels import matvec, solve_square
 
 
 def task_transform(theta: float) -> np.ndarray:
@@ -115,13 +120,27 @@ def decoupled_input(M, nle_hat, tau_f_hat, J, Jdot_v_hat, T, u3, rdd_d, J_a) -> 
     -------
     (3,) cylinder forces u [N] (before saturation).
     """
-    M = np.asarray(M, dtype=float)
-    J = np.asarray(J, dtype=float)
-    # M_x a = M J^-1 a ; T^-1 = T^T (orthogonal).
-    a_task = np.asarray(rdd_d, float) - np.asarray(Jdot_v_hat, float) - T.T @ np.asarray(u3, float)
-    u2 = M @ np.linalg.solve(J, a_task)
-    u1 = np.asarray(nle_hat, float) + np.asarray(tau_f_hat, float)
-    return np.linalg.solve(np.asarray(J_a, float).T, u1 + u2)
+    f = np.ascontiguousarray
+    return decoupled_input_law(f(M, dtype=float), f(nle_hat, dtype=float),
+                               f(tau_f_hat, dtype=float), f(J, dtype=float),
+                               f(Jdot_v_hat, dtype=float), f(T, dtype=float),
+                               f(u3, dtype=float), f(rdd_d, dtype=float), f(J_a, dtype=float))
+
+
+@jitable
+def decoupled_input_law(M, nle_hat, tau_f_hat, J, Jdot_v_hat, T, u3, rdd_d, J_a):
+    """Eq. 5.15 on float arrays (see :func:`decoupled_input`): u = J_a^-T (u1 + u2) with
+    u1 = nle_hat + tau_f_hat and u2 = M J^-1 (rdd_d - Jdot_v_hat - T^T u3) (T^-1 = T^T)."""
+    n = u3.shape[0]
+    Tt_u3 = matvec(T.T, u3)
+    a_task = np.empty(n)
+    for i in range(n):
+        a_task[i] = rdd_d[i] - Jdot_v_hat[i] - Tt_u3[i]
+    u2 = matvec(M, solve_square(J, a_task))
+    w = np.empty(n)
+    for i in range(n):
+        w[i] = (nle_hat[i] + tau_f_hat[i]) + u2[i]
+    return solve_square(J_a.T, w)
 
 
 def check_decoupled_args(M, J, J_a) -> None:

@@ -25,6 +25,15 @@ which this class drives.
 
 Contact force (eq. 4.12): ``F_c_hat = J(x1)^-T M(x1) x4_hat``.
 
+Laws: :func:`force_channel_rates` (the right-hand side, ESMO or ESO) and
+:func:`force_channel_update` (one explicit-Euler step), jitable (:mod:`hydrobs._jit`) over
+float arrays; the ESO's are :func:`~hydrobs.estimation.discretization.chain_observer_rates` and
+:func:`~hydrobs.estimation.discretization.chain_observer_update` per joint, the ESMO's
+switching is :func:`esmo_switching` (eq. 4.9, the norm over the joints).
+:class:`ForceChannelObserver` calls them with the robot's checked forward dynamics; the
+compiled chapter-4 controller tick (:mod:`hydrobs.control.admittance`) calls them with its own
+Pinocchio terms.
+
 Discretization: explicit Euler at ``dt / substeps`` with ``substeps`` sub-steps per controller
 period; the torque ``tau`` is held over the period, the known acceleration is re-evaluated at
 every sub-step with the current ``x2_hat`` (``substeps = 1`` is plain Euler at the controller
@@ -62,18 +71,24 @@ F_c_hat    ``F_c_hat``      contact-force estimate [N]
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
+from .._jit import jitable
 from .._validation import as_vector, check_nonnegative, check_positive
 from ..errors import ParameterError
+from .discretization import chain_matrices, chain_observer_rates, chain_observer_update
 
 __all__ = ["ForceChannelState", "ForceChannelObserver", "esmo_linearized_matrix",
-           "contact_force_estimate", "LAWS"]
+           "contact_force_estimate", "esmo_switching", "force_channel_rates",
+           "force_channel_update", "LAWS", "LAW_CODES"]
 
 #: observer laws offered on the force channel
 LAWS = ("esmo", "eso")
+#: the laws' numeric codes in the jitable functions
+LAW_CODES = {"esmo": 0.0, "eso": 1.0}
 #: how the measured angle is extended over the sub-steps of one period: held ("zoh") or
 #: extrapolated linearly from the last two samples ("foh")
 HOLDS = ("zoh", "foh")
@@ -92,6 +107,71 @@ def esmo_linearized_matrix(omega: float, eta: float, eps: float) -> np.ndarray:
     (||e|| << eps, v = (eta/eps) e): gains (g, 2 w g, w^2 g) with g = eta/eps."""
     g = eta / eps
     return np.array([[-g, 1.0, 0.0], [-2.0 * omega * g, 0.0, 1.0], [-omega ** 2 * g, 0.0, 0.0]])
+
+
+@jitable
+def esmo_switching(x1_hat, y, eta, eps):
+    """v = eta e / (||e|| + eps), e = y - x1_hat (eq. 4.9; eq. 2.13 for eps = 0, with v = 0 at
+    e = 0); the norm is over the joints."""
+    n = y.shape[0]
+    ss = 0.0
+    for i in range(n):
+        e = y[i] - x1_hat[i]
+        ss = ss + e * e
+    den = math.sqrt(ss) + eps
+    v = np.zeros(n)
+    if den > 0.0:
+        for i in range(n):
+            v[i] = eta * (y[i] - x1_hat[i]) / den
+    return v
+
+
+@jitable
+def force_channel_rates(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains):
+    """(x1_hat', x2_hat', x4_hat') of the ESMO (law 0, eq. 4.8 with 4.9) or the ESO (law 1,
+    gains (3w, 3w^2, w^3)) for the measured angle y and the known acceleration a_known: the
+    rows of one (3, n) array."""
+    n = y.shape[0]
+    d = np.empty((3, n))
+    if law == 0.0:
+        v = esmo_switching(x1_hat, y, eta, eps)
+        for i in range(n):
+            d[0, i] = x2_hat[i] + v[i]
+            d[1, i] = a_known[i] + x4_hat[i] + 2.0 * omega * v[i]
+            d[2, i] = omega * omega * v[i]
+    else:
+        o = np.empty(3)
+        for i in range(n):
+            chain_observer_rates((x1_hat[i], x2_hat[i], x4_hat[i]), y[i], a_known[i], gains, o)
+            d[0, i] = o[0]
+            d[1, i] = o[1]
+            d[2, i] = o[2]
+    return d
+
+
+@jitable
+def force_channel_update(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains, h,
+                         Phi, g_a, g_y):
+    """One explicit-Euler step of length h [s]: the new (x1_hat, x2_hat, x4_hat) as the rows of
+    one (3, n) array. ESMO (law 0): x + h x'; ESO (law 1): the chain observer's Euler matrices
+    (Phi, g_a, g_y) of :func:`~hydrobs.estimation.discretization.chain_matrices` at h."""
+    n = y.shape[0]
+    if law == 0.0:
+        x = force_channel_rates(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains)
+        for i in range(n):
+            x[0, i] = x1_hat[i] + h * x[0, i]
+            x[1, i] = x2_hat[i] + h * x[1, i]
+            x[2, i] = x4_hat[i] + h * x[2, i]
+        return x
+    x = np.empty((3, n))
+    o = np.empty(3)
+    for i in range(n):
+        chain_observer_update((x1_hat[i], x2_hat[i], x4_hat[i]), y[i], a_known[i], Phi, g_a,
+                              g_y, o)
+        x[0, i] = o[0]
+        x[1, i] = o[1]
+        x[2, i] = o[2]
+    return x
 
 
 def contact_force_estimate(J, M, x4_hat) -> np.ndarray:
@@ -130,13 +210,11 @@ class ForceChannelObserver:
         self._q_prev = None
         self.n = robot.nv
         self.state: ForceChannelState | None = None
-        if law == "esmo":
-            from . import esmo as _esmo
-            self._esmo = _esmo
-        else:
-            from .eso import ESOState, eso_deriv, eso_step
-            self._eso = (ESOState, eso_deriv, eso_step)
         self._check_stability()
+        from .eso import eso_gains
+        self.law_code = LAW_CODES[law]
+        self.gains = np.ascontiguousarray(eso_gains(self.omega), dtype=float)
+        self.step_matrices = chain_matrices(3, self.omega, self.dt / self.substeps, "euler")
 
     # -- stability of the discretization --------------------------------------------------------
     def spectral_radius(self) -> float:
@@ -182,22 +260,16 @@ class ForceChannelObserver:
         return self.state.x4_hat
 
     def _core_deriv(self, st: ForceChannelState, q, a_known) -> ForceChannelState:
-        if self.law == "esmo":
-            d = self._esmo.esmo_deriv(self._esmo.ESMOState(*st), q, a_known, self.omega,
-                                      self.eta, self.eps)
-        else:
-            ESOState, eso_deriv, _ = self._eso
-            d = eso_deriv(ESOState(*st), q, a_known, self.omega)
-        return ForceChannelState(*d)
+        return ForceChannelState(*force_channel_rates(
+            self.law_code, st.x1_hat, st.x2_hat, st.x4_hat, np.asarray(q, dtype=float),
+            np.asarray(a_known, dtype=float), self.omega, self.eta, self.eps, self.gains))
 
     def _core_step(self, st: ForceChannelState, q, a_known, h) -> ForceChannelState:
-        if self.law == "esmo":
-            s = self._esmo.esmo_step(self._esmo.ESMOState(*st), q, a_known, self.omega,
-                                     self.eta, h, eps=self.eps)
-        else:
-            ESOState, _, eso_step = self._eso
-            s = eso_step(ESOState(*st), q, a_known, self.omega, h, "euler")
-        return ForceChannelState(*s)
+        Phi, g_a, g_y = self.step_matrices
+        return ForceChannelState(*force_channel_update(
+            self.law_code, st.x1_hat, st.x2_hat, st.x4_hat, np.asarray(q, dtype=float),
+            np.asarray(a_known, dtype=float), self.omega, self.eta, self.eps, self.gains, h, Phi,
+            g_a, g_y))
 
     def deriv(self, q, tau) -> ForceChannelState:
         """Right-hand side of the observer at its current state for the held (q, tau)."""

@@ -483,22 +483,55 @@ def _figures(fig_dir: Path, name: str, res, truth, case: RobotCase, twin=None) -
         save_figure(fig, fig_dir / f"{name}_step_only.png")
 
 
-def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
-    """Run both robot cases into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+#: estimated wall time per simulated second of one run [s] (job order and time estimate)
+COST_PER_SIM_S = {"hyq_leg": 2.9, "ur5": 5.0}
+
+
+def _run_job(ctx, *, name: str, quick: bool, twin: bool) -> dict:
+    """Job: one robot case (``twin``: its run without the step); saves the run (decimated,
+    see :mod:`hydrobs.runner`) and returns it whole with its lumped-disturbance truth (1 kHz
+    records of a few seconds: small)."""
+    if twin:
+        res, truth, _, _ = run_twin(name, progress=ctx.progress)
+        ctx.save_run(res, f"{name}_nostep.npz")
+    else:
+        res, truth, _, _ = run_case(name, quick=quick, progress=ctx.progress)
+        ctx.save_run(res, f"{name}.npz")
+    return {"res": res, "truth": truth}
+
+
+def jobs(quick: bool = False) -> list:
+    """Both robot cases and their twin runs without the step, as independent jobs
+    (:mod:`hydrobs.runner`). The twin equals the main run before the step at T_STEP (the
+    simulation is deterministic); it is run from t = 0 (no resumable simulation)."""
+    from ..runner import Job
+    out = []
+    t_main = T_END_QUICK if quick else T_END
+    t_twin = T_STEP + STEP_WINDOW + 2 * DT_CTRL
+    for name in CASES:
+        c = COST_PER_SIM_S.get(name, 5.0)
+        out.append(Job(name, _run_job, kwargs=dict(name=name, quick=quick, twin=False),
+                       cost=c * t_main, t_end=t_main))
+        out.append(Job(f"{name}_nostep", _run_job, kwargs=dict(name=name, quick=quick,
+                                                               twin=True),
+                       cost=c * t_twin, t_end=t_twin))
+    return out
+
+
+def report(out_dir, results: dict, *, quick: bool = False) -> dict:
+    """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from ..report.tables import load_metrics_json, markdown_table, write_metrics_json, \
         write_tables_md
+    from ..robot import load_robot
     out_dir = Path(out_dir)
-    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     cases_doc, notes = {}, {}
     for name in CASES:
-        if progress:
-            print(f"ch2: {name} ({'quick' if quick else 'full'})", flush=True)
-        res, truth, case, nominal = run_case(name, quick=quick, progress=progress)
-        res.save(out_dir / "runs" / f"{name}.npz")
-        twin = run_twin(name, progress=progress)
-        twin[0].save(out_dir / "runs" / f"{name}_nostep.npz")
-        body = case_metrics(res, truth, case, twin=(twin[0], twin[1]))
+        case = CASES[name]
+        res, truth = results[name]["res"], results[name]["truth"]
+        tw = results[f"{name}_nostep"]
+        twin = (tw["res"], tw["truth"])
+        nv = load_robot(case.robot).nv
+        body = case_metrics(res, truth, case, twin=twin)
         body["setup"] = {"robot": case.robot, "case": {k: getattr(case, k) for k in
                                                       case.__dataclass_fields__},
                          "omega": OMEGA, "eta": ETA, "eps": EPS, "K_O": K_O,
@@ -508,24 +541,33 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
                          "quick": quick, "status": res.status}
         body["thesis_note"] = ("chapter 2 of the thesis has no simulation: no thesis values")
         cases_doc[name] = body
-        notes[name] = ("Summary (max over joints; errors after the transient, t >= "
+        notes[name] = (("Quick mode (`--quick`): shortened horizon; these numbers check the "
+                        "pipeline.\n\n" if quick else "")
+                       + "Summary (max over joints; errors after the transient, t >= "
                        f"{T_TRANSIENT} s):\n\n"
-                       + markdown_table(SUMMARY_HEADERS, summary_rows(body, nominal.nv))
+                       + markdown_table(SUMMARY_HEADERS, summary_rows(body, nv))
                        + "\n" + READING
                        + "\nChapter 2 of the thesis has no simulation: no thesis values.")
         _figures(out_dir / "figures", name, res, truth, case, twin=twin)
     write_metrics_json(out_dir / "metrics.json", "ch2", cases_doc)
     write_tables_md(out_dir / "tables.md", "ch2", {k: {"controllers": v["controllers"]}
                                                     for k, v in cases_doc.items()},
-                    title="Chapter 2: ESO, ESMO, SMO and the momentum observer compared",
-                    notes=notes)
+                    title="Chapter 2: ESO, ESMO, SMO and the momentum observer compared"
+                    + (" (quick mode)" if quick else ""), notes=notes)
     return load_metrics_json(out_dir / "metrics.json")
+
+
+def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+    """Run both robot cases into ``out_dir`` (metrics.json, tables.md, figures/, runs/): the
+    jobs of :func:`jobs` one after another in this process, then :func:`report`."""
+    from ..runner import run_serially
+    return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
 
 
 def _chapter():
     from .registry import Chapter
     return Chapter(id="ch2", title="Chapter 2: state and disturbance observers compared (ESO, "
-                   "ESMO, SMO, momentum observer)", run=run_chapter,
+                   "ESMO, SMO, momentum observer)", run=run_chapter, jobs=jobs, report=report,
                    description="torque-driven HyQ leg and UR5, friction + payload + step + "
                    "sinusoid; no thesis numbers (the chapter has proofs only)")
 

@@ -47,6 +47,24 @@ therefore the population std of |e|; the std of the signed e is kept under "extr
 Extra numbers the thesis does not give: detection delay per fault, false alarms before each
 onset (healthy part), identification error of C_t in the faulty window.
 
+Runs (:func:`jobs`, :mod:`hydrobs.runner`)
+------------------------------------------
+Full mode: one healthy calibration per plant configuration (2 x 9 s) and the three controllers
+on the table case (100 s), the figure case (30 s) and the variant without joint friction
+(100 s): 11 independent runs, 708 simulated seconds; each FTC run waits only for its
+calibration. A run computes its statistics from every 1e-4 s sample in its own process and
+hands the report the numbers (and, for the figure case, the run decimated to
+:data:`FIGURE_HZ`). Bit-identical prefixes (``tests/test_ch3_scenario.py`` checks them on a
+short horizon; the leakage is exactly 0 before its onset): the calibration is the table run's
+BC2 over its first 9 s, the figure runs are the table runs up to 15 s, and FTC is BC2 until
+its first detection (about 40 s into the 100 s runs). That is 143 of the 708 s (20 %): 18 s of
+calibration, 45 s of figure runs, 80 s of FTC. Reusing them needs a simulation that resumes
+from a checkpoint (plant state, a copy of the controller, the recorded prefix; FTC also a copy
+of a BC2 controller switched to FTC), which :func:`hydrobs.sim.simulate` does not offer, so
+every run starts at t = 0. The one reuse possible without it, the thresholds from the table
+run's BC2 record, saves 18 s (2.5 %) but makes each FTC run wait for a whole 100 s BC2 run
+(a chain of 200 simulated seconds instead of 109): not done.
+
 Closing note: our numbers against the thesis's (full run ``hydrobs reproduce ch3``, 2026-12-12)
 --------------------------------------------------------------------------------------------
 RMSE [deg], ours / thesis, table run (healthy 10-40 s, faulty 70-100 s):
@@ -94,7 +112,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -106,6 +124,7 @@ from .registry import Chapter
 __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
            "case_metrics", "fault_report", "thesis_stats", "control_authority", "run_chapter",
+           "jobs", "report",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
 #: plant RK4 step and controller period [s] (module docstring, "Sampling")
@@ -148,12 +167,30 @@ class SinusoidalReference:
     amplitude: tuple = (0.5, 0.5)
     omega: float = 4.0 * math.pi / 3.0
 
-    def __call__(self, t: float):
+    def __post_init__(self) -> None:
+        # the constant factors of the four rows, built once (the controller reads the reference
+        # every tick): off, a, a w, -a w^2, -a w^3, each formed exactly as in the formulas
         w = self.omega
-        s, c = math.sin(w * t), math.cos(w * t)
         a = np.asarray(self.amplitude, float)
-        return (np.asarray(self.offset, float) + a * s, a * w * c, -a * w * w * s,
-                -a * w ** 3 * c)
+        object.__setattr__(self, "_k", (np.asarray(self.offset, float), a, a * w, -a * w * w,
+                                        -a * w ** 3))
+
+    def into(self, t: float, out: np.ndarray) -> np.ndarray:
+        """Write (q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s] as the rows of ``out``
+        (4, n) without allocating; = off + a sin(w t), a w cos(w t), -a w^2 sin(w t),
+        -a w^3 cos(w t)."""
+        s, c = math.sin(self.omega * t), math.cos(self.omega * t)
+        off, a, aw, naw2, naw3 = self._k
+        np.multiply(a, s, out=out[0])
+        out[0] += off
+        np.multiply(aw, c, out=out[1])
+        np.multiply(naw2, s, out=out[2])
+        np.multiply(naw3, c, out=out[3])
+        return out
+
+    def __call__(self, t: float):
+        """(q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s], four fresh (n,) arrays."""
+        return tuple(self.into(t, np.empty((4, len(self._k[0])))))
 
 
 @dataclass(frozen=True)
@@ -340,21 +377,10 @@ def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = F
         t0 = time.time()
         out[mode] = _simulate(plant, ctrl, case.t_end, progress=progress,
                               name=f"ch3-{case.name}{label}-{mode}")
-        if progress:
+        if progress is True:
             print(f"[ch3] {case.name}{label} {mode}: {case.t_end:g} s simulated in "
                   f"{time.time() - t0:.0f} s wall", file=sys.stderr, flush=True)
     return out
-
-
-def _decimate(res, every: int):
-    """A copy of ``res`` keeping every ``every``-th record (for the saved .npz)."""
-    if every <= 1:
-        return res
-    sl = slice(None, None, every)
-    return replace(res, t=res.t[sl], x=res.x[sl], u=res.u[sl], u_cmd=res.u_cmd[sl],
-                   y={k: v[sl] for k, v in res.y.items()},
-                   logs={k: v[sl] for k, v in res.logs.items()},
-                   truth={k: v[sl] for k, v in res.truth.items()})
 
 
 # ----------------------------------------------------------------------------- report
@@ -473,43 +499,146 @@ def ratio_to_thesis(ours: dict) -> dict:
             for c in ours}
 
 
-def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -> dict:
-    """Reproduce chapter 3 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+# ----------------------------------------------------------------------------- jobs
+#: the cases whose runs the figures show, and the rate they are drawn at [Hz] (the metrics use
+#: every DT_CTRL sample; the saved runs/*.npz have the rate of ``hydrobs reproduce --runs-hz``)
+FIGURE_CASES = ("figures", "quick")
+FIGURE_HZ = 1000.0
+#: estimated wall time per simulated second of one run [s] and of the compile job [s] (job
+#: order and time estimate)
+COST_PER_SIM_S = 2.3
+COMPILE_COST_S = 25.0
+#: name of the job that compiles the chapter's kernels before its runs start
+COMPILE_JOB = "compile"
+
+
+def _calibration_name(case: Ch3Case) -> str:
+    return "calibration" if not case.plant_options else f"calibration_{case.name}"
+
+
+def _cases(quick: bool) -> dict:
+    return {"quick": QUICK_CASE} if quick else dict(CASES)
+
+
+def _calibration_t(quick: bool) -> float:
+    return QUICK_CALIBRATION_T if quick else CALIBRATION_T
+
+
+def _compile_job(ctx, *, quick: bool) -> dict:
+    """Job: every plant configuration under every controller for a few ticks (FTC detecting
+    at once, so its identification runs too), so that the compiled kernels are on disk
+    before the runs start: the runs then load them instead of compiling them in every
+    worker process at the same time."""
+    import hydrobs
+    robot = hydrobs.load_robot("hyq_leg")
+    seen, n = [], 0
+    for case in _cases(quick).values():
+        if case.plant_options in seen:
+            continue
+        seen.append(case.plant_options)
+        for mode, faults in [(m, True) for m in CONTROLLERS] + [("BC2", False)]:
+            plant = build_plant(robot, case, **dict(case.plant_options, faults=faults))
+            ctrl = build_controller(robot, mode, rho=np.full(2, 1e-9) if mode == "FTC"
+                                    else None, t_arm=0.0)
+            _simulate(plant, ctrl, 3 * DT_CTRL)
+            n += 1
+    return {"configurations": n}
+
+
+def _calibration_job(ctx, *, t_end: float, plant_options: dict, run_file: str) -> dict:
+    """Job: the healthy calibration run; returns rho and the thresholds' record."""
+    import hydrobs
+    robot = hydrobs.load_robot("hyq_leg")
+    rho, cal = calibrate_thresholds(robot, t_end=t_end, progress=ctx.progress,
+                                    plant_options=plant_options)
+    run = cal.pop("run")
+    ctx.save_run(run, run_file)
+    return {"rho": rho, "info": cal}
+
+
+def _case_job(ctx, *, case: Ch3Case, mode: str, calibration: str | None, run_file: str,
+              figures: bool) -> dict:
+    """Job: one controller on one case; the metrics from every sample here, the run saved
+    decimated; returns the metrics (and, for a figure case, the run at :data:`FIGURE_HZ`)."""
+    from ..runner import decimate, every_for
+    import hydrobs
+    robot = hydrobs.load_robot("hyq_leg")
+    rho = ctx.deps[calibration]["rho"] if calibration else None
+    res = run_case(robot, case, rho, modes=(mode,), progress=ctx.progress,
+                   plant_options=case.plant_options)[mode]
+    ours, signed = case_metrics({mode: res}, case)
+    counters = {k: v for k, v in res.counters.items() if k != "wall_time_s"}
+    out = {"ours": ours[mode], "signed": signed[mode], "counters": counters,
+           "faults": fault_report(res, case) if mode == "FTC" else None,
+           "figure_run": decimate(res, every_for(res, FIGURE_HZ)) if figures else None}
+    ctx.save_run(res, run_file)
+    return out
+
+
+def jobs(quick: bool = False) -> list:
+    """The chapter's runs as independent jobs (:mod:`hydrobs.runner`): a short job compiling
+    the kernels (:func:`_compile_job`), then one healthy calibration per plant configuration
+    and every controller on every case; the FTC runs depend on their case's calibration (its
+    thresholds rho). Every run starts at t = 0 (module docstring, "Runs": why the
+    bit-identical prefixes are not reused)."""
+    from ..runner import Job
+    out = [Job(COMPILE_JOB, _compile_job, kwargs=dict(quick=quick), cost=COMPILE_COST_S)]
+    cals: dict = {}
+    t_cal = _calibration_t(quick)
+    for cname, case in _cases(quick).items():
+        cal = _calibration_name(case)
+        if cal not in cals:
+            tag = "" if not case.plant_options else "_" + case.name
+            cals[cal] = Job(cal, _calibration_job,
+                            kwargs=dict(t_end=t_cal, plant_options=dict(case.plant_options),
+                                        run_file=f"ch3_calibration{tag}.npz"),
+                            deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * t_cal, t_end=t_cal)
+            out.append(cals[cal])
+        for mode in CONTROLLERS:
+            dep = cal if mode == "FTC" else COMPILE_JOB
+            out.append(Job(f"{cname}-{mode}", _case_job,
+                           kwargs=dict(case=case, mode=mode,
+                                       calibration=cal if mode == "FTC" else None,
+                                       run_file=f"ch3_{cname}_{mode}.npz",
+                                       figures=cname in FIGURE_CASES),
+                           deps=(dep,), cost=COST_PER_SIM_S * case.t_end, t_end=case.t_end))
+    return out
+
+
+PREFIX_NOTE = ("Every run starts at t = 0. Bit-identical prefixes are recomputed (143 of the "
+               "708 simulated seconds): the calibration equals the table run's BC2 over its "
+               "first 9 s, the figure runs equal the table runs up to 15 s and FTC equals BC2 "
+               "until its first detection (the leakage is exactly 0 before its onset); reusing "
+               "them needs a simulation that resumes from a checkpoint (see the chapter's "
+               "module docstring).")
+
+
+def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
+    """metrics.json, tables.md and the figures from the jobs' values (see :func:`jobs`)."""
     import hydrobs
     from ..report.tables import write_metrics_json
     from ..sim.result import atomic_write
     out_dir = Path(out_dir)
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
-    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
     robot = hydrobs.load_robot("hyq_leg")
-    t_cal = QUICK_CALIBRATION_T if quick else CALIBRATION_T
-    cases = {"quick": QUICK_CASE} if quick else dict(CASES)
-    calibrations: dict = {}
-
-    def thresholds(case):
-        key = repr(sorted(case.plant_options.items()))
-        if key not in calibrations:
-            rho, cal = calibrate_thresholds(robot, t_end=t_cal, progress=progress,
-                                            plant_options=case.plant_options)
-            cal_run = cal.pop("run")
-            tag = "" if not case.plant_options else "_" + case.name
-            _decimate(cal_run, 10).save(out_dir / "runs" / f"ch3_calibration{tag}.npz")
-            calibrations[key] = (rho, cal)
-        return calibrations[key]
-
-    doc_cases, md = {}, ["# Chapter 3: active fault-tolerant control of the hydraulic HyQ leg\n",
-                         f"Plant RK4 step {DT_PLANT:g} s, controller period {DT_CTRL:g} s. "
-                         f"Thresholds: {RHO_MARGIN} x the healthy peak of |x5_hat| after "
-                         f"{T_ARM:g} s of a {t_cal:g} s healthy run.\n"]
-    figures = []
-    for cname, case in cases.items():
-        rho, cal = thresholds(case)
-        results = run_case(robot, case, rho, progress=progress,
-                           plant_options=case.plant_options)
-        for mode, res in results.items():
-            _decimate(res, 10).save(out_dir / "runs" / f"ch3_{cname}_{mode}.npz")
-        ours, signed = case_metrics(results, case)
-        faults = fault_report(results["FTC"], case)
+    t_cal = _calibration_t(quick)
+    doc_cases = {}
+    md = ["# Chapter 3: active fault-tolerant control of the hydraulic HyQ leg"
+          + (" (quick mode)" if quick else "") + "\n"]
+    if quick:
+        md.append("Quick mode (`--quick`): shortened horizons; these numbers check the "
+                  "pipeline, not the thesis.\n")
+    md.append(f"Plant RK4 step {DT_PLANT:g} s, controller period {DT_CTRL:g} s. "
+              f"Thresholds: {RHO_MARGIN} x the healthy peak of |x5_hat| after "
+              f"{T_ARM:g} s of a {t_cal:g} s healthy run. Statistics from every "
+              f"{DT_CTRL:g} s sample, figures drawn at {FIGURE_HZ:g} Hz."
+              + ("" if quick else f" {PREFIX_NOTE}") + "\n")
+    for cname, case in _cases(quick).items():
+        cal = results[_calibration_name(case)]
+        rho = cal["rho"]
+        runs = {m: results[f"{cname}-{m}"] for m in CONTROLLERS}
+        ours = {m: r["ours"] for m, r in runs.items()}
+        signed = {m: r["signed"] for m, r in runs.items()}
+        faults = runs["FTC"]["faults"]
         thesis = {c: THESIS_TABLES[c] for c in CONTROLLERS} if case.thesis else {}
         doc_cases[cname] = {
             "controllers": ours, "thesis": thesis,
@@ -517,9 +646,9 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
                       "windows_s": {k: list(v) for k, v in case.windows.items()},
                       "std_of_signed_error_deg": signed, "fault_detection": faults,
                       "ranking": ranking_checks(ours), "ratio_to_thesis": ratio_to_thesis(ours),
-                      "thresholds": cal, "plant_options": case.plant_options,
+                      "thresholds": cal["info"], "plant_options": case.plant_options,
                       "dt_plant_s": DT_PLANT, "dt_ctrl_s": DT_CTRL,
-                      "counters": {m: r.counters for m, r in results.items()}},
+                      "counters": {m: r["counters"] for m, r in runs.items()}},
         }
         note = ("Thesis values are for the 100 s table run; this quick run only checks the "
                 "pipeline." if cname == "quick" else "")
@@ -538,9 +667,8 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
                   f"delays {dd} s; false alarms before onset "
                   f"{faults['false_alarm']}; identification max relative error in the faulty "
                   f"window {np.round(faults['identification']['max_rel_error'], 3).tolist()}.\n")
-        if cname in ("figures", "quick"):
-            figures += _figures(results, case, out_dir / "figures")
-        del results
+        if cname in FIGURE_CASES:
+            _figures({m: r["figure_run"] for m, r in runs.items()}, case, out_dir / "figures")
     doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
                                        "extra": control_authority(robot)})
     doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases)
@@ -549,6 +677,14 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
     return doc
 
 
+def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 3 into ``out_dir`` (metrics.json, tables.md, figures/, runs/): the
+    jobs of :func:`jobs` one after another in this process, then :func:`report`."""
+    from ..runner import run_serially
+    return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
+
+
 CHAPTER = Chapter(id="ch3", title="Chapter 3: active fault-tolerant backstepping control of the "
                   "hydraulic HyQ leg (internal-leakage faults)", run=run_chapter,
+                  jobs=jobs, report=report,
                   description="FTC vs BC2 vs BCA, Tables 3-3..3-6, Figs. 3-6..3-14")

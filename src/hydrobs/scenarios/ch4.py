@@ -501,29 +501,73 @@ def _rankings(case: Ch4Case, metrics: dict) -> dict:
     return out
 
 
-def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
-    """Reproduce chapter 4 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+#: estimated wall time per simulated second of one run [s] and of the compile job [s] (job
+#: order and time estimate)
+COST_PER_SIM_S = {"case1m": 0.7, "case1": 0.7, "case2": 1.2}
+COMPILE_COST_S = 45.0
+#: name of the job that compiles the chapter's kernels before its runs start
+COMPILE_JOB = "compile"
+
+
+def _case_names(quick: bool) -> tuple:
+    return ("case1m", "case2") if quick else ("case1m", "case2", "case1")
+
+
+def _controller_names(cname: str) -> tuple:
+    return CONTROLLERS if cname == "case1" else CONTROLLERS + tuple(VARIANTS)
+
+
+def _compile_job(ctx, *, quick: bool) -> dict:
+    """Job: every controller on every case for a few controller periods, so that the
+    compiled kernels are on disk before the runs start (the runs then load them instead of
+    compiling them in every worker process at the same time)."""
     import hydrobs
+    robot, act = hydrobs.load_robot("hyq_leg"), hyq_actuators(4)
+    n = 0
+    for cname in _case_names(quick):
+        case = build_case(cname, quick=quick)
+        for ctrl in _controller_names(cname):
+            run_one(case, ctrl, robot=robot, actuators=act, t_end=3 * case.dt_ctrl)
+            n += 1
+    return {"configurations": n}
+
+
+def _run_job(ctx, *, case_name: str, controller: str, quick: bool):
+    """Job: one controller on one case; saves the run (decimated, see :mod:`hydrobs.runner`)
+    and returns it whole (1-5 kHz records of a few seconds: small)."""
+    import hydrobs
+    case = build_case(case_name, quick=quick)
+    res = run_one(case, controller, progress=ctx.progress,
+                  robot=hydrobs.load_robot("hyq_leg"), actuators=hyq_actuators(4))
+    ctx.save_run(res, f"{case_name}_{_slug(controller)}.npz")
+    return res
+
+
+def jobs(quick: bool = False) -> list:
+    """Every controller on every case as an independent job (:mod:`hydrobs.runner`), after a
+    short job compiling the kernels (:func:`_compile_job`)."""
+    from ..runner import Job
+    out = [Job(COMPILE_JOB, _compile_job, kwargs=dict(quick=quick), cost=COMPILE_COST_S)]
+    for cname in _case_names(quick):
+        case = build_case(cname, quick=quick)
+        for ctrl in _controller_names(cname):
+            out.append(Job(f"{cname}-{_slug(ctrl)}", _run_job,
+                           kwargs=dict(case_name=cname, controller=ctrl, quick=quick),
+                           deps=(COMPILE_JOB,),
+                           cost=COST_PER_SIM_S.get(cname, 2.0) * case.t_end, t_end=case.t_end))
+    return out
+
+
+def report(out_dir, results: dict, *, quick: bool = False) -> dict:
+    """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
     out_dir = Path(out_dir)
-    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
-    robot = hydrobs.load_robot("hyq_leg")
-    act = hyq_actuators(4)
     cases_doc: dict = {}
     notes: dict = {}
     all_runs: dict = {}
-    case_names = ("case1m", "case2") if quick else ("case1m", "case2", "case1")
-    for cname in case_names:
+    for cname in _case_names(quick):
         case = build_case(cname, quick=quick)
-        names = CONTROLLERS + tuple(VARIANTS)
-        if cname == "case1":
-            names = CONTROLLERS
-        runs = {}
-        for ctrl in names:
-            res = run_one(case, ctrl, progress=progress, robot=robot, actuators=act)
-            runs[ctrl] = res
-            res.save(out_dir / "runs" / f"{cname}_{_slug(ctrl)}.npz")
+        runs = {ctrl: results[f"{cname}-{_slug(ctrl)}"] for ctrl in _controller_names(cname)}
         all_runs[cname] = (case, runs)
         status = {c: r.status for c, r in runs.items()}
         ok = {c: r for c, r in runs.items() if r.status == "completed"}
@@ -557,9 +601,17 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
     write_tables_md(out_dir / "tables.md", "ch4",
                     {k: {kk: v[kk] for kk in ("controllers", "thesis") if kk in v}
                      for k, v in cases_doc.items() if v.get("controllers")},
-                    title="Chapter 4: force-sensorless admittance control of the HyQ leg",
+                    title="Chapter 4: force-sensorless admittance control of the HyQ leg"
+                    + (" (quick mode)" if quick else ""),
                     notes=notes)
     return load_metrics_json(out_dir / "metrics.json")
+
+
+def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 4 into ``out_dir`` (metrics.json, tables.md, figures/, runs/): the
+    jobs of :func:`jobs` one after another in this process, then :func:`report`."""
+    from ..runner import run_serially
+    return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
 
 
 def _case1_reach_note() -> dict:
@@ -714,6 +766,7 @@ def _make_chapter():
     from .registry import Chapter
     return Chapter(id="ch4", title="Chapter 4: force-sensorless admittance control of the "
                    "hydraulic HyQ leg (ESMO with load cells vs ESOLCC, ESOC)", run=run_chapter,
+                   jobs=jobs, report=report,
                    description="Tables 4-3/4-4 for p - p_ideal and p - p_c, contact-force "
                    "estimation, wall contact")
 

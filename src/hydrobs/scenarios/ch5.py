@@ -326,27 +326,97 @@ def barrier_gain(res, dt: float) -> dict:
     return {"barrier_gain_per_s2": g, "barrier_gain_dt2": g * dt * dt}
 
 
-def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
-    """Reproduce chapter 5 into ``out_dir`` (metrics.json, tables.md, figures/, runs/)."""
+#: estimated wall time per simulated second of one run [s] and of the compile job [s] (job
+#: order and time estimate)
+COST_PER_SIM_S = 0.6
+COMPILE_COST_S = 25.0
+#: name of the job that compiles the chapter's kernels before its runs start
+COMPILE_JOB = "compile"
+QUICK_T_END = 2.6
+
+
+def _horizon(quick: bool) -> float:
+    return QUICK_T_END if quick else 5.0
+
+
+def _labels(quick: bool) -> dict:
+    """{run label: (controller, keyword arguments of run_one)} of one case."""
+    out = {c: (c, {}) for c in CONTROLLERS}
+    if not quick:
+        out.update({v: ("Proposed controller", dict(kw, label=v)) for v, kw in VARIANTS.items()})
+    return out
+
+
+def _compile_job(ctx, *, quick: bool) -> dict:
+    """Job: every controller and variant (and the stress study's plant) for a few controller
+    periods, so that the compiled kernels are on disk before the runs start (the runs then
+    load them instead of compiling them in every worker process at the same time)."""
+    n = 0
+    for cname in CASES:
+        setup = build_case(cname, t_end=_horizon(quick))
+        for _, (ctrl, kw) in _labels(quick).items():
+            run_one(setup, ctrl, t_end=3e-3, **kw)
+            n += 1
+        if not quick:
+            setup = _stress_setup(cname)
+            for lbl, kw in STRESS_CONFIGS.items():
+                run_one(setup, "Proposed controller", t_end=3e-3, **kw)
+                n += 1
+    return {"configurations": n}
+
+
+def _run_job(ctx, *, case_name: str, controller: str, t_end: float, kwargs: dict):
+    """Job: one controller (or variant) on one case; saves the run (decimated, see
+    :mod:`hydrobs.runner`) and returns it whole (1 kHz records of a few seconds: small)."""
+    setup = build_case(case_name, t_end=t_end)
+    res = run_one(setup, controller, t_end=t_end, progress=ctx.progress, **kwargs)
+    ctx.save_run(res, f"{case_name}_{_slug(kwargs.get('label', controller))}.npz")
+    return res
+
+
+def _stress_job(ctx, *, case_name: str, label: str, kwargs: dict) -> dict:
+    """Job: one configuration of the stress study (:data:`STRESS_CONFIGS`) on one case."""
+    setup = _stress_setup(case_name)
+    r = run_one(setup, "Proposed controller", t_end=STRESS_T_END, progress=ctx.progress,
+                label=f"stress {label}", **kwargs)
+    b = bound_report(r, setup.case.onset)
+    b["saturated_entries"] = r.counters.get("saturated_entries")
+    return b
+
+
+def jobs(quick: bool = False) -> list:
+    """Every controller (and, in full mode, every variant and stress configuration) on every
+    case as an independent job (:mod:`hydrobs.runner`), after a short job compiling the
+    kernels (:func:`_compile_job`)."""
+    from ..runner import Job
+    t_end = _horizon(quick)
+    out = [Job(COMPILE_JOB, _compile_job, kwargs=dict(quick=quick), cost=COMPILE_COST_S)]
+    for cname in CASES:
+        for lbl, (ctrl, kw) in _labels(quick).items():
+            out.append(Job(f"{cname}-{_slug(lbl)}", _run_job,
+                           kwargs=dict(case_name=cname, controller=ctrl, t_end=t_end,
+                                       kwargs=kw),
+                           deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * t_end, t_end=t_end))
+        if not quick:
+            for lbl, kw in STRESS_CONFIGS.items():
+                out.append(Job(f"{cname}-stress-{_slug(lbl)}", _stress_job,
+                               kwargs=dict(case_name=cname, label=lbl, kwargs=kw),
+                               deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * STRESS_T_END,
+                               t_end=STRESS_T_END))
+    return out
+
+
+def report(out_dir, results: dict, *, quick: bool = False) -> dict:
+    """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from pathlib import Path
-    from ..report.tables import write_metrics_json, write_tables_md
+    from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
     out_dir = Path(out_dir)
-    (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
-    t_end = 2.6 if quick else 5.0
+    t_end = _horizon(quick)
     cases_doc: dict = {}
     notes: dict = {}
     for cname in CASES:
         setup = build_case(cname, t_end=t_end)
-        runs = {}
-        for ctrl in CONTROLLERS:
-            runs[ctrl] = run_one(setup, ctrl, t_end=t_end, progress=progress)
-        if not quick:
-            for vname, kw in VARIANTS.items():
-                runs[vname] = run_one(setup, "Proposed controller", t_end=t_end,
-                                      progress=progress, label=vname, **kw)
-        for lbl, res in runs.items():
-            res.save(out_dir / "runs" / f"{cname}_{_slug(lbl)}.npz")
+        runs = {lbl: results[f"{cname}-{_slug(lbl)}"] for lbl in _labels(quick)}
         onset = setup.case.onset
         body = {"controllers": {lbl: case_metrics(r) for lbl, r in runs.items()},
                 "thesis": {},
@@ -359,33 +429,37 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
                 "setup": setup.meta, "thesis_claims": THESIS_CLAIMS,
                 "horizon_s": t_end, "quick": quick}
         if not quick:
-            body["stress"] = _stress(cname, progress)
+            F = tuple(float(STRESS_LOAD_FACTOR * f) for f in setup.case.F_d)
+            body["stress"] = {"load_F_d": list(F), "horizon_s": STRESS_T_END,
+                              "runs": {lbl: results[f"{cname}-stress-{_slug(lbl)}"]
+                                       for lbl in STRESS_CONFIGS}}
         cases_doc[cname] = body
-        notes[cname] = _notes(cname, body)
+        notes[cname] = (("Quick mode (`--quick`): shortened horizon; these numbers check the "
+                         "pipeline.\n\n" if quick else "") + _notes(cname, body))
         _figures(out_dir / "figures", setup, runs)
     write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc)
     write_tables_md(out_dir / "tables.md", "ch5", {k: {"controllers": v["controllers"]}
                                                     for k, v in cases_doc.items()},
-                    title="Chapter 5: contouring control of the mini excavator", notes=notes)
-    from ..report.tables import load_metrics_json
+                    title="Chapter 5: contouring control of the mini excavator"
+                    + (" (quick mode)" if quick else ""), notes=notes)
     return load_metrics_json(out_dir / "metrics.json")
 
 
-def _stress(cname: str, progress: bool) -> dict:
-    """The stress study of :data:`STRESS_CONFIGS` on one case."""
+def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+    """Reproduce chapter 5 into ``out_dir`` (metrics.json, tables.md, figures/, runs/): the
+    jobs of :func:`jobs` one after another in this process, then :func:`report`."""
+    from ..runner import run_serially
+    return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
+
+
+def _stress_setup(cname: str) -> Ch5Setup:
+    """The case with the load of the stress study (:data:`STRESS_LOAD_FACTOR`)."""
     from ..plants.excavator import ForceDrivenExcavator, TipLoad
     setup = build_case(cname, t_end=STRESS_T_END)
     F = tuple(float(STRESS_LOAD_FACTOR * f) for f in setup.case.F_d)
     setup.plant = ForceDrivenExcavator(setup.robot, setup.linkage, damping=DAMPING,
                                        load=TipLoad(F, setup.case.onset))
-    out = {"load_F_d": list(F), "horizon_s": STRESS_T_END, "runs": {}}
-    for lbl, kw in STRESS_CONFIGS.items():
-        r = run_one(setup, "Proposed controller", t_end=STRESS_T_END, progress=progress,
-                    label=f"stress {lbl}", **kw)
-        b = bound_report(r, setup.case.onset)
-        b["saturated_entries"] = r.counters.get("saturated_entries")
-        out["runs"][lbl] = b
-    return out
+    return setup
 
 
 def _slug(s: str) -> str:
@@ -530,7 +604,7 @@ def _figures(fig_dir, setup: Ch5Setup, runs: dict) -> None:
 def _chapter():
     from .registry import Chapter
     return Chapter(id="ch5", title="Chapter 5: contouring control of a mini excavator (ESO + "
-                   "task frame + BLF)", run=run_chapter,
+                   "task frame + BLF)", run=run_chapter, jobs=jobs, report=report,
                    description="surface flattening, 2 cases x (proposed, PD-CCC, DCC, ESO-DCC)")
 
 

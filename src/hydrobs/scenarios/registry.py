@@ -6,6 +6,14 @@ list.
 ``tables.md``, ``figures/*.png`` and ``runs/*.npz`` and returns the metrics dict (the schema of
 :func:`hydrobs.report.tables.write_metrics_json`).
 
+A chapter may also declare its work as jobs (:mod:`hydrobs.runner`): ``jobs(quick: bool) ->
+list[Job]`` (independent simulation runs, with their dependencies) and ``report(out_dir: Path,
+results: dict, *, quick: bool) -> dict`` (metrics.json, tables.md and figures from the jobs'
+returned values, ``results`` keyed by job name in the order ``jobs`` gave them). ``hydrobs
+reproduce`` then runs the jobs of all requested chapters together on worker processes;
+``run`` stays the same chapter run serially in the calling process
+(:func:`hydrobs.runner.run_serially`).
+
 A chapter module that fails to import does not hide the others: :func:`chapters` skips it and
 :func:`import_errors` reports why (``hydrobs list`` prints it, ``hydrobs reproduce`` counts it as
 a failure).
@@ -40,12 +48,18 @@ class Chapter:
         ``run(out_dir: Path, *, quick: bool, progress: bool) -> dict``.
     description : str
         One or two lines for ``hydrobs list``.
+    jobs : callable or None
+        ``jobs(quick: bool) -> list[hydrobs.runner.Job]`` (module docstring).
+    report : callable or None
+        ``report(out_dir: Path, results: dict, *, quick: bool) -> dict``; given with ``jobs``.
     """
 
     id: str
     title: str
     run: Callable[..., dict]
     description: str = ""
+    jobs: Callable[..., list] | None = None
+    report: Callable[..., dict] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not re.fullmatch(r"[A-Za-z0-9_\-]+", self.id):
@@ -53,6 +67,12 @@ class Chapter:
         if not callable(self.run):
             raise ParameterError(f"Chapter {self.id!r}: run must be callable "
                                  "run(out_dir, *, quick, progress) -> dict")
+        if (self.jobs is None) != (self.report is None):
+            raise ParameterError(f"Chapter {self.id!r}: give both jobs(quick) -> list[Job] and "
+                                 "report(out_dir, results, *, quick) -> dict, or neither")
+        for attr in ("jobs", "report"):
+            if getattr(self, attr) is not None and not callable(getattr(self, attr)):
+                raise ParameterError(f"Chapter {self.id!r}: {attr} must be callable")
 
 
 def _sort_key(cid: str):
@@ -107,12 +127,28 @@ def get(chapter_id: str) -> Chapter:
 
 def run_chapter(chapter: Chapter, out_root: Path, *, quick: bool = False,
                 progress: bool = False) -> dict:
-    """Run one chapter into ``out_root/<id>/`` and check it wrote ``metrics.json``."""
-    out_dir = Path(out_root) / chapter.id
+    """Run one chapter with its ``run`` function in this process into a fresh folder beside
+    ``out_root/<id>/``, check it wrote ``metrics.json`` and move it to ``out_root/<id>/``
+    (replacing the previous one as a whole; a failed run's folder becomes
+    ``out_root/<id>.failed/``, see :mod:`hydrobs.runner`)."""
+    import os
+    import shutil
+    from ..runner import _swap_in, clean_stale
+    out_root = Path(out_root)
+    clean_stale(out_root, chapter.id)
+    tmp = out_root / f".{chapter.id}.partial-{os.getpid()}"
     for sub in ("figures", "runs"):
-        (out_dir / sub).mkdir(parents=True, exist_ok=True)
-    result = chapter.run(out_dir, quick=quick, progress=progress)
-    if not (out_dir / "metrics.json").is_file():
-        raise RuntimeError(f"chapter {chapter.id!r} finished without writing "
-                           f"{out_dir / 'metrics.json'}")
+        (tmp / sub).mkdir(parents=True, exist_ok=True)
+    try:
+        result = chapter.run(tmp, quick=quick, progress=progress)
+        if not (tmp / "metrics.json").is_file():
+            raise RuntimeError(f"chapter {chapter.id!r} finished without writing "
+                               f"{out_root / chapter.id / 'metrics.json'}")
+    except BaseException:
+        failed = out_root / f"{chapter.id}.failed"
+        if failed.exists():
+            shutil.rmtree(failed)
+        os.rename(tmp, failed)
+        raise
+    _swap_in(tmp, out_root / chapter.id)
     return result

@@ -1,0 +1,984 @@
+"""Running the chapters' simulation jobs: independent runs in parallel worker processes.
+
+A chapter declares its work as a list of :class:`Job` (``Chapter.jobs(quick)``) and a report
+function that assembles ``metrics.json``, ``tables.md`` and the figures from the jobs' returned
+values (``Chapter.report(out_dir, results, quick=...)``). This module runs such jobs.
+
+Jobs
+----
+A job is picklable data: a unique ``name``, a module-level function ``fn`` with its ``args`` and
+``kwargs``, the ``deps`` (names of the jobs whose results it needs) and an estimated ``cost``
+(seconds on one core, used to start the longest work first and for the time estimate). The
+runner calls ``fn(ctx, *args, **kwargs)`` where ``ctx`` is a :class:`JobContext`: the chapter's
+output folder (``ctx.out_dir``, with ``runs/`` and ``figures/``), ``ctx.deps`` (``{dependency
+name: its returned value}``), ``ctx.quick``, ``ctx.progress(t_sim, t_end)`` (to pass as
+:func:`hydrobs.sim.simulate`'s ``progress``) and ``ctx.save_run(result, filename)``. The function
+returns a small picklable summary (metrics, a path to the run it saved, the few series a figure
+needs): never many full-rate runs, which stay in the worker that computed them.
+
+Scheduling
+----------
+:func:`run_tasks` runs jobs of several chapters together on ``workers`` processes. A job starts
+when all its dependencies have finished; among the ready jobs the one with the longest
+remaining chain (its cost plus the longest chain of costs that depends on it, the "upward
+rank" of list scheduling) starts first, except that a chapter's report starts as soon as it
+is ready (its chapter is then complete on disk early). At most ``workers`` jobs are in flight,
+so the runner knows exactly which ones run. A job that raises is failed; every job depending
+on it is skipped; :func:`reproduce` fails that job's chapter (its remaining waiting jobs are
+not started) and lets the other chapters complete.
+
+Compiled kernels: numba compiles a kernel in the first process that calls it and caches it on
+disk (:mod:`hydrobs._jit`); workers started together would each compile the same kernels. So a
+chapter whose runs use compiled kernels starts with a short ``compile`` job (each of its
+configurations for a few ticks) that its runs depend on: the runs then load the kernels from
+the cache, and the compile jobs of different chapters run side by side.
+
+Processes: a :class:`concurrent.futures.ProcessPoolExecutor` with the ``"spawn"`` start method
+(each worker is a fresh interpreter: no forked copy of the parent's Pinocchio, numba or
+matplotlib state; the workers ignore SIGINT, the parent stops them on Ctrl-C). ``workers == 1``
+runs every job in the calling process, one after another, through the same code path: a job
+computes the same numbers in any process (the simulations are deterministic), so serial and
+parallel runs write identical metrics. Results reach the report in the order the chapter
+declared its jobs, never in completion order.
+
+Progress
+--------
+Workers send ``("start" | "progress", ...)`` messages through a :class:`multiprocessing.Queue`
+given to each worker at start-up; ``ctx.progress(t_sim, t_end)`` (the callable a job hands to
+:func:`hydrobs.sim.simulate`) sends at most one message per :data:`PROGRESS_PERIOD_S` of wall
+time. The parent's display (:func:`make_display`): on a terminal, one line per running job
+(name, percent, simulated t / t_end, speed in simulated seconds per wall second) and a total
+line (jobs done / failed / running / waiting, elapsed, estimated time left), redrawn in place
+with ANSI cursor movement at most :data:`REDRAW_HZ` times a second; elsewhere (logs, CI, tests)
+one plain line when a job starts and one when it ends (name, wall time, status), nothing else.
+
+Outputs (:func:`reproduce`)
+---------------------------
+A job saves its run with ``ctx.save_run(result, filename)``: ``runs/<filename>``, compressed,
+keeping at most ``runs_hz`` samples per second (:data:`RUNS_HZ` by default, the CLI's
+``--runs-hz``; None keeps every sample). It computes its metrics from every recorded sample
+before that, in its own process. A chapter writes into a fresh folder
+``<out>/.<id>.partial-<pid>/`` beside its final folder. When its report has written
+``metrics.json``, the runner writes ``manifest.json`` (the files
+with their sizes, the jobs with wall time, CPU time, peak memory and worker pid: every
+wall-clock number of the chapter lives here, never in ``metrics.json``), then swaps the folder
+in: the previous ``<out>/<id>`` is renamed aside, the new one renamed to ``<out>/<id>`` and the
+old one removed. So ``<out>/<id>`` never mixes files of two invocations. A failed chapter's
+partial folder becomes ``<out>/<id>.failed/`` (with ``errors.txt``); the previous good
+``<out>/<id>`` is left as it was.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing
+import os
+import queue as queue_mod
+import re
+import shutil
+import signal
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from .errors import ParameterError
+
+__all__ = ["Job", "JobContext", "Outcome", "Task", "run_tasks", "run_serially", "reproduce",
+           "make_display", "PlainDisplay", "LiveDisplay", "QuietDisplay", "decimate", "save_run",
+           "START_METHOD", "PROGRESS_PERIOD_S", "REDRAW_HZ", "RUNS_HZ"]
+
+#: start method of the worker processes (module docstring, "Processes")
+START_METHOD = "spawn"
+#: least wall time between two progress messages of one job [s]
+PROGRESS_PERIOD_S = 0.1
+#: most redraws per second of the terminal display
+REDRAW_HZ = 4.0
+#: default rate of the saved runs ``runs/*.npz`` [Hz] (``--runs-hz``; the metrics always use
+#: every recorded sample): enough for the viewer, and the outputs of all chapters stay small
+RUNS_HZ = 100.0
+
+_NAME_RE = re.compile(r"[A-Za-z0-9_.+\-]+")
+
+
+# =============================================================================== jobs
+@dataclass(frozen=True)
+class Job:
+    """One independent unit of work of a chapter (module docstring, "Jobs").
+
+    Attributes
+    ----------
+    name : str
+        Unique within the chapter; letters, digits and ``_.+-`` (it names the job in the
+        progress lines and in ``manifest.json``).
+    fn : callable
+        A module-level function ``fn(ctx, *args, **kwargs) -> picklable value``.
+    args, kwargs
+        Its arguments (picklable).
+    deps : tuple of str
+        Names of the jobs whose returned values ``fn`` reads from ``ctx.deps``.
+    cost : float
+        Estimated wall time on one core [s] (order of the start and time estimate only).
+    t_end : float or None
+        Simulated horizon [s] of the job's main run, for the progress display.
+    """
+
+    name: str
+    fn: Callable[..., Any]
+    args: tuple = ()
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    deps: tuple = ()
+    cost: float = 1.0
+    t_end: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME_RE.fullmatch(self.name):
+            raise ParameterError(f"Job name {self.name!r} must be a non-empty word of letters, "
+                                 "digits and _.+- (e.g. 'tables-FTC')")
+        if not callable(self.fn):
+            raise ParameterError(f"Job {self.name!r}: fn must be callable, got "
+                                 f"{type(self.fn).__name__}")
+        qual = getattr(self.fn, "__qualname__", "")
+        if "<locals>" in qual or "<lambda>" in qual or not getattr(self.fn, "__module__", None):
+            raise ParameterError(f"Job {self.name!r}: fn {qual or self.fn!r} must be a "
+                                 "module-level function (a worker process imports it by name); "
+                                 "move it out of the enclosing function")
+        object.__setattr__(self, "deps", tuple(self.deps))
+        object.__setattr__(self, "args", tuple(self.args))
+        object.__setattr__(self, "kwargs", dict(self.kwargs))
+        for d in self.deps:
+            if not isinstance(d, str):
+                raise ParameterError(f"Job {self.name!r}: deps must be job names (str), got "
+                                     f"{d!r}")
+        if self.name in self.deps:
+            raise ParameterError(f"Job {self.name!r} depends on itself")
+        c = float(self.cost)
+        if not (c >= 0.0) or c == float("inf"):
+            raise ParameterError(f"Job {self.name!r}: cost = {self.cost!r} must be a finite "
+                                 "number >= 0 (estimated seconds)")
+        object.__setattr__(self, "cost", c)
+
+
+class JobContext:
+    """What a job function receives as its first argument (module docstring, "Jobs").
+
+    Attributes: ``name`` (the job's name, chapter-local), ``out_dir`` (the chapter's output
+    folder), ``deps`` ({dependency name: returned value}), ``quick`` (bool), ``runs_hz`` (rate
+    of the saved runs [Hz], None: every recorded sample)."""
+
+    def __init__(self, name: str, out_dir: Path, deps: Mapping[str, Any], quick: bool,
+                 emit: Callable[[tuple], None] | None = None, label: str | None = None,
+                 runs_hz: float | None = RUNS_HZ) -> None:
+        self.name = name
+        self.out_dir = Path(out_dir)
+        self.deps = dict(deps)
+        self.quick = bool(quick)
+        self.runs_hz = runs_hz
+        self._emit = emit
+        self._label = label or name
+        self._last = -1.0e9
+
+    def save_run(self, res, filename: str) -> Path:
+        """Save ``res`` as ``out_dir/runs/<filename>`` at :attr:`runs_hz`
+        (:func:`save_run`)."""
+        return save_run(res, self.out_dir / "runs" / filename, self.runs_hz)
+
+    def progress(self, t_sim: float, t_end: float) -> None:
+        """Report that the job's run reached ``t_sim`` of ``t_end`` simulated seconds (sent
+        to the display at most every :data:`PROGRESS_PERIOD_S` of wall time; the final
+        ``t_sim == t_end`` always)."""
+        if self._emit is None:
+            return
+        now = time.perf_counter()
+        if now - self._last < PROGRESS_PERIOD_S and t_sim < t_end:
+            return
+        self._last = now
+        self._emit(("progress", self._label, float(t_sim), float(t_end), time.time()))
+
+def decimate(res, every: int):
+    """An in-memory copy of the :class:`~hydrobs.sim.SimResult` ``res`` keeping every
+    ``every``-th recorded sample (rows 0, every, 2 every, ...; the plant-rate record dropped;
+    the same rows as ``res.save(path, every=every)`` writes)."""
+    from dataclasses import replace
+    every = int(every)
+    if every <= 1:
+        return res
+    sl = slice(None, None, every)
+    return replace(res, t=res.t[sl], x=res.x[sl], u=res.u[sl], u_cmd=res.u_cmd[sl],
+                   y={k: v[sl] for k, v in res.y.items()},
+                   logs={k: v[sl] for k, v in res.logs.items()},
+                   truth={k: v[sl] for k, v in res.truth.items()}, t_plant=None, x_plant=None,
+                   every=res.every * every)
+
+
+def every_for(res, hz: float | None) -> int:
+    """The decimation factor that brings ``res``'s sample rate down to at most ``hz``
+    (1 for None or a run already at or below it)."""
+    if not hz or len(res.t) < 2:
+        return 1
+    dt = float(res.t[1] - res.t[0])
+    return max(1, int(math.floor(1.0 / (hz * dt) + 1e-9))) if dt > 0 else 1
+
+
+def save_run(res, path: str | Path, hz: float | None = RUNS_HZ) -> Path:
+    """Save ``res`` (:meth:`~hydrobs.sim.SimResult.save`, compressed) keeping at most ``hz``
+    samples per second (None: all)."""
+    return res.save(path, every=every_for(res, hz), compress=True)
+
+
+@dataclass
+class Outcome:
+    """The record of one finished (or failed, or skipped) job."""
+
+    name: str
+    status: str                     # "ok", "failed", "skipped"
+    value: Any = None
+    error: str = ""                 # traceback text
+    summary: str = ""               # one line: "RuntimeError: ..."
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    peak_rss_mb: float | None = None
+    pid: int | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+# ------------------------------------------------------------------------- worker side
+_QUEUE = None
+
+
+def _worker_init(q) -> None:
+    """Initializer of each worker process: keep the progress queue, ignore Ctrl-C (the parent
+    stops the workers) and exit when the parent is gone (killed without stopping them)."""
+    global _QUEUE
+    _QUEUE = q
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except (ValueError, OSError):  # pragma: no cover
+        pass
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, name="hydrobs-parent-watch", daemon=True).start()
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _queue_emit(msg: tuple) -> None:
+    if _QUEUE is not None:
+        try:
+            _QUEUE.put_nowait(msg)
+        except Exception:  # pragma: no cover - a full or closed queue only loses a line
+            pass
+
+
+def _reset_peak_rss() -> bool:
+    """Reset the kernel's peak-RSS counter of this process (Linux ``clear_refs``)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_mb() -> float | None:
+    """Peak resident memory of this process [MB] since the last reset (``VmHWM``), else the
+    lifetime peak (``getrusage``)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    try:
+        import resource
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    except Exception:  # pragma: no cover
+        return None
+
+
+def execute(job: Job, out_dir: str | Path, deps: Mapping[str, Any], quick: bool,
+            label: str | None = None, emit: Callable[[tuple], None] | None = None,
+            runs_hz: float | None = RUNS_HZ) -> Outcome:
+    """Run one job (in a worker or in the calling process) and return its :class:`Outcome`;
+    an exception of the job becomes a failed outcome carrying the traceback."""
+    emit = emit or _queue_emit
+    label = label or job.name
+    _reset_peak_rss()
+    emit(("start", label, os.getpid(), time.time()))
+    ctx = JobContext(job.name, Path(out_dir), deps, quick, emit, label, runs_hz)
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        value = job.fn(ctx, *job.args, **job.kwargs)
+        status, err, summary = "ok", "", ""
+    except Exception as exc:
+        value, status = None, "failed"
+        err = traceback.format_exc()
+        summary = (f"{type(exc).__name__}: {exc}".splitlines() or [type(exc).__name__])[0]
+    return Outcome(label, status, value, err, summary, time.perf_counter() - w0,
+                   time.process_time() - c0, _peak_rss_mb(), os.getpid())
+
+
+# =============================================================================== scheduling
+@dataclass
+class Task:
+    """A job placed in a run of several chapters: ``key`` is unique over the run
+    ("ch3:tables-FTC"), ``group`` the chapter id, ``deps`` the keys it waits for and
+    ``dep_names`` the chapter-local names under which their values reach ``ctx.deps``."""
+
+    key: str
+    job: Job
+    group: str
+    out_dir: Path
+    quick: bool
+    deps: tuple = ()
+    dep_names: tuple = ()
+    rank: float = 0.0
+    first: bool = False          # start before any other ready job (the chapters' reports)
+    runs_hz: float | None = RUNS_HZ
+
+
+def _ranks(tasks: Mapping[str, Task]) -> None:
+    """Upward rank (cost + longest dependent chain) of every task; ParameterError on an
+    unknown dependency or a cycle."""
+    succ: dict[str, list[str]] = {k: [] for k in tasks}
+    for k, t in tasks.items():
+        for d in t.deps:
+            if d not in tasks:
+                raise ParameterError(f"job {k!r} depends on {d!r}, which is not a job of the "
+                                     f"run; jobs: {sorted(tasks)}")
+            succ[d].append(k)
+    state: dict[str, int] = {}
+    order: list[str] = []
+
+    def visit(k, path):
+        s = state.get(k)
+        if s == 2:
+            return
+        if s == 1:
+            cyc = path[path.index(k):] + [k]
+            raise ParameterError(f"job dependencies form a cycle: {' -> '.join(cyc)}")
+        state[k] = 1
+        for d in tasks[k].deps:
+            visit(d, path + [k])
+        state[k] = 2
+        order.append(k)
+
+    for k in tasks:
+        visit(k, [])
+    for k in reversed(order):            # dependents before their dependencies
+        t = tasks[k]
+        t.rank = t.job.cost + max((tasks[s].rank for s in succ[k]), default=0.0)
+
+
+def _dependents(tasks: Mapping[str, Task], key: str) -> set[str]:
+    out, stack = set(), [key]
+    while stack:
+        k = stack.pop()
+        for kk, t in tasks.items():
+            if k in t.deps and kk not in out:
+                out.add(kk)
+                stack.append(kk)
+    return out
+
+
+_DIED = ("a worker process ended abruptly (killed, out of memory, a crash in compiled code; a "
+         "script that starts the runner needs `if __name__ == '__main__':`)")
+
+
+def _stop_workers(ex) -> None:
+    procs = getattr(ex, "_processes", None) or {}
+    for p in list(procs.values()):
+        try:
+            p.terminate()
+        except Exception:  # pragma: no cover
+            pass
+    try:
+        ex.shutdown(wait=False, cancel_futures=True)
+    except Exception:  # pragma: no cover
+        pass
+
+
+def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
+              on_done: Callable[[Task, Outcome], Iterable[str]] | None = None,
+              keep_values: bool = True) -> dict:
+    """Run ``tasks`` (module docstring, "Scheduling") on ``workers`` processes (1: in this
+    process). ``on_done(task, outcome)`` is called in this process as each task ends and may
+    return keys of waiting tasks to skip (a failed chapter's remaining jobs). Returns
+    ``{key: Outcome}`` in the order of ``tasks``; with ``keep_values=False`` a task's value is
+    dropped as soon as every task depending on it has ended (the parent then never holds a
+    finished chapter's runs)."""
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
+    display = display or QuietDisplay()
+    by_key: dict[str, Task] = {}
+    for t in tasks:
+        if t.key in by_key:
+            raise ParameterError(f"two jobs named {t.key!r} in one run; job names must be "
+                                 "unique within a chapter")
+        by_key[t.key] = t
+    _ranks(by_key)
+    outcomes: dict[str, Outcome] = {}
+    waiting = dict(by_key)
+    users = {k: [kk for kk, t in by_key.items() if k in t.deps] for k in by_key}
+    display.begin(list(by_key.values()), workers)
+
+    def release(task: Task) -> None:
+        for k in (task.key, *task.deps):
+            if k in outcomes and users[k] and all(u in outcomes for u in users[k]):
+                outcomes[k].value = None
+
+    def finish(task: Task, out: Outcome) -> None:
+        outcomes[task.key] = out
+        display.job_finished(task, out)
+        if not keep_values:
+            release(task)
+        skip = set(on_done(task, out) or ()) if on_done else set()
+        if not out.ok:
+            skip |= _dependents(by_key, task.key)
+        for k in sorted(skip, key=lambda k: list(by_key).index(k)):
+            if k in waiting:
+                del waiting[k]
+                reason = (f"skipped: {task.key} failed" if k in _dependents(by_key, task.key)
+                          else f"skipped: its chapter failed ({task.key})")
+                so = Outcome(k, "skipped", summary=reason)
+                outcomes[k] = so
+                display.job_finished(by_key[k], so)
+
+    def ready() -> list[Task]:
+        r = [t for t in waiting.values()
+             if all(d in outcomes and outcomes[d].ok for d in t.deps)]
+        return sorted(r, key=lambda t: (not t.first, -t.rank))
+
+    def deps_of(t: Task) -> dict:
+        return {n: outcomes[d].value for n, d in zip(t.dep_names, t.deps)}
+
+    if workers == 1:
+        while waiting:
+            r = ready()
+            if not r:                  # pragma: no cover - only after a skip of everything
+                break
+            t = r[0]
+            del waiting[t.key]
+            out = execute(t.job, t.out_dir, deps_of(t), t.quick, label=t.key,
+                          emit=display.message, runs_hz=t.runs_hz)
+            finish(t, out)
+        display.end()
+        return {k: outcomes[k] for k in by_key if k in outcomes}
+
+    ctx = multiprocessing.get_context(START_METHOD)
+    q = ctx.Queue()
+    running: dict[cf.Future, Task] = {}
+
+    def new_pool():
+        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                      initializer=_worker_init, initargs=(q,))
+
+    ex = new_pool()
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _interrupt)    # stop the workers too
+
+    def drain() -> None:
+        while True:
+            try:
+                msg = q.get_nowait()
+            except (queue_mod.Empty, OSError, EOFError, ValueError):
+                return
+            display.message(msg)
+
+    try:
+        while waiting or running:
+            for t in ready():
+                if len(running) >= workers:
+                    break
+                del waiting[t.key]
+                fut = ex.submit(execute, t.job, str(t.out_dir), deps_of(t), t.quick, t.key,
+                                None, t.runs_hz)
+                running[fut] = t
+                display.job_submitted(t)
+            if not running:            # pragma: no cover - nothing can start
+                break
+            done, _ = cf.wait(list(running), timeout=1.0 / REDRAW_HZ,
+                              return_when=cf.FIRST_COMPLETED)
+            drain()
+            broken = False
+            for fut in done:
+                t = running.pop(fut)
+                try:
+                    out = fut.result()
+                except cf.process.BrokenProcessPool as exc:
+                    broken = True
+                    out = Outcome(t.key, "failed", error=f"{type(exc).__name__}: {exc}\n",
+                                  summary=_DIED)
+                except Exception as exc:   # e.g. an unpicklable return value
+                    out = Outcome(t.key, "failed", error="".join(traceback.format_exception(
+                        type(exc), exc, exc.__traceback__)),
+                        summary=f"{type(exc).__name__}: {exc}".splitlines()[0])
+                finish(t, out)
+            if broken:
+                for fut, t in list(running.items()):
+                    running.pop(fut)
+                    finish(t, Outcome(t.key, "failed", summary=_DIED))
+                ex.shutdown(wait=False, cancel_futures=True)
+                ex = new_pool()
+            display.tick()
+    except BaseException:
+        _stop_workers(ex)
+        display.end()
+        raise
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+    drain()
+    ex.shutdown(wait=True)
+    q.close()
+    display.end()
+    return {k: outcomes[k] for k in by_key if k in outcomes}
+
+
+def run_serially(jobs: Sequence[Job], report: Callable[..., dict], out_dir: str | Path, *,
+                 quick: bool = False, progress: bool = False,
+                 runs_hz: float | None = RUNS_HZ) -> dict:
+    """Run a chapter's ``jobs`` one after another in this process, then ``report(out_dir,
+    results, quick=quick)``; returns the report's value. ``out_dir`` is written directly
+    (``runs/`` and ``figures/`` created). The first failing job raises RuntimeError with its
+    traceback."""
+    out_dir = Path(out_dir)
+    for sub in ("runs", "figures"):
+        (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    tasks = [Task(j.name, j, "chapter", out_dir, quick, j.deps, j.deps, runs_hz=runs_hz)
+             for j in jobs]
+    disp = PlainDisplay(sys.stderr) if progress else QuietDisplay()
+    outs = run_tasks(tasks, workers=1, display=disp)
+    bad = [o for o in outs.values() if not o.ok]
+    if bad:
+        raise RuntimeError(f"job {bad[0].name!r} {bad[0].status}: {bad[0].summary}\n"
+                           f"{bad[0].error}")
+    return report(out_dir, {k: o.value for k, o in outs.items()}, quick=quick)
+
+
+# =============================================================================== display
+def _fmt_dur(s: float | None) -> str:
+    if s is None or s != s or s == float("inf"):
+        return "?"
+    s = max(0.0, float(s))
+    if s < 60:
+        return f"{s:.0f} s"
+    m, sec = divmod(int(round(s)), 60)
+    if m < 60:
+        return f"{m}:{sec:02d}"
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{sec:02d}"
+
+
+class QuietDisplay:
+    """No progress output (``--no-progress``)."""
+
+    def begin(self, tasks, workers):
+        pass
+
+    def job_submitted(self, task):
+        pass
+
+    def message(self, msg):
+        pass
+
+    def job_finished(self, task, outcome):
+        pass
+
+    def log(self, text):
+        pass
+
+    def tick(self):
+        pass
+
+    def end(self):
+        pass
+
+
+class PlainDisplay(QuietDisplay):
+    """One line when a job starts and one when it ends (not a terminal)."""
+
+    def __init__(self, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self._started: set[str] = set()
+
+    def _print(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+    def message(self, msg):
+        if msg and msg[0] == "start" and msg[1] not in self._started:
+            self._started.add(msg[1])
+            self._print(f"start  {msg[1]}")
+
+    def job_finished(self, task, outcome):
+        if outcome.status == "skipped":
+            self._print(f"skip   {task.key}  ({outcome.summary})")
+            return
+        if task.key not in self._started:     # its start message is still on its way
+            self.message(("start", task.key))
+        tail = "ok" if outcome.ok else f"FAILED  {outcome.summary}"
+        self._print(f"end    {task.key}  {outcome.wall_s:.1f} s  {tail}")
+
+    def log(self, text):
+        self._print(text)
+
+
+class LiveDisplay(QuietDisplay):
+    """The terminal display: a line per running job and a total line, redrawn in place."""
+
+    def __init__(self, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.t0 = time.perf_counter()
+        self.tasks: dict[str, Task] = {}
+        self.workers = 1
+        self.running: dict[str, dict] = {}
+        self.done: dict[str, Outcome] = {}
+        self._lines = 0
+        self._last_draw = 0.0
+        self._speed: list[tuple] = []          # (wall, cost) of finished jobs
+        self._live = True
+
+    def begin(self, tasks, workers):
+        self.tasks.update({t.key: t for t in tasks})
+        self.workers = workers
+        self.t0 = time.perf_counter()
+
+    def job_submitted(self, task):
+        self.running.setdefault(task.key, {"t0": time.perf_counter(), "t": None,
+                                           "t_end": task.job.t_end, "wall0": None})
+
+    def message(self, msg):
+        kind, key = msg[0], msg[1]
+        if key in self.done:                  # a late message of a finished job
+            return
+        st = self.running.setdefault(key, {"t0": time.perf_counter(), "t": None,
+                                           "t_end": None, "wall0": None})
+        if kind == "start":
+            st["t0"] = time.perf_counter()
+        elif kind == "progress":
+            st["t"], st["t_end"] = msg[2], msg[3]
+        self.tick()
+
+    def job_finished(self, task, outcome):
+        self.running.pop(task.key, None)
+        self.done[task.key] = outcome
+        if outcome.ok and task.job.cost > 0:
+            self._speed.append((outcome.wall_s, task.job.cost))
+        if outcome.status == "skipped":
+            self.log(f"  skip   {task.key}  ({outcome.summary})")
+        else:
+            tail = "ok" if outcome.ok else f"FAILED  {outcome.summary}"
+            self.log(f"  end    {task.key}  {outcome.wall_s:.1f} s  {tail}")
+
+    def _clear(self) -> None:
+        if self._lines:
+            self.stream.write(f"\x1b[{self._lines}F\x1b[J")
+            self._lines = 0
+
+    def log(self, text):
+        self._clear()
+        self.stream.write(text + "\n")
+        if self._live:
+            self._draw()
+        else:
+            self.stream.flush()
+
+    def tick(self):
+        now = time.perf_counter()
+        if self._live and now - self._last_draw >= 1.0 / REDRAW_HZ:
+            self._clear()
+            self._draw()
+
+    def end(self):
+        self._clear()
+        self._live = False
+        self.stream.flush()
+
+    def _factor(self) -> float:
+        """Measured wall seconds per unit of declared cost (finished jobs, else the running
+        ones' progress)."""
+        if self._speed:
+            return sum(w for w, _ in self._speed) / max(1e-9, sum(c for _, c in self._speed))
+        fs = []
+        for key, st in self.running.items():
+            task = self.tasks.get(key)
+            if task and st["t"] and st["t_end"] and task.job.cost > 0:
+                frac = st["t"] / st["t_end"]
+                if frac > 0.02:
+                    fs.append((time.perf_counter() - st["t0"]) / frac / task.job.cost)
+        return sorted(fs)[len(fs) // 2] if fs else 1.0
+
+    def eta(self) -> float:
+        """Estimated wall time left [s]: the larger of the longest running job's rest and
+        all remaining work spread over the workers."""
+        f = self._factor()
+        now = time.perf_counter()
+        rest_running = []
+        for key, st in self.running.items():
+            task = self.tasks.get(key)
+            el = now - st["t0"]
+            if st["t"] and st["t_end"] and st["t"] / st["t_end"] > 0.02:
+                frac = min(1.0, st["t"] / st["t_end"])
+                rest_running.append(el * (1.0 - frac) / frac)
+            else:
+                rest_running.append(max(0.0, (task.job.cost if task else 0.0) * f - el))
+        waiting = [t for k, t in self.tasks.items()
+                   if k not in self.running and k not in self.done]
+        rest_wait = sum(t.job.cost * f for t in waiting)
+        chain = max((t.rank * f for t in waiting), default=0.0)
+        return max(max(rest_running, default=0.0), chain,
+                   (sum(rest_running) + rest_wait) / max(1, self.workers))
+
+    def _draw(self) -> None:
+        now = time.perf_counter()
+        self._last_draw = now
+        width = shutil.get_terminal_size((100, 20)).columns
+        lines = []
+        for key, st in self.running.items():
+            el = now - st["t0"]
+            if st["t"] is not None and st["t_end"]:
+                pct = 100.0 * st["t"] / st["t_end"]
+                speed = st["t"] / el if el > 0 else 0.0
+                lines.append(f"  {key:32s} {pct:5.1f} %  t = {st['t']:7.2f} / {st['t_end']:g} s"
+                             f"  {speed:6.3f} sim-s/s  ({_fmt_dur(el)})")
+            else:
+                lines.append(f"  {key:32s}   ...    ({_fmt_dur(el)})")
+        n_ok = sum(1 for o in self.done.values() if o.ok)
+        n_skip = sum(1 for o in self.done.values() if o.status == "skipped")
+        n_bad = len(self.done) - n_ok - n_skip
+        n_wait = len(self.tasks) - len(self.done) - len(self.running)
+        lines.append(f"jobs: {n_ok} done, {n_bad} failed, {len(self.running)} running, "
+                     f"{n_wait} waiting" + (f", {n_skip} skipped" if n_skip else "")
+                     + f"  |  elapsed {_fmt_dur(now - self.t0)}, about "
+                     f"{_fmt_dur(self.eta())} left")
+        text = "".join(line[:width - 1] + "\n" for line in lines)
+        self.stream.write(text)
+        self.stream.flush()
+        self._lines = len(lines)
+
+
+def make_display(enabled: bool = True, stream=None):
+    """:class:`LiveDisplay` on a terminal, :class:`PlainDisplay` otherwise,
+    :class:`QuietDisplay` when ``enabled`` is False."""
+    stream = stream if stream is not None else sys.stderr
+    if not enabled:
+        return QuietDisplay()
+    isatty = getattr(stream, "isatty", None)
+    if isatty is not None and isatty() and os.environ.get("TERM", "") != "dumb":
+        return LiveDisplay(stream)
+    return PlainDisplay(stream)
+
+
+# =============================================================================== chapters
+def _files(root: Path) -> dict[str, int]:
+    return {str(p.relative_to(root)): p.stat().st_size
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:                    # exists, owned by someone else
+        return True
+    return True
+
+
+def clean_stale(out_root: Path, chapter_id: str) -> None:
+    """Remove ``.<id>.partial-<pid>`` / ``.<id>.old-<pid>`` folders left by a run that was
+    killed (its process no longer exists)."""
+    for p in list(Path(out_root).glob(f".{chapter_id}.partial-*")) + list(
+            Path(out_root).glob(f".{chapter_id}.old-*")):
+        try:
+            pid = int(p.name.rsplit("-", 1)[1])
+        except ValueError:
+            continue
+        if pid == os.getpid() or not _pid_alive(pid):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _swap_in(tmp: Path, final: Path) -> None:
+    """Move ``tmp`` to ``final``; an existing ``final`` is renamed aside first, then removed."""
+    old = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        if old.exists():
+            shutil.rmtree(old)
+        os.rename(final, old)
+    os.rename(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _timing(o: Outcome) -> dict:
+    return {"status": o.status, "wall_s": round(o.wall_s, 3), "cpu_s": round(o.cpu_s, 3),
+            "peak_rss_mb": None if o.peak_rss_mb is None else round(o.peak_rss_mb, 1),
+            "pid": o.pid}
+
+
+def _write_manifest(d: Path, chapter, quick: bool, outcomes: Mapping[str, Outcome],
+                    workers: int, wall: float) -> None:
+    from . import __version__
+    from .sim.result import atomic_write
+    doc = {"chapter": chapter.id, "title": chapter.title, "quick": bool(quick),
+           "hydrobs": __version__, "workers": workers, "start_method": START_METHOD,
+           "finished_after_s": round(wall, 3),
+           "jobs": {k.split(":", 1)[-1]: _timing(o) for k, o in outcomes.items()},
+           "files": _files(d)}
+    text = json.dumps(doc, indent=2) + "\n"
+    atomic_write(d / "manifest.json", lambda f: f.write(text.encode("utf-8")))
+
+
+def previous_costs(out_root: Path, chapter_id: str, quick: bool) -> dict[str, float]:
+    """Measured wall times [s] of the jobs of the last run of this chapter in the same mode
+    (``manifest.json``), used as better cost estimates."""
+    p = Path(out_root) / chapter_id / "manifest.json"
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    if bool(doc.get("quick")) != bool(quick):
+        return {}
+    return {k: float(v["wall_s"]) for k, v in doc.get("jobs", {}).items()
+            if isinstance(v, dict) and v.get("status") == "ok" and "wall_s" in v}
+
+
+def _report_job(ctx: JobContext, report: Callable[..., dict], names: tuple) -> dict:
+    """The chapter's report as a job: ``report(out_dir, {job: value}, quick=...)``."""
+    results = {n: ctx.deps[n] for n in names}
+    report(ctx.out_dir, results, quick=ctx.quick)
+    if not (ctx.out_dir / "metrics.json").is_file():
+        raise RuntimeError(f"the report finished without writing "
+                           f"{ctx.out_dir / 'metrics.json'}")
+    return {"metrics": str(ctx.out_dir / "metrics.json")}
+
+
+REPORT_JOB = "report"
+#: estimated wall time of a chapter's report (tables and figures) [s]
+REPORT_COST_S = 15.0
+
+
+def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
+              workers: int = 1, display=None,
+              runs_hz: float | None = RUNS_HZ) -> list[tuple[str, str, float, str]]:
+    """Run the jobs of every chapter (``Chapter.jobs`` / ``Chapter.report``) together on
+    ``workers`` processes, each chapter into ``out_root/<id>`` (module docstring, "Outputs").
+    Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall [s], info)``."""
+    display = display or QuietDisplay()
+    out_root = Path(out_root)
+    out_root.mkdir(parents=True, exist_ok=True)
+    tasks: list[Task] = []
+    chap: dict[str, dict] = {}
+    t_start = time.perf_counter()
+    early: dict[str, tuple] = {}
+    for ch in chapters:
+        try:
+            jobs = list(ch.jobs(quick))
+            for j in jobs:
+                if not isinstance(j, Job):
+                    raise ParameterError(f"chapter {ch.id!r}: jobs() must return Job objects, "
+                                         f"got {type(j).__name__}")
+        except Exception as exc:
+            early[ch.id] = (ch.id, "FAILED", 0.0, f"jobs(): {type(exc).__name__}: {exc}")
+            display.log(f"==> {ch.id}: cannot list its jobs\n{traceback.format_exc().rstrip()}")
+            continue
+        names = [j.name for j in jobs]
+        if REPORT_JOB in names:
+            raise ParameterError(f"chapter {ch.id!r}: a job may not be named {REPORT_JOB!r}")
+        clean_stale(out_root, ch.id)
+        tmp = out_root / f".{ch.id}.partial-{os.getpid()}"
+        for sub in ("runs", "figures"):
+            (tmp / sub).mkdir(parents=True)
+        known = previous_costs(out_root, ch.id, quick)
+        keys = []
+        for j in jobs:
+            if j.name in known:
+                j = Job(j.name, j.fn, j.args, j.kwargs, j.deps, known[j.name], j.t_end)
+            key = f"{ch.id}:{j.name}"
+            tasks.append(Task(key, j, ch.id, tmp, quick, tuple(f"{ch.id}:{d}" for d in j.deps),
+                              j.deps, runs_hz=runs_hz))
+            keys.append(key)
+        rj = Job(REPORT_JOB, _report_job, (ch.report, tuple(names)), deps=tuple(names),
+                 cost=known.get(REPORT_JOB, REPORT_COST_S))
+        rkey = f"{ch.id}:{REPORT_JOB}"
+        tasks.append(Task(rkey, rj, ch.id, tmp, quick, tuple(keys), tuple(names), first=True,
+                          runs_hz=runs_hz))
+        chap[ch.id] = {"chapter": ch, "tmp": tmp, "keys": keys + [rkey], "failed": None,
+                       "t0": None, "t1": None, "outcomes": {}}
+    summary: dict[str, tuple] = {}
+
+    def on_done(task: Task, out: Outcome):
+        c = chap[task.group]
+        c["outcomes"][task.key] = out
+        skip = []
+        if not out.ok and c["failed"] is None:
+            c["failed"] = out               # the chapter fails: start none of its other jobs
+            skip = [k for k in c["keys"] if k not in c["outcomes"]]
+        if task.key == f"{task.group}:{REPORT_JOB}" and out.ok:
+            _finish_ok(c, out_root, quick, workers, t_start)
+            summary[task.group] = (task.group, "ok", time.perf_counter() - t_start,
+                                   str(out_root / task.group))
+        return skip
+
+    outs = run_tasks(tasks, workers=workers, display=display, on_done=on_done,
+                     keep_values=False)
+    rows = list(early.values())
+    for cid, c in chap.items():
+        if cid in summary:
+            rows.append(summary[cid])
+            continue
+        bad = c["failed"] or next((o for k, o in outs.items()
+                                   if k in c["keys"] and not o.ok), None)
+        dest = _finish_failed(c, out_root, outs)
+        info = bad.summary if bad is not None else "not run"
+        if bad is not None and bad.error:
+            display.log(f"==> {cid}: job {bad.name} failed\n{bad.error.rstrip()}")
+        rows.append((cid, "FAILED", time.perf_counter() - t_start,
+                     f"{bad.name if bad else ''}: {info} (partial output: {dest})"))
+    return rows
+
+
+def _finish_ok(c: dict, out_root: Path, quick: bool, workers: int, t_start: float) -> None:
+    ch = c["chapter"]
+    _write_manifest(c["tmp"], ch, quick, {k: c["outcomes"][k] for k in c["keys"]},
+                    workers, time.perf_counter() - t_start)
+    _swap_in(c["tmp"], out_root / ch.id)
+
+
+def _finish_failed(c: dict, out_root: Path, outs: Mapping[str, Outcome]) -> Path:
+    ch = c["chapter"]
+    dest = out_root / f"{ch.id}.failed"
+    tmp = c["tmp"]
+    if not tmp.exists():
+        return dest
+    lines = []
+    for k in c["keys"]:
+        o = outs.get(k)
+        if o is None:
+            lines.append(f"{k}: not run")
+        elif not o.ok:
+            lines.append(f"{k}: {o.status}: {o.summary}\n{o.error}")
+    (tmp / "errors.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if dest.exists():
+        shutil.rmtree(dest)
+    os.rename(tmp, dest)
+    return dest
