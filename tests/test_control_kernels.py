@@ -6,7 +6,8 @@ import pytest
 
 import hydrobs
 from hydrobs import _jit
-from hydrobs.control._kernels import TaskTerms, matvec, solve_square, task_coordinates
+from hydrobs.control._kernels import (TaskTerms, gauss_solve_into, matvec, solve_square,
+                                      task_coordinates)
 
 
 def _robots():
@@ -59,14 +60,51 @@ def test_solve_square_against_lapack(n):
     np.testing.assert_allclose(matvec(A, b), A @ b, rtol=1e-14)
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_gauss_solve_against_lapack(n):
+    """The elimination alone (2x2 included: the chapter-3 tick's M^-1 z_2) with partial
+    pivoting; A and b are left as they were, and x may be b itself."""
+    rng = np.random.default_rng(10 + n)
+    for _ in range(20):
+        A = rng.normal(0, 1, (n, n))
+        b = rng.normal(0, 1, n)
+        A0, b0 = A.copy(), b.copy()
+        x = np.empty(n)
+        gauss_solve_into(A, b, x)
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
+        assert np.array_equal(A, A0) and np.array_equal(b, b0)
+        gauss_solve_into(A, b, b)
+        assert np.array_equal(b, x)
+    if n > 1:       # a zero leading pivot needs the row exchange
+        A = np.eye(n)[::-1] + 0.1 * np.triu(np.ones((n, n)), 1)
+        A[0, 0] = 0.0
+        b = np.arange(1.0, n + 1)
+        x = np.empty(n)
+        gauss_solve_into(A, b, x)
+        np.testing.assert_allclose(A @ x, b, rtol=1e-12)
+    # on a diagonal matrix the elimination is the exact division, 2x2 too
+    D = np.diag(rng.uniform(0.5, 2.0, n))
+    b = rng.normal(0, 1, n)
+    x = np.empty(n)
+    gauss_solve_into(D, b, x)
+    assert np.array_equal(x, b / np.diag(D))
+
+
 @pytest.mark.skipif(not _jit.jit_enabled(), reason="numba not available or HYDROBS_JIT=0")
 def test_compiled_equal_python():
     @_jit.kernel(cache=False)
     def both(A, b):
         return solve_square(A, b), matvec(A, b)
 
+    @_jit.kernel(cache=False)
+    def gauss(A, b):
+        x = np.empty(b.shape[0])
+        gauss_solve_into(A, b, x)
+        return x
+
     rng = np.random.default_rng(9)
     for n in (2, 3, 5):
         A, b = rng.normal(0, 1, (n, n)), rng.normal(0, 1, n)
         for x, y in zip(both(A, b), both.py_func(A, b)):
             assert np.array_equal(x, y)
+        assert np.array_equal(gauss(A, b), gauss.py_func(A, b))

@@ -44,6 +44,37 @@ def test_switching_term():
     np.testing.assert_allclose(batch, [[0.6, 0.8], [0.0, 0.0]])
 
 
+def test_esmo_deriv_is_eq_2_12():
+    """esmo_deriv / esmo_step (the jitable esmo_rates / esmo_update on every joint vector)
+    against eq. 2.12 with the switching of eq. 2.13 / 4.9 written out here; a batch of joint
+    vectors is the same law row by row."""
+    from hydrobs.estimation import esmo_deriv
+    rng = np.random.default_rng(3)
+    omega, eta, dt = 30.0, 2.0, 2.5e-4
+    for eps in (0.0, 1e-3):
+        for _ in range(10):
+            x1, x2, x3, y, a = (rng.normal(0, s, 3) for s in (1.0, 0.5, 20.0, 1.0, 30.0))
+            e = y - x1
+            v = eta * e / (np.sqrt(np.sum(e * e)) + eps)
+            ref = (x2 + v, a + x3 + 2.0 * omega * v, omega ** 2 * v)
+            st = ESMOState(x1, x2, x3)
+            for got, want in zip(esmo_deriv(st, y, a, omega, eta, eps), ref):
+                np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-12)
+            for got, x, want in zip(esmo_step(st, y, a, omega, eta, dt, eps), st, ref):
+                np.testing.assert_allclose(got, x + dt * want, rtol=1e-14, atol=1e-12)
+        # on the surface (e = 0) with eps = 0 the switching is 0, not NaN
+        z = np.zeros(3)
+        d = esmo_deriv(ESMOState(z, z + 1.0, z), z, z, omega, eta, eps)
+        assert np.array_equal(d.x1_hat, z + 1.0) and np.array_equal(d.x3_hat, z)
+    X = [rng.normal(0, 1, (4, 3)) for _ in range(5)]
+    batch = esmo_step(ESMOState(*X[:3]), X[3], X[4], omega, eta, dt, 1e-3)
+    for i in range(4):
+        row = esmo_step(ESMOState(X[0][i], X[1][i], X[2][i]), X[3][i], X[4][i], omega, eta,
+                        dt, 1e-3)
+        for b, r in zip(batch, row):
+            assert np.array_equal(b[i], r)
+
+
 def test_esmo_reaches_surface_in_finite_time():
     """x2_tilde(0) = x3_tilde(0) = 0, d = 0, two channels: before the surface is reached
     v = eta e/|e| is constant in direction, so by eq. 2.14 x3_tilde = -omega^2 eta t,

@@ -46,12 +46,13 @@ v_brk     v_brk     breakaway velocity [m/s]
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import ClassVar
 
 from .._validation import check_nonnegative, check_positive
 from ..errors import ParameterError
 from . import laws
 from ._arrays import elementwise
+from ._user_law import UserLaw
 
 
 @dataclass(frozen=True)
@@ -163,8 +164,10 @@ class SimscapeFriction:
 
 
 @dataclass(frozen=True)
-class FrictionLaw:
-    """A user's own friction law F = fn(params, v) [N or N m] in the form of the built-in ones.
+class FrictionLaw(UserLaw):
+    """A user's own friction law F = fn(params, v) [N or N m] in the form of the built-in ones
+    (checks, ``law``, ``record()``, ``force_scalar(v)`` and ``to_dict()`` of
+    :class:`~._user_law.UserLaw`).
 
     Parameters
     ----------
@@ -176,38 +179,12 @@ class FrictionLaw:
         Its parameters, a ``typing.NamedTuple`` of floats.
     """
 
-    fn: Callable
-    params: tuple
-
-    def __post_init__(self) -> None:
-        if not callable(self.fn):
-            raise ParameterError(f"fn must be a function fn(params, v) -> force, got "
-                                 f"{type(self.fn).__name__}")
-        fields = getattr(self.params, "_fields", None)
-        if not isinstance(self.params, tuple) or not fields:
-            raise ParameterError(f"params must be a typing.NamedTuple of floats (at least one "
-                                 f"field), got {type(self.params).__name__}")
-
-    @property
-    def law(self) -> Callable:
-        """``law(record, v)``: the user's function."""
-        return self.fn
-
-    def record(self) -> tuple:
-        """The parameters (the user's NamedTuple)."""
-        return self.params
+    SIGNATURE: ClassVar[str] = "fn(params, v) -> force"
 
     def force(self, v):
-        """Friction force at velocity v (array or scalar)."""
+        """Friction force at velocity v (array or scalar); ``force_scalar(v)`` on one
+        float."""
         return elementwise(self.force_scalar, v)
-
-    def force_scalar(self, v: float) -> float:
-        """The law at one velocity v (a float)."""
-        return self.fn(self.params, v)
-
-    def to_dict(self) -> dict:
-        return {"type": "FrictionLaw", "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
-                "params": {k: float(getattr(self.params, k)) for k in self.params._fields}}
 
 
 def friction_law_params(law) -> laws.FrictionLawParams:

@@ -12,8 +12,12 @@
   construction and checked there).
 * :func:`solve_square`: ``A^-1 b`` for a small square system (closed form for 2x2, Gaussian
   elimination with partial pivoting otherwise), jitable; :func:`solve_square_into` writes
-  the solution into a given array.
+  the solution into a given array; :func:`gauss_solve_into` is the elimination alone, for
+  every size (the chapter-3 tick's ``M^-1 z_2``, :mod:`hydrobs.control.backstepping_ftc`).
 * :func:`matvec`: ``A b``, jitable; :func:`matvec_into` likewise.
+* :class:`Rebound`: pickling (and so ``copy.deepcopy``, the worker processes) for a
+  controller that keeps views, Pinocchio data and compiled entry points: the attributes it
+  names in ``_UNBOUND`` are left out and ``_bind()`` rebuilds them on the copy.
 
 Task map: task row i is the frame-Jacobian row ``map[i, 0]`` (0-2 linear, 3-5 angular,
 LOCAL_WORLD_ALIGNED) times ``map[i, 1]`` (+-1); a linear row's coordinate is the frame
@@ -29,10 +33,31 @@ import pinocchio as pin
 from .._jit import jitable
 from ..errors import ModelError
 
-__all__ = ["TaskTerms", "solve_square", "solve_square_into", "matvec", "matvec_into",
-           "task_coordinates"]
+__all__ = ["TaskTerms", "Rebound", "solve_square", "solve_square_into", "gauss_solve_into",
+           "matvec", "matvec_into", "task_coordinates"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Rebound:
+    """Mixin: a pickled copy leaves out the attributes named in ``_UNBOUND`` (views of the
+    state, Pinocchio data, the kernels' fixed arguments, compiled entry points) and rebuilds
+    them with the class's ``_bind()``."""
+
+    _UNBOUND: tuple = ()
+
+    def _bind(self) -> None:  # pragma: no cover - provided by the class
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict:
+        d = dict(self.__dict__)
+        for k in self._UNBOUND:
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
 
 @jitable
@@ -55,6 +80,15 @@ def solve_square_into(A, b, x):
         x[0] = (e * b0 - c * b1) / det
         x[1] = (a * b1 - d * b0) / det
         return
+    gauss_solve_into(A, b, x)
+
+
+@jitable
+def gauss_solve_into(A, b, x):
+    """x with A x = b for a square (n, n) A by Gaussian elimination with partial pivoting
+    (every n, 2 included; A and b are not modified, x may be b itself; no rank check: a
+    singular A gives inf/nan, or ZeroDivisionError when compiled)."""
+    n = b.shape[0]
     W = np.empty((n, n))
     for i in range(n):
         x[i] = b[i]

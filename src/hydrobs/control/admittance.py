@@ -129,7 +129,7 @@ from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.esmo_force import LAW_CODES, force_channel_rates, force_channel_update
 from ..sim.interfaces import Controller
-from ._kernels import TaskTerms, matvec_into, solve_square_into, task_coordinates
+from ._kernels import Rebound, TaskTerms, matvec_into, solve_square_into, task_coordinates
 from .admittance_filter import (AdmittanceFilter, AdmittanceParams, admittance_accel_law,
                                admittance_filter_update)
 
@@ -837,7 +837,7 @@ def admittance_substep(i, q, a_known, S, W, C, CM):
 
 
 # ------------------------------------------------------------------------------ controller
-class AdmittanceController(Controller):
+class AdmittanceController(Rebound, Controller):
     """The chapter-4 admittance controller as a sampled :class:`hydrobs.sim.Controller`.
 
     ``AdmittanceController(robot, actuators, params, reference)``: ``robot`` the nominal rigid
@@ -908,17 +908,6 @@ class AdmittanceController(Controller):
         self._tail = (t0.task_map, t0.phi0, t0.S, S, W, self._C, self._CM, self._R)
         if self._ready:
             self._prepare()
-
-    def __getstate__(self) -> dict:
-        # compiled entry points, Data and views are rebuilt on the copy (_bind)
-        d = dict(self.__dict__)
-        for k in self._UNBOUND:
-            d.pop(k, None)
-        return d
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind()
 
     def _pack(self):
         """The constants of the kernels: the vector C and the matrix stack CM (layout of

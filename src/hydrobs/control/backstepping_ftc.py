@@ -133,11 +133,12 @@ from ..estimation.fault_detection import detector_update
 from ..estimation.leakage_identification import identification_rate
 from ..estimation.levant import LEVANT_LAMBDAS, levant_update
 from ..sim.interfaces import Controller
+from ._kernels import gauss_solve_into
 
 __all__ = ["BacksteppingFTC", "BacksteppingFTCGains", "DifferentiatorSettings", "VirtualControls",
            "FTCState", "virtual_controls", "control_input", "mounting_jacobian_prime", "MODES",
            "mount_terms", "backstepping_errors", "beta_rate", "tau_beta_rate", "alpha_2_rate",
-           "control_numerator", "valve_command", "small_solve", "state_rows", "ftc_head",
+           "control_numerator", "valve_command", "state_rows", "ftc_head",
            "ftc_tail", "LOG_KEYS"]
 
 #: the three controllers of section 3.5.2
@@ -275,40 +276,6 @@ def valve_command(num, f_1_pos, f_1_neg, u_max):
     return u_raw, u, f_1_u
 
 
-@jitable
-def small_solve(A, b, out) -> None:
-    """``out = A^-1 b`` for a small dense ``A`` (n x n): Gaussian elimination with partial
-    pivoting (``A`` and ``b`` are not modified)."""
-    n = len(b)
-    LU = A.copy()
-    x = b.copy()
-    for k in range(n):
-        p = k
-        big = abs(LU[k, k])
-        for i in range(k + 1, n):
-            if abs(LU[i, k]) > big:
-                p = i
-                big = abs(LU[i, k])
-        if p != k:
-            for j in range(n):
-                tmp = LU[k, j]
-                LU[k, j] = LU[p, j]
-                LU[p, j] = tmp
-            tmp = x[k]
-            x[k] = x[p]
-            x[p] = tmp
-        for i in range(k + 1, n):
-            l_ik = LU[i, k] / LU[k, k]
-            for j in range(k + 1, n):
-                LU[i, j] = LU[i, j] - l_ik * LU[k, j]
-            x[i] = x[i] - l_ik * x[k]
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc = acc - LU[i, j] * out[j]
-        out[i] = acc / LU[i, i]
-
-
 # ------------------------------------------------------------------------ the free functions
 def virtual_controls(model: pin.Model, data: pin.Data, q, v, a, x4_hat, x4_hat_dot,
                      q_d, q_d_dot, q_d_ddot, q_d_dddot, J_a, J_a_prime,
@@ -346,7 +313,7 @@ def control_input(f_1: Callable[[np.ndarray], np.ndarray], f_2, f_3, x_3, vc: Vi
                                             for x in (f_2, f_3, x_3, J_a, x5_hat, C_hat, s))
     z_3 = x_3 - vc.alpha_2
     M_inv_z_2 = np.empty(vc.z_2.shape[0])
-    small_solve(vc.M, vc.z_2, M_inv_z_2)
+    gauss_solve_into(vc.M, vc.z_2, M_inv_z_2)
     num = control_numerator(f_2, x5_hat, f_3, C_hat, s, vc.alpha_2_dot, J_a * M_inv_z_2, k_3,
                             z_3)
     sign = np.where(num >= 0.0, 1.0, -1.0)
@@ -671,7 +638,7 @@ def ftc_tail(a_model, tau_beta, dtau_dq, dtau_dv, M, K, KC, S, W, out):
         W[_W_BD, j] = beta_rate(a, rates[2], W[_W_QD2, j], W[_W_QD3, j], W[_W_Z1D, j],
                                 W[_W_A1D, j], k_1, k_2)
     tau_beta_rate(dtau_dq, dtau_dv, M, W[_W_VBAR], W[_W_A], W[_W_BD], W[_W_TBD])
-    small_solve(M, W[_W_Z2], W[_W_MZ2])                          # M^-1 z_2 (M symmetric)
+    gauss_solve_into(M, W[_W_Z2], W[_W_MZ2])                     # M^-1 z_2 (M symmetric)
     for j in range(n):
         J = W[_W_J, j]
         alpha_2 = tau_beta[j] / J

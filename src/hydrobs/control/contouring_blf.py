@@ -78,7 +78,7 @@ from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
 from ..sim.interfaces import Controller
-from ._kernels import TaskTerms, matvec, solve_square, task_coordinates
+from ._kernels import Rebound, TaskTerms, matvec, solve_square, task_coordinates
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
 from .task_frame import TaskFrame, decoupled_input_law
 
@@ -420,7 +420,7 @@ def contouring_tick(t, q, M, nle, J6, p, acc6, X, R, C, T, Phi, g_a, g_y, LP, R_
 
 
 # ----------------------------------------------------------------------------- controllers
-class TaskFrameContouringController(Controller):
+class TaskFrameContouringController(Rebound, Controller):
     """Common frame of DCC, ESO-DCC and the proposed controller: eqs. 5.13-5.16 with 5.33.
 
     Subclasses give the normal-channel law :meth:`normal_law` (the proposed controller's
@@ -522,17 +522,6 @@ class TaskFrameContouringController(Controller):
         self._v_view = X[_VF:_VF + 3] if self.velocity == "difference" else X[_X2:_X2 + 3]
         if self._ready:
             self._prepare(np.array(X[_QP:_QP + 3]))
-
-    def __getstate__(self) -> dict:
-        # compiled entry points and views are rebuilt on the copy (_bind)
-        d = dict(self.__dict__)
-        for k in self._UNBOUND:
-            d.pop(k, None)
-        return d
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind()
 
     # -- hooks
     def normal_law(self, t: float, eps_n: float, eps_n_dot: float) -> tuple[float, dict]:

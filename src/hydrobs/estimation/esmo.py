@@ -37,6 +37,13 @@ Hurwitz iff ``k > omega/2``. Stability check (ParameterError with the largest st
 bandwidth): the spectral radius of the Euler transition matrix of the reduced dynamics (2.17)
 (``omega dt < 2``) and, with ``eps > 0``, of that linearization.
 
+Laws (jitable, :mod:`hydrobs._jit`, over float vectors (n,)): :func:`switching_vector`
+(eq. 2.13 / 4.9), :func:`esmo_rates` (eq. 2.12) and :func:`esmo_update` (one Euler step).
+They are the one source of the ESMO: :func:`switching_term`, :func:`esmo_deriv` and
+:func:`esmo_step` apply them to every joint vector of their arrays, and the chapter-4 force
+channel (:mod:`hydrobs.estimation.esmo_force`, also inside the compiled chapter-4 tick) calls
+them with its own known acceleration.
+
 Symbols
 -------
 =========  ================  ================================================
@@ -55,18 +62,20 @@ f1 u + f2  ``a_known``       known part of the acceleration [rad/s^2]
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import block_diag
 
+from .._jit import jitable
 from .._validation import check_nonnegative, check_positive
 from .base import JointObserver
 from .discretization import (SWITCHING_METHODS, check_dt, check_method, check_stable_bandwidth)
 
 __all__ = ["ESMOState", "ESMOParams", "ESMO", "switching_term", "esmo_deriv", "esmo_step",
-           "esmo_error_matrix"]
+           "esmo_error_matrix", "switching_vector", "esmo_rates", "esmo_update"]
 
 
 class ESMOState(NamedTuple):
@@ -77,32 +86,88 @@ class ESMOState(NamedTuple):
     x3_hat: np.ndarray
 
 
+@jitable
+def switching_vector(e, eta, eps):
+    """The switching of eq. 2.13 / 4.9 on one joint vector e (float array (n,)):
+    ``v = eta e / (||e|| + eps)``, 0 where ``||e|| + eps = 0`` (e = 0 with eps = 0); the norm
+    summed in index order."""
+    n = e.shape[0]
+    ss = 0.0
+    for i in range(n):
+        ss = ss + e[i] * e[i]
+    den = math.sqrt(ss) + eps
+    v = np.zeros(n)
+    if den > 0.0:
+        for i in range(n):
+            v[i] = eta * e[i] / den
+    return v
+
+
+@jitable
+def esmo_rates(x1_hat, x2_hat, x3_hat, y, a_known, omega, eta, eps):
+    """Right-hand side of eq. 2.12 (eq. 4.8) with the switching of eq. 2.13 / 4.9 on float
+    arrays (n,): (x1_hat', x2_hat', x3_hat') as the rows of one (3, n) array."""
+    n = y.shape[0]
+    v = switching_vector(y - x1_hat, eta, eps)
+    d = np.empty((3, n))
+    for i in range(n):
+        d[0, i] = x2_hat[i] + v[i]
+        d[1, i] = a_known[i] + x3_hat[i] + 2.0 * omega * v[i]
+        d[2, i] = omega * omega * v[i]
+    return d
+
+
+@jitable
+def esmo_update(x1_hat, x2_hat, x3_hat, y, a_known, omega, eta, eps, h):
+    """One explicit-Euler step of length h [s] of :func:`esmo_rates`: the new
+    (x1_hat, x2_hat, x3_hat) as the rows of one (3, n) array."""
+    n = y.shape[0]
+    x = esmo_rates(x1_hat, x2_hat, x3_hat, y, a_known, omega, eta, eps)
+    for i in range(n):
+        x[0, i] = x1_hat[i] + h * x[0, i]
+        x[1, i] = x2_hat[i] + h * x[1, i]
+        x[2, i] = x3_hat[i] + h * x[2, i]
+    return x
+
+
+def _by_vectors(law, arrays, consts, rows):
+    """``law(*vectors, *consts)`` (a jitable law over joint vectors (n,) returning ``rows``
+    rows, or one vector for ``rows = 0``) applied to arrays of any one shape: each vector
+    along the last axis (a scalar is a vector of one)."""
+    arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
+    shape = arrs[0].shape
+    if len(shape) == 1:
+        return law(*(np.ascontiguousarray(a) for a in arrs), *consts)
+    width = shape[-1] if shape else 1
+    flat = [np.ascontiguousarray(a).reshape(-1, width) for a in arrs]
+    lead = (rows,) if rows else ()
+    out = np.empty(lead + flat[0].shape)
+    for r in range(flat[0].shape[0]):
+        out[..., r, :] = law(*(f[r] for f in flat), *consts)
+    return out.reshape(lead + shape)
+
+
 def switching_term(e, eta: float, eps: float = 0.0) -> np.ndarray:
     """``eta e / ||e||`` (eq. 2.13, 0 at e = 0) or ``eta e / (||e|| + eps)`` (eq. 4.9);
-    the norm is taken over the last axis (the joint vector)."""
-    e = np.asarray(e, dtype=float)
-    nrm = np.linalg.norm(e, axis=-1, keepdims=True) if e.ndim else np.abs(e)
-    den = nrm + eps
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v = np.where(den > 0.0, eta * e / np.where(den > 0.0, den, 1.0), 0.0)
-    return v
+    the norm is taken over the last axis (the joint vector): :func:`switching_vector` on
+    every vector."""
+    return _by_vectors(switching_vector, (e,), (float(eta), float(eps)), 0)
 
 
 def esmo_deriv(state: ESMOState, y, a_known, omega: float, eta: float,
                eps: float = 0.0) -> ESMOState:
-    """Right-hand side of eq. 2.12 with the switching of eq. 2.13 / 4.9."""
-    v = switching_term(np.asarray(y, dtype=float) - state.x1_hat, eta, eps)
-    return ESMOState(state.x2_hat + v,
-                     np.asarray(a_known, dtype=float) + state.x3_hat + 2.0 * omega * v,
-                     omega * omega * v)
+    """Right-hand side of eq. 2.12 with the switching of eq. 2.13 / 4.9
+    (:func:`esmo_rates` on every joint vector)."""
+    return ESMOState(*_by_vectors(esmo_rates, (*state, y, a_known),
+                                  (float(omega), float(eta), float(eps)), 3))
 
 
 def esmo_step(state: ESMOState, y, a_known, omega: float, eta: float, dt: float,
               eps: float = 0.0) -> ESMOState:
-    """One controller period of the ESMO, explicit Euler (pure function)."""
-    d = esmo_deriv(state, y, a_known, omega, eta, eps)
-    return ESMOState(state.x1_hat + dt * d.x1_hat, state.x2_hat + dt * d.x2_hat,
-                     state.x3_hat + dt * d.x3_hat)
+    """One controller period of the ESMO, explicit Euler (pure function;
+    :func:`esmo_update` on every joint vector)."""
+    return ESMOState(*_by_vectors(esmo_update, (*state, y, a_known),
+                                  (float(omega), float(eta), float(eps), float(dt)), 3))
 
 
 def esmo_error_matrix(omega: float, eta: float = 1.0, eps: float = 0.0) -> np.ndarray:

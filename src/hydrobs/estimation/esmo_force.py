@@ -20,16 +20,19 @@ its x4 also carries the cylinder friction ``-M^-1 J_a^T F_a``.
 The known acceleration ``F1(x1, x2_hat) + F2(x1) F = M^-1 (J_a^T F - V(x1, x2_hat) - G(x1))`` is
 one ABA call, ``robot.forward_dynamics(q, x2_hat, tau)`` with ``tau = J_a^T F`` (or
 ``J_a^T x3``): this is all the chapter-4 variant adds to the estimation engineer's joint-space
-cores (:func:`hydrobs.estimation.eso.eso_step`, :func:`hydrobs.estimation.esmo.esmo_step`),
-which this class drives.
+laws (the ESMO's :func:`hydrobs.estimation.esmo.esmo_rates` and
+:func:`~hydrobs.estimation.esmo.esmo_update`, which :func:`~hydrobs.estimation.esmo.esmo_step`
+also runs; the ESO's chain observer of :mod:`hydrobs.estimation.discretization`), which this
+class drives.
 
 Contact force (eq. 4.12): ``F_c_hat = J(x1)^-T M(x1) x4_hat``.
 
 Laws: :func:`force_channel_rates` (the right-hand side, ESMO or ESO) and
 :func:`force_channel_update` (one explicit-Euler step), jitable (:mod:`hydrobs._jit`) over
 float arrays; the ESO's are :func:`~hydrobs.estimation.discretization.chain_observer_rates` and
-:func:`~hydrobs.estimation.discretization.chain_observer_update` per joint, the ESMO's
-switching is :func:`esmo_switching` (eq. 4.9, the norm over the joints).
+:func:`~hydrobs.estimation.discretization.chain_observer_update` per joint, the ESMO's are
+:func:`~hydrobs.estimation.esmo.esmo_rates` and :func:`~hydrobs.estimation.esmo.esmo_update`
+(eqs. 2.12 = 4.8 with the switching of eq. 4.9, the norm over the joints).
 :class:`ForceChannelObserver` calls them with the robot's checked forward dynamics; the
 compiled chapter-4 controller tick (:mod:`hydrobs.control.admittance`) calls them with its own
 Pinocchio terms.
@@ -71,7 +74,6 @@ F_c_hat    ``F_c_hat``      contact-force estimate [N]
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -80,9 +82,10 @@ from .._jit import jitable
 from .._validation import as_vector, check_nonnegative, check_positive
 from ..errors import ParameterError
 from .discretization import chain_matrices, chain_observer_rates, chain_observer_update
+from .esmo import esmo_rates, esmo_update
 
 __all__ = ["ForceChannelState", "ForceChannelObserver", "esmo_linearized_matrix",
-           "contact_force_estimate", "esmo_switching", "force_channel_rates",
+           "contact_force_estimate", "force_channel_rates",
            "force_channel_update", "LAWS", "LAW_CODES"]
 
 #: observer laws offered on the force channel
@@ -110,42 +113,21 @@ def esmo_linearized_matrix(omega: float, eta: float, eps: float) -> np.ndarray:
 
 
 @jitable
-def esmo_switching(x1_hat, y, eta, eps):
-    """v = eta e / (||e|| + eps), e = y - x1_hat (eq. 4.9; eq. 2.13 for eps = 0, with v = 0 at
-    e = 0); the norm is over the joints."""
-    n = y.shape[0]
-    ss = 0.0
-    for i in range(n):
-        e = y[i] - x1_hat[i]
-        ss = ss + e * e
-    den = math.sqrt(ss) + eps
-    v = np.zeros(n)
-    if den > 0.0:
-        for i in range(n):
-            v[i] = eta * (y[i] - x1_hat[i]) / den
-    return v
-
-
-@jitable
 def force_channel_rates(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains):
-    """(x1_hat', x2_hat', x4_hat') of the ESMO (law 0, eq. 4.8 with 4.9) or the ESO (law 1,
-    gains (3w, 3w^2, w^3)) for the measured angle y and the known acceleration a_known: the
-    rows of one (3, n) array."""
+    """(x1_hat', x2_hat', x4_hat') of the ESMO (law 0, eq. 4.8 with 4.9:
+    :func:`~hydrobs.estimation.esmo.esmo_rates`) or the ESO (law 1, gains (3w, 3w^2, w^3))
+    for the measured angle y and the known acceleration a_known: the rows of one (3, n)
+    array."""
+    if law == 0.0:
+        return esmo_rates(x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps)
     n = y.shape[0]
     d = np.empty((3, n))
-    if law == 0.0:
-        v = esmo_switching(x1_hat, y, eta, eps)
-        for i in range(n):
-            d[0, i] = x2_hat[i] + v[i]
-            d[1, i] = a_known[i] + x4_hat[i] + 2.0 * omega * v[i]
-            d[2, i] = omega * omega * v[i]
-    else:
-        o = np.empty(3)
-        for i in range(n):
-            chain_observer_rates((x1_hat[i], x2_hat[i], x4_hat[i]), y[i], a_known[i], gains, o)
-            d[0, i] = o[0]
-            d[1, i] = o[1]
-            d[2, i] = o[2]
+    o = np.empty(3)
+    for i in range(n):
+        chain_observer_rates((x1_hat[i], x2_hat[i], x4_hat[i]), y[i], a_known[i], gains, o)
+        d[0, i] = o[0]
+        d[1, i] = o[1]
+        d[2, i] = o[2]
     return d
 
 
@@ -153,16 +135,12 @@ def force_channel_rates(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps
 def force_channel_update(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains, h,
                          Phi, g_a, g_y):
     """One explicit-Euler step of length h [s]: the new (x1_hat, x2_hat, x4_hat) as the rows of
-    one (3, n) array. ESMO (law 0): x + h x'; ESO (law 1): the chain observer's Euler matrices
-    (Phi, g_a, g_y) of :func:`~hydrobs.estimation.discretization.chain_matrices` at h."""
-    n = y.shape[0]
+    one (3, n) array. ESMO (law 0): :func:`~hydrobs.estimation.esmo.esmo_update`; ESO (law 1):
+    the chain observer's Euler matrices (Phi, g_a, g_y) of
+    :func:`~hydrobs.estimation.discretization.chain_matrices` at h."""
     if law == 0.0:
-        x = force_channel_rates(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, gains)
-        for i in range(n):
-            x[0, i] = x1_hat[i] + h * x[0, i]
-            x[1, i] = x2_hat[i] + h * x[1, i]
-            x[2, i] = x4_hat[i] + h * x[2, i]
-        return x
+        return esmo_update(x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, eps, h)
+    n = y.shape[0]
     x = np.empty((3, n))
     o = np.empty(3)
     for i in range(n):

@@ -39,12 +39,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import ClassVar
 
 import numpy as np
 
 from .._validation import as_vector, check_nonnegative, check_positive
 from ..actuators import laws
+from ..actuators._user_law import UserLaw
 from ..errors import ParameterError
 
 
@@ -113,8 +114,10 @@ class SpringWall:
 
 
 @dataclass(frozen=True)
-class ContactLaw:
-    """A user's own contact environment in the form of :class:`SpringWall`.
+class ContactLaw(UserLaw):
+    """A user's own contact environment in the form of :class:`SpringWall` (checks, ``law``,
+    ``record()``, ``force_scalar(p_x, p_y, v_x, v_y)`` and ``to_dict()`` of
+    :class:`hydrobs.actuators._user_law.UserLaw`).
 
     Parameters
     ----------
@@ -127,37 +130,15 @@ class ContactLaw:
         Its parameters, a ``typing.NamedTuple`` of floats.
     """
 
-    fn: Callable
-    params: tuple
-
-    def __post_init__(self) -> None:
-        if not callable(self.fn):
-            raise ParameterError(f"fn must be a function fn(params, p_x, p_y, v_x, v_y) -> "
-                                 f"(F_x, F_y, delta), got {type(self.fn).__name__}")
-        if not isinstance(self.params, tuple) or not getattr(self.params, "_fields", None):
-            raise ParameterError(f"params must be a typing.NamedTuple of floats (at least one "
-                                 f"field), got {type(self.params).__name__}")
-
-    @property
-    def law(self) -> Callable:
-        """``law(record, p_x, p_y, v_x, v_y)``: the user's function."""
-        return self.fn
-
-    def record(self) -> tuple:
-        return self.params
-
-    def force_scalar(self, px: float, py: float, vx: float, vy: float):
-        return self.fn(self.params, px, py, vx, vy)
+    SIGNATURE: ClassVar[str] = "fn(params, p_x, p_y, v_x, v_y) -> (F_x, F_y, delta)"
 
     def force(self, p, p_dot=(0.0, 0.0)) -> np.ndarray:
+        """Contact force F_c (2,) [N] at position p (2,) [m], velocity p_dot (2,) [m/s];
+        ``force_scalar(p_x, p_y, v_x, v_y)`` is the law on floats."""
         p = as_vector("p", p, 2)
         v = as_vector("p_dot", p_dot, 2)
         fx, fy, _ = self.force_scalar(float(p[0]), float(p[1]), float(v[0]), float(v[1]))
         return np.array([fx, fy])
-
-    def to_dict(self) -> dict:
-        return {"type": "ContactLaw", "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
-                "params": {k: float(getattr(self.params, k)) for k in self.params._fields}}
 
 
 __all__ = ["SpringWall", "ContactLaw"]

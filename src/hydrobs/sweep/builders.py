@@ -167,6 +167,22 @@ def _from_function(fn, ref: str) -> RunBuilder:
                       metrics=getattr(fn, "sweep_metrics", ("basic",)))
 
 
+def import_reference(ref: str, what: str, kind: str):
+    """The object a ``"package.module:attribute"`` reference names (the attribute a dotted
+    path inside the module); SpecError starting with ``what`` (the spec entry) when the
+    module cannot be imported or has no such ``kind`` (e.g. "attribute", "function")."""
+    mod, _, attr = ref.partition(":")
+    try:
+        obj = importlib.import_module(mod)
+    except ImportError as exc:
+        raise SpecError(f"{what}: cannot import {mod!r} ({exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise SpecError(f"{what}: {mod!r} has no {kind} {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
 @functools.lru_cache(maxsize=None)
 def resolve_builder(ref: str) -> RunBuilder:
     """The builder named ``ref`` (a key of :data:`BUILDERS` or ``"module:attribute"``)."""
@@ -175,15 +191,7 @@ def resolve_builder(ref: str) -> RunBuilder:
     if ":" not in ref:
         raise SpecError(f"builder = {ref!r} is not known; use one of {sorted(BUILDERS)} or "
                         f"'package.module:function'")
-    mod, _, attr = ref.partition(":")
-    try:
-        obj = importlib.import_module(mod)
-    except ImportError as exc:
-        raise SpecError(f"builder = {ref!r}: cannot import {mod!r} ({exc})") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise SpecError(f"builder = {ref!r}: {mod!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
+    obj = import_reference(ref, f"builder = {ref!r}", "attribute")
     if isinstance(obj, RunBuilder):
         return obj
     if callable(obj):

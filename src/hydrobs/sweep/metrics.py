@@ -38,13 +38,13 @@ ch2        ``velocity.joint<j>.<window>.{max,mean,std,rmse}`` [rad/s] and ``tau_
 
 from __future__ import annotations
 
-import importlib
 import math
 import re
 from typing import Any, Callable
 
 import numpy as np
 
+from .builders import import_reference
 from .params import SpecError
 
 __all__ = ["METRIC_SETS", "resolve_metric", "flatten", "compute_metrics", "basic",
@@ -167,11 +167,7 @@ def resolve_metric(ref: str) -> tuple[str, Callable]:
         raise SpecError(f"metric {ref!r} is not known; use one of {sorted(METRIC_SETS)} or "
                         f"'package.module:function'")
     mod, _, attr = ref.partition(":")
-    try:
-        obj = importlib.import_module(mod)
-    except ImportError as exc:
-        raise SpecError(f"metric {ref!r}: cannot import {mod!r} ({exc})") from None
-    fn = getattr(obj, attr, None)
+    fn = import_reference(ref, f"metric {ref!r}", "function")
     if not callable(fn):
         raise SpecError(f"metric {ref!r}: {mod!r} has no function {attr!r}")
     return attr, fn

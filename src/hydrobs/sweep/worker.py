@@ -15,8 +15,9 @@ Record keys: ``id`` (run hash), ``status`` ("ok", "diverged", "failed"), ``messa
 ``wall_s`` (whole task [s]), ``cpu_s`` (CPU time of the worker process over the task [s]),
 ``build_s``, ``sim_s``, ``metrics_s``, ``metrics`` (flat dict),
 ``metric_errors``, ``resolved`` (derived parameter values used), ``worker`` ("host:pid"),
-``hydrobs_version``, ``git_commit``, ``result`` (the decimated SimResult when the task asks to
-keep it, else None).
+``hydrobs_version``, ``git_commit``, ``result`` (the SimResult decimated by
+:func:`hydrobs.runner.decimate`, its ``every`` the task's factor, when the task asks to keep
+it, else None).
 """
 
 from __future__ import annotations
@@ -64,17 +65,6 @@ def failed_record(task: dict, message: str, error_type: str = "WorkerLost",
             "build_s": None, "sim_s": None, "metrics_s": None, "metrics": {},
             "metric_errors": {}, "resolved": {}, "result": None, "worker": None,
             "hydrobs_version": None, "git_commit": None}
-
-
-def _decimate(res, every: int):
-    from dataclasses import replace
-    if every <= 1:
-        return res
-    sl = slice(None, None, every)
-    return replace(res, t=res.t[sl], x=res.x[sl], u=res.u[sl], u_cmd=res.u_cmd[sl],
-                   y={k: v[sl] for k, v in res.y.items()},
-                   logs={k: v[sl] for k, v in res.logs.items()},
-                   truth={k: v[sl] for k, v in res.truth.items()}, t_plant=None, x_plant=None)
 
 
 def execute(task: dict) -> dict:
@@ -135,7 +125,8 @@ def execute(task: dict) -> dict:
         rec["traceback"] = traceback.format_exc()[-4000:]
     keep = task.get("keep", "none")
     if res is not None and (keep == "all" or (keep == "failed" and rec["status"] != "ok")):
-        rec["result"] = _decimate(res, int(task.get("decimate", 1)))
+        from ..runner import decimate
+        rec["result"] = decimate(res, int(task.get("decimate", 1)))
     rec["wall_s"] = time.perf_counter() - w0
     rec["cpu_s"] = time.process_time() - c0
     return rec
