@@ -5,7 +5,7 @@
     hydrobs list                                   chapters available to reproduce
     hydrobs reproduce <chapter|all> [--quick] [--out DIR] [--jobs N] [--runs-hz HZ]
                       [--no-progress]
-    hydrobs play RUN.npz [--speed S] [--html OUT.html]
+    hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H] [--port P]
     hydrobs sweep SPEC.toml [--executor serial|processes|dask] [--scheduler ADDR] [--jobs N]
                   [--out DIR]                    a parameter sweep (see hydrobs.sweep)
 
@@ -86,9 +86,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress lines")
     pl = sub.add_parser("play", help="3D playback of a saved run (Meshcat)")
     pl.add_argument("run", type=Path, help="a runs/*.npz file written by `hydrobs reproduce`")
-    pl.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    pl.add_argument("--speed", type=float, default=1.0, help="playback speed factor in [0.001, 1000] (default 1)")
     pl.add_argument("--html", type=Path, default=None,
                     help="write a self-contained HTML page instead of opening a viewer")
+    pl.add_argument("--robot", default=None, metavar="NAME_OR_URDF",
+                    help="robot to draw: a registered name or any URDF path (overrides the run "
+                    "file's own, which may only name a registered robot or a URDF in its folder)")
+    pl.add_argument("--host", default="127.0.0.1",
+                    help="loopback address the viewer listens on (default 127.0.0.1)")
+    pl.add_argument("--port", type=int, default=None,
+                    help="viewer port (default: a free port the system picks)")
     from .sweep import cli as sweep_cli
     sweep_cli.add_parser(sub)
     return p

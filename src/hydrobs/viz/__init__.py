@@ -2,9 +2,11 @@
 
 Public API
 ----------
-``play(result, speed=1.0)``
-    Serve a live viewer on 127.0.0.1 playing the run (returns a :class:`Player`: ``.url``,
-    ``.still(t)``, ``.replay()``, ``.wait()``, ``.close()``; also a context manager).
+``play(result, speed=1.0, host="127.0.0.1", port=None)``
+    Serve a live viewer on loopback (a free port unless ``port`` is given; requests whose
+    ``Host`` or ``Origin`` is not the viewer itself get 403) playing the run (returns a
+    :class:`Player`: ``.url``, ``.still(t)``, ``.replay()``, ``.wait()``, ``.close()``; also a
+    context manager).
 ``export_html(result, path, fps=30, speed=1.0)``
     One self-contained HTML file that plays offline (``file.html#t=4.5`` opens it paused at
     run time 4.5 s).
@@ -13,15 +15,19 @@ Public API
 ``snapshot(result, "frame.png", t=2.5)``
     A PNG of one instant, rendered by headless Chromium from the exported page.
 ``main_play(args)``
-    ``hydrobs play RUN.npz [--speed S] [--html OUT.html]``.
+    ``hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H] [--port P]``.
 
 meshcat and Pinocchio are imported only when a scene is built: ``import hydrobs.viz`` is
 light, and ``import hydrobs`` never imports it.
 
 What is drawn, and from which keys
 ----------------------------------
-The robot moves along the recorded joint angles (state labels ``q1``, ``q2``, ...), loaded by
-name from ``meta["robot"]`` (else ``params["plant"]["robot"]``, else the ``robot=`` argument).
+The robot moves along the recorded joint angles (state labels ``q1``, ``q2``, ...), loaded from
+the ``robot=`` argument, else from ``meta["robot"]`` (else ``params["plant"]["robot"]``): a
+name the run holds loads only a registered robot, or a ``.urdf`` inside the folder of the file
+the run was loaded from (:func:`hydrobs.viz.scene.robot_from_run`). Strings from the run
+(name, labels) are escaped wherever the exported page uses them
+(:func:`hydrobs.viz.html.script_json`).
 Overlays are chosen from the run's data; a missing key means no overlay, a malformed one
 gives an ``OverlayWarning`` and is skipped. Thesis-plane quantities (x forward, y up) are
 drawn in the world x-z plane: (x, y) -> world (x, 0, y). Arrays have one row per sample of
@@ -30,7 +36,8 @@ drawn in the world x-z plane: (x, y) -> world (x, 0, y). Arrays have one row per
 =========================== =============================== =====================================
 key                         form (SI units)                 drawn as
 =========================== =============================== =====================================
-``meta["robot"]``           name or URDF path               the robot (``hydrobs.load_robot``)
+``meta["robot"]``           name, or URDF path in the run   the robot (``hydrobs.load_robot``)
+                            file's folder
 ``truth["F_c"]``            (N, 2) [N] (more columns: the   green arrow at the task point (foot,
                             first two are used); else       bucket tip): the true external force
                             ``truth["F_ext"]`` (the leg's   on the robot, tail at the point

@@ -100,12 +100,29 @@ def scene_html(result, *, robot=None, speed: float = 1.0, fps: float = 30.0,
     page = vis.window.static_html()
     name = getattr(result, "name", "") or ""
     title = title or (f"{info.robot}: {name}" if name else info.robot)
-    hud = _HUD.replace("__CONFIG__", json.dumps(hud_config(info, title)).replace("</", "<\\/"))
+    hud = _HUD.replace("__CONFIG__", script_json(hud_config(info, title)))
     cut = page.rfind("</body>")
     page = page[:cut] + hud + page[cut:]
     page = page.replace("<title>MeshCat</title>",
                         f"<title>hydrobs: {_html_escape(title)}</title>", 1)
     return page, info
+
+
+_SCRIPT_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026",
+                   "\u2028": "\\u2028", "\u2029": "\\u2029"}
+
+
+def script_json(obj) -> str:
+    """``obj`` as a JavaScript literal that is safe inside an HTML ``<script>`` element: JSON
+    with ``<``, ``>``, ``&`` and the line separators U+2028 / U+2029 written as ``\\uXXXX``
+    escapes, so that no run name, label or event text can close the script (``</script>``),
+    open an HTML comment (``<!--``, which with ``<script`` makes the parser swallow the
+    page's closing tag) or end a line inside a string. ``json.loads`` reads it back
+    unchanged."""
+    text = json.dumps(obj, ensure_ascii=True)
+    for ch, esc in _SCRIPT_ESCAPES.items():
+        text = text.replace(ch, esc)
+    return text
 
 
 def _html_escape(s: str) -> str:
@@ -121,9 +138,9 @@ def export_html(result, path: str | os.PathLike, *, fps: float = 30.0, speed: fl
     ----------
     result : a :class:`hydrobs.sim.SimResult` (or an object with its fields).
     path : output file.
-    fps : animation frames per playback second (> 0); a long run is thinned to at most
+    fps : animation frames per playback second, in (0, 1000]; a long run is thinned to at most
         6000 frames.
-    speed : playback speed (> 0), 1 = real time.
+    speed : playback speed in [0.001, 1000], 1 = real time.
     robot : the robot, if the run does not name it (see :func:`hydrobs.viz.scene.resolve_robot`).
     title : shown in the page (default: robot and run name).
     """

@@ -8,9 +8,14 @@ and change the speed). It returns a :class:`Player`; open ``player.url`` in a br
 If the server cannot start, :class:`~hydrobs.viz.server.ViewerError` says why and the run is
 left as it was.
 
-``hydrobs play RUN.npz [--speed S] [--html OUT.html]`` calls :func:`main_play`: with
-``--html`` it only writes the self-contained page (no server); otherwise it serves the
-viewer until Ctrl-C.
+``hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H] [--port P]``
+calls :func:`main_play`: with ``--html`` it only writes the self-contained page (no server);
+otherwise it serves the viewer until Ctrl-C.
+
+The run file is data: its robot name (``meta["robot"]``) loads only a registered robot or a
+URDF inside the run file's own folder (:func:`hydrobs.viz.scene.robot_from_run`); any other
+robot must be given with ``--robot`` / ``robot=``. The speed is checked against
+:data:`hydrobs.viz.scene.SPEED_RANGE` before the file is read.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ import time
 import webbrowser
 
 from ..errors import HydrobsError
-from .scene import RunScene, SceneInfo
-from .server import DEFAULT_TIMEOUT_S, MeshcatServer, ViewerError
+from .scene import RunScene, SceneInfo, check_fps, check_speed
+from .server import DEFAULT_TIMEOUT_S, LOOPBACK, MeshcatServer, ViewerError
 
 
 class Player:
@@ -30,15 +35,16 @@ class Player:
     Attributes
     ----------
     url : str
-        The viewer page (http://127.0.0.1:<port>/static/).
+        The viewer page (http://127.0.0.1:<port>/static/ by default).
     info : SceneInfo
         What is drawn (overlays, events, frame count, playback duration).
     """
 
     def __init__(self, result, *, robot=None, speed: float = 1.0, fps: float = 30.0,
-                 timeout: float = DEFAULT_TIMEOUT_S) -> None:
+                 timeout: float = DEFAULT_TIMEOUT_S, host: str = LOOPBACK,
+                 port: int | None = None) -> None:
         self.scene = RunScene(result, robot=robot, speed=speed, fps=fps)
-        self.server = MeshcatServer(timeout=timeout)
+        self.server = MeshcatServer(host=host, port=port, timeout=timeout)
         try:
             self.vis = self.server.visualizer()
             self.info: SceneInfo = self.scene.draw(self.vis)
@@ -96,20 +102,25 @@ class Player:
 
 
 def play(result, speed: float = 1.0, *, fps: float = 30.0, robot=None,
-         open_browser: bool = False, timeout: float = DEFAULT_TIMEOUT_S) -> Player:
+         open_browser: bool = False, timeout: float = DEFAULT_TIMEOUT_S, host: str = LOOPBACK,
+         port: int | None = None) -> Player:
     """Play a run in a live, loopback Meshcat viewer; return the :class:`Player`.
 
     Parameters
     ----------
     result : a :class:`hydrobs.sim.SimResult` (or an object with its fields).
-    speed : playback speed (> 0), 1 = real time.
-    fps : animation frames per playback second (> 0).
-    robot : the robot, if the run does not name it in ``meta["robot"]``: a name, a URDF path
-        or a :class:`hydrobs.Manipulator`.
+    speed : playback speed in [0.001, 1000], 1 = real time.
+    fps : animation frames per playback second, in (0, 1000].
+    robot : the robot, if the run does not name it in ``meta["robot"]`` (or names one it may
+        not load, see the module docstring): a name, a URDF path or a
+        :class:`hydrobs.Manipulator`.
     open_browser : also open the page in the system browser.
     timeout : seconds [s] to wait for the server, and for each request to it.
+    host : loopback address the viewer listens on (default 127.0.0.1).
+    port : its port (default None: a free port).
     """
-    player = Player(result, robot=robot, speed=speed, fps=fps, timeout=timeout)
+    player = Player(result, robot=robot, speed=speed, fps=fps, timeout=timeout, host=host,
+                    port=port)
     if open_browser:
         player.open()
     return player
@@ -124,25 +135,35 @@ def _run_path(args):
 
 
 def main_play(args) -> int:
-    """``hydrobs play RUN.npz [--speed S] [--html OUT.html]``; returns the exit code.
+    """``hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H]
+    [--port P]``; returns the exit code.
 
     ``args`` (an argparse Namespace) is read for: the run path (``run``), ``speed``
-    (default 1), ``html`` (write the page there and exit), optional ``fps``, ``open`` (open a
-    browser) and ``serve_seconds`` (stop serving after that long, for scripts)."""
+    (default 1), ``html`` (write the page there and exit), and, when present, ``fps``,
+    ``robot`` (a robot name or URDF path, which overrides the run's own), ``host`` and
+    ``port`` (where the viewer listens; default 127.0.0.1 and a free port), ``open`` (open a
+    browser) and ``serve_seconds`` (stop serving after that long, for scripts). The speed and
+    frame rate are checked before the run file is read."""
     from ..sim.result import SimResult
-    speed = getattr(args, "speed", None) or 1.0
-    fps = getattr(args, "fps", None) or 30.0
     try:
+        speed = getattr(args, "speed", None)
+        speed = check_speed(1.0 if speed is None else speed)
+        fps = getattr(args, "fps", None)
+        fps = check_fps(30.0 if fps is None else fps)
+        robot = getattr(args, "robot", None)
+        robot = str(robot) if robot is not None else None
+        host = getattr(args, "host", None) or LOOPBACK
+        port = getattr(args, "port", None) or None
         path = _run_path(args)
         result = SimResult.load(path)
         html = getattr(args, "html", None)
         if html:
             from .html import export_html
-            out = export_html(result, html, speed=speed, fps=fps)
+            out = export_html(result, html, speed=speed, fps=fps, robot=robot)
             print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): open it in a browser, "
                   "no server needed")
             return 0
-        with play(result, speed=speed, fps=fps,
+        with play(result, speed=speed, fps=fps, robot=robot, host=host, port=port,
                   open_browser=bool(getattr(args, "open", False))) as player:
             i = player.info
             print(f"playing {path}: {i.robot}, run time {i.t0:g}..{i.t1:g} s at x{i.speed:g} "

@@ -18,8 +18,10 @@ interpolated at the frame times.
 from __future__ import annotations
 
 import math
+import numbers
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -48,6 +50,11 @@ LABELS = {
     "fault_onset": "fault active", "fault_detected": "fault detected",
 }
 MAX_FRAMES = 6000
+#: Valid playback speeds (run seconds per playback second): a 1000 s run plays in one second
+#: at the top, one second of run lasts about 17 minutes at the bottom.
+SPEED_RANGE = (1e-3, 1e3)
+#: Largest animation frame rate [frames per playback second].
+MAX_FPS = 1000.0
 MAX_TRACE_SEGMENTS = 240
 ARROW_HEAD = 0.07   # arrow head length / scene size
 GHOST_MIN_ERROR = 0.01   # [rad]: smallest joint tracking error for which the ghost is drawn
@@ -121,18 +128,57 @@ def robot_name_of(result) -> str | None:
     return None
 
 
+def robot_from_run(name: str, run_file=None):
+    """What a robot name read from a run may load: a registered robot name (see
+    :func:`hydrobs.available_robots`; the example-robot-data names too, which then ask for that
+    package), or a ``.urdf`` file inside the folder of the run file ``run_file`` (a relative
+    name is taken from that folder; symbolic links are followed before the check). Returns the
+    name or the resolved path for :func:`hydrobs.load_robot`.
+
+    A run file is data: a path it names anywhere else (``/dev/zero``, ``../../secret.urdf``,
+    a folder in the current directory) is refused with a :class:`ParameterError`, and so is
+    any path named by a run made in this process (no file). A robot passed explicitly
+    (``robot=`` / ``hydrobs play --robot``) is not restricted."""
+    from .. import robot as robot_mod
+    registered = set(robot_mod.available_robots()) | set(getattr(robot_mod, "_ERD_ROBOTS", {}))
+    if name in registered:
+        return name
+    fix = ("pass the robot yourself (robot='hyq_leg' or robot='path/to/robot.urdf'; on the "
+           "command line hydrobs play RUN.npz --robot NAME_OR_URDF), or keep the URDF in the "
+           "run file's folder")
+    known = sorted(robot_mod.available_robots())
+    if run_file is None:
+        raise ParameterError(f"the run names its robot {name!r}, which is not a registered "
+                             f"robot ({', '.join(known)}), and the run has no file whose "
+                             f"folder could hold its URDF; {fix}")
+    folder = Path(run_file).resolve().parent
+    cand = Path(name)
+    target = (cand if cand.is_absolute() else folder / cand).resolve()
+    inside = target.is_relative_to(folder)
+    if not (inside and target.suffix.lower() == ".urdf" and target.is_file()):
+        why = ("is not inside the run file's folder " + repr(str(folder)) if not inside else
+               "is not an existing .urdf file")
+        raise ParameterError(f"the run file names its robot {name!r}, which is not a "
+                             f"registered robot ({', '.join(known)}) and as a path "
+                             f"({str(target)!r}) {why}; hydrobs loads a robot path a run file "
+                             f"names only from the run file's own folder: {fix}")
+    return str(target)
+
+
 def resolve_robot(result, robot=None) -> RobotView:
-    """``robot``: None (use the run's robot name), a name or URDF path for
-    :func:`hydrobs.load_robot`, a :class:`hydrobs.Manipulator`, or a :class:`RobotView`."""
+    """``robot``: None (use the run's robot name, as far as :func:`robot_from_run` lets it
+    load), a name or URDF path for :func:`hydrobs.load_robot`, a :class:`hydrobs.Manipulator`,
+    or a :class:`RobotView`."""
     if isinstance(robot, RobotView):
         return robot
     if robot is None:
-        robot = robot_name_of(result)
-        if robot is None:
+        name = robot_name_of(result)
+        if name is None:
             raise ParameterError(
                 "the run does not name its robot (no meta['robot'] and no "
                 "params['plant']['robot']); pass robot='hyq_leg' (or another name or a URDF "
                 "path), or set result.meta['robot'] when the run is made")
+        robot = robot_from_run(name, getattr(result, "source", None))
     if isinstance(robot, str) or hasattr(robot, "__fspath__"):
         from ..robot import load_robot
         robot = load_robot(robot)
@@ -164,6 +210,34 @@ def joint_trajectory(result, nq: int) -> np.ndarray:
         cols = list(range(nq))
     q = x[:, cols]
     return q
+
+
+def check_speed(speed) -> float:
+    """``speed`` as a float within :data:`SPEED_RANGE`, else a :class:`ParameterError`."""
+    lo, hi = SPEED_RANGE
+    ok = isinstance(speed, numbers.Real) and not isinstance(speed, bool)
+    v = float(speed) if ok else math.nan
+    if not lo <= v <= hi:
+        raise ParameterError(f"speed = {speed!r} is outside the valid range [{lo:g}, {hi:g}]: "
+                             "it is the playback speed factor (1 plays at real time, 2 twice "
+                             "as fast, 0.5 at half speed)")
+    return v
+
+
+def check_fps(fps) -> float:
+    """``fps`` as a float in (0, :data:`MAX_FPS`], else a :class:`ParameterError`."""
+    v = check_positive("fps", fps, "1/s")
+    if v > MAX_FPS:
+        raise ParameterError(f"fps = {v:g} 1/s is outside the valid range (0, {MAX_FPS:g}] 1/s "
+                             "(animation frames per playback second; 30 is smooth)")
+    return v
+
+
+def frame_count(t0: float, t1: float, speed: float, fps: float) -> int:
+    """Number of frames :func:`frame_times` returns for a run from ``t0`` to ``t1``, computed
+    without allocating them."""
+    n = int(math.floor((t1 - t0) / speed * fps + 1e-9)) + 1
+    return n + (t0 + (n - 1) * (speed / fps) < t1 - 1e-12)
 
 
 def frame_times(t: np.ndarray, speed: float, fps: float) -> np.ndarray:
@@ -208,14 +282,16 @@ class RunScene:
     ----------
     result : the run.
     robot : see :func:`resolve_robot`.
-    speed : playback speed (> 0): 1 is real time, 2 twice as fast.
-    fps : animation frames per second of playback (> 0).
+    speed : playback speed in [0.001, 1000] (:data:`SPEED_RANGE`): 1 is real time, 2 twice as
+        fast.
+    fps : animation frames per second of playback, in (0, 1000]; a long run is thinned to at
+        most :data:`MAX_FRAMES` frames (the frame count is computed before any is allocated).
     """
 
     def __init__(self, result, *, robot=None, speed: float = 1.0, fps: float = 30.0) -> None:
         import pinocchio as pin
-        self.speed = check_positive("speed", speed, "", "1 plays at real time, 2 twice as fast")
-        self.fps = check_positive("fps", fps, "1/s")
+        self.speed = check_speed(speed)
+        self.fps = check_fps(fps)
         t = np.asarray(result.t, dtype=float)
         if t.ndim != 1 or t.shape[0] < 1:
             raise ShapeError(f"result.t must be a non-empty 1-D array, got shape {t.shape}")
@@ -234,10 +310,10 @@ class RunScene:
         if len(self.t) == 1:
             self.t = np.array([self.t[0], self.t[0] + 1.0 / self.fps])
             self.q = np.vstack([self.q, self.q])
+        n_frames = frame_count(float(self.t[0]), float(self.t[-1]), self.speed, self.fps)
+        if n_frames > MAX_FRAMES:
+            self.fps = self.fps * MAX_FRAMES / n_frames
         tf = frame_times(self.t, self.speed, self.fps)
-        if tf.size > MAX_FRAMES:
-            self.fps = self.fps * MAX_FRAMES / tf.size
-            tf = frame_times(self.t, self.speed, self.fps)
         self.tf = tf
         self.qf = interp_rows(self.t, self.q, tf)
         self.data = self.model.createData()

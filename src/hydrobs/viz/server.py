@@ -1,11 +1,13 @@
 """A Meshcat viewer server on loopback, owned by the process that starts it.
 
 :class:`MeshcatServer` starts ``python -m hydrobs.viz._meshcat_server`` (meshcat's
-ZeroMQ-to-WebSocket bridge with the web page bound to 127.0.0.1 only), waits at most
-``timeout`` seconds for it to print its addresses, and gives a :class:`meshcat.Visualizer`
-connected to it whose requests time out instead of hanging. :meth:`MeshcatServer.close` (or
-leaving the ``with`` block) stops it; the server also stops by itself when its parent process
-exits. Every failure raises :class:`ViewerError` (a :class:`hydrobs.HydrobsError`), which says
+ZeroMQ-to-WebSocket bridge listening on a loopback address only, 127.0.0.1 by default, on
+ports the system picks unless given, and refusing with 403 any request whose ``Host`` or
+``Origin`` header is not this server: see :func:`hydrobs.viz._loopback.refusal`), waits
+at most ``timeout`` seconds for it to print its addresses, and gives a
+:class:`meshcat.Visualizer` connected to it whose requests time out instead of hanging.
+:meth:`MeshcatServer.close` (or leaving the ``with`` block) stops it; the server also stops by
+itself when its parent process exits. Every failure raises :class:`ViewerError` (a :class:`hydrobs.HydrobsError`), which says
 what went wrong and what to try; nothing the caller passed in is modified.
 """
 
@@ -19,7 +21,8 @@ import tempfile
 import time
 from urllib.parse import urlparse
 
-from ..errors import HydrobsError
+from ..errors import HydrobsError, ParameterError
+from ._loopback import LOOPBACK, loopback_host
 
 #: Seconds to wait for the server to start, and for each request to it to be answered.
 DEFAULT_TIMEOUT_S = 20.0
@@ -41,11 +44,29 @@ def _is_loopback(url: str) -> bool:
         return False
 
 
+def _check_port(name: str, port) -> int | None:
+    """None (a free port) or a port number 1..65535."""
+    if port is None:
+        return None
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ParameterError(f"{name} = {port!r} must be a port number in 1..65535, or None "
+                             "for a free port the system picks")
+    return int(port)
+
+
 class MeshcatServer:
     """Start a loopback Meshcat server as a child process.
 
     Parameters
     ----------
+    host : str
+        Loopback address to listen on (default 127.0.0.1; ``localhost`` is 127.0.0.1; ``::1``
+        works where IPv6 does). Any other address is refused: the viewer has no
+        authentication (forward the port with ``ssh -L`` to view it from elsewhere).
+    port : int | None
+        Port of the web page and WebSocket (1..65535); None (default): a free port.
+    zmq_port : int | None
+        Port of the ZeroMQ command socket; None (default): a free port.
     timeout : float
         Seconds [s] to wait for the server to start and for each later request (> 0).
     python : str
@@ -54,19 +75,28 @@ class MeshcatServer:
     Attributes
     ----------
     zmq_url, web_url : str
-        The ZeroMQ address the client talks to and the page a browser opens, both on
-        127.0.0.1.
+        The ZeroMQ address the client talks to and the page a browser opens, both on the
+        loopback ``host``.
     """
 
-    def __init__(self, *, timeout: float = DEFAULT_TIMEOUT_S, python: str | None = None) -> None:
+    def __init__(self, *, host: str = LOOPBACK, port: int | None = None,
+                 zmq_port: int | None = None, timeout: float = DEFAULT_TIMEOUT_S,
+                 python: str | None = None) -> None:
         from .._validation import check_positive
         self.timeout = check_positive("timeout", timeout, "s")
+        try:
+            self.host = loopback_host(host)
+        except ValueError as e:
+            raise ParameterError(str(e)) from None
+        self.port = _check_port("port", port)
+        self.zmq_port = _check_port("zmq_port", zmq_port)
         self.zmq_url = ""
         self.web_url = ""
         self._vis = None
         self._log = tempfile.TemporaryFile(mode="w+b")
         cmd = [python or sys.executable, "-u", "-m", "hydrobs.viz._meshcat_server",
-               "--parent-pid", str(os.getpid())]
+               "--parent-pid", str(os.getpid()), "--host", self.host,
+               "--port", str(self.port or 0), "--zmq-port", str(self.zmq_port or 0)]
         try:
             self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log,
                                           stderr=subprocess.STDOUT, start_new_session=True)
@@ -102,9 +132,10 @@ class MeshcatServer:
                 raise ViewerError(
                     f"the Meshcat viewer server exited with code {self._proc.returncode} "
                     f"before it was ready. Its last output:\n{tail}\nCheck that meshcat is "
-                    "installed (pip install meshcat) and that ports 6000+ and 7000+ on "
-                    "127.0.0.1 are usable. The simulation results are untouched; export "
-                    "them with hydrobs.viz.export_html(result, 'run.html') instead.")
+                    f"installed (pip install meshcat) and that the ports asked for on "
+                    f"{self.host} are free (leave port= out for a free one). The simulation "
+                    "results are untouched; export them with "
+                    "hydrobs.viz.export_html(result, 'run.html') instead.")
             if time.monotonic() > deadline:
                 raise ViewerError(
                     f"the Meshcat viewer server did not start within {self.timeout:g} s; "
@@ -115,7 +146,7 @@ class MeshcatServer:
         for url in (self.zmq_url, self.web_url):
             if not _is_loopback(url):
                 raise ViewerError(f"the Meshcat server reported the non-loopback address "
-                                  f"{url!r}; hydrobs only serves the viewer on 127.0.0.1")
+                                  f"{url!r}; hydrobs only serves the viewer on loopback")
 
     # ------------------------------------------------------------------ client
     @property
