@@ -15,6 +15,11 @@ from .errors import (HydrobsError, ModelError, NonFiniteError, ParameterError, S
 __version__ = "0.1.0"
 
 
+#: the layers reached lazily as attributes (``hydrobs.sim``, ...)
+_LAZY_MODULES = ("actuators", "plants", "estimation", "control", "sim", "scenarios", "report",
+                 "viz", "sweep", "runner")
+
+
 def __getattr__(name):
     # Lazy access to the heavier layers so that `import hydrobs` does not pull in Pinocchio
     # (or anything optional) until it is needed.
@@ -22,8 +27,7 @@ def __getattr__(name):
     if name in ("load_robot", "Manipulator"):
         from . import robot
         return getattr(robot, name)
-    if name in ("actuators", "plants", "estimation", "control", "sim", "scenarios", "report", "viz",
-                "sweep"):
+    if name in _LAZY_MODULES:
         return importlib.import_module(f".{name}", __name__)
     if name == "simulate":
         from .sim import simulate
@@ -34,3 +38,9 @@ def __getattr__(name):
 __all__ = ["units", "HydrobsError", "ModelError", "NonFiniteError", "ParameterError",
            "ShapeError", "SimulationDivergedError", "load_robot", "Manipulator", "simulate",
            "__version__"]
+
+
+def __dir__():
+    """The eager names and the lazy ones (``dir(hydrobs)`` lists what ``hydrobs.<name>``
+    gives)."""
+    return sorted(set(globals()) | set(__all__) | set(_LAZY_MODULES))

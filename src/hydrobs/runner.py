@@ -52,6 +52,14 @@ line (jobs done / failed / running / waiting, elapsed, estimated time left), red
 with ANSI cursor movement at most :data:`REDRAW_HZ` times a second; elsewhere (logs, CI, tests)
 one plain line when a job starts and one when it ends (name, wall time, status), nothing else.
 
+Overrides
+---------
+``reproduce(..., overrides={module: {attribute: value}})`` sets module constants in every job,
+in whichever process runs it, and restores them after the job: the way to rerun a chapter
+with one of its declared constants changed, for example its plant step ``DT_PLANT`` (the
+convergence check, :mod:`hydrobs.scenarios.convergence`). Only existing attributes can be
+overridden (checked before any job starts); the manifest records the overrides.
+
 Outputs (:func:`reproduce`)
 ---------------------------
 A job saves its run with ``ctx.save_run(result, filename)``: ``runs/<filename>``, compressed,
@@ -313,11 +321,54 @@ def _peak_rss_mb() -> float | None:
         return None
 
 
+def _check_overrides(overrides) -> tuple:
+    """``{module: {attribute: value}}`` as a tuple of (module, attribute, value), each module
+    importable and each attribute existing (ParameterError otherwise)."""
+    import importlib
+    out = []
+    for mod, attrs in dict(overrides or {}).items():
+        try:
+            m = importlib.import_module(mod)
+        except ImportError as exc:
+            raise ParameterError(f"override of {mod!r}: the module cannot be imported "
+                                 f"({exc})") from None
+        for attr, value in dict(attrs).items():
+            if not hasattr(m, attr):
+                raise ParameterError(f"override {mod}.{attr}: {mod} has no attribute "
+                                     f"{attr!r}; an override replaces an existing module "
+                                     "constant (e.g. a chapter's DT_PLANT)")
+            out.append((mod, attr, value))
+    return tuple(out)
+
+
+class _Overridden:
+    """Within the block, each (module, attribute, value) of ``overrides`` is set (restored on
+    exit, so a serial run leaves the calling process as it was)."""
+
+    def __init__(self, overrides: tuple) -> None:
+        self.overrides, self.saved = overrides, []
+
+    def __enter__(self):
+        import importlib
+        for mod, attr, value in self.overrides:
+            m = importlib.import_module(mod)
+            self.saved.append((m, attr, getattr(m, attr)))
+            setattr(m, attr, value)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for m, attr, value in reversed(self.saved):
+            setattr(m, attr, value)
+        self.saved = []
+
+
 def execute(job: Job, out_dir: str | Path, deps: Mapping[str, Any], quick: bool,
             label: str | None = None, emit: Callable[[tuple], None] | None = None,
-            runs_hz: float | None = RUNS_HZ) -> Outcome:
+            runs_hz: float | None = RUNS_HZ, overrides: tuple = ()) -> Outcome:
     """Run one job (in a worker or in the calling process) and return its :class:`Outcome`;
-    an exception of the job becomes a failed outcome carrying the traceback."""
+    an exception of the job becomes a failed outcome carrying the traceback. ``overrides``
+    ((module, attribute, value), ...) are set for the job's duration (module docstring,
+    "Overrides")."""
     emit = emit or _queue_emit
     label = label or job.name
     _reset_peak_rss()
@@ -325,7 +376,8 @@ def execute(job: Job, out_dir: str | Path, deps: Mapping[str, Any], quick: bool,
     ctx = JobContext(job.name, Path(out_dir), deps, quick, emit, label, runs_hz)
     w0, c0 = time.perf_counter(), time.process_time()
     try:
-        value = job.fn(ctx, *job.args, **job.kwargs)
+        with _Overridden(overrides):
+            value = job.fn(ctx, *job.args, **job.kwargs)
         status, err, summary = "ok", "", ""
     except Exception as exc:
         value, status = None, "failed"
@@ -352,6 +404,7 @@ class Task:
     rank: float = 0.0
     first: bool = False          # start before any other ready job (the chapters' reports)
     runs_hz: float | None = RUNS_HZ
+    overrides: tuple = ()        # ((module, attribute, value), ...) set while the job runs
 
 
 def _ranks(tasks: Mapping[str, Task]) -> None:
@@ -477,7 +530,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
             t = r[0]
             del waiting[t.key]
             out = execute(t.job, t.out_dir, deps_of(t), t.quick, label=t.key,
-                          emit=display.message, runs_hz=t.runs_hz)
+                          emit=display.message, runs_hz=t.runs_hz, overrides=t.overrides)
             finish(t, out)
         display.end()
         return {k: outcomes[k] for k in by_key if k in outcomes}
@@ -510,7 +563,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
                     break
                 del waiting[t.key]
                 fut = ex.submit(execute, t.job, str(t.out_dir), deps_of(t), t.quick, t.key,
-                                None, t.runs_hz)
+                                None, t.runs_hz, t.overrides)
                 running[fut] = t
                 display.job_submitted(t)
             if not running:            # pragma: no cover - nothing can start
@@ -836,11 +889,12 @@ def _timing(o: Outcome) -> dict:
 
 
 def _write_manifest(d: Path, chapter, quick: bool, outcomes: Mapping[str, Outcome],
-                    workers: int, wall: float) -> None:
+                    workers: int, wall: float, overrides: tuple = ()) -> None:
     from . import __version__
-    from .sim.result import atomic_write
+    from .sim.result import atomic_write, jsonable
     doc = {"chapter": chapter.id, "title": chapter.title, "quick": bool(quick),
            "hydrobs": __version__, "workers": workers, "start_method": START_METHOD,
+           "overrides": [[m, a, jsonable(v)] for m, a, v in overrides],
            "finished_after_s": round(wall, 3),
            "jobs": {k.split(":", 1)[-1]: _timing(o) for k, o in outcomes.items()},
            "files": _files(d)}
@@ -878,12 +932,16 @@ REPORT_COST_S = 15.0
 
 
 def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
-              workers: int = 1, display=None,
-              runs_hz: float | None = RUNS_HZ) -> list[tuple[str, str, float, str]]:
+              workers: int = 1, display=None, runs_hz: float | None = RUNS_HZ,
+              overrides: Mapping[str, Mapping[str, Any]] | None = None,
+              ) -> list[tuple[str, str, float, str]]:
     """Run the jobs of every chapter (``Chapter.jobs`` / ``Chapter.report``) together on
     ``workers`` processes, each chapter into ``out_root/<id>`` (module docstring, "Outputs").
-    Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall [s], info)``."""
+    ``overrides``: ``{module: {attribute: value}}`` set in every job (module docstring,
+    "Overrides"). Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall [s],
+    info)``."""
     display = display or QuietDisplay()
+    ov = _check_overrides(overrides)
     out_root = Path(out_root)
     out_root.mkdir(parents=True, exist_ok=True)
     tasks: list[Task] = []
@@ -915,13 +973,13 @@ def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
                 j = Job(j.name, j.fn, j.args, j.kwargs, j.deps, known[j.name], j.t_end)
             key = f"{ch.id}:{j.name}"
             tasks.append(Task(key, j, ch.id, tmp, quick, tuple(f"{ch.id}:{d}" for d in j.deps),
-                              j.deps, runs_hz=runs_hz))
+                              j.deps, runs_hz=runs_hz, overrides=ov))
             keys.append(key)
         rj = Job(REPORT_JOB, _report_job, (ch.report, tuple(names)), deps=tuple(names),
                  cost=known.get(REPORT_JOB, REPORT_COST_S))
         rkey = f"{ch.id}:{REPORT_JOB}"
         tasks.append(Task(rkey, rj, ch.id, tmp, quick, tuple(keys), tuple(names), first=True,
-                          runs_hz=runs_hz))
+                          runs_hz=runs_hz, overrides=ov))
         chap[ch.id] = {"chapter": ch, "tmp": tmp, "keys": keys + [rkey], "failed": None,
                        "t0": None, "t1": None, "outcomes": {}}
     summary: dict[str, tuple] = {}
@@ -934,7 +992,7 @@ def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
             c["failed"] = out               # the chapter fails: start none of its other jobs
             skip = [k for k in c["keys"] if k not in c["outcomes"]]
         if task.key == f"{task.group}:{REPORT_JOB}" and out.ok:
-            _finish_ok(c, out_root, quick, workers, t_start)
+            _finish_ok(c, out_root, quick, workers, t_start, ov)
             summary[task.group] = (task.group, "ok", time.perf_counter() - t_start,
                                    str(out_root / task.group))
         return skip
@@ -957,10 +1015,11 @@ def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
     return rows
 
 
-def _finish_ok(c: dict, out_root: Path, quick: bool, workers: int, t_start: float) -> None:
+def _finish_ok(c: dict, out_root: Path, quick: bool, workers: int, t_start: float,
+               overrides: tuple = ()) -> None:
     ch = c["chapter"]
     _write_manifest(c["tmp"], ch, quick, {k: c["outcomes"][k] for k in c["keys"]},
-                    workers, time.perf_counter() - t_start)
+                    workers, time.perf_counter() - t_start, overrides)
     _swap_in(c["tmp"], out_root / ch.id)
 
 

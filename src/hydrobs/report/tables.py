@@ -154,14 +154,18 @@ def _rows(case: Mapping[str, Any], digits: int):
 
 
 def tables_markdown(chapter: str, cases: Mapping[str, Any], *, title: str | None = None,
-                    digits: int = 4, notes: Mapping[str, str] | None = None) -> str:
+                    digits: int = 4, notes: Mapping[str, str] | None = None,
+                    preamble: str = "") -> str:
     """Markdown of every case: one row per (controller, signal, window), each statistic as
     ``ours / thesis`` ("–" where a value is absent). ``notes``: optional text per case (e.g.
-    why a number differs from the thesis), printed under its table."""
+    why a number differs from the thesis), printed under its table; ``preamble``: text for
+    the whole chapter, printed before the first table."""
     out = [f"# {title or chapter}\n",
            "Statistics of the error over each window: max |e|, mean |e|, std of |e| "
            "(population, as the thesis's tables: RMSE^2 = mean^2 + std^2), RMSE. Cells read "
            "`ours / thesis`; `–` = not given.\n"]
+    if preamble:
+        out.append(preamble.rstrip("\n") + "\n")
     for name, case in cases.items():
         headers = ["Controller", "Signal", "Window", "Max", "Mean", "Std", "RMSE", "Unit"]
         out.append(f"## {name}\n")
@@ -174,10 +178,11 @@ def tables_markdown(chapter: str, cases: Mapping[str, Any], *, title: str | None
 
 def write_tables_md(path: str | Path, chapter: str, cases: Mapping[str, Any], *,
                     title: str | None = None, digits: int = 4,
-                    notes: Mapping[str, str] | None = None) -> Path:
+                    notes: Mapping[str, str] | None = None, preamble: str = "") -> Path:
     """Write :func:`tables_markdown` to ``path`` (atomically); return the path."""
     validate_metrics({"chapter": chapter, "cases": jsonable(cases)})
-    text = tables_markdown(chapter, cases, title=title, digits=digits, notes=notes)
+    text = tables_markdown(chapter, cases, title=title, digits=digits, notes=notes,
+                           preamble=preamble)
     return atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
 
 

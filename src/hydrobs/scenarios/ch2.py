@@ -520,6 +520,7 @@ def jobs(quick: bool = False) -> list:
 
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
+    from . import convergence
     from ..report.tables import load_metrics_json, markdown_table, write_metrics_json, \
         write_tables_md
     from ..robot import load_robot
@@ -553,7 +554,8 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     write_tables_md(out_dir / "tables.md", "ch2", {k: {"controllers": v["controllers"]}
                                                     for k, v in cases_doc.items()},
                     title="Chapter 2: ESO, ESMO, SMO and the momentum observer compared"
-                    + (" (quick mode)" if quick else ""), notes=notes)
+                    + (" (quick mode)" if quick else ""), notes=notes,
+                    preamble=convergence.statement("ch2", quick=quick))
     return load_metrics_json(out_dir / "metrics.json")
 
 

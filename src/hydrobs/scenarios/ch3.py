@@ -616,6 +616,7 @@ PREFIX_NOTE = ("Every run starts at t = 0. Bit-identical prefixes are recomputed
 def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and the figures from the jobs' values (see :func:`jobs`)."""
     import hydrobs
+    from . import convergence
     from ..report.tables import write_metrics_json
     from ..sim.result import atomic_write
     out_dir = Path(out_dir)
@@ -632,6 +633,7 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
               f"{T_ARM:g} s of a {t_cal:g} s healthy run. Statistics from every "
               f"{DT_CTRL:g} s sample, figures drawn at {FIGURE_HZ:g} Hz."
               + ("" if quick else f" {PREFIX_NOTE}") + "\n")
+    md.append(convergence.statement("ch3", quick=quick))
     for cname, case in _cases(quick).items():
         cal = results[_calibration_name(case)]
         rho = cal["rho"]

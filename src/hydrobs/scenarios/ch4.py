@@ -131,6 +131,8 @@ CASE2_SUBSTEPS = 4
 CASE2_DT_CTRL = 2e-4
 #: case 1 controller period [s] [A]
 CASE1_DT_CTRL = 1e-3
+#: plant RK4 step [s] (the controller period is the case's ``dt_ctrl``)
+DT_PLANT = 1e-4
 #: thesis controllers and the named variant
 CONTROLLERS = ("Proposed", "ESOLCC", "ESOC")
 VARIANTS = {"Proposed-eta5": {"base": "Proposed", "eta": 5.0, "substeps_min": 10}}
@@ -284,7 +286,8 @@ def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
     x0 = initial_state(robot, actuators, case.reference(0.0)[0])
     try:
         return hydrobs.simulate(plant, ctrl, t_end=case.t_end if t_end is None else t_end,
-                                dt_plant=1e-4, dt_ctrl=case.dt_ctrl, x0=x0, progress=progress,
+                                dt_plant=DT_PLANT, dt_ctrl=case.dt_ctrl, x0=x0,
+                                progress=progress,
                                 name=f"ch4 {case.name} {cname}",
                                 meta=dict(case.meta, robot="hyq_leg", case=case.name,
                                           controller=cname))
@@ -560,6 +563,7 @@ def jobs(quick: bool = False) -> list:
 
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
+    from . import convergence
     from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
     out_dir = Path(out_dir)
     cases_doc: dict = {}
@@ -603,7 +607,8 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                      for k, v in cases_doc.items() if v.get("controllers")},
                     title="Chapter 4: force-sensorless admittance control of the HyQ leg"
                     + (" (quick mode)" if quick else ""),
-                    notes=notes)
+                    notes=notes,
+                    preamble=convergence.statement("ch4", quick=quick))
     return load_metrics_json(out_dir / "metrics.json")
 
 

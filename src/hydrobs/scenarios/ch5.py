@@ -91,6 +91,8 @@ CASES = {
                      45.0 * DEG, 2.0, 0.5, 105.0 * DEG, (-150.0, -100.0, -300.0)),
 }
 
+#: plant RK4 step [s] (the thesis: "a sampling time 1e-4 s and automatic solver")
+DT_PLANT = 1e-4
 CONTROLLERS = ("Proposed controller", "PD-CCC", "DCC", "ESO-DCC")
 
 
@@ -247,7 +249,7 @@ def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bo
     meta = dict(setup.meta, controller=label or controller_name)
     name = f"{setup.case.name}-{label or controller_name}"
     try:
-        return loop.simulate(setup.plant, ctrl, t_end=t_end, x0=setup.x0, dt_plant=1e-4,
+        return loop.simulate(setup.plant, ctrl, t_end=t_end, x0=setup.x0, dt_plant=DT_PLANT,
                              dt_ctrl=dt_ctrl, progress=progress, name=name, meta=meta)
     except SimulationDivergedError as err:
         return err.partial_result
@@ -408,6 +410,7 @@ def jobs(quick: bool = False) -> list:
 
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
+    from . import convergence
     from pathlib import Path
     from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
     out_dir = Path(out_dir)
@@ -441,7 +444,8 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     write_tables_md(out_dir / "tables.md", "ch5", {k: {"controllers": v["controllers"]}
                                                     for k, v in cases_doc.items()},
                     title="Chapter 5: contouring control of the mini excavator"
-                    + (" (quick mode)" if quick else ""), notes=notes)
+                    + (" (quick mode)" if quick else ""), notes=notes,
+                    preamble=convergence.statement("ch5", quick=quick))
     return load_metrics_json(out_dir / "metrics.json")
 
 
