@@ -14,18 +14,19 @@ import pytest
 from hydrobs.cli import main as cli_main
 
 # case -> controller -> (RMSE contouring [mm], RMSE tangential [mm], RMSE orientation [deg]) over
-# t >= 1 s, smallest margin k_n - |eps_n| [mm], bound left?
+# t >= 1 s, smallest margin k_n - |eps_n| [mm], bound left? Values since the RK4 step integrates
+# over [t_k, t_k+1) (the arm-speed and load steps no longer act one stage early): they moved by
+# up to 8e-4 relative and now change by < 2e-10 at half the plant step.
 REGRESSION = {
-    "case1": {"Proposed controller": (0.258590808, 1.79521294, 0.312779438, 1.90698648, False),
-              "PD-CCC": (3.04937999, 2.18782339, 0.137898841, 1.49767026, False),
-              "DCC": (1.32103687, 2.38257806, 0.13073848, -0.920539639, True),
-              "ESO-DCC": (0.766608848, 1.79533786, 0.312661511, -1.45252329, True)},
-    "case2": {"Proposed controller": (0.219492956, 1.880927, 0.272787672, 2.60589791, False),
-              "PD-CCC": (1.59160193, 4.38003621, 0.150226248, 2.94082401, False),
-              "DCC": (1.0228748, 2.56803488, 0.126383279, 0.541754318, False),
-              "ESO-DCC": (0.577142239, 1.88157823, 0.27268694, 0.286052056, False)},
+    "case1": {"Proposed controller": (0.258590911, 1.79513338, 0.312762262, 1.90643132, False),
+              "PD-CCC": (3.04939656, 2.18782123, 0.137885279, 1.49767026, False),
+              "DCC": (1.3209029, 2.38212968, 0.130711352, -0.920557734, True),
+              "ESO-DCC": (0.766610854, 1.79525826, 0.31264433, -1.45233013, True)},
+    "case2": {"Proposed controller": (0.219493129, 1.88084602, 0.272772964, 2.60543704, False),
+              "PD-CCC": (1.59161513, 4.38003101, 0.150213673, 2.94082401, False),
+              "DCC": (1.02277369, 2.56760696, 0.126367225, 0.541754007, False),
+              "ESO-DCC": (0.577143727, 1.88149714, 0.272672213, 0.285833778, False)},
 }
-
 
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory):

@@ -132,10 +132,11 @@ def test_input_held_between_ticks_and_stage_times():
     u = np.array(plant.u).reshape(-1, 4)
     k = np.arange(t.shape[0])
     assert t.shape[0] == 200
-    # stage times t_k, t_k + h/2, t_k + h/2, t_k+1 from the counter
+    # stage times t_k, t_k + h/2, t_k + h/2 from the counter, and the left limit of t_k+1
+    # (the step integrates over [t_k, t_k+1))
     assert np.array_equal(t[:, 0], k / 1e4)
     assert np.array_equal(t[:, 1], (k + 0.5) / 1e4) and np.array_equal(t[:, 2], t[:, 1])
-    assert np.array_equal(t[:, 3], (k + 1) / 1e4)
+    assert np.array_equal(t[:, 3], np.nextafter((k + 1) / 1e4, -np.inf))
     # all four stages of plant step k use the input of tick k // 10 (held, including the
     # last stage at the next tick's time)
     assert np.array_equal(u, np.repeat((k // 10)[:, None], 4, axis=1).astype(float))
@@ -371,7 +372,7 @@ def test_float_path_is_bit_identical_to_array_path():
 def test_float_path_interrupt_keeps_consistent_final_state():
     class Stop(FloatPendulum):
         def deriv_floats(self, t, x, u):
-            if t >= 0.0105:
+            if t >= 0.01045:             # the middle stages of step 104 -> 105
                 raise KeyboardInterrupt
             return super().deriv_floats(t, x, u)
     res = simulate(Stop(), Const(), t_end=1.0, x0=[1.0, 0.0, 0.0], on_interrupt="return",
@@ -424,3 +425,33 @@ def test_progress_callable_is_rate_limited_and_called_at_the_end(monkeypatch):
         simulate(Blowup(), Const(), t_end=2.0, x0=[1.0, 0.0],
                  progress=lambda t, t_end: calls.append((t, t_end)))
     assert calls and 0.99 < calls[-1][0] < 1.01 and calls[-1][1] == 2.0
+
+
+class _StepInTime(Plant):
+    """x' = 1 for t >= T (a disturbance step at a plant-step boundary), else 0."""
+
+    state_labels = ("x",)
+    input_labels = ("u",)
+
+    def __init__(self, T):
+        self.T = T
+
+    def deriv(self, t, x, u):
+        return np.array([1.0 if t >= self.T else 0.0])
+
+    def measure(self, t, x):
+        return {"q": np.array(x)}
+
+
+@pytest.mark.parametrize("method", ["RK4", "DormandPrince54"])
+def test_a_step_at_a_step_boundary_is_integrated_exactly(method):
+    """A signal switching at a step boundary acts from the step that starts there: x(t) =
+    max(0, t - T) exactly (to rounding), with no O(h) error from the step before (whose last
+    stage used to see the switched value)."""
+    from hydrobs.sim import integrators
+    T, ticks = 0.012, 1e-3                  # on a tick (and on the plant-step grid)
+    integ = integrators.RK4() if method == "RK4" else integrators.DormandPrince54(rtol=1e-9)
+    res = simulate(_StepInTime(T), TickCounter(dt=ticks), t_end=0.02, x0=[0.0],
+                   dt_plant=1e-4, integrator=integ)
+    exact = np.maximum(0.0, res.t - T)
+    assert np.max(np.abs(res.x[:, 0] - exact)) < 1e-15

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from . import units
 from .errors import (HydrobsError, ModelError, NonFiniteError, ParameterError, ShapeError,
-                     SimulationDivergedError)
+                     SimulationDivergedError, SimulationError)
 
 __version__ = "0.1.0"
 
@@ -36,7 +36,7 @@ def __getattr__(name):
 
 
 __all__ = ["units", "HydrobsError", "ModelError", "NonFiniteError", "ParameterError",
-           "ShapeError", "SimulationDivergedError", "load_robot", "Manipulator", "simulate",
+           "ShapeError", "SimulationError", "SimulationDivergedError", "load_robot", "Manipulator", "simulate",
            "__version__"]
 
 

@@ -16,11 +16,25 @@ Rules (a *moving link* is the child of a joint that is not ``fixed``):
    into its parent body;
 3. a moving link must carry an ``<inertial>``, or a link fixed to it must (Pinocchio then lumps
    the masses into one body); otherwise the joint moves a massless body and M(q) is singular;
-4. joint limits, where given, must be finite with lower <= upper.
+4. joint limits, where given, must be finite with lower <= upper;
+5. a revolute, continuous or prismatic joint needs a finite non-zero ``<axis>`` (a zero axis
+   loads, and fails later as a singular mass matrix);
+6. no ``<mimic>`` joint (``mimic="refuse"``, the default): Pinocchio builds a mimic joint (with
+   its ``mimic=False``, the way hydrobs loads) as an independent joint, silently dropping the
+   coupling, and its forward dynamics (ABA, which the plants use) does not support the coupled
+   form; refused with the joint's name. ``mimic="independent"`` accepts it as an independent
+   joint, explicitly (the name table does so for "panda", whose second finger joint mimics
+   the first: nv = 9).
+
+Errors of the URDF itself (well-formed XML that urdfdom rejects, e.g. a misspelt joint type)
+are reported by :func:`build_pinocchio_model` with urdfdom's own message, which the C++ parser
+prints on the process's stderr only.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -52,10 +66,14 @@ def load_urdf_description(path: str | Path):
     return urdf.robot
 
 
-def check_urdf(path: str | Path) -> None:
+#: what ``mimic=`` accepts (module docstring, rule 6)
+MIMIC_MODES = ("refuse", "independent")
+
+
+def check_urdf(path: str | Path, *, mimic: str = "refuse") -> None:
     """Run every check of this module on the URDF at ``path``; raise :class:`ModelError`."""
     robot = load_urdf_description(path)
-    check_robot_description(robot, source=str(path))
+    check_robot_description(robot, source=str(path), mimic=mimic)
 
 
 def _check_inertial(link_name: str, inertial, moving: bool, source: str) -> None:
@@ -101,8 +119,10 @@ def _check_inertial(link_name: str, inertial, moving: bool, source: str) -> None
                          "the axis each entry belongs to)")
 
 
-def check_robot_description(robot, *, source: str = "the URDF") -> None:
+def check_robot_description(robot, *, source: str = "the URDF", mimic: str = "refuse") -> None:
     """Check a parsed yourdfpy ``Robot``; see the module docstring for the rules."""
+    if mimic not in MIMIC_MODES:
+        raise ModelError(f"mimic = {mimic!r} is not one of {MIMIC_MODES}")
     links = {link.name: link for link in robot.links}
     children: dict[str, list] = {}
     for joint in robot.joints:
@@ -122,8 +142,26 @@ def check_robot_description(robot, *, source: str = "the URDF") -> None:
                    if j.type == "fixed")
 
     for joint in robot.joints:
+        if getattr(joint, "mimic", None) is not None and mimic == "refuse":
+            m = joint.mimic
+            raise ModelError(
+                f"joint {joint.name!r} of {source} is a <mimic> joint (follows "
+                f"{getattr(m, 'joint', '?')!r} with multiplier {getattr(m, 'multiplier', 1.0)}, "
+                f"offset {getattr(m, 'offset', 0.0)}): hydrobs's dynamics (Pinocchio ABA) do not "
+                "support mimic joints, and loading would silently make it an independent joint; "
+                "remove the <mimic> element or merge the two joints into one, or load it with "
+                "load_robot(..., mimic='independent') to make it an independent joint "
+                "explicitly (the coupling dropped)")
         if joint.type == "fixed":
             continue
+        if joint.type in ("revolute", "continuous", "prismatic"):
+            axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0),
+                              dtype=float)
+            if not (np.all(np.isfinite(axis)) and float(np.linalg.norm(axis)) > 1e-12):
+                raise ModelError(
+                    f"joint {joint.name!r} of {source} ({joint.type}) has <axis xyz="
+                    f"\"{' '.join(f'{v:g}' for v in axis)}\"/>: the axis must be a finite non-zero "
+                    "vector (e.g. xyz=\"0 1 0\"); a zero axis makes the mass matrix singular")
         link = links.get(joint.child)
         if link is not None and link.inertial is None and not fixed_group_has_mass(joint.child):
             raise ModelError(f"link {joint.child!r} of {source} is moved by joint {joint.name!r} "
@@ -140,3 +178,61 @@ def check_robot_description(robot, *, source: str = "the URDF") -> None:
             if lo is not None and hi is not None and float(lo) > float(hi):
                 raise ModelError(f"joint {joint.name!r} of {source}: lower limit {lo} > upper "
                                  f"limit {hi}; swap them (lower <= upper)")
+
+
+def build_pinocchio_model(path: str | Path):
+    """``pinocchio.buildModelFromUrdf(path)``; :class:`ModelError` with urdfdom's own message
+    when it fails (the C++ parser prints the cause, e.g. ``Joint [j1] has no known type
+    [revolut]``, on file descriptor 2 and raises only "does not contain a valid URDF model":
+    stderr is captured for the duration of the call and its text put into the error, with the
+    line of the file's element urdfdom names; a successful parse's warnings are passed on to
+    stderr)."""
+    import pinocchio as pin
+
+    path = str(path)
+    with tempfile.TemporaryFile(mode="w+b") as cap:
+        try:
+            saved = os.dup(2)
+        except OSError:          # no stderr to capture: build without the cause
+            saved = None
+        try:
+            if saved is not None:
+                os.dup2(cap.fileno(), 2)
+            try:
+                model = pin.buildModelFromUrdf(path)
+            finally:
+                if saved is not None:
+                    os.dup2(saved, 2)
+                    os.close(saved)
+            cap.seek(0)
+            said = cap.read()
+            if said:             # warnings of a successful parse: pass them on
+                os.write(2, said)
+            return model
+        except Exception as exc:  # Pinocchio raises ValueError/RuntimeError
+            cap.seek(0)
+            said = cap.read().decode("utf-8", "replace").strip()
+            lines = [ln.strip() for ln in said.splitlines() if ln.strip()]
+            cause = "; ".join(lines[-5:]) if lines else "(urdfdom printed nothing)"
+            raise ModelError(f"Pinocchio cannot build {path!r}: {exc}; urdfdom says: {cause}"
+                             f"{_element_line(path, said)}; fix that element of the URDF"
+                             ) from exc
+
+
+def _element_line(path: str, said: str) -> str:
+    """", at line N of the file (element name=...)" for the first ``[name]`` urdfdom's message
+    names, when an element of the file has that name; else ""."""
+    import re
+
+    m = re.search(r"\[([^\[\]]+)\]", said)
+    if m is None:
+        return ""
+    try:
+        text = Path(path).read_text(errors="replace")
+    except OSError:
+        return ""
+    key = f'name="{m.group(1)}"'
+    pos = text.find(key)
+    if pos < 0:
+        return ""
+    return f" (the element with {key} is at line {text.count(chr(10), 0, pos) + 1} of the file)"

@@ -31,7 +31,9 @@ and then make one Pinocchio call; hot paths may call Pinocchio directly on ``rob
 ``robot.data`` to skip the checks. Every returned array is a copy (Pinocchio reuses its buffers).
 
 URDFs are checked before Pinocchio builds the model (:mod:`hydrobs._urdf_checks`): Pinocchio
-accepts negative or NaN masses silently.
+accepts negative or NaN masses, zero joint axes and ``<mimic>`` joints (as independent joints)
+silently; a URDF that urdfdom rejects is reported with urdfdom's own message (which it prints
+only on stderr). ``load_robot(..., mimic=...)`` chooses what a mimic joint does.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from ._urdf_checks import check_urdf
+from ._urdf_checks import build_pinocchio_model, check_urdf
 from ._validation import as_vector
 from .errors import ModelError, ParameterError
 
@@ -77,6 +79,10 @@ _ERD_ROBOTS: dict[str, tuple[str, str | None]] = {
     "so101": ("so_arm_description/urdf/so101.urdf", "gripper_frame_link"),
     "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", None),
 }
+
+# Name-table robots whose <mimic> joints are loaded as independent joints (``mimic=
+# "independent"``): panda's second finger joint mimics the first; both are joints (nv = 9).
+_MIMIC_INDEPENDENT = frozenset({"panda"})
 
 _TASK_KINDS = ("planar_point", "planar_pose", "point")
 
@@ -164,7 +170,8 @@ def _resolve(name_or_path: str | os.PathLike) -> tuple[Path, str, str | None, st
 
 # --------------------------------------------------------------------------- loading
 def load_robot(name_or_path: str | os.PathLike, *, package_dirs: Sequence[str | os.PathLike]
-               | None = None, task_frame: str | None = None) -> "Manipulator":
+               | None = None, task_frame: str | None = None,
+               mimic: str | None = None) -> "Manipulator":
     """Load a robot by name (see :func:`available_robots`) or URDF path as a :class:`Manipulator`.
 
     Parameters
@@ -175,6 +182,11 @@ def load_robot(name_or_path: str | os.PathLike, *, package_dirs: Sequence[str | 
     task_frame : frame whose position is the task for generic robots (default: the robot's
         end-effector frame from the name table, or the last frame of the kinematic tree).
         The two thesis robots have fixed task frames ("foot", "bucket_tip").
+    mimic : {"refuse", "independent"} or None
+        What a URDF ``<mimic>`` joint does: "refuse" (a :class:`ModelError` naming the joint)
+        or "independent" (loaded as an independent joint, the coupling dropped: Pinocchio's
+        ABA does not support mimic joints). None: "independent" for the name-table robots
+        that have mimic joints ("panda"), "refuse" otherwise.
 
     Raises
     ------
@@ -187,8 +199,11 @@ def load_robot(name_or_path: str | os.PathLike, *, package_dirs: Sequence[str | 
             raise ModelError(f"robot {name!r} has the thesis task frame {frame!r}; task_frame "
                              "can only be chosen for generic robots")
         frame = task_frame
+    if mimic is None:
+        mimic = "independent" if name in _MIMIC_INDEPENDENT and str(name_or_path) == name \
+            else "refuse"
     return Manipulator(path, name=name, task_frame=frame, task_kind=kind,
-                       package_dirs=package_dirs)
+                       package_dirs=package_dirs, mimic=mimic)
 
 
 class Manipulator:
@@ -210,7 +225,7 @@ class Manipulator:
     def __init__(self, urdf_path: str | os.PathLike, *, name: str | None = None,
                  task_frame: str | None = None, task_kind: str = "point",
                  package_dirs: Sequence[str | os.PathLike] | None = None,
-                 _model: pin.Model | None = None) -> None:
+                 _model: pin.Model | None = None, mimic: str = "refuse") -> None:
         self.urdf_path = Path(urdf_path)
         self.name = name if name is not None else self.urdf_path.stem
         if task_kind not in _TASK_KINDS:
@@ -221,11 +236,8 @@ class Manipulator:
             dirs.append(str(share))
         self.package_dirs = dirs
         if _model is None:
-            check_urdf(self.urdf_path)
-            try:
-                _model = pin.buildModelFromUrdf(str(self.urdf_path))
-            except Exception as exc:  # Pinocchio raises ValueError/RuntimeError
-                raise ModelError(f"Pinocchio cannot build {str(self.urdf_path)!r}: {exc}") from exc
+            check_urdf(self.urdf_path, mimic=mimic)
+            _model = build_pinocchio_model(self.urdf_path)   # ModelError with urdfdom's cause
         else:
             _model = pin.Model(_model)
         self.model = _model

@@ -23,6 +23,12 @@ Symbols: q (joint angles, state ``q1..qn``), q_dot (``v1..vn``), u (input torque
 tau_d (lumped disturbance torque), d (its acceleration form M^-1 tau_d), F_c (Coulomb level),
 b (viscous coefficient), v_s (tanh velocity scale).
 
+A user-supplied function (a callable force or torque signal, a FunctionDisturbance) that
+returns NaN/inf at a finite state stops the run with a
+:class:`~hydrobs.errors.NonFiniteError` naming the function and the time (the simulator reports it
+as a :class:`~hydrobs.errors.SimulationError` from ``plant.deriv``); :meth:`check_initial_state`
+refuses start angles outside the robot's joint limits.
+
 Measurements: ``{"q"}`` only (the thesis's setting: unmeasured velocities), optionally
 ``"v"``. Truth: ``tau_d`` and ``d`` (what the observers of chapter 2 estimate).
 The plant keeps its own ``pinocchio.Data``, so a controller may share the same
@@ -31,14 +37,34 @@ The plant keeps its own ``pinocchio.Data``, so a controller may share the same
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Mapping
 
 import numpy as np
 import pinocchio as pin
 
 from .._validation import as_vector, check_nonnegative, check_positive
-from ..errors import ModelError, ParameterError, ShapeError
+from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
 from ..sim.interfaces import Plant
+
+
+def check_joint_range(plant: str, labels, q, q_min, q_max, *, offset: int = 0) -> None:
+    """Refuse start angles outside the robot's joint limits (shared by the plants'
+    ``check_initial_state``): :class:`ParameterError` naming ``x0[offset + i]``, its label,
+    the value and the range. Entries whose limits are not finite (or absent) are not
+    checked."""
+    if q_min is None or q_max is None:
+        return
+    for i, (v, lo, hi) in enumerate(zip(q, q_min, q_max)):
+        lo, hi, v = float(lo), float(hi), float(v)
+        if not (math.isfinite(lo) and math.isfinite(hi) and abs(lo) < 1e300 and abs(hi) < 1e300):
+            continue
+        if not (lo <= v <= hi):
+            j = offset + i
+            raise ParameterError(
+                f"{plant} start state x0[{j}] ({labels[j]}) = {v:.6g} rad is outside the joint "
+                f"limits [{lo:.6g}, {hi:.6g}] rad of the robot (URDF <limit>); start inside "
+                "them (e.g. at the reference's initial posture)")
 
 
 class DisturbanceTerm:
@@ -81,9 +107,20 @@ class JointFriction(DisturbanceTerm):
                 "v_s": self.v_s}
 
 
+def _nonfinite_signal(what: str, fn, t: float, value) -> NonFiniteError:
+    return NonFiniteError(
+        f"the user-supplied disturbance {what} = {np.asarray(value).tolist()} is not finite "
+        f"(at t = {t:.6g} s); the plant's state is not the cause: fix {fn!r}")
+
+
 def _signal(name: str, value) -> Callable[[float], np.ndarray]:
     if callable(value):
-        return value
+        def checked(t, _f=value):
+            a = np.asarray(_f(t), dtype=float)
+            if not np.all(np.isfinite(a)):
+                raise _nonfinite_signal(f"{name}({t:.6g})", _f, t, a)
+            return a
+        return checked
     const = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(const)):
         raise ParameterError(f"{name} = {const.tolist()} must be finite")
@@ -146,7 +183,10 @@ class FunctionDisturbance(DisturbanceTerm):
         self.label = label or repr(f)
 
     def torque(self, t, q, v, robot):
-        return np.asarray(self.f(t, q, v), dtype=float)
+        a = np.asarray(self.f(t, q, v), dtype=float)
+        if not np.all(np.isfinite(a)) and np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+            raise _nonfinite_signal(f"{self.label}(t, q, v)", self.f, t, a)
+        return a
 
     def params(self):
         return {"type": "FunctionDisturbance", "label": self.label}
@@ -228,11 +268,19 @@ class TorqueDrivenArm(Plant):
 
     # ------------------------------------------------------------------ the true system
     def tau_d(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Lumped disturbance torque tau_d(t, q, v) (n,) [N m]."""
+        """Lumped disturbance torque tau_d(t, q, v) (n,) [N m]; :class:`NonFiniteError` naming
+        the term and the time when a term returns NaN/inf (the user-supplied signal, not the
+        state, is then the cause: checked where a user's function is called, see
+        :func:`_nonfinite_signal`)."""
         tau = np.zeros(self.n)
         for term in self.terms:
             tau = tau + term.torque(t, q, v, self.robot)
         return tau
+
+    def check_initial_state(self, x0: np.ndarray) -> None:
+        """Start angles inside the robot's joint limits (:func:`check_joint_range`)."""
+        check_joint_range("TorqueDrivenArm", self.state_labels, x0[:self.n],
+                          getattr(self.robot, "q_min", None), getattr(self.robot, "q_max", None))
 
     def deriv(self, t, x, u):
         n = self.n
@@ -285,5 +333,5 @@ class TorqueDrivenArm(Plant):
                 "measure_velocity": self.measure_velocity}
 
 
-__all__ = ["TorqueDrivenArm", "DisturbanceTerm", "JointFriction", "TaskForce",
+__all__ = ["TorqueDrivenArm", "check_joint_range", "DisturbanceTerm", "JointFriction", "TaskForce",
            "JointTorqueSignal", "FunctionDisturbance"]

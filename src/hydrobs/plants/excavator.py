@@ -31,6 +31,10 @@ environment applies on the tip ``F_ext = -F_d``, ``r`` (the tip pose) and ``c`` 
 lengths); ``truth_flat`` is the same numbers as one row (``truth_layout``), computed by one
 kernel plus ``computeMinverse``, ``computeFrameJacobian`` and ``updateFramePlacement``.
 
+Start state: :meth:`~ForceDrivenExcavator.check_initial_state` (called by the simulator before
+anything runs) refuses joint angles outside the robot's limits; a load whose ``F_d`` is not
+finite is refused by the constructor.
+
 Assumed value [A] (MODEL_DATA.md sec. 2, the thesis gives none): D = diag(1000, 1000, 1000)
 N s/m (the upper end of the 1e2-1e3 N s/m common in public excavator models).
 
@@ -198,6 +202,8 @@ class ForceDrivenExcavator(Plant):
                                      and callable(load)):
             raise ParameterError(f"load must be a TipLoad (F_d, onset) or None, got "
                                  f"{type(load).__name__}")
+        if load is not None:     # the hot path reads load.F_d as constants: refuse NaN here
+            as_vector("load.F_d", load.F_d, 3)
         self.load = load
         self._model = self.robot.model
         self._data = self.robot.data
@@ -319,6 +325,12 @@ class ForceDrivenExcavator(Plant):
             out[key] = np.array(row[k:k + n])
             k += n
         return out
+
+    def check_initial_state(self, x0) -> None:
+        """Start angles inside the robot's joint limits (ParameterError naming the entry)."""
+        from .arm import check_joint_range
+        check_joint_range("ForceDrivenExcavator", self.state_labels, list(x0)[:3],
+                          self.robot.q_min, self.robot.q_max)
 
     def saturate(self, u):
         u = np.asarray(u, dtype=float)

@@ -96,6 +96,14 @@ defined inside this range]. ``check_state`` flags a pressure outside
 [-margin P_s, (1 + margin) P_s] (margin 0.5), a joint that folds its cylinder mount (opening
 angle outside (0, pi)) or a piston more than a quarter stroke beyond its stops as divergence.
 
+Start states and user signals: :meth:`~HydraulicLeg.check_initial_state` (called by the
+simulator before anything runs) refuses joint angles outside the robot's limits, a piston
+outside [0, stroke] and a chamber pressure outside [p_lo, p_hi] (it would be clamped without a
+word at the first step). A user-supplied time signal (foot force, matched disturbance, leakage
+function) that returns NaN/inf raises :class:`~hydrobs.errors.NonFiniteError` naming the
+function and the time (the simulator reports it as a SimulationError of
+``plant.deriv_floats``) instead of a non-finite state blamed on a joint.
+
 Symbols
 -------
 =========  ================  ==========================================
@@ -127,7 +135,7 @@ from .._validation import as_vector, check_range
 from ..actuators.hydraulics import HydraulicActuators
 from ..actuators.laws import (control_terms, cylinder_rates, end_stop_force, friction_law,
                               load_force, saturate, spring_wall, triangle_mount)
-from ..actuators.leakage import check_leakage_coefficient
+from ..actuators.leakage import LeakageFault, check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
@@ -150,6 +158,24 @@ def _floats(a) -> list:
 
 def _two_floats(a) -> tuple[float, float]:
     return float(a[0]), float(a[1])
+
+
+def _checked_signal(name: str, fn, convert):
+    """A user's time signal ``fn(t)`` converted by ``convert`` to plain floats, refusing a
+    non-finite value with :class:`NonFiniteError` naming the function and the time (so the run
+    does not end in a non-finite state blamed on a joint)."""
+    def signal(t):
+        v = convert(fn(t))
+        if type(v) is float:
+            flat = (v,)
+        else:
+            flat = v if type(v[0]) is float else [x for row in v for x in row]
+        if not math.isfinite(sum(flat)) and not all(map(math.isfinite, flat)):
+            raise NonFiniteError(
+                f"the user-supplied {name}({t:.6g}) = {v} is not finite (at t = {t:.6g} s); "
+                f"the plant state is not the cause: fix the function {fn!r}")
+        return v
+    return signal
 
 
 def _four_floats(w):
@@ -569,7 +595,7 @@ class HydraulicLeg(Plant):
                 if isinstance(foot_force, FootLoad):
                     self._Fd_fn = foot_force
                 else:   # user callables may return arrays: hand the kernel two floats
-                    self._Fd_fn = lambda t, _f=foot_force: _two_floats(_f(t))
+                    self._Fd_fn = _checked_signal("foot_force", foot_force, _two_floats)
             else:
                 f = as_vector("foot_force", foot_force, 2)
                 self._Fd_const = (float(f[0]), float(f[1]))
@@ -585,7 +611,8 @@ class HydraulicLeg(Plant):
             if not np.all(np.isfinite(w)):
                 raise NonFiniteError("matched_disturbance(0) is not finite")
             self._w_fn = (matched_disturbance if type(matched_disturbance) is MatchedDisturbance
-                          else (lambda t, _f=matched_disturbance: _four_floats(_f(t))))
+                          else _checked_signal("matched_disturbance", matched_disturbance,
+                                               _four_floats))
         self._lk = self._leakage(leakage)
         if contact is not None and isinstance(contact, (int, float, np.ndarray)):
             raise ParameterError(f"contact must be a contact environment such as SpringWall, got "
@@ -768,7 +795,9 @@ class HydraulicLeg(Plant):
                 desc.append(None)
             elif callable(item):
                 check_leakage_coefficient(f"{name}(0)", item(0.0))
-                out += [item, 0.0]
+                # a LeakageFault is finite by construction; a user's function is checked
+                out += [item if type(item) is LeakageFault else
+                        _checked_signal(name, item, float), 0.0]
                 desc.append(item.to_dict() if hasattr(item, "to_dict") else repr(item))
             else:
                 out += [None, check_leakage_coefficient(name, item)]
@@ -839,6 +868,37 @@ class HydraulicLeg(Plant):
                 n += 1
             out.append(saturate(ui, um))
         return np.array(out), n
+
+    def check_initial_state(self, x0: np.ndarray) -> None:
+        """Refuse a start state outside the physical range, before anything runs
+        (:class:`ParameterError` naming ``x0[i]``, its label, value, range and fix): joint angles
+        outside the robot's limits, a cylinder mount folded or a piston outside [0, stroke],
+        a chamber pressure outside the clamp range ``pressure_limits`` (default [P_r, P_s]:
+        tank to supply; e.g. a negative pressure)."""
+        from .arm import check_joint_range
+        x0 = [float(v) for v in x0]
+        labels = self.state_labels
+        check_joint_range("HydraulicLeg", labels, x0[:2], getattr(self.robot, "q_min", None),
+                          getattr(self.robot, "q_max", None))
+        for i in range(self._n):
+            m, L = self._params.mount[i], self._params.cyl[i].stroke
+            th = m.theta0 + m.sign * x0[i]
+            x_p = triangle_mount(m, x0[i])[0] - m.c_min if 0.0 < th < math.pi else math.nan
+            if not (0.0 <= x_p <= L):
+                raise ParameterError(
+                    f"HydraulicLeg start state x0[{i}] ({labels[i]}) = {x0[i]:.6g} rad puts "
+                    f"piston {i + 1} at x_p = {x_p:.6g} m, outside its stroke [0, {L:g}] m "
+                    f"(mount opening angle {th:.4g} rad); start at an angle inside the stroke")
+        lo, hi = self._plim
+        for i in range(4, 8):
+            p = x0[i]
+            if not (lo <= p <= hi):
+                raise ParameterError(
+                    f"HydraulicLeg start state x0[{i}] ({labels[i]}) = {p:.6g} Pa "
+                    f"({p / 1e5:.6g} bar) is outside the chamber pressure range [{lo:.6g}, "
+                    f"{hi:.6g}] Pa ([{lo / 1e5:.4g}, {hi / 1e5:.4g}] bar: tank P_r to supply "
+                    f"P_s, or pressure_limits); start from a physical state, e.g. "
+                    f"plant.static_state(q) (the pressures that hold the leg at rest at q)")
 
     def check_state(self, t: float, x: np.ndarray) -> tuple[int, str] | None:
         """First pressure outside [-margin P_s, (1 + margin) P_s], folded mount or piston more

@@ -4,17 +4,19 @@
 :class:`Controller` (zero-order hold, see :mod:`hydrobs.sim.loop`) with a chosen integrator
 (:class:`RK4`, the default, or the error-controlled :class:`DormandPrince54`, see
 :mod:`hydrobs.sim.integrators`) and returns a :class:`SimResult` (:mod:`hydrobs.sim.result`);
-:mod:`hydrobs.sim.metrics` computes the thesis-table statistics.
+:mod:`hydrobs.sim.metrics` computes the thesis-table statistics and :func:`run_health` (clamps,
+saturations and status of a run, flagged beyond documented limits).
 """
 
 from . import metrics
 from .integrators import RK4, DormandPrince54, Integrator
 from .interfaces import Controller, Plant
 from .loop import SimulationInterrupted, simulate
-from .metrics import error_metrics, first_crossing, metrics_table, overshoot, peak, time_to_band
+from .metrics import (error_metrics, first_crossing, metrics_table, overshoot, peak, run_health,
+                      time_to_band)
 from .result import SimResult
 
 __all__ = ["Controller", "Plant", "SimResult", "SimulationInterrupted", "simulate", "metrics",
            "Integrator", "RK4", "DormandPrince54",
            "error_metrics", "time_to_band", "peak", "overshoot", "first_crossing",
-           "metrics_table"]
+           "metrics_table", "run_health"]

@@ -18,7 +18,14 @@ RK4 (``h = dt_plant``), one step from ``t_k`` (``h2 = h / 2``, ``h3 = h / 3``, `
     x_{k+1} = x + h6 (k1 + k4) + h3 (k2 + k3)
 
 with the stage times from the counter (``(k + 1/2) / f_plant``, ``(k + 1) / f_plant``) and each
-entry computed in exactly this operation order.
+entry computed in exactly this operation order. The last stage is evaluated at the left limit
+of ``t_{k+1}`` (the largest float below it, ``math.nextafter``): a step integrates over
+``[t_k, t_{k+1})``, so a signal that switches at a step boundary (a disturbance step, a force
+step, a fault onset on the time grid, written ``t >= T``) acts from the step that starts
+there and not already in the last stage of the step before (which made the error of such a
+run first order in the step, not fourth). This is how Simulink's fixed-step solvers treat a
+Step block (its output is held through a major step). A smooth signal sees its time moved by
+one ulp. Dormand-Prince evaluates the stages that fall on the tick end the same way.
 
 Dormand-Prince 5(4) (Dormand & Prince 1980; Hairer, Norsett & Wanner, *Solving ODEs I*,
 sec. II.4-5, code DOPRI5), one trial step of size ``h`` from ``(t, x)``::
@@ -229,6 +236,23 @@ class _Diverged(Exception):
         self.x_last, self.t_last = x_last, t_last
 
 
+class _Failed(Exception):
+    """An exception raised by a plant's or controller's own code (or a recorded signal that
+    changed its keys or shape) inside the loop, turned into a
+    :class:`~hydrobs.errors.SimulationError` (with the partial result) by the simulator.
+    ``component``: what raised (``"plant.deriv_floats"``, ``"plant.post_step"``,
+    ``"controller logs['e']"``, ...); ``t``: the time it was called at [s]; ``cause``: the
+    original exception; ``x_last`` / ``t_last``: the last good state and its time (None: the
+    state at the current tick); ``t_step``: the end of the integration step it failed in, if
+    known."""
+
+    def __init__(self, component: str, t: float, cause: BaseException, x_last=None,
+                 t_last: float | None = None, t_step: float | None = None) -> None:
+        super().__init__(component)
+        self.component, self.t, self.cause = component, t, cause
+        self.x_last, self.t_last, self.t_step = x_last, t_last, t_step
+
+
 class _StepsInterrupted(KeyboardInterrupt):
     """Ctrl-C inside a stepper, with the last accepted state and its time."""
 
@@ -242,9 +266,10 @@ class Stepper:
 
     ``advance(x, u, k0, k1)`` carries the state ``x`` (a tuple of floats) from ``t_{k0}`` to
     ``t_{k1}`` (clock times) with the held input ``u`` (in the form ``rhs`` takes) and returns
-    the new state. A bad state raises ``_Diverged`` (with the last good state), Ctrl-C raises
-    ``_StepsInterrupted``. ``stats()`` -> the counters of the run so far (``steps``,
-    ``rejected_steps``, ``deriv_calls`` and method-specific ones)."""
+    the new state. A bad state raises ``_Diverged`` (with the last good state), an exception
+    in the plant's code ``_Failed`` (with the last good state; ``rhs.component`` names the
+    right-hand side), Ctrl-C raises ``_StepsInterrupted``. ``stats()`` -> the counters of the
+    run so far (``steps``, ``rejected_steps``, ``deriv_calls`` and method-specific ones)."""
 
     def advance(self, x: tuple, u, k0: int, k1: int) -> tuple:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -350,6 +375,7 @@ class _RK4Stepper(Stepper):
         XP = self.XP
         rate, h = self.rate, self.h
         h2, h3, h6 = 0.5 * h, h / 3.0, h / 6.0
+        nextafter, inf = math.nextafter, math.inf
         if x is not self._x:
             store(buf, 0, x)
         self._x = None
@@ -364,7 +390,7 @@ class _RK4Stepper(Stepper):
                 a = f(tk, x, u)
                 b = f(tm, stage(buf, 1, a, h2), u)
                 c = f(tm, stage(buf, 2, b, h2), u)
-                d = f(tn, stage(buf, 3, c, h), u)
+                d = f(nextafter(tn, -inf), stage(buf, 3, c, h), u)
                 xn, finite = update(buf, d, h3, h6)
                 if not finite:
                     bad = self.checker.nonfinite(xn)
@@ -383,6 +409,14 @@ class _RK4Stepper(Stepper):
                     XP[k] = x
         except KeyboardInterrupt:
             raise _StepsInterrupted(x, k_done / rate) from None
+        except _Diverged:
+            raise
+        except _Failed as exc:                      # post_step / check_state raised
+            exc.x_last, exc.t_last = x, k_done / rate
+            raise
+        except Exception as exc:                    # the right-hand side raised
+            raise _Failed(self.rhs.component, k_done / rate, exc, x, k_done / rate,
+                          k / rate) from exc
         finally:
             self.k_done = k_done
         self._x = x
@@ -544,6 +578,7 @@ class _DP54Stepper(Stepper):
     def advance(self, x, u, k0, k_end):
         rate = self.rate
         t, t1 = k0 / rate, k_end / rate
+        t1m = math.nextafter(t1, -math.inf)      # the stages at the tick end: its left limit
         f = self.rhs.f
         checker = self.checker
         hooks = checker.hooks
@@ -591,29 +626,29 @@ class _DP54Stepper(Stepper):
                 # the stages; a non-finite stage state rejects the step without evaluating f
                 y, ok = S2(buf, 1, k1, h, A2, R2, 8)
                 if ok:
-                    k2 = f(min(t + c2 * h, t1), y, u)
+                    k2 = f(min(t + c2 * h, t1m), y, u)
                     calls += 1
                     y, ok = S3(buf, 2, k2, h, A3, R3, 8)
                 if ok:
-                    k3 = f(min(t + c3 * h, t1), y, u)
+                    k3 = f(min(t + c3 * h, t1m), y, u)
                     calls += 1
                     y, ok = S4(buf, 3, k3, h, A4, R4, 8)
                 if ok:
-                    k4 = f(min(t + c4 * h, t1), y, u)
+                    k4 = f(min(t + c4 * h, t1m), y, u)
                     calls += 1
                     y, ok = S5(buf, 4, k4, h, A5, R5, 8)
                 if ok:
-                    k5 = f(min(t + c5 * h, t1), y, u)
+                    k5 = f(min(t + c5 * h, t1m), y, u)
                     calls += 1
                     y, ok = S6(buf, 5, k5, h, A6, R6, 8)
                 if ok:
-                    k6 = f(tn, y, u)
+                    k6 = f(min(tn, t1m), y, u)
                     calls += 1
                     y, ok = sol(buf, 6, k6, h, _B, _ROWS_B, 9)
                 err = math.inf
                 if ok:
                     xn = y
-                    k7 = f(tn, xn, u)
+                    k7 = f(min(tn, t1m), xn, u)
                     calls += 1
                     err, num, den = errn(buf, 7, k7, h, _E, _ROWS_E, 9, 8, atol, rtol)
                 if not err <= 1.0:                        # rejected (NaN/inf included)
@@ -656,6 +691,13 @@ class _DP54Stepper(Stepper):
                 h = min(h_new, h_max)
         except KeyboardInterrupt:
             raise _StepsInterrupted(x, t) from None
+        except _Diverged:
+            raise
+        except _Failed as exc:                      # post_step / check_state raised
+            exc.x_last, exc.t_last = x, t
+            raise
+        except Exception as exc:                    # the right-hand side raised
+            raise _Failed(self.rhs.component, t, exc, x, t) from exc
         finally:
             self.steps += steps
             self.rejected += rejected

@@ -78,6 +78,13 @@ class Plant:
         [0, P_s]). Return ``(index, reason)`` for the first bad entry, or None."""
         return None
 
+    def check_initial_state(self, x0: np.ndarray) -> None:
+        """Refuse a start state the plant cannot start from (for example a chamber pressure
+        outside [P_r, P_s] or a joint outside its limits): raise
+        :class:`~hydrobs.errors.ParameterError` naming the state's label, its value, the valid
+        range and the fix. The simulator calls it (when a plant overrides it) after checking
+        ``x0``'s shape and finiteness, before anything runs. Default: accept."""
+
     def post_step(self, x: np.ndarray) -> int:
         """Project the state after an accepted integration step (for example clamp pressures
         to their physical range) in place; return the number of entries changed (counted as

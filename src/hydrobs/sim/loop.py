@@ -17,7 +17,8 @@ Semantics (written down exactly, as Drake's ``ZeroOrderHold`` does)
   0 ... 99.999 s); the state at ``t_end`` is ``result.x_final`` (``result.t_final == t_end``).
 * Plant integration (:mod:`hydrobs.sim.integrators`): by default classical fixed-step RK4 with
   ``h = dt_plant`` (4 ``deriv`` calls per step, stage times ``t_k``, ``t_k + h/2``,
-  ``t_k + h/2``, ``t_{k+1}``); ``integrator=DormandPrince54(rtol, atol)`` chooses its steps
+  ``t_k + h/2`` and the left limit of ``t_{k+1}``: a step integrates over ``[t_k, t_{k+1})``);
+  ``integrator=DormandPrince54(rtol, atol)`` chooses its steps
   by error control within each hold interval, restarted at each tick, never stepping across
   one (then ``dt_plant`` is only the clock's resolution). Either way no stage time leaves the
   hold interval and the input is the held one.
@@ -29,6 +30,22 @@ Semantics (written down exactly, as Drake's ``ZeroOrderHold`` does)
   :class:`SimResult` (every sample recorded before the failure; ``x_final`` / ``t_final`` = last
   good state and its time). A non-finite controller output is the same error with subsystem
   "controller" (the failing tick is not recorded).
+* Any other exception raised inside the run by the plant's or the controller's own code
+  (``plant.measure``, ``controller.reset`` / ``controller.step`` (also an output of the wrong
+  shape), ``plant.saturate``, ``plant.deriv`` / ``deriv_floats``, ``plant.post_step``,
+  ``plant.check_state``, ``plant.truth`` / ``truth_flat``, the progress callable) or by the
+  recording of a sample (a dict whose keys, shape or type differ from the first sample's, e.g.
+  a log that changes shape) stops the run with a :class:`~hydrobs.errors.SimulationError`
+  (status "failed"): its message names the component (e.g. ``"controller logs['e']"``), the
+  time and the tick; ``err.time``, ``err.tick``, ``err.component`` hold them, ``__cause__`` is
+  the original exception (with its traceback), and ``partial_result`` every sample of the
+  ticks completed before (``x_final`` / ``t_final`` = the last good state and its time: the
+  state at the failing tick, or the last accepted plant step when the plant's integration
+  failed). The error keeps the original's category (a ``ValueError`` or a hydrobs
+  ``ShapeError`` etc. comes out as a SimulationError subclass deriving from it, see
+  :func:`hydrobs.errors.simulation_error_for`). The checks of the arguments (rates, ``x0``,
+  the plant's :meth:`~hydrobs.sim.Plant.check_initial_state`) run before any of this and raise
+  their own errors (ParameterError, ShapeError) with nothing run.
 * Ctrl-C (KeyboardInterrupt) during the loop: by default (``on_interrupt="raise"``) a
   :class:`SimulationInterrupted` (a KeyboardInterrupt subclass, so a command-line run still
   stops) is raised carrying ``partial_result`` (status "interrupted"); with
@@ -80,11 +97,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .._validation import as_vector, check_positive
-from ..errors import ParameterError, ShapeError, SimulationDivergedError
-from .integrators import (Clock, Integrator, _Diverged, _StepsInterrupted,
+from ..errors import (ParameterError, ShapeError, SimulationDivergedError, SimulationError,
+                      simulation_error_for)
+from .integrators import (Clock, Integrator, _Diverged, _Failed, _StepsInterrupted,
                           resolve_integrator)
 from .interfaces import Controller, Plant
-from .plant_calls import PlantRHS, StateChecker
+from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
 from .result import SimResult, jsonable, library_versions
 
@@ -182,7 +200,10 @@ class _Inputs:
                 raise _Diverged(t, "controller", int(bad[0]),
                                 f"output became non-finite (u_cmd = {uc_row})")
         if self.saturate is not None:
-            u, n_clip = self.saturate(u_cmd)
+            try:
+                u, n_clip = self.saturate(u_cmd)
+            except Exception as exc:
+                raise _Failed("plant.saturate", t, exc) from exc
             if n_clip:
                 self.ticks += 1
                 self.entries += int(n_clip)
@@ -243,6 +264,17 @@ class _Progress:
                   f"{self.t_end / wall:.2f}x real time)", file=sys.stderr, flush=True)
 
 
+def _finish_after_failure(prog: _Progress, t: float, component: str) -> None:
+    """The progress report's last call after a failure (skipped when the progress callable was
+    what failed; a second failure of it is dropped: the first error is the one raised)."""
+    if component == "progress":
+        return
+    try:
+        prog.finish(t, completed=False)
+    except Exception:               # noqa: BLE001 - the run's own error is being raised
+        pass
+
+
 class _Results:
     """Builds the :class:`SimResult` of a run (any status) and its divergence error."""
 
@@ -290,7 +322,7 @@ class _Results:
             t_plant=np.arange(n_plant + 1) / clock.rate if n_plant is not None else None,
             x_plant=a["x_plant"])
 
-    def diverged(self, d: _Diverged, n: int, n_calls: int, x, t: float
+    def diverged(self, d: _Diverged, n: int, n_calls: int, x, t: float, tick: int
                  ) -> SimulationDivergedError:
         label = self.labels["x" if d.subsystem == "plant" else "u"][d.index]
         var = "x" if d.subsystem == "plant" else "u_cmd"
@@ -301,7 +333,25 @@ class _Results:
         x_last, t_last = (x, t) if d.x_last is None else (d.x_last, d.t_last)
         part = self.result("diverged", msg, n, n_calls, t_last, x_last)
         return SimulationDivergedError(msg, time=d.t, subsystem=d.subsystem, index=d.index,
-                                       partial_result=part)
+                                       partial_result=part, tick=tick)
+
+    def failed(self, component: str, cause: BaseException, t_call: float, tick: int, n: int,
+               n_calls: int, x_last, t_last: float, t_step: float | None = None
+               ) -> SimulationError:
+        """The :class:`SimulationError` (category kept) for ``cause`` raised by ``component``
+        at ``t_call`` during tick ``tick``, carrying the partial result (``n`` samples, last
+        good state ``x_last`` at ``t_last``)."""
+        where = (f"in the plant step from t = {t_call:.6g} s to {t_step:.6g} s"
+                 if t_step is not None else f"at t = {t_call:.6g} s")
+        what = str(cause).strip() or "(no message)"
+        msg = (f"{component} raised {type(cause).__name__} {where} (controller tick {tick}, "
+               f"t_{tick} = {tick * self.clock.ratio / self.clock.rate:.6g} s): {what}. The run "
+               f"stopped; err.partial_result holds the {n} samples recorded before the failure "
+               f"and the last good state (t = {t_last:.6g} s); err.__cause__ is the original "
+               "exception with its traceback.")
+        part = self.result("failed", msg, n, n_calls, t_last, x_last)
+        return simulation_error_for(cause)(msg, time=t_call, component=component, tick=tick,
+                                           partial_result=part)
 
 
 # ------------------------------------------------------------------------ the scheduler
@@ -369,10 +419,16 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     SimulationDivergedError
         Non-finite/diverging plant state or non-finite controller output, with the partial
         result.
+    SimulationError
+        Any other exception raised during the run by the plant, the controller, the progress
+        callable or the recording of a sample (its ``__cause__``), with the partial result
+        (see the module docstring).
     """
     x_labels, u_labels = _labels(plant, controller, on_interrupt)
     x = tuple(as_vector("x0", x0, len(x_labels)).tolist())
     clock = _clock(dt_plant, dt_ctrl, t_end, controller)
+    if overrides(plant, "check_initial_state"):
+        plant.check_initial_state(np.array(x))     # raises before anything runs
     integ = resolve_integrator(integrator).for_clock(clock, record_plant_rate=record_plant_rate)
     rhs = PlantRHS(plant, x_labels, use_floats)
     checker = StateChecker(plant, rhs.floats)
@@ -394,32 +450,56 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     measure, step, advance, X = plant.measure, controller.step, stepper.advance, rec.X
     rate, ratio, n_steps = clock.rate, clock.ratio, clock.n_steps
     next_report = prog.next
-    n_rec = n_calls = 0
+    n_rec = n_calls = i = 0
     t = 0.0
+    # each call of a part is wrapped so that a failure names it (try costs nothing in the
+    # no-error path); the recorder and the steppers name their own parts
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            y = measure(0.0, np.array(x))
-            controller.reset(0.0, y)
+            try:
+                y = measure(0.0, np.array(x))
+            except Exception as exc:
+                raise _Failed("plant.measure", 0.0, exc) from exc
+            try:
+                controller.reset(0.0, y)
+            except Exception as exc:
+                raise _Failed("controller.reset", 0.0, exc) from exc
             for i in range(clock.n_ticks):
                 k0 = i * ratio
                 t = k0 / rate
                 X[i] = x                   # the state at the tick, recorded and measured
                 xa = X[i]
                 if i:
-                    y = measure(t, xa)
-                u_cmd, logs = step(t, y)
-                n_calls += 1
-                u_cmd, uc_row, u, uh, u_row = inputs(t, u_cmd)
+                    try:
+                        y = measure(t, xa)
+                    except Exception as exc:
+                        raise _Failed("plant.measure", t, exc) from exc
+                try:
+                    u_cmd, logs = step(t, y)
+                    n_calls += 1
+                    u_cmd, uc_row, u, uh, u_row = inputs(t, u_cmd)
+                except (_Diverged, _Failed):
+                    raise
+                except Exception as exc:   # raised in step, or its output has a bad shape
+                    raise _Failed("controller.step", t, exc) from exc
                 rec.record(i, t, x, xa, u, u_row, uc_row, y, logs)
                 n_rec = i + 1
                 if i >= next_report:
-                    next_report = prog.update(i, t)
+                    try:
+                        next_report = prog.update(i, t)
+                    except Exception as exc:
+                        raise _Failed("progress", t, exc) from exc
                 k1 = k0 + ratio
                 x = advance(x, uh, k0, k1 if k1 < n_steps else n_steps)
     except _Diverged as d:
-        err = out.diverged(d, n_rec, n_calls, x, t)
-        prog.finish(err.partial_result.t_final, completed=False)
+        err = out.diverged(d, n_rec, n_calls, x, t, i)
+        _finish_after_failure(prog, err.partial_result.t_final, d.subsystem)
         raise err from None
+    except _Failed as f:
+        x_last, t_last = (x, t) if f.x_last is None else (f.x_last, f.t_last)
+        err = out.failed(f.component, f.cause, f.t, i, n_rec, n_calls, x_last, t_last, f.t_step)
+        _finish_after_failure(prog, t_last, f.component)
+        raise err from f.cause
     except KeyboardInterrupt as exc:
         if isinstance(exc, _StepsInterrupted):       # inside the integrator's steps
             x, t = exc.x_last, exc.t_last
@@ -430,6 +510,14 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
             print(f"{prog.label}: {msg}", file=sys.stderr, flush=True)
             return res
         raise SimulationInterrupted(msg, res) from None
+    except Exception as exc:        # not named by a part: the simulator's own code
+        err = out.failed("simulator", exc, t, i, n_rec, n_calls, x, t)
+        _finish_after_failure(prog, t, "simulator")
+        raise err from exc
     t_final = n_steps / rate
-    prog.finish(t_final, completed=True)
+    try:
+        prog.finish(t_final, completed=True)
+    except Exception as exc:        # the progress callable's last call raised
+        raise out.failed("progress", exc, t_final, clock.n_ticks, n_rec, n_calls, x,
+                         t_final) from exc
     return out.result("completed", "", n_rec, n_calls, t_final, x)

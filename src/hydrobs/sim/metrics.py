@@ -22,6 +22,19 @@ The same definition is used for the chapter-4 tables, which print no RMSE to che
 
 The samples are weighted equally (the simulator records on a uniform grid), as a
 ``max/mean/std`` over the logged samples in MATLAB would.
+
+Run health (:func:`run_health`): the run's counters (``SimResult.counters``) as numbers a
+chapter stores per run beside its error metrics, so that clamps and saturations are not
+quiet. ``clamped_per_step`` = clamped entries / plant steps (``post_step`` projections, e.g.
+chamber pressures clipped to [P_r, P_s]; an upper bound of the share of plant steps with a
+clamp, as one step may clip several entries); ``saturated_share`` = saturated ticks /
+controller ticks (ticks whose command the plant's ``saturate`` clipped). The run is
+``flagged`` when it did not complete, when ``clamped_per_step`` exceeds
+:data:`CLAMP_SHARE_LIMIT` (0.01: beyond 1 % of the steps the result depends on the projection,
+not on the flow law, which is only defined inside the clamp range) or when
+``saturated_share`` exceeds :data:`SATURATION_SHARE_LIMIT` (0.5: an input held at its limit
+for half the run is not under the control law's authority; short saturations in transients
+are part of the thesis's design, eq. 3.46).
 """
 
 from __future__ import annotations
@@ -221,3 +234,67 @@ def metrics_table(t, e, windows: dict[str, tuple[float | None, float | None] | N
         for n, s in zip(names, stats):
             out[n][wname] = s
     return out
+
+
+#: default limit of :func:`run_health`: clamped entries per plant step
+CLAMP_SHARE_LIMIT = 0.01
+#: default limit of :func:`run_health`: share of controller ticks with a saturated input
+SATURATION_SHARE_LIMIT = 0.5
+
+
+def _share_limit(name: str, value) -> float:
+    v = check_finite_scalar(name, value)
+    if not 0.0 <= v <= 1.0:
+        raise ParameterError(f"{name} = {v!r} must be a share in [0, 1], e.g. {name}=0.01")
+    return v
+
+
+def run_health(res, *, clamp_share_limit: float = CLAMP_SHARE_LIMIT,
+               saturation_share_limit: float = SATURATION_SHARE_LIMIT) -> dict:
+    """Clamps, saturations and status of one run as a JSON-able dict (module docstring).
+
+    Parameters
+    ----------
+    res : SimResult
+        A result of :func:`hydrobs.sim.simulate` (complete or partial).
+    clamp_share_limit : float
+        Largest accepted ``clamped_per_step`` (default :data:`CLAMP_SHARE_LIMIT` = 0.01).
+    saturation_share_limit : float
+        Largest accepted ``saturated_share`` (default :data:`SATURATION_SHARE_LIMIT` = 0.5).
+
+    Returns
+    -------
+    dict
+        ``status``, ``ticks`` (controller calls), ``plant_steps``, ``saturated_ticks``,
+        ``saturated_entries``, ``saturated_share``, ``clamped_entries``,
+        ``clamped_per_step``, the two limits, ``flagged`` (bool) and ``reason`` ("" when not
+        flagged, else every exceeded limit, "; "-separated).
+    """
+    clamp_lim = _share_limit("clamp_share_limit", clamp_share_limit)
+    sat_lim = _share_limit("saturation_share_limit", saturation_share_limit)
+    c = dict(getattr(res, "counters", None) or {})
+    if "controller_calls" not in c or "plant_steps" not in c:
+        raise ParameterError("run_health needs a SimResult with counters (controller_calls, "
+                             f"plant_steps, ...); got counters {sorted(c)}")
+    ticks, steps = int(c["controller_calls"]), int(c["plant_steps"])
+    sat_t, sat_e = int(c.get("saturated_ticks", 0)), int(c.get("saturated_entries", 0))
+    clamped = int(c.get("clamped_entries", 0))
+    sat_share = sat_t / ticks if ticks else 0.0
+    clamp_share = clamped / steps if steps else 0.0
+    status = str(getattr(res, "status", "completed"))
+    reasons = []
+    if status != "completed":
+        reasons.append(f"status {status!r}: {str(getattr(res, 'message', '')).splitlines()[0]}"
+                       if getattr(res, "message", "") else f"status {status!r}")
+    if clamp_share > clamp_lim:
+        reasons.append(f"{clamped} clamped entries in {steps} plant steps ({clamp_share:.3g} per "
+                       f"step > limit {clamp_lim:g})")
+    if sat_share > sat_lim:
+        reasons.append(f"input saturated at {sat_t} of {ticks} ticks ({sat_share:.3g} > limit "
+                       f"{sat_lim:g})")
+    return {"status": status, "ticks": ticks, "plant_steps": steps,
+            "saturated_ticks": sat_t, "saturated_entries": sat_e,
+            "saturated_share": sat_share, "clamped_entries": clamped,
+            "clamped_per_step": clamp_share, "clamp_share_limit": clamp_lim,
+            "saturation_share_limit": sat_lim, "flagged": bool(reasons),
+            "reason": "; ".join(reasons)}

@@ -9,6 +9,11 @@ from it for ``plant.deriv(t, x, u)``, with ``u`` the held input as a read-only a
 get what their contract says (:class:`hydrobs.sim.Plant`): ``post_step`` a mutable state (a
 list of floats on the float path, an array on the array path) that it may change in place,
 ``check_state`` the same object after ``post_step``.
+
+Failures: an exception raised by ``post_step`` or ``check_state`` leaves the hooks as the
+integrators' ``_Failed`` naming the hook; the integrators wrap one raised by the right-hand
+side likewise, naming :attr:`PlantRHS.component` (the simulator turns either into a
+:class:`~hydrobs.errors.SimulationError` with the partial result).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import ShapeError
+from .integrators import _Failed
 from .interfaces import Plant
 
 __all__ = ["PlantRHS", "StateChecker", "overrides"]
@@ -49,6 +55,8 @@ class PlantRHS:
         self.floats = fast is not None
         self._raw = fast if fast is not None else plant.deriv
         self._name = "deriv_floats" if self.floats else "deriv"
+        #: what a failure of the right-hand side is attributed to
+        self.component = f"plant.{self._name}"
         self.f: Callable = self._checked
 
     def _shape_error(self, n) -> ShapeError:
@@ -117,12 +125,18 @@ class StateChecker:
         def hooks(t, x):
             xm = to_mutable(x)
             if post is not None:
-                n = post(xm)
+                try:
+                    n = post(xm)
+                except Exception as exc:
+                    raise _Failed("plant.post_step", t, exc) from exc
                 if n:
                     checker.clamped += int(n)
                     x = to_tuple(xm)
             if check is not None:
-                r = check(t, xm)
+                try:
+                    r = check(t, xm)
+                except Exception as exc:
+                    raise _Failed("plant.check_state", t, exc) from exc
                 if r is not None:
                     checker.bad = (int(r[0]), f"state diverged ({r[1]})")
                     return None

@@ -9,6 +9,13 @@ or, when the plant has the flat form, ``plant.truth_flat(t, x, u)`` (one row of 
 ``(n, width)`` array, split into the named arrays of ``plant.truth_layout`` at the end). The
 times are not recorded: they are the clock's, ``t_i = i r / f_plant``. With ``n_plant`` the
 state after every plant step is kept too (``XP``, written by the fixed-step integrator).
+
+Failures: a sample that is not a dict of numbers, whose keys differ from the first sample's,
+or whose entry changed shape, and an exception raised by ``truth`` / ``truth_flat``, leave
+:meth:`Recorder.record` as the integrators' ``_Failed`` naming the group and key (e.g.
+``"controller logs['e']"``) with a :class:`~hydrobs.errors.ShapeError` (or the exception
+raised) as its cause; nothing of that tick is counted as recorded (the simulator keeps the
+rows before it).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..errors import ShapeError
+from .integrators import _Failed
 
 __all__ = ["Recorder", "flat_layout"]
 
@@ -56,6 +64,51 @@ def _alloc(group: str, sample: Mapping[str, Any], n: int) -> dict[str, np.ndarra
 def _keys_error(group: str, sample, store, t: float) -> ShapeError:
     return ShapeError(f"{group} at t = {t:g} s has keys {sorted(sample)}, but the first sample "
                       f"had {sorted(store)}; return the same keys at every call")
+
+
+#: the part of the run each recorded group comes from
+_SOURCE = {"plant.measure()": "plant.measure", "controller logs": "controller logs",
+           "plant.truth()": "plant.truth"}
+
+
+def _group_failure(group: str, sample, store: dict, t: float, exc: BaseException) -> _Failed:
+    """Why writing ``sample`` (one tick of ``group``) into ``store`` failed with ``exc``: a
+    ``_Failed`` naming the group and the key, its cause a :class:`ShapeError` saying what
+    changed (chained to ``exc``)."""
+    src = _SOURCE.get(group, group)
+    if not isinstance(sample, Mapping):
+        err = ShapeError(f"{group} at t = {t:g} s is a {type(sample).__name__}, not a dict of "
+                         f"named arrays like the first sample ({sorted(store)}); return the same "
+                         "keys at every call")
+        key = None
+    elif set(map(str, sample)) != set(store):
+        err = _keys_error(group, sample, store, t)
+        key = sorted(set(store).symmetric_difference(map(str, sample)))[0]
+    else:
+        err, key = None, None
+        for k, a in store.items():
+            try:
+                v = np.asarray(sample[k])
+            except Exception:                      # noqa: BLE001 - reported below
+                v = None
+            if v is None or v.dtype.kind not in "biuf":
+                kind = "not a number array" if v is None else f"of dtype {v.dtype}"
+                err = ShapeError(f"{group}[{k!r}] at t = {t:g} s is {kind}; record only numbers "
+                                 "or bools")
+                key = k
+                break
+            if v.shape != a.shape[1:]:
+                err = ShapeError(f"{group}[{k!r}] at t = {t:g} s has shape {v.shape}, but the "
+                                 f"first sample had shape {a.shape[1:]}; return the same shape "
+                                 "at every call")
+                key = k
+                break
+        if err is None:
+            err = ShapeError(f"{group} at t = {t:g} s could not be recorded: "
+                             f"{type(exc).__name__}: {exc}")
+    if not (isinstance(exc, KeyError) and exc.args == (None,)):     # not record()'s marker
+        err.__cause__ = exc
+    return _Failed(src if key is None else f"{src}[{key!r}]", t, err)
 
 
 class Recorder:
@@ -131,12 +184,22 @@ class Recorder:
         del rows[:]
 
     def _record_first(self, i, t, x, xa, u, u_row, uc_row, y, logs) -> None:
-        self.y = _alloc("plant.measure()", y, self.n_ticks)
-        self.logs = _alloc("controller logs", logs, self.n_ticks)
+        for group, attr, sample in (("plant.measure()", "y", y), ("controller logs", "logs",
+                                                                    logs)):
+            try:
+                setattr(self, attr, _alloc(group, sample, self.n_ticks))
+            except Exception as exc:
+                raise _Failed(_SOURCE[group], t, exc) from exc
         tr = None
         if self.TR is None:
-            tr = self._truth(t, xa, u) if self._truth is not None else {}
-            self.truth = _alloc("plant.truth()", tr, self.n_ticks)
+            try:
+                tr = self._truth(t, xa, u) if self._truth is not None else {}
+            except Exception as exc:
+                raise _Failed("plant.truth", t, exc) from exc
+            try:
+                self.truth = _alloc("plant.truth()", tr, self.n_ticks)
+            except Exception as exc:
+                raise _Failed("plant.truth", t, exc) from exc
         self.record = self._make_record()
         self.record(i, t, x, xa, u, u_row, uc_row, y, logs, tr)
 
@@ -152,33 +215,46 @@ class Recorder:
         width = self.width
 
         def record(i, t, x, xa, u, u_row, uc_row, y, logs, tr=None):
+            # a shape or key that changed is diagnosed on failure only (_group_failure)
             try:
                 if len(y) != ny:
-                    raise _keys_error("plant.measure()", y, ys, t)
+                    raise KeyError(None)
                 for k, a in y_items:
                     a[i] = y[k]
+            except Exception as exc:
+                raise _group_failure("plant.measure()", y, ys, t, exc) from exc
+            try:
                 if len(logs) != nl:
-                    raise _keys_error("controller logs", logs, lgs, t)
+                    raise KeyError(None)
                 for k, a in l_items:
                     a[i] = logs[k]
-                if TR is not None:
+            except Exception as exc:
+                raise _group_failure("controller logs", logs, lgs, t, exc) from exc
+            if TR is not None:
+                try:
                     tr = truth_flat(t, x, u_row)
-                    if len(tr) != width:
-                        raise ShapeError(f"plant.truth_flat returned {len(tr)} values at t = "
-                                         f"{t:g} s; plant.truth_layout has {width}")
-                    if type(tr) is not tuple:
-                        tr = tuple(tr)
-                elif truth is not None:
-                    if tr is None:
+                    n_tr = len(tr)
+                except Exception as exc:
+                    raise _Failed("plant.truth_flat", t, exc) from exc
+                if n_tr != width:
+                    raise _Failed("plant.truth_flat", t, ShapeError(
+                        f"plant.truth_flat returned {n_tr} values at t = {t:g} s; "
+                        f"plant.truth_layout has {width}"))
+                if type(tr) is not tuple:
+                    tr = tuple(tr)
+            elif truth is not None:
+                if tr is None:
+                    try:
                         tr = truth(t, xa, u)
+                    except Exception as exc:
+                        raise _Failed("plant.truth", t, exc) from exc
+                try:
                     if len(tr) != nt:
-                        raise _keys_error("plant.truth()", tr, trd, t)
+                        raise KeyError(None)
                     for k, a in t_items:
                         a[i] = tr[k]
-            except KeyError as e:
-                raise ShapeError(f"a recorded dict at t = {t:g} s lacks the key {e.args[0]!r} "
-                                 "of its first sample; return the same keys at every call") \
-                    from None
+                except Exception as exc:
+                    raise _group_failure("plant.truth()", tr, trd, t, exc) from exc
             add((i, u_row, uc_row, tr))
             if len(rows) >= block:
                 flush()

@@ -19,7 +19,8 @@ truth      {name: (N, ..)}  true internal signals (``plant.truth``), never seen 
 ========== ================ ==========================================================
 
 Beside them: ``name``, ``labels`` ({"x": [...], "u": [...]}), ``status`` ("completed",
-"diverged", "interrupted"), ``message``, ``counters`` (plant steps, controller calls,
+"diverged", "interrupted", "failed": an exception inside a part, see
+:class:`~hydrobs.errors.SimulationError`), ``message``, ``counters`` (plant steps, controller calls,
 saturated and clamped entries, the integrator's name, settings and step statistics),
 ``params`` ({"plant": ..., "controller": ..., "rates": {..., "integrator": {...}}}),
 ``versions`` (hydrobs, numpy, python, pinocchio when loaded), ``meta`` (free-form JSON:
@@ -104,7 +105,7 @@ DEFAULT_MAX_RATIO = 100.0
 #: Inflated size [bytes] up to which any compression ratio is accepted (a long constant signal
 #: deflates ~1000 times and is harmless at this size).
 RATIO_FREE_BYTES = 256 * 2**20
-STATUSES = ("completed", "diverged", "interrupted")
+STATUSES = ("completed", "diverged", "interrupted", "failed")
 _GROUPS = ("y", "logs", "truth")
 _META_KEY = "__meta__"
 

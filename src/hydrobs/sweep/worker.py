@@ -71,7 +71,7 @@ def execute(task: dict) -> dict:
     """Run one task (module docstring). ``task`` keys: ``id``, ``builder`` (reference),
     ``params`` (full), ``seed``, ``metrics`` (references), ``context`` (or None), ``keep``
     ("none", "failed": runs not ok, "all") and ``decimate`` (keep every n-th sample)."""
-    from ..errors import NonFiniteError, SimulationDivergedError
+    from ..errors import NonFiniteError, SimulationDivergedError, SimulationError
     from .builders import resolve_builder
     from .metrics import compute_metrics
 
@@ -95,6 +95,13 @@ def execute(task: dict) -> dict:
         except SimulationDivergedError as err:
             res = err.partial_result
             rec["status"] = "diverged"
+            rec["message"] = str(err).splitlines()[0]
+            rec["error_type"] = type(err).__name__
+            rec["t_sim_s"] = float(err.time)
+        except SimulationError as err:        # a part's own code raised inside the loop
+            res = err.partial_result
+            # a NaN in a controller's or a user signal's state is the loop diverging
+            rec["status"] = "diverged" if isinstance(err, NonFiniteError) else "failed"
             rec["message"] = str(err).splitlines()[0]
             rec["error_type"] = type(err).__name__
             rec["t_sim_s"] = float(err.time)
