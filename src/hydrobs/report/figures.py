@@ -30,8 +30,13 @@ STYLE = {
 
 
 def _pyplot():
+    """pyplot, on the Agg backend only when nothing chose a backend yet (scripts, worker
+    processes); a Jupyter or IPython session keeps its own (inline figures)."""
+    import os
+    import sys
     import matplotlib
-    matplotlib.use("Agg")
+    if "MPLBACKEND" not in os.environ and "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
 
