@@ -15,35 +15,9 @@ from hydrobs import cli
 from hydrobs.report import figures, tables
 from hydrobs.scenarios import registry
 from hydrobs.scenarios.registry import Chapter
-from hydrobs.sim import Controller, Plant, SimResult, metrics, simulate
+from hydrobs.sim import SimResult, metrics, simulate
+from toy_loop import PD, Osc
 
-
-class Osc(Plant):
-    state_labels = ("q1", "v1")
-    input_labels = ("tau1",)
-
-    def deriv(self, t, x, u):
-        return np.array([x[1], -4.0 * x[0] + u[0]])
-
-    def measure(self, t, x):
-        return {"q": x[:1].copy()}
-
-
-class PD(Controller):
-    def __init__(self, kp, dt=1e-3):
-        self.kp, self.dt = kp, dt
-
-    def reset(self, t0, y0):
-        self.q_prev = float(y0["q"][0])
-
-    def step(self, t, y):
-        q = float(y["q"][0])
-        v_hat = (q - self.q_prev) / self.dt
-        self.q_prev = q
-        return np.array([self.kp * (1.0 - q) - 2.0 * v_hat]), {"v_hat": np.array(v_hat)}
-
-    def params(self):
-        return {"kp": self.kp}
 
 
 def _run_test_chapter(out_dir, *, quick, progress):

@@ -20,37 +20,17 @@ from hydrobs.report import tables
 from hydrobs.runner import Job, Task
 from hydrobs.scenarios import registry
 from hydrobs.scenarios.registry import Chapter
-from hydrobs.sim import Controller, Plant, SimResult, metrics, simulate
+from hydrobs.sim import SimResult, metrics, simulate
+from toy_loop import PD, Osc
 
 
 # ------------------------------------------------------------------ a small job chapter
-class Osc(Plant):
-    state_labels = ("q1", "v1")
-    input_labels = ("tau1",)
 
-    def deriv(self, t, x, u):
-        return np.array([x[1], -4.0 * x[0] + u[0]])
-
-    def measure(self, t, x):
-        return {"q": x[:1].copy()}
-
-
-class PD(Controller):
-    def __init__(self, kp, dt=1e-3):
-        self.kp, self.dt = kp, dt
-
-    def reset(self, t0, y0):
-        self.q_prev = float(y0["q"][0])
-
-    def step(self, t, y):
-        q = float(y["q"][0])
-        v_hat = (q - self.q_prev) / self.dt
-        self.q_prev = q
-        return np.array([self.kp * (1.0 - q) - 2.0 * v_hat]), {"v_hat": np.array(v_hat)}
 
 
 def _pd_job(ctx, kp, t_end):
-    res = simulate(Osc(), PD(kp), t_end=t_end, x0=[0.0, 0.0], progress=ctx.progress,
+    import toy_loop
+    res = simulate(Osc(), PD(kp * toy_loop.KP_SCALE), t_end=t_end, x0=[0.0, 0.0], progress=ctx.progress,
                    name=ctx.name)
     ctx.save_run(res, f"{ctx.name}.npz")
     return {"stats": metrics.error_metrics(res.t, 1.0 - res.x[:, 0], unit="rad"),
@@ -316,3 +296,25 @@ def test_real_chapter_parallel_equals_serial(tmp_path):
     b = (tmp_path / "p" / "ch3" / "metrics.json").read_bytes()
     assert a == b
     assert b"wall" not in a                    # wall-clock numbers live in manifest.json
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_overrides_reach_every_job_and_are_restored(tmp_path, workers):
+    """An override of a module constant acts in every job (in workers too), is recorded in the
+    manifest and leaves the calling process as it was; an unknown attribute is refused before
+    any job starts."""
+    import toy_loop
+    runner.reproduce([GOOD], tmp_path / "a", quick=True, workers=workers)
+    runner.reproduce([GOOD], tmp_path / "b", quick=True, workers=workers,
+                     overrides={"toy_loop": {"KP_SCALE": 4.0}})
+    assert toy_loop.KP_SCALE == 1.0
+    a, b = (tables.load_metrics_json(tmp_path / k / "chjobs" / "metrics.json")["cases"]["step"]
+            ["controllers"] for k in ("a", "b"))
+    assert b["low"] != a["low"]
+    assert b["low"] == a["high"]           # kp 20 x 4 = the high job's 80
+    man = json.loads((tmp_path / "b" / "chjobs" / "manifest.json").read_text())
+    assert man["overrides"] == [["toy_loop", "KP_SCALE", 4.0]]
+    with pytest.raises(ParameterError, match="no attribute 'KP_SCALES'"):
+        runner.reproduce([GOOD], tmp_path / "c", quick=True, workers=workers,
+                         overrides={"toy_loop": {"KP_SCALES": 4.0}})
+    assert not (tmp_path / "c" / "chjobs").exists()

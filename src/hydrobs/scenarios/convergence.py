@@ -137,11 +137,17 @@ def statement(chapter_id: str, *, quick: bool = False) -> str:
                 f"hydrobs.scenarios.convergence {chapter_id} --write`).\n")
     worst = rec["worst_cell"]
     verdict = ("below" if rec["max_rel_change"] < TOLERANCE else "NOT below")
+    over = rec.get("over_tolerance") or {}
+    detail = ""
+    if over:
+        who = sorted({k.split("/")[1] for k in over})
+        detail = (f"; {len(over)} cells move by 1 % or more, all of them of "
+                  f"{', '.join(who)}: those cells are one realization, not converged numbers")
     scope = " (recorded for the full-horizon runs; this is a quick run)" if quick else ""
     return (f"Convergence in the plant step{scope}: with the plant step halved "
             f"({rec['dt_plant_s']:g} s -> {rec['dt_plant_refined_s']:g} s) the largest change "
             f"of any of the {rec['cells']} table metrics is {100 * rec['max_rel_change']:.3g} % "
-            f"(`{worst}`), {verdict} the {100 * TOLERANCE:g} % bound; hydrobs "
+            f"(`{worst}`), {verdict} the {100 * TOLERANCE:g} % bound{detail}; hydrobs "
             f"{rec.get('hydrobs', '?')}, checked by `tests/test_convergence.py` (slow).\n")
 
 
