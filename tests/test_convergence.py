@@ -47,6 +47,12 @@ def test_plant_step_divided_restores_the_step_and_checks_the_factor():
             pass
 
 
+def test_a_base_folder_without_metrics_is_refused_before_any_run(tmp_path):
+    with pytest.raises(ParameterError, match="holds no metrics.json"):
+        convergence.check("ch2", tmp_path / "out", base=tmp_path / "nothing")
+    assert not (tmp_path / "out").exists()
+
+
 def test_refined_step_reaches_the_simulation():
     """The refined constant is what a chapter's run uses: twice the plant steps per tick."""
     res, *_ = ch2.run_case("hyq_leg", t_end=0.01)

@@ -105,6 +105,10 @@ def check(chapter_id: str, out_dir: str | Path, *, quick: bool = False,
     out_dir = Path(out_dir)
     with plant_step_divided(module, factor) as dt_fine:     # checks the module and factor
         dt = dt_fine * factor
+    base_dir = Path(base) if base is not None else out_dir / "base" / chapter_id
+    if base is not None and not (base_dir / "metrics.json").is_file():
+        raise ParameterError(f"base = {str(base_dir)!r} holds no metrics.json; give the folder "
+                             f"of a `hydrobs reproduce {chapter_id}` run or leave base unset")
     runs = [("refined", {module.__name__: {"DT_PLANT": dt_fine}})]
     if base is None:
         runs.insert(0, ("base", None))
@@ -115,10 +119,6 @@ def check(chapter_id: str, out_dir: str | Path, *, quick: bool = False,
         if bad:
             raise RuntimeError(f"convergence check of {chapter_id}: the {name} run failed: "
                                f"{bad[0][3]}")
-    base_dir = Path(base) if base is not None else out_dir / "base" / chapter_id
-    if not (base_dir / "metrics.json").is_file():
-        raise ParameterError(f"base = {str(base_dir)!r} holds no metrics.json; give the folder "
-                             f"of a `hydrobs reproduce {chapter_id}` run or leave base unset")
     a = load_metrics_json(base_dir / "metrics.json")
     b = load_metrics_json(out_dir / "refined" / chapter_id / "metrics.json")
     return {"chapter": chapter_id, "quick": bool(quick), "dt_plant_s": dt,
