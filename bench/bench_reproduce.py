@@ -15,6 +15,7 @@ import argparse
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,7 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("chapter", nargs="?", default="all")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--out", type=Path, default=Path("/tmp/hydrobs-bench-reproduce"))
+    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "hydrobs-bench-reproduce")
     args = ap.parse_args(argv)
     report = {"chapter": args.chapter, "quick": args.quick, "runs": {}}
     for n in args.jobs:
