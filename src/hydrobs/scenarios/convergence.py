@@ -104,7 +104,8 @@ def check(chapter_id: str, out_dir: str | Path, *, quick: bool = False,
     module = importlib.import_module(chapter.run.__module__)
     out_dir = Path(out_dir)
     with plant_step_divided(module, factor) as dt_fine:     # checks the module and factor
-        dt = dt_fine * factor
+        pass
+    dt = module.DT_PLANT                                    # as the base run uses it
     base_dir = Path(base) if base is not None else out_dir / "base" / chapter_id
     if base is not None and not (base_dir / "metrics.json").is_file():
         raise ParameterError(f"base = {str(base_dir)!r} holds no metrics.json; give the folder "
