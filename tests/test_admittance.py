@@ -227,8 +227,8 @@ def test_tick_equals_the_readable_laws(config, kw):
     alpha2 = (x3 - F) + il.alpha2_model
     z3 = x3 - alpha2
     tau = act.jacobian(q) * F
-    obs = ForceChannelObserver(robot, act, p.observer, p.omega_e1, p.dt, p.eta, p.eps,
-                               p.observer_substeps, p.observer_hold)
+    obs = ForceChannelObserver(robot, act, p.observer, omega=p.omega_e1, dt=p.dt, eta=p.eta,
+                               eps=p.eps, substeps=p.observer_substeps, hold=p.observer_hold)
     obs.reset(s["q_prev"])
     obs.state = ForceChannelState(s["x1_hat"], s["x2_hat"], s["x4_hat"])
     if p.alpha2_dot == "observer":

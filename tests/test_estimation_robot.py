@@ -202,7 +202,7 @@ def test_matched_observer_step_response_and_class():
     st = MatchedState(np.zeros(1), np.zeros(1))
     b = lambda t: np.array([50.0 * np.cos(t)])      # noqa: E731  known rate
     y_of_t = lambda t: np.array([50.0 * np.sin(t) + x5 * t])  # noqa: E731
-    obs = MatchedDisturbanceObserver(w, dt, 1, known_rate=b)
+    obs = MatchedDisturbanceObserver(omega=w, dt=dt, n=1, known_rate=b)
     obs.reset(y_of_t(0.0))
     err = []
     for k in range(n):
@@ -260,12 +260,12 @@ def test_bad_gains_and_models(leg):
     with pytest.raises(ParameterError):
         MomentumObserver(leg, K_O=2500.0, dt=1e-3)
     with pytest.raises(ParameterError):
-        MatchedDisturbanceObserver(0.0, 1e-3, 2)
+        MatchedDisturbanceObserver(omega=0.0, dt=1e-3, n=2)
     with pytest.raises(ParameterError):
-        MatchedDisturbanceObserver(100.0, 1e-3, 0)
+        MatchedDisturbanceObserver(omega=100.0, dt=1e-3, n=0)
     with pytest.raises(ParameterError):
-        MatchedDisturbanceObserver(2500.0, 1e-3, 2)
-    m = MatchedDisturbanceObserver(100.0, 1e-3, 2)
+        MatchedDisturbanceObserver(omega=2500.0, dt=1e-3, n=2)
+    m = MatchedDisturbanceObserver(omega=100.0, dt=1e-3, n=2)
     m.reset([0.0, 0.0])
     with pytest.raises(ParameterError):
         m.update([0.0, 0.0])                             # neither b_known nor known_rate

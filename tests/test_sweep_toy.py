@@ -105,3 +105,21 @@ def test_toy_converges_and_the_negative_gain_diverges():
     with pytest.raises(SimulationDivergedError) as ei:
         simulate(plant, ctrl, x0=x0, **opts)
     assert 0.0 < ei.value.time < 1.0
+
+
+@builder({"t_end": Param(0.2, "float", "s", "horizon", 1e-3, 100.0)}, name="nan_start")
+def build_nan_start(params, seed=0):
+    """The toy with a NaN start position: ``simulate`` refuses it before the run."""
+    plant = Oscillator(1.0, 100.0, 1.0)
+    ctrl = PD(400.0, 40.0, 1.0, 1e-3, 0.0, seed)
+    return plant, ctrl, np.array([math.nan, 0.0]), {"t_end": params["t_end"]}
+
+
+def test_a_start_state_refused_before_the_run_is_a_failed_record_at_t0():
+    from hydrobs.sweep.worker import execute
+    rec = execute({"id": "nan", "builder": "test_sweep_toy:build_nan_start",
+                   "params": {"t_end": 0.2}, "seed": 0, "metrics": ["basic"], "context": None,
+                   "keep": "none", "decimate": 1})
+    assert rec["status"] == "failed" and rec["error_type"] == "NonFiniteError"
+    assert rec["message"].startswith("refused before the run:") and "nan" in rec["message"]
+    assert rec["t_sim_s"] == 0.0 and rec["metrics"] == {}

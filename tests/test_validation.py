@@ -32,3 +32,28 @@ def test_non_finite_refused(bad):
 def test_range_names_the_bounds():
     with pytest.raises(ParameterError, match=r"\[0, 1\]"):
         check_range("x", 2.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("bad", ["50", b"50", True, np.bool_(False), np.array([True, False]),
+                                 ["1.0", 2.0], None, [[1.0], [1.0, 2.0]], {"a": 1}])
+def test_numeric_array_refuses_what_is_not_numbers(bad):
+    from hydrobs._validation import numeric_array
+    with pytest.raises(ParameterError, match="K_O"):
+        numeric_array("K_O", bad)
+
+
+def test_numeric_array_keeps_numbers():
+    from hydrobs._validation import numeric_array
+    assert numeric_array("x", 3).tolist() == 3.0
+    assert numeric_array("x", [1, 2.5]).tolist() == [1.0, 2.5]
+    a = np.arange(3.0)
+    assert numeric_array("x", a) is a                       # no copy of a float array
+    assert numeric_array("x", np.arange(3)).dtype == float
+
+
+@pytest.mark.parametrize("bad", ["yes", 1, 0.0, None])
+def test_check_flag_refuses_non_bools(bad):
+    from hydrobs._validation import check_flag
+    with pytest.raises(ParameterError, match="flag_name"):
+        check_flag("flag_name", bad)
+    assert check_flag("f", np.bool_(True)) is True

@@ -1,8 +1,9 @@
 """The viewer treats a run file as data and serves only its own loopback pages:
 
 * the robot a run file names loads only as a registered robot or a URDF inside the run
-  file's folder; anything else is refused before any file is opened, unless the user names
-  the robot (``robot=`` / ``--robot``);
+  file's folder whose meshes lie in that folder or in the installed robot data; anything else
+  is refused before any file is opened, unless the user names the robot (``robot=`` /
+  ``--robot``);
 * strings from the run (its name, fault labels) placed in the exported page's script stay
   strings, whatever they hold;
 * the live server listens on loopback, on free ports unless told otherwise, and answers 403
@@ -131,6 +132,48 @@ def test_a_urdf_inside_the_run_files_folder_loads(tmp_path, how):
     run = SimResult.load(make_run(robot=name).save(run_dir / "r.npz"))
     view = resolve_robot(run)
     assert view.name == "leg" and view.model.nq == 2
+
+
+FIRST_MESH = "package://example-robot-data/robots/hyq_description/meshes/leg/hipassembly.dae"
+
+
+def _leg_with_mesh(run_dir: Path, uri: str) -> str:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    text = LEG_URDF.read_text()
+    assert FIRST_MESH in text
+    (run_dir / "leg.urdf").write_text(text.replace(FIRST_MESH, uri, 1))
+    return "leg.urdf"
+
+
+@pytest.mark.parametrize("uri", ["/etc/passwd", "file:///etc/passwd", "../elsewhere/hip.dae",
+                                 "package://example-robot-data/../../../../../../etc/passwd",
+                                 "package://nowhere/hip.dae", "~/hip.dae", ""])
+def test_a_run_folder_urdf_whose_mesh_lies_outside_is_refused_before_any_load(
+        tmp_path, uri, no_robot_loading):
+    from hydrobs.viz.scene import resolve_robot
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "hip.dae").write_text("<COLLADA/>")
+    name = _leg_with_mesh(tmp_path / "run", uri)
+    run = SimResult.load(make_run(robot=name).save(tmp_path / "run" / "r.npz"))
+    with pytest.raises(ParameterError) as exc:
+        resolve_robot(run)
+    assert repr(uri) in str(exc.value) and "--robot" in str(exc.value)
+
+
+def test_a_mesh_beside_the_run_or_in_the_robot_data_loads(tmp_path):
+    from hydrobs.robot import example_robot_data_share
+    from hydrobs.viz.scene import resolve_robot
+    share = example_robot_data_share()
+    if share is None:
+        pytest.skip("example-robot-data is not installed")
+    src = share / FIRST_MESH[len("package://"):]
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    shutil.copy(src, run_dir / "hip.dae")
+    for uri in ("hip.dae", f"file://{run_dir / 'hip.dae'}", FIRST_MESH):
+        name = _leg_with_mesh(run_dir, uri)
+        run = SimResult.load(make_run(robot=name).save(run_dir / "r.npz"))
+        assert resolve_robot(run).model.nq == 2
 
 
 def test_an_explicit_robot_is_the_users_choice(tmp_path, capsys):

@@ -10,13 +10,46 @@ import numpy as np
 from .errors import NonFiniteError, ParameterError, ShapeError
 
 
+def numeric_array(name: str, x, unit: str = "") -> np.ndarray:
+    """``x`` (a number or a nested sequence of numbers) as a float array.
+
+    Strings, bytes and bools (Python's or a bool array) are refused with a
+    :class:`ParameterError` naming the value, never converted: ``"50"`` hides a parsing step
+    the caller should make, and ``True`` would silently be 1. So is anything numpy cannot read as
+    numbers (a ragged list, ``None``)."""
+    if type(x) is np.ndarray and x.dtype.kind in "fi":      # the common case, no checks
+        return x.astype(float, copy=False)
+    u = f" [{unit}]" if unit else ""
+    if isinstance(x, (str, bytes, bool, np.bool_)):
+        raise ParameterError(f"{name} must be numbers{u}, got {type(x).__name__} {x!r}; pass "
+                             f"a float or an array of floats")
+    try:
+        raw = np.asarray(x)
+        if raw.dtype.kind in "USbO":       # strings, bools, None, ragged lists, objects
+            raise TypeError
+        return np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {x!r} is not a number or an array of numbers{u}; pass "
+                             f"floats") from None
+
+
+def check_flag(name: str, value) -> bool:
+    """``value`` must be a bool (a string like ``"yes"`` or a number is refused, not read as
+    true)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{name} must be True or False, got {type(value).__name__} "
+                             f"{value!r}")
+    return bool(value)
+
+
 def as_vector(name: str, x, n: int | None = None) -> np.ndarray:
     """Return ``x`` as a finite 1-D float array of length ``n`` (any length if ``n`` is None).
 
-    Raises :class:`ShapeError` for a wrong shape and :class:`NonFiniteError` for NaN/inf,
-    naming the argument.
+    Raises :class:`ParameterError` for a string, a bool or a non-number (see
+    :func:`numeric_array`), :class:`ShapeError` for a wrong shape and :class:`NonFiniteError`
+    for NaN/inf, naming the argument.
     """
-    a = np.asarray(x, dtype=float)
+    a = numeric_array(name, x)
     if a.ndim == 0 and n == 1:
         a = a.reshape(1)
     if a.ndim != 1 or (n is not None and a.shape[0] != n):
@@ -32,7 +65,7 @@ def as_vector(name: str, x, n: int | None = None) -> np.ndarray:
 
 def as_matrix(name: str, x, shape: tuple[int, int]) -> np.ndarray:
     """Return ``x`` as a finite float matrix of the given shape."""
-    a = np.asarray(x, dtype=float)
+    a = numeric_array(name, x)
     if a.shape != shape:
         raise ShapeError(f"{name} must have shape {shape}, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -86,7 +119,7 @@ def check_range(name: str, value, lo: float, hi: float, unit: str = "", hint: st
 
 
 def check_positive_array(name: str, values: Iterable[float], unit: str = "") -> np.ndarray:
-    a = np.atleast_1d(np.asarray(values, dtype=float))
+    a = np.atleast_1d(numeric_array(name, values, unit))
     if not np.all(np.isfinite(a)) or np.any(a <= 0):
         u = f" {unit}" if unit else ""
         raise ParameterError(f"{name} = {a.tolist()}{u}: every entry must be a finite number > 0{u}")

@@ -122,7 +122,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._jit import entry_point, jitable, kernel
-from .._validation import as_vector, check_nonnegative, check_positive
+from .._validation import as_vector, check_nonnegative, check_positive, numeric_array
 from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
                               control_terms, load_force, saturate, triangle_mount)
 from ..errors import ParameterError, ShapeError
@@ -846,14 +846,14 @@ class BacksteppingFTC(Controller):
                 raise ParameterError("mode 'FTC' needs the detection thresholds rho (N/s, one per "
                                      "actuator): derive them from a healthy run, see "
                                      "hydrobs.scenarios.ch3.calibrate_thresholds")
-            rho = np.broadcast_to(np.asarray(rho, float), (self.n,)).copy()
+            rho = self._thresholds(rho)
             if not np.all(np.isfinite(rho)) or np.any(rho <= 0):
                 raise ParameterError(f"rho = {rho.tolist()} N/s: each threshold must be finite "
                                      "and > 0; derive them from a healthy run "
                                      "(hydrobs.scenarios.ch3.calibrate_thresholds)")
             rho.setflags(write=False)
         elif rho is not None:
-            rho = np.broadcast_to(np.asarray(rho, float), (self.n,))
+            rho = self._thresholds(rho)
         self.rho = rho
         self.t_arm = float(t_arm)
         self.name = name or mode
@@ -867,6 +867,14 @@ class BacksteppingFTC(Controller):
         self._state: FTCState | None = None
         self._ref_into = self._ref = None     # how step() reads the reference (set by reset)
         self._tick = _Tick(self.model, self._K, self._KC, self.n, self.compiled)
+
+    def _thresholds(self, rho) -> np.ndarray:
+        """rho as (n,) floats [N/s] (one value is used for every actuator)."""
+        r = np.atleast_1d(numeric_array("rho", rho, "N/s"))
+        if r.shape not in ((1,), (self.n,)):
+            raise ShapeError(f"rho has shape {r.shape}: give one threshold [N/s] per actuator "
+                             f"({self.n},) or one for all")
+        return np.broadcast_to(r, (self.n,)).copy()
 
     # -- constants -----------------------------------------------------------------------------
     def _constants(self):

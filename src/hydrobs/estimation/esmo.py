@@ -227,14 +227,15 @@ class ESMOParams:
 class ESMO(JointObserver):
     """ESMO of eq. 2.12-2.13 (eq. 4.9 smoothing with ``eps > 0``) on a manipulator model.
 
-    ``ESMO(robot, omega, eta, eps=0.0, dt=...)``; ``reset(q0, v0=None, d0=None)``;
+    ``ESMO(robot, *, omega, eta, dt, eps=0.0, method="euler")``; ``reset(q0, v0=None, d0=None)``;
     ``update(q, tau) -> Estimate``; each update calls :func:`esmo_step` with
     ``a_known = robot.forward_dynamics(q, v_hat, tau)``.
     """
 
     law = "ESMO"
 
-    def __init__(self, robot, omega: float, eta: float, eps: float = 0.0, dt: float = None,
+    def __init__(self, robot, *, omega: float, eta: float, dt: float | None = None,
+                 eps: float = 0.0,
                  method: str = "euler") -> None:
         if dt is None:
             check_dt(dt)

@@ -163,12 +163,12 @@ class ForceChannelObserver:
     """ESMO (eq. 4.8-4.9) or ESO on the mechanical channel, driven by a joint torque
     ``tau = J_a^T F`` computed by the caller from the load-cell force (or from x3).
 
-    ``ForceChannelObserver(robot, actuators, law, omega, dt, eta=1.0, eps=1e-3, substeps=1)``;
+    ``ForceChannelObserver(robot, actuators, law, *, omega, dt, eta=1.0, eps=1e-3, substeps=1)``;
     ``reset(q0, v0=None, x40=None)``; ``deriv(q, tau)`` (right-hand side at the current state);
     ``update(q, tau)`` (one controller period); ``contact_force(q)`` (eq. 4.12).
     """
 
-    def __init__(self, robot, actuators, law: str, omega: float, dt: float, eta: float = 1.0,
+    def __init__(self, robot, actuators, law: str, *, omega: float, dt: float, eta: float = 1.0,
                  eps: float = 1e-3, substeps: int = 1, hold: str = "foh") -> None:
         if law not in LAWS:
             raise ParameterError(f"law = {law!r} is not valid: choose one of {list(LAWS)}")

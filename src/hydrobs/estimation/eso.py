@@ -139,14 +139,14 @@ class ESOParams:
 class ESO(JointObserver):
     """ESO of eq. 2.4 on a manipulator model (``hydrobs.load_robot``).
 
-    ``ESO(robot, omega, dt, method="euler")``; ``reset(q0, v0=None, d0=None)``;
+    ``ESO(robot, *, omega, dt, method="euler")``; ``reset(q0, v0=None, d0=None)``;
     ``update(q, tau) -> Estimate``. The state is :class:`ESOState` in :attr:`state`; each update
     calls :func:`eso_step` with ``a_known = robot.forward_dynamics(q, v_hat, tau)`` (ABA).
     """
 
     law = "ESO"
 
-    def __init__(self, robot, omega: float, dt: float, method: str = "euler") -> None:
+    def __init__(self, robot, *, omega: float, dt: float, method: str = "euler") -> None:
         self.params = ESOParams(omega=omega, dt=dt, method=method)
         super().__init__(robot, self.params.dt)
 

@@ -184,7 +184,8 @@ class LevantParams:
         else:
             lam = tuple(float(x) for x in self.lambdas)
             if len(lam) != self.order + 1:
-                raise ParameterError(f"lambdas has {len(lam)} values; order = {self.order} "
+                raise ParameterError(f"lambdas = {self.lambdas!r} has {len(lam)} values; "
+                                     f"order = {self.order} "
                                      f"needs {self.order + 1} (lambda_0..lambda_n)")
             for i, x in enumerate(lam):
                 check_positive(f"lambdas[{i}]", x)
@@ -194,7 +195,7 @@ class LevantParams:
 class LevantDifferentiator:
     """Levant's arbitrary-order differentiator on a vector signal.
 
-    ``LevantDifferentiator(L, dt, order=1, lambdas=None, n=None, method="taylor")``;
+    ``LevantDifferentiator(*, L, dt, order=1, lambdas=None, n=None, method="taylor")``;
     ``reset(f0, derivatives=None)``;
     ``update(f) -> z`` with ``z`` an array of shape (order + 1, n): row i estimates f^(i) at the
     next sample time (timing as the observers, see :mod:`hydrobs.estimation.base`).
@@ -203,7 +204,7 @@ class LevantDifferentiator:
 
     law = "Levant differentiator"
 
-    def __init__(self, L, dt: float, order: int = 1, lambdas=None, n: int | None = None,
+    def __init__(self, *, L, dt: float, order: int = 1, lambdas=None, n: int | None = None,
                  method: str = "taylor") -> None:
         check_method(method, LEVANT_METHODS, self.law)
         self.method = method

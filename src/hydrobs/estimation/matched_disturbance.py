@@ -102,7 +102,7 @@ class MatchedDisturbanceParams:
 class MatchedDisturbanceObserver:
     """Eq. 3.22 / 4.11 on n channels.
 
-    ``MatchedDisturbanceObserver(omega, dt, n, known_rate=None, method="euler")``;
+    ``MatchedDisturbanceObserver(*, omega, dt, n, known_rate=None, method="euler")``;
     ``reset(y0, x5_0=None)``; ``update(y, *model_args, b_known=None) -> MatchedState`` (state
     for the next sample). Either pass ``b_known`` (the known rate f1 u - f2, shape (n,)) or give
     ``known_rate`` at construction, called as ``known_rate(*model_args)`` (for example
@@ -111,11 +111,11 @@ class MatchedDisturbanceObserver:
 
     law = "matched-disturbance observer"
 
-    def __init__(self, omega: float, dt: float, n: int,
+    def __init__(self, *, omega: float, dt: float, n: int,
                  known_rate: Callable[..., np.ndarray] | None = None,
                  method: str = "euler") -> None:
         self.params = MatchedDisturbanceParams(omega=omega, dt=dt, method=method)
-        if not isinstance(n, (int, np.integer)) or n < 1:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ParameterError(f"n = {n!r} is not valid: the number of channels must be an "
                                  "integer >= 1")
         if known_rate is not None and not callable(known_rate):

@@ -51,7 +51,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._validation import as_vector
+from .._validation import as_vector, numeric_array
 from ..errors import ParameterError
 from .base import Estimate, check_joint_space_robot
 from .discretization import check_dt, check_stable_bandwidth
@@ -91,7 +91,7 @@ class MomentumObserverParams:
     dt: float
 
     def __post_init__(self) -> None:
-        k = np.atleast_1d(np.asarray(self.K_O, dtype=float))
+        k = np.atleast_1d(numeric_array("K_O", self.K_O, "1/s"))
         if k.ndim != 1 or not np.all(np.isfinite(k)) or np.any(k <= 0):
             raise ParameterError(f"K_O = {self.K_O!r} is not valid: every gain must be a "
                                  "finite number > 0 [1/s] (the residual bandwidth)")
@@ -105,14 +105,14 @@ class MomentumObserverParams:
 class MomentumObserver:
     """De Luca's generalized momentum observer on a manipulator model.
 
-    ``MomentumObserver(robot, K_O, dt)``; ``reset(q0, v0)``; ``update(q, tau, v) -> Estimate``
+    ``MomentumObserver(robot, *, K_O, dt)``; ``reset(q0, v0)``; ``update(q, tau, v) -> Estimate``
     with ``tau_d_hat = r``, ``d_hat = M^-1 r``, ``v_hat = v`` (the velocity it was given) and
     ``q_hat = q``.
     """
 
     law = "momentum observer"
 
-    def __init__(self, robot, K_O, dt: float) -> None:
+    def __init__(self, robot, *, K_O, dt: float) -> None:
         self.n = check_joint_space_robot(robot, self.law)
         self.robot = robot
         self.params = MomentumObserverParams(K_O=K_O, dt=dt)

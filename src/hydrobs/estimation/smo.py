@@ -125,13 +125,13 @@ class SMOParams:
 class SMO(JointObserver):
     """SMO of eq. 2.24-2.25 on a manipulator model; d_hat = low-pass filtered omega v.
 
-    ``SMO(robot, omega, eta, dt, tau_f=None)``; ``reset(q0, v0=None, d0=None)``;
+    ``SMO(robot, *, omega, eta, dt, tau_f=None, method="euler")``; ``reset(q0, v0=None, d0=None)``;
     ``update(q, tau) -> Estimate`` with v_hat = s2.
     """
 
     law = "SMO"
 
-    def __init__(self, robot, omega: float, eta: float, dt: float, tau_f: float | None = None,
+    def __init__(self, robot, *, omega: float, eta: float, dt: float, tau_f: float | None = None,
                  method: str = "euler") -> None:
         self.params = SMOParams(omega=omega, eta=eta, dt=dt, tau_f=tau_f, method=method)
         super().__init__(robot, self.params.dt)

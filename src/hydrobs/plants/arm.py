@@ -43,7 +43,8 @@ from typing import Callable, Mapping
 import numpy as np
 import pinocchio as pin
 
-from .._validation import as_vector, check_nonnegative, check_positive
+from .._validation import (as_vector, check_flag, check_nonnegative, check_positive,
+                           numeric_array)
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
 from ..sim.interfaces import Plant
 
@@ -92,8 +93,8 @@ class JointFriction(DisturbanceTerm):
     """
 
     def __init__(self, coulomb=0.0, viscous=0.0, v_s: float = 0.01) -> None:
-        self.coulomb = np.atleast_1d(np.asarray(coulomb, dtype=float))
-        self.viscous = np.atleast_1d(np.asarray(viscous, dtype=float))
+        self.coulomb = np.atleast_1d(numeric_array("JointFriction coulomb", coulomb, "N m"))
+        self.viscous = np.atleast_1d(numeric_array("JointFriction viscous", viscous, "N m s/rad"))
         for nm, a in (("coulomb", self.coulomb), ("viscous", self.viscous)):
             if not np.all(np.isfinite(a)) or np.any(a < 0):
                 raise ParameterError(f"JointFriction {nm} = {a.tolist()} must be finite and >= 0")
@@ -245,13 +246,17 @@ class TorqueDrivenArm(Plant):
             f"v{i + 1}" for i in range(n))
         self.input_labels = tuple(f"tau{i + 1}" for i in range(n))
         self.terms = _as_terms(disturbance)
-        self.measure_velocity = bool(measure_velocity)
+        self.measure_velocity = check_flag("measure_velocity", measure_velocity)
         if tau_limit is None:
             self.tau_limit = None
         else:
             lim = robot.tau_max if (isinstance(tau_limit, str) and tau_limit == "urdf") \
                 else tau_limit
-            lim = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
+            lim = np.atleast_1d(numeric_array("tau_limit", lim, "N m"))
+            if lim.shape not in ((1,), (n,)):
+                raise ShapeError(f"tau_limit has shape {lim.shape}: give one limit [N m] per "
+                                 f"joint ({n},), one for all, or 'urdf'")
+            lim = np.broadcast_to(lim, (n,)).copy()
             if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
                 raise ParameterError(f"tau_limit = {lim.tolist()} N m: every entry must be finite "
                                      "and > 0 (or pass tau_limit=None for no saturation)")

@@ -311,6 +311,9 @@ class Integrator:
 def _positive(name: str, value, unit: str, fix: str, *, allow_none: bool = False):
     if value is None and allow_none:
         return None
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ParameterError(f"{name} = {value!r} must be a positive number [{unit}], not a "
+                             f"{type(value).__name__}; {fix}")
     try:
         v = float(value)
     except (TypeError, ValueError):

@@ -151,8 +151,9 @@ def _clock(dt_plant: float, dt_ctrl: float, t_end: float, controller) -> Clock:
     h = check_positive("dt_plant", dt_plant, "s", "The thesis uses 1e-4 s.")
     dt_c = check_positive("dt_ctrl", dt_ctrl, "s", "The thesis uses 1e-3 s.")
     t_end = check_positive("t_end", t_end, "s")
-    ratio = _integer_ratio("dt_ctrl/dt_plant", dt_c / h, "the controller period must be a whole "
-                           "number of plant steps", "choose e.g. dt_plant=1e-4, dt_ctrl=1e-3")
+    ratio = _integer_ratio(f"dt_ctrl/dt_plant = {dt_c:g} s / {h:g} s", dt_c / h,
+                           "the controller period must be a whole number of plant steps",
+                           "choose e.g. dt_plant=1e-4, dt_ctrl=1e-3")
     n_steps = _integer_ratio("t_end/dt_plant", t_end / h, "the horizon must be a whole number "
                              "of plant steps", f"round t_end to a multiple of {h:g} s")
     c_dt = getattr(controller, "dt", None)

@@ -125,6 +125,10 @@ def error_metrics(t, e, window: tuple[float | None, float | None] | None = None,
         raise ShapeError(f"e must have shape ({t.shape[0]},) or ({t.shape[0]}, m) to match t, "
                          f"got {e.shape}")
     scale = check_finite_scalar("scale", scale)
+    if scale == 0.0:
+        raise ParameterError("scale = 0 would report every error as 0; give the factor to the "
+                             "reported unit (e.g. 180/pi for deg, 1000 for mm; negative flips "
+                             "the sign)")
     m = window_mask(t, window)
     sel = e[m] * scale
     if not np.all(np.isfinite(sel)):

@@ -6,9 +6,10 @@ returns a plain record; it never writes to the store (the driver does). A run th
 a record with status "failed" (its exception type, one-line message and traceback), a run
 whose state diverges is status "diverged" with the simulated time of the first bad value (its
 metrics are those of the partial result, windows it did not reach left out); a
-:class:`~hydrobs.errors.NonFiniteError` raised inside the simulation (a controller's own state
-turned NaN and a law refused it) is "diverged" too, its time unknown. Only a
-KeyboardInterrupt (Ctrl-C in a serial sweep) propagates.
+:class:`~hydrobs.errors.SimulationError` raised by a part inside the loop is "failed" ("diverged"
+when it is a non-finite value: a controller's own state turned NaN and a law refused it), with
+its time and partial result; a non-finite start value refused by ``simulate``'s checks before
+the run is "failed" at t = 0. Only a KeyboardInterrupt (Ctrl-C in a serial sweep) propagates.
 
 Record keys: ``id`` (run hash), ``status`` ("ok", "diverged", "failed"), ``message``,
 ``error_type``, ``traceback``, ``t_sim_s`` (simulated time reached [s]), ``t_end_s``,
@@ -105,11 +106,11 @@ def execute(task: dict) -> dict:
             rec["message"] = str(err).splitlines()[0]
             rec["error_type"] = type(err).__name__
             rec["t_sim_s"] = float(err.time)
-        except NonFiniteError as err:         # a NaN inside a controller's own state
-            rec["status"] = "diverged"
-            rec["message"] = (f"non-finite value inside the controller ({err}); simulated "
-                              f"time not known").splitlines()[0]
+        except NonFiniteError as err:         # refused by simulate's checks before the run
+            rec["status"] = "failed"
+            rec["message"] = (f"refused before the run: {err}").splitlines()[0]
             rec["error_type"] = type(err).__name__
+            rec["t_sim_s"] = 0.0
         w2 = time.perf_counter()
         rec["sim_s"] = w2 - w1
         if res is not None and setup.finalize is not None:

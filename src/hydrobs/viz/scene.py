@@ -162,7 +162,42 @@ def robot_from_run(name: str, run_file=None):
                              f"registered robot ({', '.join(known)}) and as a path "
                              f"({str(target)!r}) {why}; hydrobs loads a robot path a run file "
                              f"names only from the run file's own folder: {fix}")
+    _check_meshes_inside(target, folder, name, fix)
     return str(target)
+
+
+def _check_meshes_inside(urdf: Path, folder: Path, name: str, fix: str) -> None:
+    """Every ``<mesh filename=...>`` of a URDF a run file names must be a file inside the run
+    file's folder or inside the installed robot data (hydrobs's own robots, example-robot-data):
+    a relative path (from the URDF's folder), a ``file://`` URI, or a ``package://PKG/PATH``
+    found as ``PKG/PATH`` under one of those folders (or ``PATH`` under the run's folder).
+    Checked on the XML before Pinocchio reads any mesh, so a crafted URDF cannot make the viewer
+    read (and the HTML export embed) a file elsewhere."""
+    import xml.etree.ElementTree as ET
+
+    from ..robot import example_robot_data_share, robots_dir
+    roots = [folder] + [Path(r).resolve() for r in (robots_dir(), example_robot_data_share())
+                        if r is not None]
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise ParameterError(f"the run file names its robot {name!r}: {str(urdf)!r} is not "
+                             f"readable XML ({exc}); {fix}") from None
+    for mesh in root.iter("mesh"):
+        uri = (mesh.get("filename") or "").strip()
+        if uri.startswith("package://"):
+            rest = uri[len("package://"):]
+            cands = [r / rest for r in roots] + [folder / rest.partition("/")[2]]
+        else:
+            path = Path(uri[len("file://"):] if uri.startswith("file://") else uri).expanduser()
+            cands = [path if path.is_absolute() else urdf.parent / path]
+        if not any(c.resolve().is_file() and any(c.resolve().is_relative_to(r) for r in roots)
+                   for c in cands):
+            raise ParameterError(f"the run file names its robot {name!r}, whose URDF refers to "
+                                 f"the mesh {uri!r}, which is not a file inside the run file's "
+                                 f"folder {str(folder)!r} or the installed robot data; hydrobs "
+                                 f"reads the meshes of a robot a run file names only from there"
+                                 f": {fix}")
 
 
 def resolve_robot(result, robot=None) -> RobotView:
@@ -179,6 +214,9 @@ def resolve_robot(result, robot=None) -> RobotView:
                 "params['plant']['robot']); pass robot='hyq_leg' (or another name or a URDF "
                 "path), or set result.meta['robot'] when the run is made")
         robot = robot_from_run(name, getattr(result, "source", None))
+        if Path(robot).suffix.lower() == ".urdf":    # a URDF in the run's folder: its
+            from ..robot import load_robot           # relative meshes are found beside it
+            robot = load_robot(robot, package_dirs=[Path(robot).parent])
     if isinstance(robot, str) or hasattr(robot, "__fspath__"):
         from ..robot import load_robot
         robot = load_robot(robot)
