@@ -15,8 +15,9 @@ from .loop import SimulationInterrupted, simulate
 from .metrics import (error_metrics, first_crossing, metrics_table, overshoot, peak, run_health,
                       time_to_band)
 from .result import SimResult
+from .sensors import Sensor, SensorFault, SensorSet
 
 __all__ = ["Controller", "Plant", "SimResult", "SimulationInterrupted", "simulate", "metrics",
            "Integrator", "RK4", "DormandPrince54",
            "error_metrics", "time_to_band", "peak", "overshoot", "first_crossing",
-           "metrics_table", "run_health"]
+           "metrics_table", "run_health", "Sensor", "SensorFault", "SensorSet"]

@@ -105,6 +105,7 @@ from .interfaces import Controller, Plant
 from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
 from .result import SimResult, jsonable, library_versions
+from .sensors import SensorSet, sensed_measure
 
 _REL_TOL = 1e-9
 #: shortest wall-clock interval [s] between two calls of a progress callable
@@ -362,7 +363,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
              progress: bool | Callable[[float, float], Any] = False,
              name: str = "", record_plant_rate: bool = False,
              meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise",
-             use_floats: bool = True) -> SimResult:
+             use_floats: bool = True, sensors: SensorSet | None = None) -> SimResult:
     """Run ``plant`` under ``controller`` from ``x0`` over [0, ``t_end``] (semantics in the
     module docstring).
 
@@ -403,6 +404,11 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     use_floats : bool
         Use the plant's ``deriv_floats`` when it has one (the float path, see the module
         docstring); False forces the array path (same numbers, bit for bit).
+    sensors : SensorSet, optional
+        What the controller's measurements go through (:mod:`hydrobs.sim.sensors`:
+        quantization, noise, bias and drift, delay, sensor faults; seeded). None: ideal
+        sensors, ``plant.measure`` called directly. Recorded in ``result.meta["sensors"]``;
+        ``result.y`` holds what the controller saw.
 
     Returns
     -------
@@ -427,6 +433,9 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     """
     x_labels, u_labels = _labels(plant, controller, on_interrupt)
     x = tuple(as_vector("x0", x0, len(x_labels)).tolist())
+    measure = sensed_measure(sensors, plant.measure)
+    if sensors is not None:
+        meta = {**dict(meta or {}), "sensors": sensors.describe()}
     clock = _clock(dt_plant, dt_ctrl, t_end, controller)
     if overrides(plant, "check_initial_state"):
         plant.check_initial_state(np.array(x))     # raises before anything runs
@@ -448,7 +457,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                    name, meta, rec, stepper, checker, inputs, wall0)
     prog = _Progress(progress, clock, clock.t_end, name or type(plant).__name__, wall0)
 
-    measure, step, advance, X = plant.measure, controller.step, stepper.advance, rec.X
+    step, advance, X = controller.step, stepper.advance, rec.X
     rate, ratio, n_steps = clock.rate, clock.ratio, clock.n_steps
     next_report = prog.next
     n_rec = n_calls = i = 0
