@@ -26,6 +26,10 @@ from .discretization import (METHODS, chain_observer_step, largest_stable_bandwi
                              spectral_radius, transition_matrix)
 from .esmo import ESMO, ESMOParams, ESMOState, esmo_deriv, esmo_step, switching_term
 from .eso import ESO, ESOParams, ESOState, eso_deriv, eso_max_stable_omega, eso_step
+from .high_gain import (HighGainObserver, HighGainParams, HighGainState, high_gain_error_matrix,
+                        high_gain_step)
+from .kalman import (ExtendedKalmanObserver, KalmanObserver, KalmanParams, KalmanState,
+                     kalman_step, random_walk_covariance, steady_state_gain, triple_integrator)
 from .levant import (LEVANT_LAMBDAS, LevantDifferentiator, LevantParams, levant_deriv,
                      levant_step)
 from .matched_disturbance import (MatchedDisturbanceObserver, MatchedDisturbanceParams,
@@ -43,4 +47,7 @@ __all__ = ["Estimate", "JointObserver", "contact_force", "contact_force_from_tor
            "levant_step", "MatchedDisturbanceObserver", "MatchedDisturbanceParams",
            "MatchedState", "matched_disturbance_step", "MomentumObserver",
            "MomentumObserverParams", "MomentumState", "momentum_observer_step", "SMO",
-           "SMOParams", "SMOState", "smo_step"]
+           "SMOParams", "SMOState", "smo_step", "HighGainObserver", "HighGainParams",
+           "HighGainState", "high_gain_error_matrix", "high_gain_step", "KalmanObserver",
+           "ExtendedKalmanObserver", "KalmanParams", "KalmanState", "kalman_step",
+           "random_walk_covariance", "steady_state_gain", "triple_integrator"]
