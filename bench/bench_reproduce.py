@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     for n in args.jobs:
         out = args.out / f"jobs{n}"
         cmd = [sys.executable, "-m", "hydrobs", "reproduce", args.chapter, "--out", str(out),
-               "--jobs", str(n), "--no-progress"] + (["--quick"] if args.quick else [])
+               "--jobs", str(n), "--no-progress", "--force"] + (["--quick"] if args.quick else [])
         t0 = time.perf_counter()
         rc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True).returncode

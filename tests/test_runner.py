@@ -121,8 +121,11 @@ def test_dependent_job_gets_its_dependency_value(tmp_path):
 
 def test_failing_job_fails_its_chapter_and_the_others_complete(tmp_path, fake_registry,
                                                                 capsys):
+    import hydrobs
     (tmp_path / "chbad").mkdir()
     (tmp_path / "chbad" / "metrics.json").write_text("previous good result")
+    (tmp_path / "chbad" / "manifest.json").write_text(json.dumps(    # a quick run of hydrobs
+        {"chapter": "chbad", "quick": True, "hydrobs": hydrobs.__version__, "overrides": []}))
     rc = cli.main(["reproduce", "all", "--quick", "--out", str(tmp_path), "--jobs", "2"])
     err = capsys.readouterr().err
     assert rc == 1
@@ -205,7 +208,11 @@ def test_chapter_folder_replaced_as_a_whole(tmp_path):
     (d / "runs").mkdir(parents=True)
     (d / "runs" / "stale.npz").write_bytes(b"old")
     (tmp_path / ".chjobs.partial-999999999").mkdir()      # left by a killed run
-    runner.reproduce([GOOD], tmp_path, quick=True, workers=1)
+    # a folder without manifest.json is not replaced unless forced (tests/test_output_safety.py)
+    with pytest.raises(ParameterError, match="no readable manifest.json"):
+        runner.reproduce([GOOD], tmp_path, quick=True, workers=1)
+    assert (d / "runs" / "stale.npz").exists()
+    runner.reproduce([GOOD], tmp_path, quick=True, workers=1, force=True)
     assert not (d / "runs" / "stale.npz").exists()
     assert sorted(p.name for p in (d / "runs").iterdir()) == ["high.npz", "low.npz"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["chjobs"]

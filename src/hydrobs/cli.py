@@ -3,8 +3,8 @@
 ::
 
     hydrobs list                                   chapters available to reproduce
-    hydrobs reproduce <chapter|all> [--quick] [--out DIR] [--jobs N] [--runs-hz HZ]
-                      [--no-progress]
+    hydrobs [--debug] reproduce <chapter|all> [--quick] [--out DIR] [--jobs N] [--runs-hz HZ]
+                      [--no-progress] [--force]
     hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H] [--port P]
     hydrobs sweep SPEC.toml [--executor serial|processes|dask] [--scheduler ADDR] [--jobs N]
                   [--out DIR]                    a parameter sweep (see hydrobs.sweep)
@@ -18,9 +18,23 @@ when its jobs are done (:mod:`hydrobs.runner`); a chapter that declares no jobs 
 ``runs/*.npz`` keep at most ``HZ`` samples per second (default
 :data:`hydrobs.runner.RUNS_HZ`, 0 = all). Progress: on a terminal a live line per running job and
 a total line with the time left; otherwise one line per job start and end; none with
-``--no-progress``. Then a summary. Exit codes: 0 all chapters succeeded, 1 at least one failed
-(the others still complete), 2 usage error (unknown chapter, missing file, bad ``--jobs``),
-130 interrupted. ``play`` hands over to :func:`hydrobs.viz.play.main_play`, ``sweep`` to
+``--no-progress``. Then a summary.
+
+Output safety (:mod:`hydrobs.runner`, "Outputs", "Reruns", "Interrupts"): before anything runs,
+a regular file, a symbolic link or a non-writable folder where hydrobs writes under ``DIR``
+(``DIR`` itself may be a link the user typed) is refused; ``DIR/.hydrobs.lock`` is held for the
+whole call (a second ``reproduce`` into the same ``DIR`` is refused, naming the first one's
+pid); an existing chapter folder of another kind of run (``--quick`` or not, another hydrobs
+version) or one without ``manifest.json`` is refused unless ``--force`` (which replaces it
+whole); the same command again replaces it whole. Ctrl-C, SIGTERM and SIGHUP stop the workers,
+keep the interrupted chapter's partial folder as ``DIR/<chapter>.interrupted/`` (the previous
+``DIR/<chapter>`` untouched), leave no temporary file and print one line. A usage or I/O error
+is one line ``hydrobs reproduce: <message>`` (its traceback with ``--debug``).
+
+Exit codes: 0 all chapters succeeded, 1 at least one failed (the others still complete), 2
+usage or I/O error (unknown chapter, missing file, bad ``--jobs``, an ``--out`` refused, a
+locked ``--out``, a rerun refused), 130 interrupted by Ctrl-C (SIGINT), 143 by SIGTERM, 129 by
+SIGHUP. ``play`` hands over to :func:`hydrobs.viz.play.main_play`, ``sweep`` to
 :func:`hydrobs.sweep.cli.run`.
 """
 
@@ -71,6 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hydrobs", description="Observer-based control of robot "
                                 "manipulators: reproduce the thesis's case studies.")
     p.add_argument("--version", action="version", version=f"hydrobs {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of a usage or I/O "
+                   "error (otherwise one line)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("list", help="list the chapters that can be reproduced")
     r = sub.add_parser("reproduce", help="run a chapter (or all) and write its metrics, tables, "
@@ -84,6 +100,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="sample rate of the saved runs/*.npz (default 100; 0 = every recorded "
                    "sample; the metrics always use every sample)")
     r.add_argument("--no-progress", action="store_true", help="no progress lines")
+    r.add_argument("--force", action="store_true", help="replace an existing chapter folder "
+                   "whole even if it holds another kind of run (--quick or not, another "
+                   "hydrobs version, other overrides) or was not written by hydrobs")
+    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show the traceback of a usage or I/O error")
     pl = sub.add_parser("play", help="3D playback of a saved run (Meshcat)")
     pl.add_argument("run", type=Path, help="a runs/*.npz file written by `hydrobs reproduce`")
     pl.add_argument("--speed", type=float, default=1.0, help="playback speed factor in [0.001, 1000] (default 1)")
@@ -119,7 +140,40 @@ def _cmd_list() -> int:
     return 0
 
 
-def _cmd_reproduce(args) -> int:
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (its type's name when it has none)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _interrupt_line(exc: BaseException, out: Path) -> str:
+    """The one stderr line of a run stopped by a signal."""
+    from . import runner
+    parts = [f"interrupted by {runner.signal_name(runner.signal_of(exc))}"]
+    for cid, dest, n_ok, n in getattr(exc, "kept", []):
+        parts.append(f"{cid}: {n_ok} of {n} jobs finished, partial output kept in {dest} "
+                     f"(the previous {out / cid}, if any, is unchanged)")
+    return "; ".join(parts) + "; rerun the same command to redo it"
+
+
+def _cmd_reproduce(args, command: Sequence[str] | None = None) -> int:
+    """``hydrobs reproduce``: usage and I/O errors as one line (exit 2; the traceback with
+    ``--debug``), a signal (Ctrl-C, SIGTERM, SIGHUP) as one line (exit 128 + its number)."""
+    from . import runner
+    from .errors import HydrobsError
+    try:
+        with runner.stop_signals_raise():
+            return _reproduce(args, command)
+    except KeyboardInterrupt as exc:
+        print(f"hydrobs reproduce: {_interrupt_line(exc, Path(args.out))}", file=sys.stderr)
+        return 128 + runner.signal_of(exc)
+    except (HydrobsError, OSError) as exc:
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        print(f"hydrobs reproduce: {_one_line(exc)}", file=sys.stderr)
+        return 2
+
+
+def _reproduce(args, command) -> int:
     from .scenarios import registry
     chs = registry.chapters()
     errs = registry.import_errors()
@@ -140,35 +194,33 @@ def _cmd_reproduce(args) -> int:
     from . import runner
     out = Path(args.out)
     workers = args.jobs or _cores()
-    summary: list[tuple[str, str, float, str]] = []
-    for mod, err in broken.items():
-        print(f"==> {mod}: cannot be imported\n{err}", file=sys.stderr)
-        summary.append((mod, "FAILED (import)", 0.0, err.strip().splitlines()[-1]))
-    for ch in [c for c in targets if c.jobs is None]:       # chapters without jobs
-        print(f"==> {ch.id}: {ch.title}" + (" (quick)" if args.quick else ""), file=sys.stderr,
-              flush=True)
-        t0 = time.perf_counter()
-        try:
-            registry.run_chapter(ch, out, quick=args.quick, progress=not args.no_progress)
-        except KeyboardInterrupt:
-            print(f"==> {ch.id}: interrupted", file=sys.stderr)
-            return 130
-        except Exception as exc:  # one failing chapter must not stop the others
-            traceback.print_exc()
-            summary.append((ch.id, "FAILED", time.perf_counter() - t0,
-                            f"{type(exc).__name__}: {exc}".splitlines()[0]))
-            continue
-        summary.append((ch.id, "ok", time.perf_counter() - t0, str(out / ch.id)))
     jobbed = [c for c in targets if c.jobs is not None]
-    if jobbed:
-        display = runner.make_display(not args.no_progress)
-        try:
+    # before anything runs: the paths, the lock, the rerun policy (hydrobs.runner)
+    runner.check_output(out, [c.id for c in targets])
+    with runner.output_lock(out):
+        runner.check_rerun(out, [c.id for c in jobbed], quick=args.quick, force=args.force)
+        summary: list[tuple[str, str, float, str]] = []
+        for mod, err in broken.items():
+            print(f"==> {mod}: cannot be imported\n{err}", file=sys.stderr)
+            summary.append((mod, "FAILED (import)", 0.0, err.strip().splitlines()[-1]))
+        for ch in [c for c in targets if c.jobs is None]:       # chapters without jobs
+            print(f"==> {ch.id}: {ch.title}" + (" (quick)" if args.quick else ""),
+                  file=sys.stderr, flush=True)
+            t0 = time.perf_counter()
+            try:
+                registry.run_chapter(ch, out, quick=args.quick, progress=not args.no_progress)
+            except Exception as exc:  # one failing chapter must not stop the others
+                traceback.print_exc()
+                summary.append((ch.id, "FAILED", time.perf_counter() - t0,
+                                f"{type(exc).__name__}: {exc}".splitlines()[0]))
+                continue
+            summary.append((ch.id, "ok", time.perf_counter() - t0, str(out / ch.id)))
+        if jobbed:
+            display = runner.make_display(not args.no_progress)
             hz = runner.RUNS_HZ if args.runs_hz is None else (args.runs_hz or None)
             summary += runner.reproduce(jobbed, out, quick=args.quick, workers=workers,
-                                        display=display, runs_hz=hz)
-        except KeyboardInterrupt:
-            print("==> interrupted", file=sys.stderr)
-            return 130
+                                        display=display, runs_hz=hz, force=args.force,
+                                        command=command)
     print("\nsummary:", file=sys.stderr)
     for cid, status, wall, info in summary:
         print(f"  {cid:8s} {status:16s} {wall:8.1f} s  {info}", file=sys.stderr)
@@ -203,11 +255,12 @@ def _cmd_play(args) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hydrobs`` command; returns the exit code."""
     parser = _parser()
-    args = parser.parse_args(list(argv) if argv is not None else None)
+    argv = list(argv) if argv is not None else sys.argv[1:]
+    args = parser.parse_args(argv)
     if args.command == "list":
         return _cmd_list()
     if args.command == "reproduce":
-        return _cmd_reproduce(args)
+        return _cmd_reproduce(args, ["hydrobs", *argv])
     if args.command == "play":
         return _cmd_play(args)
     if args.command == "sweep":

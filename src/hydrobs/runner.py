@@ -35,7 +35,8 @@ the cache, and the compile jobs of different chapters run side by side.
 
 Processes: a :class:`concurrent.futures.ProcessPoolExecutor` with the ``"spawn"`` start method
 (each worker is a fresh interpreter: no forked copy of the parent's Pinocchio, numba or
-matplotlib state; the workers ignore SIGINT, the parent stops them on Ctrl-C). ``workers == 1``
+matplotlib state; the workers ignore SIGINT and SIGHUP, the parent stops them on Ctrl-C,
+SIGTERM or SIGHUP: module docstring, "Interrupts"). ``workers == 1``
 runs every job in the calling process, one after another, through the same code path: a job
 computes the same numbers in any process (the simulations are deterministic), so serial and
 parallel runs write identical metrics. Results reach the report in the order the chapter
@@ -66,14 +67,63 @@ A job saves its run with ``ctx.save_run(result, filename)``: ``runs/<filename>``
 keeping at most ``runs_hz`` samples per second (:data:`RUNS_HZ` by default, the CLI's
 ``--runs-hz``; None keeps every sample). It computes its metrics from every recorded sample
 before that, in its own process. A chapter writes into a fresh folder
-``<out>/.<id>.partial-<pid>/`` beside its final folder. When its report has written
-``metrics.json``, the runner writes ``manifest.json`` (the files
-with their sizes, the jobs with wall time, CPU time, peak memory and worker pid: every
-wall-clock number of the chapter lives here, never in ``metrics.json``), then swaps the folder
-in: the previous ``<out>/<id>`` is renamed aside, the new one renamed to ``<out>/<id>`` and the
-old one removed. So ``<out>/<id>`` never mixes files of two invocations. A failed chapter's
-partial folder becomes ``<out>/<id>.failed/`` (with ``errors.txt``); the previous good
-``<out>/<id>`` is left as it was.
+``<out>/.<id>.partial-<pid>/`` beside its final folder; every file in it is written atomically
+(:func:`hydrobs.sim.result.atomic_write`: a hidden ``.<name>.<hex>.tmp`` renamed over the
+final name). When its report has written ``metrics.json``, the runner writes
+``manifest.json``, atomically and last: the chapter, ``quick``, the ``hydrobs`` version, the
+git ``commit`` of the source checkout (:func:`source_commit`, read from ``.git``; null for an
+installed package), the ``command`` line (the CLI's argv; null from a library call), the
+``options`` (quick, workers, runs_hz, overrides, force), ``started`` (ISO-8601 UTC), the
+``files`` (each with its ``size`` [bytes] and ``sha256``) and the jobs with wall time, CPU time,
+peak memory and worker pid (every wall-clock number of the chapter lives here, never in
+``metrics.json``). Then it swaps the folder in: the previous ``<out>/<id>`` is renamed aside,
+the new one renamed to ``<out>/<id>`` (the two renames with the stop signals blocked) and the
+old one removed. So ``<out>/<id>`` never mixes files of two invocations, and its manifest lists
+exactly its files. A failed chapter's partial folder becomes ``<out>/<id>.failed/`` (with
+``errors.txt``); the previous good ``<out>/<id>`` is left as it was. A chapter's run that ends
+replaces the ``<id>.failed`` / ``<id>.interrupted`` of earlier runs (so at most one of them,
+from the latest run, is there).
+
+Before any job starts, for every requested chapter:
+
+* :func:`check_output`: a regular file, a symbolic link or a folder this user cannot write
+  where hydrobs writes (``<out>`` or its nearest existing parent, ``<out>/<id>``,
+  ``<id>/runs``, ``<id>/figures``, ``<id>.failed``, ``<id>.interrupted``, the lock file) is
+  refused with a ParameterError naming the path, what it is and the fix. ``<out>`` itself may
+  be a link to a folder (the user typed it); links under it are never followed.
+* the lock (:class:`output_lock`): ``<out>/.hydrobs.lock``, held with
+  ``fcntl.flock(LOCK_EX | LOCK_NB)`` for the whole call and holding the pid; a second writer
+  into the same ``<out>`` gets a ParameterError naming that pid. The operating system releases
+  the lock of a process that dies (SIGKILL included); the file is removed on release. Without
+  :mod:`fcntl` (not a POSIX system) the run goes unlocked.
+* :func:`clean_stale`: the partial and old folders of processes that no longer exist and the
+  ``.tmp`` files of dead writers under ``<id>``, ``<id>.failed``, ``<id>.interrupted`` are
+  removed (under the lock, no writer is alive there).
+* the rerun policy (:func:`check_rerun`).
+
+Reruns
+------
+An existing ``<out>/<id>`` is replaced whole by the same kind of run (same quick flag, hydrobs
+version and overrides: the same command again). It is refused, with a ParameterError naming
+the folder, what differs ("holds a --quick run, this is a full run") and the fix ("pass
+--force to replace it whole, or choose another --out"), when it holds no ``manifest.json``
+(not written by hydrobs) or its manifest records another quick flag, another hydrobs version
+or other overrides; ``reproduce(..., force=True)`` (``--force``) replaces it anyway.
+
+Interrupts
+----------
+Ctrl-C (SIGINT, KeyboardInterrupt), and SIGTERM and SIGHUP (:class:`stop_signals_raise` makes
+them raise :class:`Interrupted`, a KeyboardInterrupt; :func:`reproduce` and the CLI install it)
+stop the run: the workers are terminated and waited for (they ignore SIGINT and SIGHUP, which a
+terminal sends to the whole process group), each unfinished chapter's partial folder is set
+aside as ``<out>/<id>.interrupted/`` with ``errors.txt`` (its first line: the signal, the jobs
+finished and not) and without the temporary files of the writes that were cut off; the
+previous good ``<out>/<id>`` is untouched; the lock is released; the :class:`Interrupted`
+raised on lists what was kept (``kept``). The CLI prints one line and exits with 128 + the
+signal's number (130, 143, 129). A process killed outright (SIGKILL) leaves its
+``.<id>.partial-<pid>/`` (and the ``.tmp`` of a write it was in) and the lock file: the next
+run removes the first and reuses the second. Its workers notice within about a second that the
+parent is gone and exit.
 """
 
 from __future__ import annotations
@@ -99,7 +149,9 @@ from .errors import ParameterError
 
 __all__ = ["Job", "JobContext", "Outcome", "Task", "run_tasks", "run_serially", "reproduce",
            "make_display", "PlainDisplay", "LiveDisplay", "QuietDisplay", "decimate", "save_run",
-           "START_METHOD", "PROGRESS_PERIOD_S", "REDRAW_HZ", "RUNS_HZ"]
+           "START_METHOD", "PROGRESS_PERIOD_S", "REDRAW_HZ", "RUNS_HZ", "Interrupted",
+           "check_output", "check_rerun", "output_lock", "stop_signals_raise", "clean_stale",
+           "source_commit", "LOCK_NAME"]
 
 #: start method of the worker processes (module docstring, "Processes")
 START_METHOD = "spawn"
@@ -263,14 +315,17 @@ _QUEUE = None
 
 
 def _worker_init(q) -> None:
-    """Initializer of each worker process: keep the progress queue, ignore Ctrl-C (the parent
-    stops the workers) and exit when the parent is gone (killed without stopping them)."""
+    """Initializer of each worker process: keep the progress queue, ignore Ctrl-C and SIGHUP
+    (sent to the whole process group by a terminal; the parent stops the workers, with
+    SIGTERM) and exit when the parent is gone (killed without stopping them)."""
     global _QUEUE
     _QUEUE = q
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except (ValueError, OSError):  # pragma: no cover
-        pass
+    for s in (signal.SIGINT, getattr(signal, "SIGHUP", None)):
+        try:
+            if s is not None:
+                signal.signal(s, signal.SIG_IGN)
+        except (ValueError, OSError):  # pragma: no cover
+            pass
     parent = os.getppid()
 
     def watch() -> None:
@@ -280,10 +335,6 @@ def _worker_init(q) -> None:
                 os._exit(3)
 
     threading.Thread(target=watch, name="hydrobs-parent-watch", daemon=True).start()
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _queue_emit(msg: tuple) -> None:
@@ -455,11 +506,22 @@ _DIED = ("a worker process ended abruptly (killed, out of memory, a crash in com
          "script that starts the runner needs `if __name__ == '__main__':`)")
 
 
-def _stop_workers(ex) -> None:
-    procs = getattr(ex, "_processes", None) or {}
-    for p in list(procs.values()):
+def _stop_workers(ex, wait_s: float = 10.0) -> None:
+    """Terminate the pool's workers and wait (up to ``wait_s``, then SIGKILL) until they are
+    gone: nothing writes into the chapters' folders after this returns."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    for p in procs:
         try:
             p.terminate()
+        except Exception:  # pragma: no cover
+            pass
+    t_end = time.monotonic() + wait_s
+    for p in procs:
+        try:
+            p.join(max(0.0, t_end - time.monotonic()))
+            if p.is_alive():                         # pragma: no cover
+                p.kill()
+                p.join(1.0)
         except Exception:  # pragma: no cover
             pass
     try:
@@ -544,9 +606,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
                                       initializer=_worker_init, initargs=(q,))
 
     ex = new_pool()
-    old_term = None
-    if threading.current_thread() is threading.main_thread():
-        old_term = signal.signal(signal.SIGTERM, _interrupt)    # stop the workers too
+    handlers = stop_signals_raise().__enter__()         # SIGTERM, SIGHUP: stop the workers too
 
     def drain() -> None:
         while True:
@@ -593,12 +653,12 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
                 ex = new_pool()
             display.tick()
     except BaseException:
-        _stop_workers(ex)
-        display.end()
+        with _signals_deferred():          # a second Ctrl-C does not cut the stopping short
+            _stop_workers(ex)
+            display.end()
         raise
     finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        handlers.__exit__()
     drain()
     ex.shutdown(wait=True)
     q.close()
@@ -840,10 +900,344 @@ def make_display(enabled: bool = True, stream=None):
     return PlainDisplay(stream)
 
 
+# =============================================================================== output safety
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal: Ctrl-C (SIGINT), SIGTERM or SIGHUP (module docstring,
+    "Interrupts"). ``signum`` is the signal's number; ``kept`` lists, after :func:`reproduce`
+    set the interrupted chapters aside, ``(chapter id, folder kept, jobs finished, jobs)``."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(signal_name(signum))
+        self.signum = int(signum)
+        self.kept: list[tuple[str, Path, int, int]] = []
+
+
+def signal_name(signum: int) -> str:
+    """``"SIGTERM"`` for 15 (the name of a signal number)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def signal_of(exc: BaseException) -> int:
+    """The signal number behind a KeyboardInterrupt (SIGINT for a plain Ctrl-C)."""
+    return getattr(exc, "signum", signal.SIGINT)
+
+
+#: the signals a run handles like Ctrl-C (the CLI installs handlers for them; so does
+#: :func:`run_tasks` with workers, to stop them)
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+class stop_signals_raise:
+    """Within the block (main thread only), SIGTERM and SIGHUP raise :class:`Interrupted`
+    like Ctrl-C raises KeyboardInterrupt; the previous handlers are restored on exit."""
+
+    def __enter__(self):
+        self.saved = []
+        if threading.current_thread() is threading.main_thread():
+            for s in STOP_SIGNALS:
+                try:
+                    self.saved.append((s, signal.signal(s, _raise_interrupted)))
+                except (ValueError, OSError):  # pragma: no cover
+                    pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in reversed(self.saved):
+            signal.signal(s, h)
+
+
+class _signals_deferred:
+    """Within the block the stop signals (SIGINT, SIGTERM, SIGHUP) are blocked: a rename
+    pair or the setting aside of a partial folder is never cut in half; a signal that arrives
+    meanwhile takes effect when the block ends."""
+
+    def __enter__(self):
+        self.old = None
+        if (hasattr(signal, "pthread_sigmask")
+                and threading.current_thread() is threading.main_thread()):
+            self.old = signal.pthread_sigmask(signal.SIG_BLOCK,
+                                              {signal.SIGINT, *STOP_SIGNALS})
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.old)
+
+
+LOCK_NAME = ".hydrobs.lock"
+_HELD_LOCKS: dict[str, list] = {}          # real path of an --out: [fd, depth]
+
+
+class output_lock:
+    """Hold ``<out_root>/.hydrobs.lock`` (``fcntl.flock(LOCK_EX | LOCK_NB)``, the file holding
+    this pid) for the block: a second writer into the same folder gets a ParameterError
+    naming the holder's pid. Re-entrant within a process (the CLI holds it around
+    :func:`reproduce`, which takes it again). The file is removed on release; a process that
+    dies (even by SIGKILL) loses the lock with it, the file it leaves is reused. Without
+    :mod:`fcntl` (not POSIX) the block runs unlocked."""
+
+    def __init__(self, out_root: str | Path) -> None:
+        self.out_root = Path(out_root)
+        self.key = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:                                 # pragma: no cover - Windows
+            return self
+        self.out_root.mkdir(parents=True, exist_ok=True)
+        self.key = os.path.realpath(self.out_root)
+        held = _HELD_LOCKS.get(self.key)
+        if held is not None:
+            held[1] += 1
+            return self
+        path = self.out_root / LOCK_NAME
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        for _ in range(20):
+            fd = os.open(path, flags, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except (BlockingIOError, PermissionError):
+                try:
+                    other = os.read(fd, 32).decode("ascii", "replace").strip() or "unknown"
+                finally:
+                    os.close(fd)
+                self.key = None
+                raise ParameterError(
+                    f"{self.out_root} is being written by another hydrobs run (pid {other}, "
+                    f"lock {path}); wait for it to end (or stop it), or choose another "
+                    "--out") from None
+            try:                 # the file may have been removed by its releasing holder
+                same = os.fstat(fd).st_ino == os.lstat(path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        else:                                                # pragma: no cover
+            raise ParameterError(f"could not take the lock {path}; retry")
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        _HELD_LOCKS[self.key] = [fd, 1]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.key is None:
+            return
+        held = _HELD_LOCKS[self.key]
+        held[1] -= 1
+        if held[1] > 0:
+            return
+        del _HELD_LOCKS[self.key]
+        with _signals_deferred():
+            try:
+                os.unlink(self.out_root / LOCK_NAME)        # while still holding it
+            except OSError:
+                pass
+            os.close(held[0])                               # releases the flock
+
+
+def _what(p: Path) -> str | None:
+    """What stands at ``p`` that hydrobs may not write through (None: nothing, or a folder
+    it can write)."""
+    if p.is_symlink():
+        return "a symbolic link (hydrobs does not follow links under --out)"
+    if not p.exists():
+        return None
+    if not p.is_dir():
+        return "a regular file" if p.is_file() else "not a folder"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return "a folder this user cannot write"
+    return None
+
+
+def check_output(out_root: str | Path, chapter_ids: Iterable[str]) -> None:
+    """ParameterError, before anything is written, when a path hydrobs writes under
+    ``out_root`` (module docstring, "Outputs") cannot be written safely: ``out_root`` itself
+    (or its nearest existing parent) a regular file or a folder this user cannot write;
+    ``<id>``, ``<id>/runs``, ``<id>/figures``, ``<id>.failed``, ``<id>.interrupted`` or the
+    lock file a symbolic link, a regular file where a folder goes, or a folder this user
+    cannot write. ``out_root`` itself may be a link to a folder (the user typed it)."""
+    root = Path(out_root)
+    probe = root
+    while not probe.exists() and not probe.is_symlink() and probe.parent != probe:
+        probe = probe.parent
+    if probe.is_symlink() and not probe.exists():
+        raise ParameterError(f"--out {str(out_root)!r}: {probe} is a broken symbolic link; "
+                             "fix the link or choose another --out")
+    if probe.exists() and not probe.is_dir():
+        raise ParameterError(f"--out {str(out_root)!r}: {probe} is a regular file, not a "
+                             "folder; choose another --out (or move the file away)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ParameterError(f"--out {str(out_root)!r}: {probe} is a folder this user cannot "
+                             "write; choose another --out or fix its permissions")
+    lock = root / LOCK_NAME
+    if lock.is_symlink() or (lock.exists() and not lock.is_file()):
+        raise ParameterError(f"{lock} is {_what(lock) or 'not a regular file'}; remove it "
+                             "(hydrobs recreates its lock file) or choose another --out")
+    for cid in chapter_ids:
+        final = root / cid
+        paths = [final, final / "runs", final / "figures", root / f"{cid}.failed",
+                 root / f"{cid}.interrupted"]
+        for p in paths:
+            what = _what(p)
+            if what is not None:
+                fix = ("fix its permissions" if "cannot write" in what else
+                       "remove or rename it")
+                raise ParameterError(f"{p} is {what}; hydrobs writes chapter {cid!r} there: "
+                                     f"{fix}, or choose another --out")
+
+
+def check_rerun(out_root: str | Path, chapter_ids: Iterable[str], *, quick: bool,
+                overrides: tuple = (), force: bool = False) -> None:
+    """The rerun policy (module docstring, "Reruns"): ParameterError when an existing
+    ``<out_root>/<id>`` was not written by hydrobs (no ``manifest.json``) or by a run
+    another one would not simply redo (other quick flag, hydrobs version or overrides),
+    unless ``force``."""
+    if force:
+        return
+    from . import __version__
+    problems = []
+    want_ov = _ov_json(overrides)
+    for cid in chapter_ids:
+        final = Path(out_root) / cid
+        if not final.exists():
+            continue
+        try:
+            doc = json.loads((final / "manifest.json").read_text(encoding="utf-8"))
+            if not isinstance(doc, dict):
+                raise ValueError("not an object")
+        except (OSError, ValueError):
+            problems.append(f"{final} holds no readable manifest.json (not written by "
+                            "`hydrobs reproduce`)")
+            continue
+        diff = []
+        if bool(doc.get("quick")) != bool(quick):
+            diff.append("holds a --quick run, this is a full run" if doc.get("quick") else
+                        "holds a full run, this is a --quick run")
+        if doc.get("hydrobs") != __version__:
+            diff.append(f"holds a run of hydrobs {doc.get('hydrobs')}, this is hydrobs "
+                        f"{__version__}")
+        if _ov_json(doc.get("overrides") or ()) != want_ov:
+            diff.append(f"holds a run with overrides {_ov_text(doc.get('overrides') or ())}, "
+                        f"this one has {_ov_text(overrides)}")
+        if diff:
+            problems.append(f"{final} " + " and ".join(diff))
+    if problems:
+        raise ParameterError("; ".join(problems) + ": pass --force to replace it whole, or "
+                             "choose another --out")
+
+
+def _ov_json(overrides) -> str:
+    from .sim.result import jsonable
+    return json.dumps([[m, a, jsonable(v)] for m, a, v in overrides], sort_keys=True)
+
+
+def _ov_text(overrides) -> str:
+    items = [f"{m}.{a}={v!r}" for m, a, v in overrides]
+    return "(" + ", ".join(items) + ")" if items else "(none)"
+
+
+_TMP_RE = re.compile(r"\..+\.[0-9a-f]{16}\.tmp")
+
+
+def _is_tmp(name: str) -> bool:
+    """A temporary file of :func:`hydrobs.sim.result.atomic_write` (``.<name>.<hex>.tmp``)."""
+    return bool(_TMP_RE.fullmatch(name))
+
+
+def _remove_tmp_files(root: Path) -> list[Path]:
+    """Remove the temporary files of atomic writes under ``root`` (links not followed);
+    return them."""
+    gone = []
+    if root.is_symlink() or not root.is_dir():
+        return gone
+    for dirpath, _dirs, names in os.walk(root):
+        for n in names:
+            if _is_tmp(n):
+                p = Path(dirpath) / n
+                try:
+                    p.unlink()
+                    gone.append(p)
+                except OSError:
+                    pass
+    return gone
+
+
+def _sha256(p: Path) -> str:
+    import hashlib
+    h = hashlib.sha256()
+    with open(p, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def source_commit() -> str | None:
+    """The git commit (40 hex digits) of the source checkout this package is imported from,
+    read from ``.git`` without running git; None when it is not in a checkout (an installed
+    package) or anything is unusual."""
+    try:
+        pkg = Path(__file__).resolve().parent
+        for root in [pkg, *pkg.parents][:6]:
+            if "site-packages" in root.parts or "dist-packages" in root.parts:
+                return None
+            dot = root / ".git"
+            if dot.is_file():                   # a worktree: "gitdir: <path>"
+                text = dot.read_text(encoding="utf-8").strip()
+                if not text.startswith("gitdir:"):
+                    return None
+                gd = Path(text.split(":", 1)[1].strip())
+                gd = gd if gd.is_absolute() else root / gd
+            elif dot.is_dir():
+                gd = dot
+            else:
+                continue
+            head = (gd / "HEAD").read_text(encoding="utf-8").strip()
+            if not head.startswith("ref:"):
+                return head if re.fullmatch(r"[0-9a-f]{40}", head) else None
+            ref = head.split(":", 1)[1].strip()
+            common = gd
+            if (gd / "commondir").is_file():
+                common = (gd / (gd / "commondir").read_text(encoding="utf-8").strip())
+            for base in (gd, common):
+                f = base / ref
+                if f.is_file():
+                    sha = f.read_text(encoding="utf-8").strip()
+                    return sha if re.fullmatch(r"[0-9a-f]{40}", sha) else None
+            packed = common / "packed-refs"
+            if packed.is_file():
+                for line in packed.read_text(encoding="utf-8").splitlines():
+                    parts = line.split()
+                    if len(parts) == 2 and parts[1] == ref and re.fullmatch(r"[0-9a-f]{40}",
+                                                                            parts[0]):
+                        return parts[0]
+            return None
+    except Exception:
+        return None
+    return None
+
+
 # =============================================================================== chapters
-def _files(root: Path) -> dict[str, int]:
-    return {str(p.relative_to(root)): p.stat().st_size
-            for p in sorted(root.rglob("*")) if p.is_file()}
+def _files(root: Path) -> dict[str, dict]:
+    """``{relative path: {"size": bytes, "sha256": hex}}`` of the files under ``root``
+    (temporary files of atomic writes and links excluded, links not followed)."""
+    out = {}
+    for dirpath, dirs, names in os.walk(root):
+        dirs.sort()
+        for n in sorted(names):
+            p = Path(dirpath) / n
+            if _is_tmp(n) or p.is_symlink() or not p.is_file():
+                continue
+            out[str(p.relative_to(root))] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+    return dict(sorted(out.items()))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -857,27 +1251,45 @@ def _pid_alive(pid: int) -> bool:
 
 
 def clean_stale(out_root: Path, chapter_id: str) -> None:
-    """Remove ``.<id>.partial-<pid>`` / ``.<id>.old-<pid>`` folders left by a run that was
-    killed (its process no longer exists)."""
-    for p in list(Path(out_root).glob(f".{chapter_id}.partial-*")) + list(
-            Path(out_root).glob(f".{chapter_id}.old-*")):
+    """Remove what a killed run of the chapter left (module docstring, "Outputs"):
+    ``.<id>.partial-<pid>`` / ``.<id>.old-<pid>`` folders of processes that no longer exist,
+    and the temporary files of atomic writes (``.<name>.<hex>.tmp``) under ``<id>``,
+    ``<id>.failed`` and ``<id>.interrupted`` (the caller holds the output lock: no writer is
+    alive there)."""
+    out_root = Path(out_root)
+    for p in list(out_root.glob(f".{chapter_id}.partial-*")) + list(
+            out_root.glob(f".{chapter_id}.old-*")):
         try:
             pid = int(p.name.rsplit("-", 1)[1])
         except ValueError:
             continue
         if pid == os.getpid() or not _pid_alive(pid):
-            shutil.rmtree(p, ignore_errors=True)
+            if p.is_symlink():
+                p.unlink()
+            else:
+                shutil.rmtree(p, ignore_errors=True)
+    for name in (chapter_id, f"{chapter_id}.failed", f"{chapter_id}.interrupted"):
+        _remove_tmp_files(out_root / name)
+
+
+def _remove_tree(p: Path) -> None:
+    if p.is_symlink() or p.is_file():
+        p.unlink()
+    elif p.exists():
+        shutil.rmtree(p)
 
 
 def _swap_in(tmp: Path, final: Path) -> None:
-    """Move ``tmp`` to ``final``; an existing ``final`` is renamed aside first, then removed."""
+    """Move ``tmp`` to ``final``; an existing ``final`` is renamed aside first, then removed
+    (signals deferred over the two renames: ``final`` is never missing)."""
     old = None
-    if final.exists():
-        old = final.with_name(f".{final.name}.old-{os.getpid()}")
-        if old.exists():
-            shutil.rmtree(old)
-        os.rename(final, old)
-    os.rename(tmp, final)
+    with _signals_deferred():
+        if final.exists() or final.is_symlink():
+            old = final.with_name(f".{final.name}.old-{os.getpid()}")
+            if old.exists():
+                shutil.rmtree(old)
+            os.rename(final, old)
+        os.rename(tmp, final)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -889,11 +1301,20 @@ def _timing(o: Outcome) -> dict:
 
 
 def _write_manifest(d: Path, chapter, quick: bool, outcomes: Mapping[str, Outcome],
-                    workers: int, wall: float, overrides: tuple = ()) -> None:
+                    workers: int, wall: float, overrides: tuple = (),
+                    run: Mapping[str, Any] | None = None) -> None:
+    """``d/manifest.json`` (module docstring, "Outputs"), written atomically and last.
+    ``run``: ``{"command", "options", "started", "commit"}`` of the :func:`reproduce`
+    call."""
     from . import __version__
     from .sim.result import atomic_write, jsonable
+    run = dict(run or {})
+    _remove_tmp_files(d)
     doc = {"chapter": chapter.id, "title": chapter.title, "quick": bool(quick),
-           "hydrobs": __version__, "workers": workers, "start_method": START_METHOD,
+           "hydrobs": __version__, "commit": run.get("commit"),
+           "command": run.get("command"), "options": jsonable(run.get("options")),
+           "started": run.get("started"),
+           "workers": workers, "start_method": START_METHOD,
            "overrides": [[m, a, jsonable(v)] for m, a, v in overrides],
            "finished_after_s": round(wall, 3),
            "jobs": {k.split(":", 1)[-1]: _timing(o) for k, o in outcomes.items()},
@@ -910,10 +1331,13 @@ def previous_costs(out_root: Path, chapter_id: str, quick: bool) -> dict[str, fl
         doc = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
-    if bool(doc.get("quick")) != bool(quick):
+    if not isinstance(doc, dict) or bool(doc.get("quick")) != bool(quick):
         return {}
-    return {k: float(v["wall_s"]) for k, v in doc.get("jobs", {}).items()
-            if isinstance(v, dict) and v.get("status") == "ok" and "wall_s" in v}
+    try:
+        return {k: float(v["wall_s"]) for k, v in doc.get("jobs", {}).items()
+                if isinstance(v, dict) and v.get("status") == "ok" and "wall_s" in v}
+    except (AttributeError, TypeError, ValueError):
+        return {}
 
 
 def _report_job(ctx: JobContext, report: Callable[..., dict], names: tuple) -> dict:
@@ -931,23 +1355,48 @@ REPORT_JOB = "report"
 REPORT_COST_S = 15.0
 
 
+def _utc_now() -> str:
+    import datetime
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
               workers: int = 1, display=None, runs_hz: float | None = RUNS_HZ,
               overrides: Mapping[str, Mapping[str, Any]] | None = None,
+              force: bool = False, command: Sequence[str] | None = None,
               ) -> list[tuple[str, str, float, str]]:
     """Run the jobs of every chapter (``Chapter.jobs`` / ``Chapter.report``) together on
     ``workers`` processes, each chapter into ``out_root/<id>`` (module docstring, "Outputs").
     ``overrides``: ``{module: {attribute: value}}`` set in every job (module docstring,
-    "Overrides"). Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall [s],
-    info)``."""
+    "Overrides"). Before any job starts: the output checks (:func:`check_output`), the lock
+    ``out_root/.hydrobs.lock`` (held for the whole call) and the rerun policy
+    (:func:`check_rerun`; ``force=True`` replaces any existing chapter folder whole), each a
+    ParameterError. ``command``: the command line recorded in the manifests (the CLI's; None
+    from a library call). Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall
+    [s], info)``. A signal (Ctrl-C; SIGTERM, SIGHUP where handled) sets the unfinished
+    chapters aside as ``<id>.interrupted`` and raises on (module docstring, "Interrupts")."""
     display = display or QuietDisplay()
     ov = _check_overrides(overrides)
     out_root = Path(out_root)
-    out_root.mkdir(parents=True, exist_ok=True)
+    chapters = list(chapters)
+    check_output(out_root, [ch.id for ch in chapters])
+    run_info = {"command": None if command is None else [str(a) for a in command],
+                "options": {"quick": bool(quick), "workers": workers, "runs_hz": runs_hz,
+                            "overrides": {m: dict(a) for m, a in dict(overrides or {}).items()},
+                            "force": bool(force)},
+                "started": _utc_now(), "commit": source_commit()}
+    with output_lock(out_root), stop_signals_raise():
+        return _reproduce_locked(chapters, out_root, quick, workers, display, runs_hz, ov,
+                                 force, run_info)
+
+
+def _reproduce_locked(chapters, out_root, quick, workers, display, runs_hz, ov, force,
+                      run_info):
     tasks: list[Task] = []
     chap: dict[str, dict] = {}
     t_start = time.perf_counter()
     early: dict[str, tuple] = {}
+    listed = []
     for ch in chapters:
         try:
             jobs = list(ch.jobs(quick))
@@ -962,65 +1411,118 @@ def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
         names = [j.name for j in jobs]
         if REPORT_JOB in names:
             raise ParameterError(f"chapter {ch.id!r}: a job may not be named {REPORT_JOB!r}")
+        listed.append((ch, jobs, names))
+    for ch, _, _ in listed:
         clean_stale(out_root, ch.id)
-        tmp = out_root / f".{ch.id}.partial-{os.getpid()}"
-        for sub in ("runs", "figures"):
-            (tmp / sub).mkdir(parents=True)
-        known = previous_costs(out_root, ch.id, quick)
-        keys = []
-        for j in jobs:
-            if j.name in known:
-                j = Job(j.name, j.fn, j.args, j.kwargs, j.deps, known[j.name], j.t_end)
-            key = f"{ch.id}:{j.name}"
-            tasks.append(Task(key, j, ch.id, tmp, quick, tuple(f"{ch.id}:{d}" for d in j.deps),
-                              j.deps, runs_hz=runs_hz, overrides=ov))
-            keys.append(key)
-        rj = Job(REPORT_JOB, _report_job, (ch.report, tuple(names)), deps=tuple(names),
-                 cost=known.get(REPORT_JOB, REPORT_COST_S))
-        rkey = f"{ch.id}:{REPORT_JOB}"
-        tasks.append(Task(rkey, rj, ch.id, tmp, quick, tuple(keys), tuple(names), first=True,
-                          runs_hz=runs_hz, overrides=ov))
-        chap[ch.id] = {"chapter": ch, "tmp": tmp, "keys": keys + [rkey], "failed": None,
-                       "t0": None, "t1": None, "outcomes": {}}
+    check_rerun(out_root, [ch.id for ch, _, _ in listed], quick=quick, overrides=ov,
+                force=force)
     summary: dict[str, tuple] = {}
+    try:
+        for ch, jobs, names in listed:
+            tmp = out_root / f".{ch.id}.partial-{os.getpid()}"
+            chap[ch.id] = {"chapter": ch, "tmp": tmp, "keys": [], "failed": None,
+                           "t0": None, "t1": None, "outcomes": {}}
+            for sub in ("runs", "figures"):
+                (tmp / sub).mkdir(parents=True)
+            known = previous_costs(out_root, ch.id, quick)
+            keys = []
+            for j in jobs:
+                if j.name in known:
+                    j = Job(j.name, j.fn, j.args, j.kwargs, j.deps, known[j.name], j.t_end)
+                key = f"{ch.id}:{j.name}"
+                tasks.append(Task(key, j, ch.id, tmp, quick,
+                                  tuple(f"{ch.id}:{d}" for d in j.deps), j.deps,
+                                  runs_hz=runs_hz, overrides=ov))
+                keys.append(key)
+            rj = Job(REPORT_JOB, _report_job, (ch.report, tuple(names)), deps=tuple(names),
+                     cost=known.get(REPORT_JOB, REPORT_COST_S))
+            rkey = f"{ch.id}:{REPORT_JOB}"
+            tasks.append(Task(rkey, rj, ch.id, tmp, quick, tuple(keys), tuple(names),
+                              first=True, runs_hz=runs_hz, overrides=ov))
+            chap[ch.id]["keys"] = keys + [rkey]
 
-    def on_done(task: Task, out: Outcome):
-        c = chap[task.group]
-        c["outcomes"][task.key] = out
-        skip = []
-        if not out.ok and c["failed"] is None:
-            c["failed"] = out               # the chapter fails: start none of its other jobs
-            skip = [k for k in c["keys"] if k not in c["outcomes"]]
-        if task.key == f"{task.group}:{REPORT_JOB}" and out.ok:
-            _finish_ok(c, out_root, quick, workers, t_start, ov)
-            summary[task.group] = (task.group, "ok", time.perf_counter() - t_start,
-                                   str(out_root / task.group))
-        return skip
+        def on_done(task: Task, out: Outcome):
+            c = chap[task.group]
+            c["outcomes"][task.key] = out
+            skip = []
+            if not out.ok and c["failed"] is None:
+                c["failed"] = out               # the chapter fails: start none of its other jobs
+                skip = [k for k in c["keys"] if k not in c["outcomes"]]
+            if task.key == f"{task.group}:{REPORT_JOB}" and out.ok:
+                _finish_ok(c, out_root, quick, workers, t_start, ov, run_info)
+                summary[task.group] = (task.group, "ok", time.perf_counter() - t_start,
+                                       str(out_root / task.group))
+            return skip
 
-    outs = run_tasks(tasks, workers=workers, display=display, on_done=on_done,
-                     keep_values=False)
-    rows = list(early.values())
-    for cid, c in chap.items():
-        if cid in summary:
-            rows.append(summary[cid])
-            continue
-        bad = c["failed"] or next((o for k, o in outs.items()
-                                   if k in c["keys"] and not o.ok), None)
-        dest = _finish_failed(c, out_root, outs)
-        info = bad.summary if bad is not None else "not run"
-        if bad is not None and bad.error:
-            display.log(f"==> {cid}: job {bad.name} failed\n{bad.error.rstrip()}")
-        rows.append((cid, "FAILED", time.perf_counter() - t_start,
-                     f"{bad.name if bad else ''}: {info} (partial output: {dest})"))
-    return rows
+        outs = run_tasks(tasks, workers=workers, display=display, on_done=on_done,
+                         keep_values=False)
+        rows = list(early.values())
+        for cid, c in chap.items():
+            if cid in summary:
+                rows.append(summary[cid])
+                continue
+            bad = c["failed"] or next((o for k, o in outs.items()
+                                       if k in c["keys"] and not o.ok), None)
+            dest = _finish_failed(c, out_root, outs)
+            c["done"] = True
+            info = bad.summary if bad is not None else "not run"
+            if bad is not None and bad.error:
+                display.log(f"==> {cid}: job {bad.name} failed\n{bad.error.rstrip()}")
+            rows.append((cid, "FAILED", time.perf_counter() - t_start,
+                         f"{bad.name if bad else ''}: {info} (partial output: {dest})"))
+        return rows
+    except KeyboardInterrupt as exc:
+        with _signals_deferred():
+            display.end()
+            stop = exc if isinstance(exc, Interrupted) else Interrupted(signal.SIGINT)
+            for cid, c in chap.items():
+                _remove_tree(out_root / f".{cid}.old-{os.getpid()}")
+                if cid in summary or c.get("done"):
+                    continue
+                dest = _finish_interrupted(c, out_root, stop.signum)
+                if dest is not None:
+                    n_ok = sum(1 for o in c["outcomes"].values() if o.ok)
+                    stop.kept.append((cid, dest, n_ok, len(c["keys"])))
+        if stop is exc:
+            raise
+        raise stop from None
+    except BaseException:
+        # an error of the runner itself (an I/O error while finishing a chapter, ...): the
+        # unfinished chapters' partial folders are set aside as <id>.failed, as far as the
+        # error lets us
+        text = traceback.format_exc()
+        with _signals_deferred():
+            for cid, c in chap.items():
+                try:
+                    _remove_tree(out_root / f".{cid}.old-{os.getpid()}")
+                    if cid not in summary and not c.get("done") and c["tmp"].exists():
+                        _set_aside(c["tmp"], out_root / f"{cid}.failed",
+                                   f"the runner stopped with an error:\n{text}", out_root, cid)
+                except Exception:
+                    pass
+        raise
 
 
 def _finish_ok(c: dict, out_root: Path, quick: bool, workers: int, t_start: float,
-               overrides: tuple = ()) -> None:
+               overrides: tuple = (), run_info: Mapping[str, Any] | None = None) -> None:
     ch = c["chapter"]
     _write_manifest(c["tmp"], ch, quick, {k: c["outcomes"][k] for k in c["keys"]},
-                    workers, time.perf_counter() - t_start, overrides)
+                    workers, time.perf_counter() - t_start, overrides, run_info)
     _swap_in(c["tmp"], out_root / ch.id)
+    c["done"] = True
+    for name in (f"{ch.id}.failed", f"{ch.id}.interrupted"):     # of earlier runs
+        _remove_tree(out_root / name)
+
+
+def _set_aside(tmp: Path, dest: Path, text: str, out_root: Path, cid: str) -> None:
+    """Write ``errors.txt`` into the partial folder ``tmp`` and move it to ``dest`` (the
+    chapter's other set-aside folder of an earlier run is removed)."""
+    _remove_tmp_files(tmp)
+    (tmp / "errors.txt").write_text(text, encoding="utf-8")
+    with _signals_deferred():
+        for name in (f"{cid}.failed", f"{cid}.interrupted"):
+            _remove_tree(out_root / name)
+        os.rename(tmp, dest)
 
 
 def _finish_failed(c: dict, out_root: Path, outs: Mapping[str, Outcome]) -> Path:
@@ -1036,8 +1538,22 @@ def _finish_failed(c: dict, out_root: Path, outs: Mapping[str, Outcome]) -> Path
             lines.append(f"{k}: not run")
         elif not o.ok:
             lines.append(f"{k}: {o.status}: {o.summary}\n{o.error}")
-    (tmp / "errors.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    if dest.exists():
-        shutil.rmtree(dest)
-    os.rename(tmp, dest)
+    _set_aside(tmp, dest, "\n".join(lines) + "\n", out_root, ch.id)
+    return dest
+
+
+def _finish_interrupted(c: dict, out_root: Path, signum: int) -> Path | None:
+    """Set the partial folder of a chapter stopped by a signal aside as
+    ``<id>.interrupted`` with ``errors.txt`` (the signal, the jobs finished and not)."""
+    ch = c["chapter"]
+    tmp = c["tmp"]
+    if not tmp.exists():
+        return None
+    dest = out_root / f"{ch.id}.interrupted"
+    done = [k.split(":", 1)[1] for k in c["keys"] if c["outcomes"].get(k, Outcome(k, "")).ok]
+    rest = [k.split(":", 1)[1] for k in c["keys"] if k.split(":", 1)[1] not in done]
+    text = (f"interrupted by {signal_name(signum)} at {_utc_now()}; finished jobs: "
+            f"{', '.join(done) or 'none'}; not finished: {', '.join(rest) or 'none'}\n"
+            f"the previous {out_root / ch.id} (if any) is unchanged\n")
+    _set_aside(tmp, dest, text, out_root, ch.id)
     return dest

@@ -114,8 +114,9 @@ def check(chapter_id: str, out_dir: str | Path, *, quick: bool = False,
     if base is None:
         runs.insert(0, ("base", None))
     for name, overrides in runs:
+        # the check's own folders: a previous check (other factor or mode) is replaced whole
         rows = runner.reproduce([chapter], out_dir / name, quick=quick, workers=workers,
-                                display=display, overrides=overrides)
+                                display=display, overrides=overrides, force=True)
         bad = [r for r in rows if r[1] != "ok"]
         if bad:
             raise RuntimeError(f"convergence check of {chapter_id}: the {name} run failed: "
