@@ -13,6 +13,8 @@ from hydrobs.report.tables import validate_metrics
 from hydrobs.scenarios import ch2, registry
 from hydrobs.sim import SimResult
 
+from test_first_contact import assert_first_contact
+
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
@@ -76,3 +78,13 @@ def test_numbers_agree_with_theory(out):
         assert rms("ESMO (eq. 4.9)", "velocity") < rms("ESO", "velocity")
         assert rms("MO (true v)", "tau_d") < rms("ESO", "tau_d")
         assert np.isfinite(rms("MO + Levant", "velocity"))
+
+
+def test_first_contact(out):
+    """Quick flag and banner, metrics.csv, keys, run health, numbered figure titles."""
+    d, _ = out
+    doc = assert_first_contact(d, ch2.KEYS, ch2.figure_titles())
+    for name, body in doc["cases"].items():
+        assert set(body["health"]) == {name, f"{name}_nostep"}
+        assert all(h["status"] == "completed" for h in body["health"].values())
+    assert len(list((d / "figures").glob("*.png"))) == len(ch2.figure_titles())

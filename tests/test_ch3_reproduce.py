@@ -10,6 +10,8 @@ from hydrobs.report.tables import validate_metrics
 from hydrobs.scenarios import ch3
 from hydrobs.sim.result import SimResult
 
+from test_first_contact import assert_first_contact
+
 
 def test_reproduce_ch3_quick(tmp_path):
     rc = cli.main(["reproduce", "ch3", "--quick", "--out", str(tmp_path), "--no-progress"])
@@ -39,3 +41,8 @@ def test_reproduce_ch3_quick(tmp_path):
     assert len(runs) == 4
     r = SimResult.load(runs[0])
     assert r.status == "completed"
+    # first contact: quick flag and banner, metrics.csv, keys, run health, figure titles
+    titles = {k.replace("<case>", "quick"): v.replace("<case>", "quick")
+              for k, v in ch3.FIGURE_TITLES.items()}
+    doc = assert_first_contact(out, ch3.KEYS, titles)
+    assert set(doc["cases"]["quick"]["health"]) == set(ch3.CONTROLLERS) | {"calibration"}

@@ -14,6 +14,8 @@ import pytest
 from hydrobs.report.tables import load_metrics_json
 from hydrobs.scenarios import ch4
 
+from test_first_contact import assert_first_contact
+
 # (case, controller, signal, window) -> max [mm]
 REGRESSION_MAX_MM = {
     ("case1m", "ESOLCC", "p_x - p_ideal", "0.1-1.5 s"): 25.89,
@@ -80,6 +82,22 @@ def test_quick_rankings_and_thesis_eta(quick_out):
     c2 = doc["cases"]["case2"]["controllers"]
     e2 = {c: v["p_y - p_ideal"]["0-1.6 s"]["max"] for c, v in c2.items()}
     assert e2["ESOC"] > 20 * max(e2["Proposed"], e2["ESOLCC"])
+
+
+def test_first_contact(quick_out):
+    """Quick flag and banner, metrics.csv, keys, run health (the flagged eta = 1 run is marked
+    or shown diverged), numbered figure titles."""
+    out, _ = quick_out
+    doc = assert_first_contact(out, ch4.KEYS, ch4.FIGURE_TITLES)
+    md = (out / "tables.md").read_text()
+    for cname in ("case1m", "case2"):
+        h = doc["cases"][cname]["health"]
+        assert set(h) == set(ch4.CONTROLLERS) | set(ch4.VARIANTS)
+        for c, hc in h.items():
+            if hc["status"] != "completed":
+                assert f"| {c} (diverged at t = " in md
+            elif hc["flagged"]:
+                assert f"| {c} \u2020 |" in md
 
 
 @pytest.mark.slow

@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 from hydrobs.cli import main as cli_main
+from hydrobs.scenarios import ch5
+
+from test_first_contact import assert_first_contact
 
 # case -> controller -> (RMSE contouring [mm], RMSE tangential [mm], RMSE orientation [deg]) over
 # t >= 1 s, smallest margin k_n - |eps_n| [mm], bound left? Values since the RK4 step integrates
@@ -73,3 +76,12 @@ def test_metrics_regression_and_claims(quick_out):
             a = body["controllers"]["Proposed controller"][sig]["t >= 1 s"]["rmse"]
             b = body["controllers"]["ESO-DCC"][sig]["t >= 1 s"]["rmse"]
             assert abs(a - b) < 0.01 * a
+
+
+def test_first_contact(quick_out):
+    """Quick flag and banner, metrics.csv, keys, run health, numbered figure titles."""
+    d = _chapter_dir(quick_out)
+    doc = assert_first_contact(d, ch5.KEYS, ch5.figure_titles())
+    for case, body in doc["cases"].items():
+        assert set(body["health"]) == set(ch5.CONTROLLERS)
+    assert len(list((d / "figures").glob("*.png"))) == len(ch5.figure_titles())

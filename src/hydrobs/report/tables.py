@@ -14,6 +14,20 @@ metrics.json schema::
 Ours must give all four statistics as finite numbers; the thesis block may give any subset
 (``null`` for "not given"). ``mean`` is the mean of |e|, ``std`` the population standard
 deviation of e (see :mod:`hydrobs.sim.metrics`).
+
+Optional parts (documents without them stay valid):
+
+* a top-level ``"quick": true | false``: whether the chapter ran with ``--quick`` (shortened
+  horizons: its numbers and rankings are not the thesis's);
+* per case a ``"health"`` block ``{"<run label>": run_health}``: the dict of
+  :func:`hydrobs.sim.metrics.run_health` of each run (``status``, ``flagged``, ``reason``,
+  clamp and saturation shares, ...), with ``t_final_s`` [s] (the time the run reached; for a
+  diverged or failed run, where it stopped).
+
+Markdown (:func:`tables_markdown`): a quick-mode banner at the top (:data:`QUICK_BANNER`),
+under each table a "Key" list (every case and run label in words, with the thesis's name) and
+a "Run health" table; a flagged run is marked in the main table with a dagger (the reason is
+under the table), a run that did not complete reads "diverged at t = X s" (or "failed at").
 """
 
 from __future__ import annotations
@@ -66,11 +80,43 @@ def _check_block(where: str, block: Any, strict: bool) -> None:
                 _check_leaf(f"{where}[{ctrl!r}][{sig!r}][{win!r}]", leaf, strict)
 
 
+#: keys every health block entry carries (the rest of :func:`hydrobs.sim.metrics.run_health`
+#: is optional here, so that older or hand-written blocks stay valid)
+HEALTH_KEYS = ("status", "flagged", "reason")
+
+
+def _check_health(where: str, block: Any) -> None:
+    if not isinstance(block, Mapping):
+        raise ParameterError(f"{where} must be a dict {{run label: run_health(res)}}, got "
+                             f"{type(block).__name__}")
+    for label, h in block.items():
+        w = f"{where}[{label!r}]"
+        if not isinstance(h, Mapping):
+            raise ParameterError(f"{w} must be the dict of hydrobs.sim.metrics.run_health, got "
+                                 f"{type(h).__name__}")
+        missing = [k for k in HEALTH_KEYS if k not in h]
+        if missing:
+            raise ParameterError(f"{w} lacks {missing}; a health entry gives at least "
+                                 f"{list(HEALTH_KEYS)} (see run_health)")
+        if not isinstance(h["status"], str) or not isinstance(h["reason"], str):
+            raise ParameterError(f"{w}: 'status' and 'reason' must be strings")
+        if not isinstance(h["flagged"], bool):
+            raise ParameterError(f"{w}['flagged'] = {h['flagged']!r} must be true or false")
+        t = h.get("t_final_s")
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float))
+                              or not math.isfinite(t)):
+            raise ParameterError(f"{w}['t_final_s'] = {t!r} must be a finite time [s] or null")
+
+
 def validate_metrics(doc: Mapping[str, Any]) -> None:
     """Raise :class:`ParameterError` naming the first place where ``doc`` departs from the
     metrics.json schema (module docstring)."""
-    if not isinstance(doc, Mapping) or set(doc) - {"chapter", "cases"} or "cases" not in doc:
-        raise ParameterError("a metrics document is {'chapter': str, 'cases': {...}}")
+    if (not isinstance(doc, Mapping) or set(doc) - {"chapter", "cases", "quick"}
+            or "cases" not in doc):
+        raise ParameterError("a metrics document is {'chapter': str, 'cases': {...}} with an "
+                             "optional 'quick': bool")
+    if "quick" in doc and not isinstance(doc["quick"], bool):
+        raise ParameterError(f"metrics 'quick' = {doc['quick']!r} must be true or false")
     if not isinstance(doc.get("chapter"), str) or not doc["chapter"]:
         raise ParameterError(f"metrics 'chapter' must be a non-empty string, got "
                              f"{doc.get('chapter')!r}")
@@ -83,18 +129,26 @@ def validate_metrics(doc: Mapping[str, Any]) -> None:
         _check_block(f"cases[{case!r}]['controllers']", body["controllers"], strict=True)
         if "thesis" in body:
             _check_block(f"cases[{case!r}]['thesis']", body["thesis"], strict=False)
+        if "health" in body:
+            _check_health(f"cases[{case!r}]['health']", body["health"])
 
 
-def metrics_document(chapter: str, cases: Mapping[str, Any]) -> dict:
-    """The validated, JSON-clean metrics document for ``chapter``."""
+def metrics_document(chapter: str, cases: Mapping[str, Any], *,
+                     quick: bool | None = None) -> dict:
+    """The validated, JSON-clean metrics document for ``chapter``; ``quick`` (True/False)
+    adds the top-level quick flag (None: left out, as in older documents)."""
     doc = {"chapter": chapter, "cases": jsonable(cases)}
+    if quick is not None:
+        doc = {"chapter": chapter, "quick": bool(quick), "cases": doc["cases"]}
     validate_metrics(doc)
     return doc
 
 
-def write_metrics_json(path: str | Path, chapter: str, cases: Mapping[str, Any]) -> dict:
-    """Validate and write ``metrics.json`` atomically; return the document."""
-    doc = metrics_document(chapter, cases)
+def write_metrics_json(path: str | Path, chapter: str, cases: Mapping[str, Any], *,
+                       quick: bool | None = None) -> dict:
+    """Validate and write ``metrics.json`` atomically; return the document (``quick``: see
+    :func:`metrics_document`)."""
+    doc = metrics_document(chapter, cases, quick=quick)
     text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
     atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
     return doc
@@ -131,9 +185,94 @@ def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str
     return "\n".join(lines) + "\n"
 
 
+#: the banner that opens tables.md of a ``--quick`` run
+QUICK_BANNER = ("> **Quick mode**: shortened horizons; the numbers and rankings are not the "
+                "thesis's; run without `--quick` for them.")
+
+#: the mark of a flagged run in the main tables (the reason is printed under the table)
+FLAG_MARK = "\u2020"
+
+
+def quick_banner(contains: str = "") -> str:
+    """:data:`QUICK_BANNER`, with ``contains`` (which of the chapter's key transients the
+    shortened horizon still holds) as a second line."""
+    return QUICK_BANNER + (f"\n> The quick horizon still contains {contains}." if contains
+                           else "") + "\n"
+
+
+def health_entry(res) -> dict:
+    """:func:`hydrobs.sim.metrics.run_health` of ``res`` with ``t_final_s``, the time [s] the
+    run reached (where it stopped, for a run that did not complete): one entry of a case's
+    ``health`` block. Small and picklable: a job computes it and returns it."""
+    from ..sim.metrics import run_health
+    h = run_health(res)
+    t = getattr(res, "t_final", None)
+    if t is None and len(getattr(res, "t", ())):
+        t = res.t[-1]
+    h["t_final_s"] = None if t is None or not math.isfinite(float(t)) else float(t)
+    return h
+
+
+def stopped_text(h: Mapping[str, Any] | None) -> str:
+    """"diverged at t = X s" (or failed / interrupted) for a run that did not complete, ""
+    otherwise."""
+    if not h or h.get("status", "completed") == "completed":
+        return ""
+    t = h.get("t_final_s")
+    return f"{h['status']} at t = {t:.4g} s" if t is not None else f"{h['status']}"
+
+
+def run_label(label: str, h: Mapping[str, Any] | None) -> str:
+    """A run's label as the main tables print it: "X (diverged at t = 0.53 s)" for a run that
+    did not complete, "X \u2020" for a completed but flagged one, plain otherwise."""
+    stop = stopped_text(h)
+    if stop:
+        return f"{label} ({stop})"
+    if h and h.get("flagged"):
+        return f"{label} {FLAG_MARK}"
+    return label
+
+
+def health_markdown(health: Mapping[str, Mapping[str, Any]]) -> str:
+    """The "Run health" table of one case: status (with where it stopped), share of ticks
+    with a saturated input, clamped entries per plant step, flagged, reason; then a footnote
+    per flagged run (the reason of its dagger)."""
+    rows = []
+    for label, h in health.items():
+        sat, clamp = h.get("saturated_share"), h.get("clamped_per_step")
+        rows.append([label, stopped_text(h) or h["status"],
+                     "–" if sat is None else f"{100 * sat:.3g} %",
+                     "–" if clamp is None else f"{clamp:.3g}",
+                     "YES" if h["flagged"] else "no", h["reason"] or "–"])
+    out = ["Run health (hydrobs.sim.metrics.run_health: flagged when the run did not "
+           "complete, clamps exceed 1 % of the plant steps or the input is saturated for more "
+           "than half the ticks):\n",
+           markdown_table(["Run", "Status", "Saturated ticks", "Clamped per step", "Flagged",
+                           "Reason"], rows)]
+    flagged = [(k, h) for k, h in health.items() if h["flagged"]]
+    if flagged:
+        out.append("")
+        for k, h in flagged:
+            out.append(f"{FLAG_MARK} {k}: {h['reason']}  ")
+    return "\n".join(out) + "\n"
+
+
+def keys_markdown(labels: Iterable[str], keys: Mapping[str, str]) -> str:
+    """"Key:" and one line per label, ``label`` = its meaning (``keys[label]``)."""
+    lines = ["Key:\n"]
+    seen = []
+    for lab in labels:
+        if lab in seen:
+            continue
+        seen.append(lab)
+        lines.append(f"- `{lab}` = {keys.get(lab, '(no description)')}")
+    return "\n".join(lines) + "\n"
+
+
 def _rows(case: Mapping[str, Any], digits: int):
     ours = case.get("controllers", {})
     theirs = case.get("thesis", {}) or {}
+    health = case.get("health", {}) or {}
     keys: list[tuple[str, str, str]] = []
     for block in (ours, theirs):
         for c, sigs in block.items():
@@ -150,26 +289,53 @@ def _rows(case: Mapping[str, Any], digits: int):
             ov = _fmt(o.get(k) if o else None, digits)
             tv = _fmt(th.get(k) if th else None, digits)
             cells.append(f"{ov} / {tv}" if theirs else ov)
-        yield [c, s, w, *cells, unit]
+        yield [run_label(c, health.get(c)), s, w, *cells, unit]
+    for c, h in health.items():
+        if c not in ours and stopped_text(h):
+            yield [run_label(c, h), "(no statistics: the run did not complete)", "–",
+                   *(["–"] * len(STAT_KEYS)), ""]
+
+
+def table_labels(name: str, case: Mapping[str, Any]) -> list[str]:
+    """The case name and every run label that :func:`tables_markdown` prints for this case
+    (controllers, thesis rows, health entries), in order."""
+    out = [name]
+    for block in (case.get("controllers", {}), case.get("thesis", {}) or {},
+                  case.get("health", {}) or {}):
+        out += [c for c in block if c not in out]
+    return out
 
 
 def tables_markdown(chapter: str, cases: Mapping[str, Any], *, title: str | None = None,
                     digits: int = 4, notes: Mapping[str, str] | None = None,
-                    preamble: str = "") -> str:
+                    preamble: str = "", quick: bool = False, quick_contains: str = "",
+                    keys: Mapping[str, str] | None = None) -> str:
     """Markdown of every case: one row per (controller, signal, window), each statistic as
     ``ours / thesis`` ("–" where a value is absent). ``notes``: optional text per case (e.g.
     why a number differs from the thesis), printed under its table; ``preamble``: text for
-    the whole chapter, printed before the first table."""
-    out = [f"# {title or chapter}\n",
-           "Statistics of the error over each window: max |e|, mean |e|, std of |e| "
-           "(population, as the thesis's tables: RMSE^2 = mean^2 + std^2), RMSE. Cells read "
-           "`ours / thesis`; `–` = not given.\n"]
+    the whole chapter, printed before the first table. ``quick``: the quick-mode banner
+    (:func:`quick_banner` with ``quick_contains``) right under the title; ``keys``: label ->
+    meaning, a "Key" list under each table (module docstring); a case's ``health`` block
+    adds its "Run health" table and marks its runs in the main table (:func:`run_label`)."""
+    out = [f"# {title or chapter}\n"]
+    if quick:
+        out.append(quick_banner(quick_contains))
+    out.append("Statistics of the error over each window: max |e|, mean |e|, std of |e| "
+               "(population, as the thesis's tables: RMSE^2 = mean^2 + std^2), RMSE. Cells read "
+               "`ours / thesis`; `–` = not given.\n")
     if preamble:
         out.append(preamble.rstrip("\n") + "\n")
     for name, case in cases.items():
         headers = ["Controller", "Signal", "Window", "Max", "Mean", "Std", "RMSE", "Unit"]
-        out.append(f"## {name}\n")
+        health = case.get("health") or {}
+        # a case whose runs all share one run (e.g. an observer bank) keys its health by the
+        # case name: the heading then carries the run's mark
+        out.append(f"## {run_label(name, health.get(name))}\n")
         out.append(markdown_table(headers, _rows(case, digits)))
+        if keys is not None:
+            out.append(keys_markdown(table_labels(name, case), keys))
+        if case.get("health"):
+            out.append(health_markdown(case["health"]))
         if notes and name in notes:
             out.append(f"\n{notes[name]}\n")
         out.append("")
@@ -178,11 +344,14 @@ def tables_markdown(chapter: str, cases: Mapping[str, Any], *, title: str | None
 
 def write_tables_md(path: str | Path, chapter: str, cases: Mapping[str, Any], *,
                     title: str | None = None, digits: int = 4,
-                    notes: Mapping[str, str] | None = None, preamble: str = "") -> Path:
+                    notes: Mapping[str, str] | None = None, preamble: str = "",
+                    quick: bool = False, quick_contains: str = "",
+                    keys: Mapping[str, str] | None = None) -> Path:
     """Write :func:`tables_markdown` to ``path`` (atomically); return the path."""
     validate_metrics({"chapter": chapter, "cases": jsonable(cases)})
     text = tables_markdown(chapter, cases, title=title, digits=digits, notes=notes,
-                           preamble=preamble)
+                           preamble=preamble, quick=quick, quick_contains=quick_contains,
+                           keys=keys)
     return atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
 
 

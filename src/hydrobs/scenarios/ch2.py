@@ -432,53 +432,117 @@ SUMMARY_HEADERS = ["Observer", "vel RMS [rad/s]", "vel max [rad/s]", "tau_d RMS 
                    "TV ratio"]
 
 
+#: label -> meaning: the "Key" under every table of tables.md (cases, observers, runs)
+KEYS = {
+    "hyq_leg": "the torque-driven reduced HyQ leg (2 joints: hip and knee flexion/extension), "
+               "with payload, friction, torque step and sinusoid",
+    "ur5": "the UR5 arm of example-robot-data (6 joints), same kind of disturbances",
+    "hyq_leg_nostep": "twin run of hyq_leg without the torque step (isolates the step response)",
+    "ur5_nostep": "twin run of ur5 without the torque step (isolates the step response)",
+    "ESO": "extended state observer, eq. 2.4 (the thesis's ESO), omega = 150 rad/s",
+    "ESMO": "extended sliding mode observer, eq. 2.12-2.13 (the thesis's ESMO), discontinuous "
+            "switching, eta = 0.5 rad/s",
+    "ESMO (eq. 4.9)": "the ESMO with the boundary layer of eq. 4.9 (eps = 5e-4 rad, as in "
+                      "chapter 4): no chattering",
+    "SMO": "sliding mode observer, eq. 2.24-2.25 (the thesis's SMO), disturbance from the "
+           "low-pass filtered switching term",
+    "MO + Levant": "De Luca's generalized momentum observer (the thesis's baseline, "
+                   "K_O = 150 1/s) on a Levant-differentiated velocity: sees q only",
+    "MO (true v)": "the momentum observer given the true velocity (an extra sensor the others "
+                   "lack): a reference, not a competitor",
+}
+
+#: what the quick horizon still contains (tables.md banner)
+QUICK_CONTAINS = (f"the disturbance step at t = {T_STEP:g} s and its whole {STEP_WINDOW:g} s "
+                  f"step window (quick horizon {T_END_QUICK:g} s instead of {T_END:g} s)")
+
+_FIG_KINDS = {"velocity": "velocity estimates against the truth",
+              "tau_d": "torque-level disturbance estimates against the truth",
+              "step_error": "disturbance estimation error around the torque step",
+              "step_only": "response to the step alone (run minus twin without the step)"}
+
+
+def figure_titles() -> dict:
+    """{PNG file name: title} of every figure of the chapter. Chapter 2 of the thesis has no
+    simulation and no figures: ours are numbered "Fig. 2-S<n>" (S: supplementary, ours)."""
+    out, n = {}, 1
+    for name in CASES:
+        for kind, what in _FIG_KINDS.items():
+            out[f"{name}_{kind}.png"] = f"Fig. 2-S{n}: {name}, {what} (ours, no thesis figure)"
+            n += 1
+    return out
+
+
+def _clip_to_smooth(ax, peak: float, band: float) -> None:
+    """y range of the smooth observers (the chattering ESMO and SMO run off it, said in the
+    axes)."""
+    if peak > 0.0:
+        y = 1.3 * max(peak, band)
+        ax.set_ylim(-y, y)
+        ax.text(0.99, 0.03, "y range of the smooth observers; ESMO, SMO clipped",
+                transform=ax.transAxes, ha="right", va="bottom", fontsize=6, color="0.3")
+
+
 def _figures(fig_dir: Path, name: str, res, truth, case: RobotCase, twin=None) -> None:
-    from ..report.figures import new_figure, save_figure
+    from ..report.figures import distinct_styles, legend_outside, new_figure, save_figure
+    titles = figure_titles()
     t = res.t
     n = truth["v"].shape[1]
     joints = [0, 1] if n <= 2 else [0, 1, 4]
-    styles = {"truth": dict(color="k", lw=2.0, alpha=0.5)}
+    truth_style = dict(color="k", lw=2.0, alpha=0.5, zorder=1)
     # the two discontinuous observers chatter: draw them first and faint, so the smooth ones
-    # stay visible on top
+    # stay visible on top; the smooth ones get their own line style and marker
     order = ("ESMO", "SMO") + tuple(o for o in OBSERVERS if o not in ("ESMO", "SMO"))
-    faint = {"ESMO": 0.35, "SMO": 0.35}
+    sty = distinct_styles(order)
+    for k in ("ESMO", "SMO"):
+        sty[k].update(alpha=0.35, marker="", zorder=1.5)
+    size = (8.0, 0.8 + 2.2 * len(joints))
     for kind, tkey, unit in (("velocity", "v", "rad/s"), ("tau_d", "tau_d", "N m")):
-        fig, axes = new_figure(len(joints), 1, title=f"{name}: {kind} estimates vs truth")
+        fig, axes = new_figure(len(joints), 1, title=titles[f"{name}_{kind}.png"], size=size)
         for ax, j in zip(axes, joints):
             field_ = "v_hat" if kind == "velocity" else "tau_d_hat"
             for obs in order:
-                ax.plot(t, res.logs[f"{slug(obs)}_{field_}"][:, j], lw=0.8, label=obs,
-                        alpha=faint.get(obs, 1.0))
-            ax.plot(t, truth[tkey][:, j], label="truth", **styles["truth"])
+                ax.plot(t, res.logs[f"{slug(obs)}_{field_}"][:, j], label=obs, **sty[obs])
+            ax.plot(t, truth[tkey][:, j], label="truth", **truth_style)
             ax.set_ylabel(f"joint {j + 1} [{unit}]")
-        axes[0].legend(loc="upper right", fontsize=6, ncol=2, frameon=False)
+        legend_outside(axes[0], fontsize=7)
         axes[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{name}_{kind}.png")
     if t[-1] > T_STEP:
         m = (t >= T_STEP - 0.05) & (t <= T_STEP + STEP_WINDOW)
-        fig, axes = new_figure(len(joints), 1, title=f"{name}: tau_d error around the step")
+        fig, axes = new_figure(len(joints), 1, title=titles[f"{name}_step_error.png"],
+                               size=size)
+        lim = {}
         for ax, j in zip(axes, joints):
             for obs in order:
                 e = res.logs[f"{slug(obs)}_tau_d_hat"][m, j] - truth["tau_d"][m, j]
-                ax.plot(t[m], e, lw=0.8, label=obs, alpha=faint.get(obs, 1.0))
+                ax.plot(t[m], e, label=obs, **sty[obs])
+                if obs not in ("ESMO", "SMO"):
+                    lim[j] = max(lim.get(j, 0.0), float(np.abs(e).max()))
             band = 0.05 * abs(case.step[j])
-            ax.axhspan(-band, band, color="0.85", zorder=0)
+            _clip_to_smooth(ax, lim.get(j, 0.0), band)
+            ax.axhspan(-band, band, color="0.85", zorder=0, label="+-5 % of the step height")
+            ax.axvline(T_STEP, color="0.3", lw=0.8, ls="--", label=f"step at {T_STEP:g} s")
             ax.set_ylabel(f"joint {j + 1} [N m]")
-        axes[0].legend(loc="upper right", fontsize=6, ncol=2, frameon=False)
+        legend_outside(axes[0], fontsize=7)
         axes[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{name}_step_error.png")
     if twin is not None and t[-1] > T_STEP:
-        fig, axes = new_figure(len(joints), 1, title=f"{name}: response to the step alone "
-                               "(run minus twin run without the step)")
+        fig, axes = new_figure(len(joints), 1, title=titles[f"{name}_step_only.png"],
+                               size=size)
+        lim = {}
         for ax, j in zip(axes, joints):
             for obs in order:
                 ti, ei = isolated_step_error(res, truth, twin[0], twin[1], obs)
                 if ei is not None:
-                    ax.plot(ti, ei[:, j], lw=0.8, label=obs, alpha=faint.get(obs, 1.0))
+                    ax.plot(ti, ei[:, j], label=obs, **sty[obs])
+                    if obs not in ("ESMO", "SMO"):
+                        lim[j] = max(lim.get(j, 0.0), float(np.abs(ei[:, j]).max()))
             band = 0.05 * abs(case.step[j])
-            ax.axhspan(-band, band, color="0.85", zorder=0)
+            _clip_to_smooth(ax, lim.get(j, 0.0), band)
+            ax.axhspan(-band, band, color="0.85", zorder=0, label="+-5 % of the step height")
             ax.set_ylabel(f"joint {j + 1} [N m]")
-        axes[0].legend(loc="upper right", fontsize=6, ncol=2, frameon=False)
+        legend_outside(axes[0], fontsize=7)
         axes[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{name}_step_only.png")
 
@@ -490,14 +554,15 @@ COST_PER_SIM_S = {"hyq_leg": 2.9, "ur5": 5.0}
 def _run_job(ctx, *, name: str, quick: bool, twin: bool) -> dict:
     """Job: one robot case (``twin``: its run without the step); saves the run (decimated,
     see :mod:`hydrobs.runner`) and returns it whole with its lumped-disturbance truth (1 kHz
-    records of a few seconds: small)."""
+    records of a few seconds: small) and its health (:func:`hydrobs.report.tables.health_entry`)."""
+    from ..report.tables import health_entry
     if twin:
         res, truth, _, _ = run_twin(name, progress=ctx.progress)
         ctx.save_run(res, f"{name}_nostep.npz")
     else:
         res, truth, _, _ = run_case(name, quick=quick, progress=ctx.progress)
         ctx.save_run(res, f"{name}.npz")
-    return {"res": res, "truth": truth}
+    return {"res": res, "truth": truth, "health": health_entry(res)}
 
 
 def jobs(quick: bool = False) -> list:
@@ -521,8 +586,8 @@ def jobs(quick: bool = False) -> list:
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from . import convergence
-    from ..report.tables import load_metrics_json, markdown_table, write_metrics_json, \
-        write_tables_md
+    from ..report.tables import (health_entry, keys_markdown, load_metrics_json, markdown_table,
+                                 write_metrics_csv, write_metrics_json, write_tables_md)
     from ..robot import load_robot
     out_dir = Path(out_dir)
     cases_doc, notes = {}, {}
@@ -541,21 +606,26 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                          "t_end": float(res.t_final if hasattr(res, "t_final") else res.t[-1]),
                          "quick": quick, "status": res.status}
         body["thesis_note"] = ("chapter 2 of the thesis has no simulation: no thesis values")
+        # one run serves every observer: its health is the case's (the heading carries the mark)
+        body["health"] = {name: results[name].get("health") or health_entry(res),
+                          f"{name}_nostep": tw.get("health") or health_entry(tw["res"])}
         cases_doc[name] = body
-        notes[name] = (("Quick mode (`--quick`): shortened horizon; these numbers check the "
-                        "pipeline.\n\n" if quick else "")
-                       + "Summary (max over joints; errors after the transient, t >= "
+        notes[name] = ("Summary (max over joints; errors after the transient, t >= "
                        f"{T_TRANSIENT} s):\n\n"
                        + markdown_table(SUMMARY_HEADERS, summary_rows(body, nv))
+                       + "\n" + keys_markdown(OBSERVERS, KEYS)
                        + "\n" + READING
                        + "\nChapter 2 of the thesis has no simulation: no thesis values.")
         _figures(out_dir / "figures", name, res, truth, case, twin=twin)
-    write_metrics_json(out_dir / "metrics.json", "ch2", cases_doc)
-    write_tables_md(out_dir / "tables.md", "ch2", {k: {"controllers": v["controllers"]}
-                                                    for k, v in cases_doc.items()},
+    write_metrics_json(out_dir / "metrics.json", "ch2", cases_doc, quick=quick)
+    write_metrics_csv(out_dir / "metrics.csv", "ch2", cases_doc)
+    write_tables_md(out_dir / "tables.md", "ch2",
+                    {k: {"controllers": v["controllers"], "health": v["health"]}
+                     for k, v in cases_doc.items()},
                     title="Chapter 2: ESO, ESMO, SMO and the momentum observer compared"
                     + (" (quick mode)" if quick else ""), notes=notes,
-                    preamble=convergence.statement("ch2", quick=quick))
+                    preamble=convergence.statement("ch2", quick=quick), quick=quick,
+                    quick_contains=QUICK_CONTAINS, keys=KEYS)
     return load_metrics_json(out_dir / "metrics.json")
 
 

@@ -226,6 +226,12 @@ CASES = {
 QUICK_CASE = Ch3Case("quick", 3.5, (1.5, 1.8), windows={"healthy": (1.0, 1.5),
                                                         "faulty": (3.0, 3.5)})
 QUICK_CALIBRATION_T = 3.0
+#: what the quick horizon still contains (tables.md banner)
+QUICK_CONTAINS = (f"both fault onsets (t = {QUICK_CASE.onsets[0]:g} s and "
+                  f"{QUICK_CASE.onsets[1]:g} s, leakage rising at rate {QUICK_CASE.rate:g} 1/s), "
+                  "their detections and a 0.5 s faulty window (3.5 s instead of 100 s; by its end "
+                  "the leakages reach about 60 % of their final values, against 99 % in the "
+                  "table run)")
 
 
 def _matched_disturbance():
@@ -384,7 +390,31 @@ def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = F
 
 
 # ----------------------------------------------------------------------------- report
-def _table_md(ours: dict, case_name: str, notes: str = "") -> str:
+#: label -> meaning: the "Key" under every table of tables.md (cases, controllers, runs)
+KEYS = {
+    "tables": "the table run of Tables 3-3..3-6: 100 s, faults at 40 s and 60 s, windows "
+              "healthy 10-40 s and faulty 70-100 s",
+    "figures": "the figure run of Figs. 3-6..3-14: 30 s, faults at 15 s and 25 s",
+    "tables_no_joint_friction": "named variant (not the thesis's setup): the table run without "
+                                "the joint friction of Table 3-1",
+    "quick": "the quick run (`--quick`): 3.5 s, faults at 1.5 s and 1.8 s, windows healthy "
+             "1-1.5 s and faulty 3-3.5 s",
+    "authority": "the matched disturbance against the valve's authority (no run)",
+    "FTC": "the proposed active fault-tolerant backstepping control (the thesis's 'Proposed "
+           "control'): ESO + matched observer, fault detection (3.33), leakage identification "
+           "(3.25) switched in after a detection",
+    "Proposed control": "the thesis's name for FTC, the proposed active fault-tolerant "
+                        "backstepping control",
+    "BC2": "the thesis's BC2: the same backstepping with both disturbance observers, no fault "
+           "detection or identification (what FTC is before a detection)",
+    "BCA": "the thesis's BCA: the backstepping with the identification always active, no "
+           "detection (adaptive from t = 0)",
+    "calibration": "the healthy BC2 run (no faults) that sets the detection thresholds rho",
+}
+
+
+def _table_md(ours: dict, case_name: str, notes: str = "", health: dict | None = None) -> str:
+    from ..report.tables import run_label
     titles = {"max": "Table 3-3: Maximum of the tracking errors",
               "mean": "Table 3-4: Average (mean of |e|) of the tracking errors",
               "std": "Table 3-5: Standard deviation (of |e|) of the tracking errors",
@@ -404,75 +434,133 @@ def _table_md(ours: dict, case_name: str, notes: str = "") -> str:
                     o = ours[c][j][w][k]
                     th = THESIS_TABLES[c][j][w][k]
                     cells.append(f"{o:.4f} / {th:.4f}")
-            lines.append(f"| {THESIS_NAMES[c]} | " + " | ".join(cells) + " |")
+            lines.append(f"| {run_label(THESIS_NAMES[c], (health or {}).get(c))} | "
+                         + " | ".join(cells) + " |")
         lines.append("")
     if notes:
         lines.append(notes + "\n")
     return "\n".join(lines)
 
 
+def _fig_title(stem: str, case_name: str) -> str:
+    """The title of figure ``<stem>_<case>.png`` (:data:`FIGURE_TITLES`) for one case."""
+    return FIGURE_TITLES[f"{stem}_<case>.png"].replace("<case>", case_name)
+
+
+def _save(fig, path: Path):
+    """Save a figure of stacked axes with the time label on the bottom one only."""
+    from ..report.figures import save_figure
+    axes = [ax for ax in fig.axes if ax.get_label() != "inset_axes"]
+    for ax in axes[:-1]:
+        ax.set_xlabel("")
+    return save_figure(fig, path)
+
+
 def _figures(results: dict, case: Ch3Case, fig_dir: Path) -> list[str]:
-    from ..report.figures import new_figure, plot_signals, save_figure, shade_windows
+    from ..report.figures import (distinct_styles, legend_outside, new_figure, plot_signals,
+                                  shade_windows)
     written = []
     t = {m: r.t for m, r in results.items()}
     faults = [(on, case.t_end) for on in case.onsets]
+    fault_label = "fault active (from its onset)"
     tag = f"{case.name}"
-    # 3-6 tracking
-    fig, axes = new_figure(2, 1, title="Fig. 3-6: position tracking")
+    # FTC equals BC2 until its first detection: distinct styles, FTC wide beneath the others
+    sty = distinct_styles(list(CONTROLLERS), on_top=("FTC",))
+    sty["reference"] = dict(color="k", lw=2.0, alpha=0.4, zorder=1)
+    size = (7.6, 5.0)
+    t0 = t[CONTROLLERS[0]]
+    # 3-6 tracking (the errors themselves, fractions of a degree, are Fig. 3-7)
+    fig, axes = new_figure(2, 1, title=_fig_title("fig3-6_tracking", tag), size=size)
     for j, ax in enumerate(axes):
         series = {"reference": np.degrees(results[CONTROLLERS[0]].logs["q_d"][:, j])}
         for m, r in results.items():
             series[m] = np.degrees(r.y["q"][:, j])
-        plot_signals(ax, t[CONTROLLERS[0]], series, ylabel=f"q{j + 1} [deg]")
-        shade_windows(ax, faults)
-    written.append(save_figure(fig, fig_dir / f"fig3-6_tracking_{tag}.png"))
+        plot_signals(ax, t0, series, ylabel=f"q{j + 1} [deg]", styles=sty, legend=False,
+                     xlabel="t [s]" if j == 1 else "")
+        shade_windows(ax, faults, label=fault_label)
+    legend_outside(axes[0])
+    written.append(_save(fig, fig_dir / f"fig3-6_tracking_{tag}.png"))
     # 3-7 errors
-    fig, axes = new_figure(2, 1, title="Fig. 3-7: tracking errors")
+    fig, axes = new_figure(2, 1, title=_fig_title("fig3-7_errors", tag), size=size)
     for j, ax in enumerate(axes):
-        plot_signals(ax, t[CONTROLLERS[0]],
-                     {m: np.degrees(r.logs["z_1"][:, j]) for m, r in results.items()},
-                     ylabel=f"e{j + 1} [deg]")
-        shade_windows(ax, faults)
-    written.append(save_figure(fig, fig_dir / f"fig3-7_errors_{tag}.png"))
+        plot_signals(ax, t0, {m: np.degrees(r.logs["z_1"][:, j]) for m, r in results.items()},
+                     ylabel=f"e{j + 1} [deg]", styles=sty, legend=False,
+                     xlabel="t [s]" if j == 1 else "")
+        shade_windows(ax, faults, label=fault_label)
+    legend_outside(axes[0])
+    written.append(_save(fig, fig_dir / f"fig3-7_errors_{tag}.png"))
     if "FTC" in results:
         r = results["FTC"]
-        fig, axes = new_figure(2, 1, title="Fig. 3-8: fault detection (FTC)")
+        pair = distinct_styles(["a", "b"], on_top=("b",))
+        fig, axes = new_figure(2, 1, title=_fig_title("fig3-8_detection", tag),
+                               size=size)
         for j, ax in enumerate(axes):
-            plot_signals(ax, r.t, {f"s{j + 1}": r.logs["s"][:, j],
-                                   f"C_t{j + 1} / max": r.truth["C_t"][:, j]
-                                   / max(case.C_final[j], 1e-30)}, ylabel="switch")
-        written.append(save_figure(fig, fig_dir / f"fig3-8_detection_{tag}.png"))
-        fig, axes = new_figure(2, 1, title="Fig. 3-9: leakage identification (FTC)")
+            plot_signals(ax, r.t, {f"switch s{j + 1}": r.logs["s"][:, j],
+                                   f"true C_t{j + 1} / final value": r.truth["C_t"][:, j]
+                                   / max(case.C_final[j], 1e-30)}, ylabel="[-]",
+                         styles={f"switch s{j + 1}": pair["b"],
+                                 f"true C_t{j + 1} / final value": pair["a"]},
+                         legend="outside")
+        written.append(_save(fig, fig_dir / f"fig3-8_detection_{tag}.png"))
+        fig, axes = new_figure(2, 1, title=_fig_title("fig3-9_identification", tag),
+                               size=size)
         for j, ax in enumerate(axes):
             plot_signals(ax, r.t, {"true C_t": r.truth["C_t"][:, j] * 1e9,
                                    "identified": r.logs["C_hat"][:, j] * 1e9},
-                         ylabel=f"C_t{j + 1} [1e-9]")
-        written.append(save_figure(fig, fig_dir / f"fig3-9_identification_{tag}.png"))
-        fig, axes = new_figure(2, 1, title="Fig. 3-10: mismatched disturbance (FTC)")
+                         ylabel=f"C_t{j + 1} [1e-9 m^3/(s Pa)]",
+                         styles={"true C_t": pair["a"], "identified": pair["b"]},
+                         legend="outside")
+        written.append(_save(fig, fig_dir / f"fig3-9_identification_{tag}.png"))
+        fig, axes = new_figure(2, 1, title=_fig_title("fig3-10_mismatched", tag),
+                               size=size)
         for j, ax in enumerate(axes):
             plot_signals(ax, r.t, {"true d": r.truth["d"][:, j],
                                    "estimate": r.logs["tau_d_hat"][:, j]},
-                         ylabel=f"d{j + 1} [N m]")
-        written.append(save_figure(fig, fig_dir / f"fig3-10_mismatched_{tag}.png"))
-        fig, axes = new_figure(2, 1, title="Fig. 3-11: matched disturbance x5 (FTC)")
+                         ylabel=f"d{j + 1} [N m]",
+                         styles={"true d": pair["a"], "estimate": pair["b"]}, legend="outside")
+        written.append(_save(fig, fig_dir / f"fig3-10_mismatched_{tag}.png"))
+        fig, axes = new_figure(2, 1, title=_fig_title("fig3-11_matched", tag),
+                               size=size)
         for j, ax in enumerate(axes):
             plot_signals(ax, r.t, {"true x5": r.truth["f"][:, j] / 1e3,
                                    "estimate": r.logs["x5_hat"][:, j] / 1e3},
-                         ylabel=f"x5_{j + 1} [kN/s]")
-        written.append(save_figure(fig, fig_dir / f"fig3-11_matched_{tag}.png"))
+                         ylabel=f"x5_{j + 1} [kN/s]",
+                         styles={"true x5": pair["a"], "estimate": pair["b"]}, legend="outside")
+        written.append(_save(fig, fig_dir / f"fig3-11_matched_{tag}.png"))
         for j in range(2):
-            fig, axes = new_figure(1, 1, title=f"Fig. 3-{12 + j}: chamber pressures, "
-                                               f"cylinder {j + 1} (FTC)")
+            fig, axes = new_figure(1, 1,
+                                   title=_fig_title(f"fig3-{12 + j}_pressures{j + 1}", tag),
+                                   size=(7.6, 3.0))
             plot_signals(axes[0], r.t, {"P1": r.x[:, 4 + j] / 1e5, "P2": r.x[:, 6 + j] / 1e5},
-                         ylabel="[bar]")
-            shade_windows(axes[0], faults)
-            written.append(save_figure(fig, fig_dir / f"fig3-{12 + j}_pressures{j + 1}_{tag}.png"))
-    fig, axes = new_figure(2, 1, title="Fig. 3-14: control signals")
+                         ylabel="[bar]", styles={"P1": pair["a"], "P2": pair["b"]},
+                         legend=False)
+            shade_windows(axes[0], faults, label=fault_label)
+            legend_outside(axes[0])
+            written.append(_save(fig, fig_dir / f"fig3-{12 + j}_pressures{j + 1}_{tag}.png"))
+    fig, axes = new_figure(2, 1, title=_fig_title("fig3-14_controls", tag), size=size)
     for j, ax in enumerate(axes):
-        plot_signals(ax, t[CONTROLLERS[0]], {m: r.u[:, j] for m, r in results.items()},
-                     ylabel=f"u{j + 1} [V]")
-    written.append(save_figure(fig, fig_dir / f"fig3-14_controls_{tag}.png"))
+        plot_signals(ax, t0, {m: r.u[:, j] for m, r in results.items()},
+                     ylabel=f"u{j + 1} [V]", styles=sty, legend=False,
+                     xlabel="t [s]" if j == 1 else "")
+        shade_windows(ax, faults, label=fault_label)
+    legend_outside(axes[0])
+    written.append(_save(fig, fig_dir / f"fig3-14_controls_{tag}.png"))
     return [str(p) for p in written]
+
+
+#: {PNG file name pattern ("<case>" = the case name): title pattern} of the chapter's figures
+#: (the thesis's numbers, Figs. 3-6..3-14)
+FIGURE_TITLES = {
+    "fig3-6_tracking_<case>.png": "Fig. 3-6: position tracking (<case> run)",
+    "fig3-7_errors_<case>.png": "Fig. 3-7: tracking errors (<case> run)",
+    "fig3-8_detection_<case>.png": "Fig. 3-8: fault detection, FTC (<case> run)",
+    "fig3-9_identification_<case>.png": "Fig. 3-9: leakage identification, FTC (<case> run)",
+    "fig3-10_mismatched_<case>.png": "Fig. 3-10: mismatched disturbance, FTC (<case> run)",
+    "fig3-11_matched_<case>.png": "Fig. 3-11: matched disturbance x5, FTC (<case> run)",
+    "fig3-12_pressures1_<case>.png": "Fig. 3-12: chamber pressures, cylinder 1, FTC (<case> run)",
+    "fig3-13_pressures2_<case>.png": "Fig. 3-13: chamber pressures, cylinder 2, FTC (<case> run)",
+    "fig3-14_controls_<case>.png": "Fig. 3-14: control signals (<case> run)",
+}
 
 
 def ranking_checks(ours: dict, tol: float = 0.05) -> dict:
@@ -553,7 +641,8 @@ def _calibration_job(ctx, *, t_end: float, plant_options: dict, run_file: str) -
                                     plant_options=plant_options)
     run = cal.pop("run")
     ctx.save_run(run, run_file)
-    return {"rho": rho, "info": cal}
+    from ..report.tables import health_entry
+    return {"rho": rho, "info": cal, "health": health_entry(run)}
 
 
 def _case_job(ctx, *, case: Ch3Case, mode: str, calibration: str | None, run_file: str,
@@ -568,7 +657,9 @@ def _case_job(ctx, *, case: Ch3Case, mode: str, calibration: str | None, run_fil
                    plant_options=case.plant_options)[mode]
     ours, signed = case_metrics({mode: res}, case)
     counters = {k: v for k, v in res.counters.items() if k != "wall_time_s"}
+    from ..report.tables import health_entry
     out = {"ours": ours[mode], "signed": signed[mode], "counters": counters,
+           "health": health_entry(res),
            "faults": fault_report(res, case) if mode == "FTC" else None,
            "figure_run": decimate(res, every_for(res, FIGURE_HZ)) if figures else None}
     ctx.save_run(res, run_file)
@@ -617,7 +708,8 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and the figures from the jobs' values (see :func:`jobs`)."""
     import hydrobs
     from . import convergence
-    from ..report.tables import write_metrics_json
+    from ..report.tables import (health_markdown, keys_markdown, quick_banner,
+                                 write_metrics_csv, write_metrics_json)
     from ..sim.result import atomic_write
     out_dir = Path(out_dir)
     robot = hydrobs.load_robot("hyq_leg")
@@ -626,8 +718,7 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
     md = ["# Chapter 3: active fault-tolerant control of the hydraulic HyQ leg"
           + (" (quick mode)" if quick else "") + "\n"]
     if quick:
-        md.append("Quick mode (`--quick`): shortened horizons; these numbers check the "
-                  "pipeline, not the thesis.\n")
+        md.append(quick_banner(QUICK_CONTAINS))
     md.append(f"Plant RK4 step {DT_PLANT:g} s, controller period {DT_CTRL:g} s. "
               f"Thresholds: {RHO_MARGIN} x the healthy peak of |x5_hat| after "
               f"{T_ARM:g} s of a {t_cal:g} s healthy run. Statistics from every "
@@ -642,8 +733,11 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
         signed = {m: r["signed"] for m, r in runs.items()}
         faults = runs["FTC"]["faults"]
         thesis = {c: THESIS_TABLES[c] for c in CONTROLLERS} if case.thesis else {}
+        health = {m: r["health"] for m, r in runs.items() if r.get("health")}
+        if cal.get("health"):
+            health["calibration"] = cal["health"]
         doc_cases[cname] = {
-            "controllers": ours, "thesis": thesis,
+            "controllers": ours, "thesis": thesis, "health": health,
             "extra": {"t_end_s": case.t_end, "fault_onsets_s": list(case.onsets),
                       "windows_s": {k: list(v) for k, v in case.windows.items()},
                       "std_of_signed_error_deg": signed, "fault_detection": faults,
@@ -659,7 +753,13 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
                     "friction of Table 3-1, to show which modelling difference sets the knee's "
                     "gap to the thesis.")
         if cname != "figures":
-            md.append(_table_md(ours, cname, note))
+            md.append(_table_md(ours, cname, note, health))
+        else:
+            md.append(f"## Case `{cname}`\n\n(Figures only: its statistics are in "
+                      "metrics.json.)\n")
+        md.append(keys_markdown([cname] + [THESIS_NAMES[c] for c in CONTROLLERS]
+                                + list(CONTROLLERS) + list(health), KEYS))
+        md.append(health_markdown(health))
         failed = sorted(f"{k}: {n}" for k, v in ranking_checks(ours).items()
                         for n, ok in v.items() if not ok)
         md.append(f"Case `{cname}`: thesis ranking checks failed: "
@@ -673,7 +773,8 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
             _figures({m: r["figure_run"] for m, r in runs.items()}, case, out_dir / "figures")
     doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
                                        "extra": control_authority(robot)})
-    doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases)
+    doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases, quick=quick)
+    write_metrics_csv(out_dir / "metrics.csv", "ch3", doc_cases)
     text = "\n".join(md)
     atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
     return doc

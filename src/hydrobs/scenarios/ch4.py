@@ -512,6 +512,36 @@ COMPILE_COST_S = 45.0
 COMPILE_JOB = "compile"
 
 
+#: label -> meaning: the "Key" under every table of tables.md (cases, controllers, variant)
+KEYS = {
+    "case1m": "the tables' case 1 (Table 4-3) with the contact force mirrored, F_c = [-10, +10] "
+              "N from 5 s to 15 s (the printed force is infeasible on this leg)",
+    "case1": "case 1 as printed, F_c = [10, -10] N: infeasible on this leg (beyond its reach); "
+             "run 8 s, reported under extra only",
+    "case2": "case 2 (Table 4-4): the foot pushed into a 10 000 N/m spring wall (floor) below "
+             "it, omega_e1 = 1500 rad/s",
+    "Proposed": "the thesis's proposed controller: admittance control with the ESMO (eq. 4.9) "
+                "force observer and load cells, eta = 1",
+    "ESOLCC": "the thesis's ESOLCC: the same admittance control with an ESO force observer and "
+              "load cells",
+    "ESOC": "the thesis's ESOC (Table 4-3's 'ESO' row): an ESO on the chamber pressures, no "
+            "load cells",
+    "Proposed-eta5": "named variant, not a thesis controller: the proposed controller with "
+                     "eta = 5 instead of 1, observer sub-stepped 10x (with eta = 1 the ESMO "
+                     "loses sliding on the 10 N step)",
+}
+
+
+def quick_contains() -> str:
+    """What the quick horizons still contain (tables.md banner)."""
+    c1, c2 = build_case("case1m", quick=True), build_case("case2", quick=True)
+    return (f"case1m: the force step on at {c1.meta['t_on']:g} s and off at "
+            f"{c1.meta['t_off']:g} s (horizon {c1.t_end:g} s instead of {CASE1_T_END:g} s); "
+            f"case2: the reference moving down from {c2.meta['reference_times'][1]:g} s, "
+            f"reaching the wall at {c2.meta['reference_reaches_wall_at']:.2g} s, then steady "
+            f"contact until {c2.t_end:g} s (instead of {CASE2_T_END:g} s)")
+
+
 def _case_names(quick: bool) -> tuple:
     return ("case1m", "case2") if quick else ("case1m", "case2", "case1")
 
@@ -564,7 +594,8 @@ def jobs(quick: bool = False) -> list:
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from . import convergence
-    from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
+    from ..report.tables import (health_entry, load_metrics_json, write_metrics_csv,
+                                 write_metrics_json, write_tables_md)
     out_dir = Path(out_dir)
     cases_doc: dict = {}
     notes: dict = {}
@@ -579,6 +610,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         body = {
             "controllers": metrics,
             "thesis": {} if quick else thesis_block(case),
+            "health": {c: health_entry(r) for c, r in runs.items()},
             "extra": {
                 "status": status,
                 "diverged_at_s": {c: float(r.t[-1]) for c, r in runs.items()
@@ -596,19 +628,22 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
             body["extra"]["discrete_stability"] = discrete_stability_report()
         if cname == "case1":
             # the literal case goes to "extra" only (it is infeasible on this leg)
-            body = {"controllers": {}, "extra": dict(body["extra"], metrics=metrics,
-                                                     infeasible=_case1_reach_note())}
+            body = {"controllers": {}, "health": body["health"],
+                    "extra": dict(body["extra"], metrics=metrics,
+                                  infeasible=_case1_reach_note())}
         cases_doc[cname] = body
         notes[cname] = _notes(cname, case, body)
     _figures(out_dir / "figures", all_runs)
-    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc)
+    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc, quick=quick)
+    write_metrics_csv(out_dir / "metrics.csv", "ch4", cases_doc)
     write_tables_md(out_dir / "tables.md", "ch4",
-                    {k: {kk: v[kk] for kk in ("controllers", "thesis") if kk in v}
-                     for k, v in cases_doc.items() if v.get("controllers")},
+                    {k: {kk: v[kk] for kk in ("controllers", "thesis", "health") if kk in v}
+                     for k, v in cases_doc.items() if v.get("controllers") or v.get("health")},
                     title="Chapter 4: force-sensorless admittance control of the HyQ leg"
                     + (" (quick mode)" if quick else ""),
                     notes=notes,
-                    preamble=convergence.statement("ch4", quick=quick))
+                    preamble=convergence.statement("ch4", quick=quick), quick=quick,
+                    quick_contains=quick_contains(), keys=KEYS)
     return load_metrics_json(out_dir / "metrics.json")
 
 
@@ -675,95 +710,146 @@ def _notes(cname: str, case: Ch4Case, body: dict) -> str:
     return "\n".join(lines)
 
 
+#: {PNG file name: title} of the chapter's figures, with the thesis's numbers (Figs. 4-3..4-8;
+#: "4-S<n>": ours, the thesis has no such figure)
+FIGURE_TITLES = {
+    "case1_contact_force.png": "Fig. 4-3: contact force estimation, case 1 (mirrored force)",
+    "case1_contact_force_steps.png": "Fig. 4-3 (zoom): contact force estimate at the force "
+                                     "steps, case 1 (mirrored force)",
+    "case1_position.png": "Fig. 4-4: position of the end-effector and its errors, case 1 "
+                          "(mirrored force)",
+    "case1_control.png": "Fig. 4-5: control signals of the servo valves, case 1 (mirrored force)",
+    "case2_reference.png": "Fig. 4-6: reference trajectory and environment (wall) position, "
+                           "case 2 (our levels and timing)",
+    "case2_contact_force.png": "Fig. 4-7: contact force estimation and its error (y axis), "
+                               "case 2",
+    "case2_position.png": "Fig. 4-8: admittance tracking and position errors (y axis), case 2",
+    "case2_control.png": "Fig. 4-S1: control signals of the servo valves, case 2 (ours; the "
+                         "thesis's Fig. 4-5 shows case 1 only)",
+    "case1_literal_contact_force.png": "Fig. 4-S2: contact force estimation, case 1 as printed "
+                                       "(infeasible on this leg; cf. Fig. 4-3)",
+    "case1_literal_contact_force_steps.png": "Fig. 4-S3: contact force estimate at the force "
+                                             "step, case 1 as printed (cf. Fig. 4-3)",
+    "case1_literal_position.png": "Fig. 4-S4: position of the end-effector, case 1 as printed "
+                                  "(driven into the stretched leg; cf. Fig. 4-4)",
+    "case1_literal_control.png": "Fig. 4-S5: control signals, case 1 as printed (cf. Fig. 4-5)",
+}
+
+
 def _figures(fig_dir, all_runs: dict) -> None:
-    from ..report.figures import new_figure, save_figure
+    from ..report.figures import (distinct_styles, legend_outside, new_figure, save_figure,
+                                  zoom_inset)
     fig_dir = Path(fig_dir)
+    sty = distinct_styles(CONTROLLERS + tuple(VARIANTS), on_top=("Proposed-eta5",))
     for cname, (case, runs) in all_runs.items():
         ok = {c: r for c, r in runs.items() if len(r.t) > 1}
+
+        def lab(c, r):
+            return c if r.status == "completed" else f"{c} ({r.status} at t = {r.t[-1]:.3g} s)"
+
         tag = {"case1m": "case1", "case2": "case2", "case1": "case1_literal"}[cname]
         axes_idx = [("xy".index(a), a) for a in case.axes]
         # contact force (Figs. 4-3, 4-7)
         fig, axs = new_figure(len(axes_idx) * (2 if cname == "case2" else 1), 1,
-                              title=f"{tag}: contact force, estimated vs true")
+                              title=FIGURE_TITLES[f"{tag}_contact_force.png"], size=(8.0, 4.6))
         r0 = next(iter(ok.values()))
         for i, (j, a) in enumerate(axes_idx):
             ax = axs[i]
             Ftrue = true_contact_force(r0)[:, j]
-            ax.plot(r0.t, Ftrue, "k", lw=1.5, label="true")
+            ax.plot(r0.t, Ftrue, "k", lw=2.0, alpha=0.5, label="true", zorder=1)
             for c, r in ok.items():
-                ax.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j], lw=1, label=c)
+                ax.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j], label=lab(c, r), **sty[c])
             ax.set_ylim(min(Ftrue.min(), 0.0) - 3.0, max(Ftrue.max(), 0.0) + 3.0)
             ax.set_ylabel(f"F_{a} [N]")
-            ax.legend(fontsize=7, frameon=False)
             if cname == "case2":
                 ax2 = axs[i + 1]
                 for c, r in ok.items():
                     ax2.plot(r.t, np.asarray(r.logs["F_c_hat"])[:, j]
-                             - true_contact_force(r)[:, j], lw=1, label=c)
+                             - true_contact_force(r)[:, j], label=lab(c, r), **sty[c])
                 ax2.set_ylabel(f"error F_{a} [N]")
+        legend_outside(axs[0], fontsize=7)
         axs[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{tag}_contact_force.png")
         if case.foot_force is not None:
             # zoom on the force steps (where the observers differ)
-            fig, axs = new_figure(len(axes_idx), 2, title=f"{tag}: force estimate at the steps",
-                                  sharex=False, size=(8.0, 4.8))
+            fig, axs = new_figure(len(axes_idx), 2,
+                                  title=FIGURE_TITLES[f"{tag}_contact_force_steps.png"],
+                                  sharex=False, size=(9.0, 4.8))
             for i, (j, a) in enumerate(axes_idx):
                 for k, ts in enumerate((case.meta["t_on"], case.meta["t_off"])):
                     ax = axs[2 * i + k]
                     m = (r0.t >= ts - 0.1) & (r0.t <= ts + 1.2)
-                    ax.plot(r0.t[m], true_contact_force(r0)[m, j], "k", lw=1.5, label="true")
+                    ax.plot(r0.t[m], true_contact_force(r0)[m, j], "k", lw=2.0, alpha=0.5,
+                            label="true", zorder=1)
                     for c, r in ok.items():
                         mm = (r.t >= ts - 0.1) & (r.t <= ts + 1.2)
-                        ax.plot(r.t[mm], np.asarray(r.logs["F_c_hat"])[mm, j], lw=1, label=c)
+                        ax.plot(r.t[mm], np.asarray(r.logs["F_c_hat"])[mm, j], label=lab(c, r),
+                                **sty[c])
                     ax.set_ylim(-13.0, 13.0)
                     ax.set_ylabel(f"F_{a} [N]")
                     ax.set_xlabel("t [s]")
-            axs[0].legend(fontsize=6, frameon=False)
+                    ax.set_title(f"step {'on' if k == 0 else 'off'} at {ts:g} s", fontsize=8)
+            legend_outside(axs[1], fontsize=7)
             save_figure(fig, fig_dir / f"{tag}_contact_force_steps.png")
-        # positions (Figs. 4-4, 4-8)
-        fig, axs = new_figure(2 * len(axes_idx), 1, title=f"{tag}: foot position")
+        # positions (Figs. 4-4, 4-8): one legend entry per controller colour (solid: p, dotted:
+        # p_c), outside the axes
+        fig, axs = new_figure(2 * len(axes_idx), 1, title=FIGURE_TITLES[f"{tag}_position.png"],
+                              size=(8.6, 0.8 + 2.4 * 2 * len(axes_idx)))
         for i, (j, a) in enumerate(axes_idx):
             ax = axs[2 * i]
-            ax.plot(r0.t, np.asarray(r0.logs["p_d"])[:, j], "k--", lw=1, label="p_d")
-            ax.plot(r0.t, error_signals(r0)["p_ideal"][:, j], "k", lw=1.5, label="p_ideal")
+            ax.plot(r0.t, np.asarray(r0.logs["p_d"])[:, j], "k--", lw=1, label="p_d (reference)")
+            ax.plot(r0.t, error_signals(r0)["p_ideal"][:, j], "k", lw=2.0, alpha=0.4,
+                    label="p_ideal (ideal admittance response)")
             for c, r in ok.items():
-                ax.plot(r.t, np.asarray(r.logs["p"])[:, j], lw=1, label=f"p {c}")
-                ax.plot(r.t, np.asarray(r.logs["p_c"])[:, j], lw=0.7, ls=":",
-                        label=f"p_c {c}")
+                st = dict(sty[c])
+                ax.plot(r.t, np.asarray(r.logs["p"])[:, j], label=f"p {lab(c, r)}", **st)
+                st.update(ls=":", marker="", lw=0.8)
+                ax.plot(r.t, np.asarray(r.logs["p_c"])[:, j], label=f"p_c {c}", **st)
             if case.wall is not None:
-                ax.axhline(WALL_Y, color="0.5", lw=0.8, label="wall")
+                ax.axhline(WALL_Y, color="0.5", lw=0.8, ls="-.",
+                           label=f"wall surface y = {WALL_Y:g} m")
             ax.set_ylabel(f"p_{a} [m]")
-            ax.legend(fontsize=6, frameon=False, ncol=2)
+            legend_outside(ax, fontsize=6)
             ax = axs[2 * i + 1]
-            lim = 0.0
+            lim, small = 0.0, []
             for c, r in ok.items():
                 e = error_signals(r)
-                ax.plot(r.t, e["admittance"][:, j] / MM, lw=1, label=f"p - p_ideal {c}")
-                ax.plot(r.t, e["inner"][:, j] / MM, lw=0.7, ls=":", label=f"p - p_c {c}")
+                if r.status == "completed":
+                    small.append(float(np.max(np.abs(e["admittance"][:, j]))) / MM)
+                st = dict(sty[c])
+                ax.plot(r.t, e["admittance"][:, j] / MM, label=f"p - p_ideal {c}", **st)
+                st.update(ls=":", marker="", lw=0.8)
+                ax.plot(r.t, e["inner"][:, j] / MM, label=f"p - p_c {c}", **st)
                 if r.status == "completed":
                     lim = max(lim, float(np.max(np.abs(e["admittance"][:, j]))) / MM)
             if lim > 0.0:
                 ax.set_ylim(-1.2 * lim, 1.2 * lim)
+            if small and lim > 0.0 and min(small) < 0.1 * lim:
+                # errors of a millimetre or less against the worst controller's axis: zoom
+                z = 1.5 * sorted(small)[min(1, len(small) - 1)]
+                zoom_inset(ax, (float(r0.t[0]), float(r0.t[-1])), (-z, z),
+                           bounds=(0.55, 0.06, 0.4, 0.32), label=f"zoom +-{z:.2g} mm")
             ax.set_ylabel(f"error {a} [mm]")
-            ax.legend(fontsize=6, frameon=False, ncol=2)
+            legend_outside(ax, fontsize=6)
         axs[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{tag}_position.png")
         # control signals (Fig. 4-5)
-        fig, axs = new_figure(2, 1, title=f"{tag}: valve voltages")
+        fig, axs = new_figure(2, 1, title=FIGURE_TITLES[f"{tag}_control.png"], size=(8.0, 4.6))
         for j, jn in enumerate(("hip f/e", "knee f/e")):
             for c, r in ok.items():
-                axs[j].plot(r.t, np.asarray(r.u)[:, j], lw=0.8, label=c)
+                axs[j].plot(r.t, np.asarray(r.u)[:, j], label=lab(c, r), **sty[c])
             axs[j].set_ylabel(f"u {jn} [V]")
-            axs[j].legend(fontsize=7, frameon=False)
+        legend_outside(axs[0], fontsize=7)
         axs[-1].set_xlabel("t [s]")
         save_figure(fig, fig_dir / f"{tag}_control.png")
         if case.wall is not None:
-            fig, axs = new_figure(1, 1, title="case2: reference and wall (our Fig. 4-6)")
-            axs[0].plot(r0.t, np.asarray(r0.logs["p_d"])[:, 1], "k", label="p_d,y")
-            axs[0].axhline(WALL_Y, color="0.5", label="wall surface")
+            fig, axs = new_figure(1, 1, title=FIGURE_TITLES["case2_reference.png"],
+                                  size=(7.0, 3.0))
+            axs[0].plot(r0.t, np.asarray(r0.logs["p_d"])[:, 1], "k", label="p_d,y (reference)")
+            axs[0].axhline(WALL_Y, color="0.5", ls="-.", label=f"wall surface y = {WALL_Y:g} m")
             axs[0].set_ylabel("y [m]")
             axs[0].set_xlabel("t [s]")
-            axs[0].legend(fontsize=7, frameon=False)
+            legend_outside(axs[0], fontsize=7)
             save_figure(fig, fig_dir / "case2_reference.png")
 
 

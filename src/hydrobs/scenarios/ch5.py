@@ -335,6 +335,32 @@ COMPILE_COST_S = 25.0
 #: name of the job that compiles the chapter's kernels before its runs start
 COMPILE_JOB = "compile"
 QUICK_T_END = 2.6
+#: what the quick horizon still contains (tables.md banner)
+QUICK_CONTAINS = (f"the arm-speed step at {ARM_T_START:g} s and the load step at 2.5 s, but only "
+                  f"the first {QUICK_T_END - 2.5:.1f} s after it (horizon {QUICK_T_END:g} s "
+                  "instead of 5 s): the smallest margin to the bound, 12-13 ms after the step, "
+                  "falls inside; the settled error after the step does not")
+
+#: label -> meaning: the "Key" under every table of tables.md (cases, controllers, variants)
+KEYS = {
+    "case1": "the thesis's case 1: horizontal surface y = -0.6 m, bucket orientation 60 deg, "
+             "tip load from 2.5 s",
+    "case2": "the thesis's case 2: 45 deg slope through (2, 0.5) m, bucket orientation 105 deg, "
+             "tip load from 2.5 s",
+    "Proposed controller": "the thesis's proposed controller: ESO + task-frame BLF contouring "
+                           "control (5.19, 5.33), Table 5-3 gains, ESO 200 rad/s",
+    "PD-CCC": "the thesis's PD-CCC baseline (5.40): joint PD cross-coupled contouring control, "
+              "no gravity or disturbance compensation",
+    "DCC": "the thesis's DCC baseline (5.41): decoupled contouring control without a "
+           "disturbance observer (filtered-difference velocities)",
+    "ESO-DCC": "the thesis's ESO-DCC baseline (5.41 with the ESO): DCC with the ESO's "
+               "disturbance compensation, no barrier term",
+    "Proposed [omega_e = 400]": "named variant, not a thesis controller: the proposed "
+                                "controller with the ESO bandwidth doubled to 400 rad/s",
+    "Proposed [barrier clipped at 0.9 k_n]": "named variant, not a thesis controller: the "
+                                             "proposed controller with the barrier term "
+                                             "clipped at 0.9 k_n",
+}
 
 
 def _horizon(quick: bool) -> float:
@@ -381,8 +407,10 @@ def _stress_job(ctx, *, case_name: str, label: str, kwargs: dict) -> dict:
     setup = _stress_setup(case_name)
     r = run_one(setup, "Proposed controller", t_end=STRESS_T_END, progress=ctx.progress,
                 label=f"stress {label}", **kwargs)
+    from ..report.tables import health_entry
     b = bound_report(r, setup.case.onset)
     b["saturated_entries"] = r.counters.get("saturated_entries")
+    b["health"] = health_entry(r)
     return b
 
 
@@ -412,7 +440,8 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from . import convergence
     from pathlib import Path
-    from ..report.tables import load_metrics_json, write_metrics_json, write_tables_md
+    from ..report.tables import (health_entry, load_metrics_json, write_metrics_csv,
+                                 write_metrics_json, write_tables_md)
     out_dir = Path(out_dir)
     t_end = _horizon(quick)
     cases_doc: dict = {}
@@ -423,6 +452,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         onset = setup.case.onset
         body = {"controllers": {lbl: case_metrics(r) for lbl, r in runs.items()},
                 "thesis": {},
+                "health": {lbl: health_entry(r) for lbl, r in runs.items()},
                 "bound": {lbl: bound_report(r, onset) for lbl, r in runs.items()},
                 "eso": {lbl: eso_report(r, onset) for lbl, r in runs.items()},
                 "barrier": {lbl: barrier_gain(r, 1e-3) for lbl, r in runs.items()},
@@ -437,15 +467,17 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                               "runs": {lbl: results[f"{cname}-stress-{_slug(lbl)}"]
                                        for lbl in STRESS_CONFIGS}}
         cases_doc[cname] = body
-        notes[cname] = (("Quick mode (`--quick`): shortened horizon; these numbers check the "
-                         "pipeline.\n\n" if quick else "") + _notes(cname, body))
+        notes[cname] = _notes(cname, body)
         _figures(out_dir / "figures", setup, runs)
-    write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc)
-    write_tables_md(out_dir / "tables.md", "ch5", {k: {"controllers": v["controllers"]}
-                                                    for k, v in cases_doc.items()},
+    write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc, quick=quick)
+    write_metrics_csv(out_dir / "metrics.csv", "ch5", cases_doc)
+    write_tables_md(out_dir / "tables.md", "ch5",
+                    {k: {"controllers": v["controllers"], "health": v["health"]}
+                     for k, v in cases_doc.items()},
                     title="Chapter 5: contouring control of the mini excavator"
                     + (" (quick mode)" if quick else ""), notes=notes,
-                    preamble=convergence.statement("ch5", quick=quick))
+                    preamble=convergence.statement("ch5", quick=quick), quick=quick,
+                    quick_contains=QUICK_CONTAINS, keys=KEYS)
     return load_metrics_json(out_dir / "metrics.json")
 
 
@@ -477,10 +509,11 @@ def _notes(cname: str, body: dict) -> str:
              "run, peak |eps_n| after the load step at 2.5 s):", "",
              "| Controller | min margin [mm] | at t [s] | min margin / k_n | left the bound | "
              "peak after 2.5 s [mm] | saturated entries |", "|---|---|---|---|---|---|---|"]
+    from ..report.tables import run_label
     for lbl, b in body["bound"].items():
         sat = body["saturation"][lbl]["saturated_entries"]
         pk = b["peak_eps_n_after_onset_mm"]
-        lines.append(f"| {lbl} | {b['min_margin_mm']:.3f} | {b['t_min_margin_s']:.3f} | "
+        lines.append(f"| {run_label(lbl, body.get('health', {}).get(lbl))} | {b['min_margin_mm']:.3f} | {b['t_min_margin_s']:.3f} | "
                      f"{b['min_margin_over_bound_pct']:.1f} % | "
                      f"{'YES (' + str(b['n_samples_outside']) + ' samples)' if b['violated'] else 'no'}"
                      f" | {'-' if pk is None else f'{pk:.3f}'} | {sat} |")
@@ -501,10 +534,11 @@ def _notes(cname: str, body: dict) -> str:
         lines += ["", f"Stress study (NOT the thesis scenario): load x{STRESS_LOAD_FACTOR:g} = "
                   f"{st['load_F_d']}, {st['horizon_s']} s:", "",
                   "| Configuration | min margin [mm] | peak after 2.5 s [mm] | samples outside | "
-                  "saturated entries |", "|---|---|---|---|---|"]
+                  "saturated entries | run health |", "|---|---|---|---|---|---|"]
         for lbl, b in st["runs"].items():
-            lines.append(f"| {lbl} | {b['min_margin_mm']:.3f} | {b['peak_eps_n_after_onset_mm']:.3f} "
-                         f"| {b['n_samples_outside']} | {b['saturated_entries']} |")
+            lines.append(f"| {run_label(lbl, b.get('health'))} | {b['min_margin_mm']:.3f} | {b['peak_eps_n_after_onset_mm']:.3f} "
+                         f"| {b['n_samples_outside']} | {b['saturated_entries']} | "
+                         f"{(b.get('health') or {}).get('reason') or 'ok'} |")
     m = body["setup"]
     lines += ["", f"Setup [A]: arm speed {m['arm_speed']['speed']} rad/s from "
               f"{m['arm_speed']['t_start']} s, q2 from {math.degrees(m['arm_speed']['q2_start']):.1f} "
@@ -512,73 +546,124 @@ def _notes(cname: str, body: dict) -> str:
     return "\n".join(lines)
 
 
+#: the thesis's figure numbers per case: reference motion, errors (a-c), contour (d), ESO,
+#: forces (Figs. 5-6, 5-8..5-10 for case 1; 5-11..5-14 for case 2; Fig. 5-7, the arm-speed
+#: signal, is not in the text)
+FIGURE_NUMBERS = {"case1": {"reference_motion": "5-6", "errors": "5-8a-c", "contour": "5-8d",
+                            "eso": "5-9", "forces": "5-10"},
+                  "case2": {"reference_motion": "5-11", "errors": "5-12a-c", "contour": "5-12d",
+                            "eso": "5-13", "forces": "5-14"}}
+_FIG_WHAT = {"reference_motion": "excavator reference motion",
+             "errors": "a) contouring, b) tangential, c) orientation errors",
+             "contour": "d) contour shape",
+             "eso": "ESO estimation errors of the proposed controller: a) position, "
+                    "b) velocity, c) lumped disturbance",
+             "forces": "cylinder force control signals: a) boom, b) arm, c) bucket"}
+
+
+def figure_titles() -> dict:
+    """{PNG file name: title} of every figure of the chapter (the thesis's numbers)."""
+    return {f"{c}_{k}.png": f"Fig. {n}: {CASES[c].title.split(':')[0]}, {_FIG_WHAT[k]}"
+            for c, nums in FIGURE_NUMBERS.items() for k, n in nums.items()}
+
+
 def _figures(fig_dir, setup: Ch5Setup, runs: dict) -> None:
     """Figures like Figs. 5-6..5-14 for one case."""
-    from ..report.figures import new_figure, save_figure
+    from ..report.figures import distinct_styles, legend_outside, new_figure, save_figure, \
+        zoom_inset
+    from ..report.tables import health_entry, run_label
     cname = setup.case.name
-    short = setup.case.title.split(":")[0]
+    titles = figure_titles()
     kin_ref = setup.reference
     main = [c for c in CONTROLLERS if c in runs]
+    # the proposed controller and ESO-DCC nearly coincide (decoupling): distinct styles, the
+    # proposed one wide beneath the others (both stay visible where they coincide)
+    sty = distinct_styles(main, on_top=("Proposed controller",),
+                          n_samples=max(len(runs[c].t) for c in main))
+    labels = {c: run_label(c, health_entry(runs[c])) for c in main}
+    onset = setup.case.onset
     # -- reference motion (Fig. 5-6 / 5-11)
-    fig, (ax,) = new_figure(1, 1, title=f"{short}: reference motion", size=(6.4, 4.2),
-                            sharex=False)
+    fig, (ax,) = new_figure(1, 1, title=titles[f"{cname}_reference_motion.png"],
+                            size=(7.4, 4.2), sharex=False)
     t_end = max(r.t[-1] for r in runs.values())
     L = (kin_ref.kinematics.L1, kin_ref.kinematics.L2, kin_ref.kinematics.L3)
-    for tt in np.linspace(0.0, t_end, 8):
+    for i, tt in enumerate(np.linspace(0.0, t_end, 8)):
         q = kin_ref(float(tt)).q
         a = np.cumsum(q)
         pts = np.vstack([[0.0, 0.0], np.cumsum(np.column_stack([np.multiply(L, np.cos(a)),
                                                                  np.multiply(L, np.sin(a))]),
                                                 axis=0)])
-        ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.2, color=str(0.75 - 0.7 * tt / t_end))
+        ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.2, color=str(0.75 - 0.7 * tt / t_end),
+                label=("arm poses, light to dark: t = 0 to " f"{t_end:g} s") if i == 0 else None)
     line = np.array(setup.meta["target_surface"]["points"])
     ax.plot(line[:, 0], line[:, 1], "r--", lw=1.0, label="target surface")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", frameon=False)
+    legend_outside(ax)
     save_figure(fig, fig_dir / f"{cname}_reference_motion.png")
     # -- errors with the bound (Fig. 5-8a-c / 5-12a-c)
-    fig, axes = new_figure(4, 1, title=f"{short}: errors", size=(7.0, 10.0))
+    fig, axes = new_figure(4, 1, title=titles[f"{cname}_errors.png"], size=(8.6, 10.0))
     for lbl in main:
         r = runs[lbl]
         e = r.logs["eps"]
-        axes[0].plot(r.t, e[:, 0] * 1e3, lw=1.0, label=lbl)
-        axes[1].plot(r.t, e[:, 0] * 1e3, lw=1.0, label=lbl)
-        axes[2].plot(r.t, e[:, 1] * 1e3, lw=1.0, label=lbl)
-        axes[3].plot(r.t, np.degrees(e[:, 2]), lw=1.0, label=lbl)
+        axes[0].plot(r.t, e[:, 0] * 1e3, label=labels[lbl], **sty[lbl])
+        axes[1].plot(r.t, e[:, 0] * 1e3, label=labels[lbl], **sty[lbl])
+        axes[2].plot(r.t, e[:, 1] * 1e3, label=labels[lbl], **sty[lbl])
+        axes[3].plot(r.t, np.degrees(e[:, 2]), label=labels[lbl], **sty[lbl])
     r0 = runs[main[0]]
     for ax in axes[:2]:
-        ax.plot(r0.t, r0.logs["k_n"] * 1e3, "k--", lw=0.8, label="+-k_n(t)")
+        ax.plot(r0.t, r0.logs["k_n"] * 1e3, "k--", lw=0.8, label="+-k_n(t): prescribed bound")
         ax.plot(r0.t, -r0.logs["k_n"] * 1e3, "k--", lw=0.8)
+        ax.axvline(onset, color="0.5", lw=0.8, ls=":", label=f"load step at {onset:g} s")
         ax.set_ylabel("eps_n [mm]")
     axes[1].set_ylim(-8, 8)
-    axes[1].set_title("contouring error, zoom", fontsize=8)
+    axes[1].set_title("a) contouring error, zoom", fontsize=8)
+    # the proposed controller's contouring error in the working mode (after the arm-speed step
+    # transient, up to the load step) is a fraction of a millimetre: an inset over that stretch
+    pr = runs.get("Proposed controller")
+    if pr is not None and pr.t[-1] > 1.0:
+        t0, t1 = ARM_T_START + 0.2, min(onset, float(pr.t[-1]))
+        m = (pr.t >= t0) & (pr.t < t1)
+        if m.any():
+            z = 1.5 * max(float(np.abs(pr.logs["eps"][m, 0]).max()) * 1e3, 0.02)
+            zoom_inset(axes[1], (t0, t1), (-z, z), bounds=(0.3, 0.04, 0.45, 0.4),
+                       label=f"zoom {t0:g}-{t1:g} s (working mode before the load step), "
+                             f"+-{z:.2g} mm")
     axes[2].set_ylabel("eps_t [mm]")
+    axes[2].set_title("b) tangential error", fontsize=8)
     axes[3].set_ylabel("eps_phi [deg]")
+    axes[3].set_title("c) orientation error", fontsize=8)
     axes[3].set_xlabel("t [s]")
-    axes[0].legend(loc="best", fontsize=7, frameon=False)
+    legend_outside(axes[0])
     save_figure(fig, fig_dir / f"{cname}_errors.png")
     # -- contour shape (Fig. 5-8d / 5-12d)
-    fig, (ax,) = new_figure(1, 1, title=f"{short}: contour", size=(6.4, 4.0),
+    fig, (ax,) = new_figure(1, 1, title=titles[f"{cname}_contour.png"], size=(8.0, 4.4),
                             sharex=False)
     ax.plot(line[:, 0], line[:, 1], "k--", lw=1.0, label="target surface")
     for lbl in main:
         r = runs[lbl]
         rr = r.truth["r"]
-        ax.plot(rr[:, 0], rr[:, 1], lw=1.0, label=lbl)
+        ax.plot(rr[:, 0], rr[:, 1], label=labels[lbl], **sty[lbl])
     rr = runs[main[0]].truth["r"]
     pad = 0.1
     ax.set_xlim(rr[:, 0].min() - pad, rr[:, 0].max() + pad)
     ax.set_ylim(rr[:, 1].min() - pad, rr[:, 1].max() + pad)
+    # millimetres against a metre axis: zoom on the tip at the load step
+    k = int(np.searchsorted(r0.t, min(onset, float(r0.t[-1]))))
+    k = min(k, len(rr) - 1)
+    xc, yc = float(rr[k, 0]), float(rr[k, 1])
+    ins = zoom_inset(ax, (xc - 0.012, xc + 0.012), (yc - 0.012, yc + 0.012),
+                     bounds=(0.62, 0.06, 0.3, 0.55),
+                     label=f"zoom +-12 mm at the tip, t = {r0.t[k]:.3g} s")
+    ins.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize=7, frameon=False)
+    legend_outside(ax)
     save_figure(fig, fig_dir / f"{cname}_contour.png")
     # -- ESO estimation (Fig. 5-9 / 5-13), proposed controller
     r = runs["Proposed controller"]
-    fig, axes = new_figure(3, 1, title=f"{short}: ESO of the proposed controller",
-                           size=(7.0, 8.0))
+    fig, axes = new_figure(3, 1, title=titles[f"{cname}_eso.png"], size=(8.6, 8.0))
     for j, jn in enumerate(("boom", "arm", "bucket")):
         axes[0].plot(r.t, np.degrees(r.x[:, j] - r.logs["q_hat"][:, j]), lw=1.0, label=jn)
         axes[1].plot(r.t, np.degrees(r.x[:, 3 + j] - r.logs["v_hat"][:, j]), lw=1.0, label=jn)
@@ -590,18 +675,18 @@ def _figures(fig_dir, setup: Ch5Setup, runs: dict) -> None:
     axes[2].set_ylabel("tau_f [N m]")
     axes[2].set_xlabel("t [s]")
     for ax in axes:
-        ax.legend(loc="best", fontsize=6, frameon=False)
+        legend_outside(ax, fontsize=7)
     save_figure(fig, fig_dir / f"{cname}_eso.png")
     # -- cylinder forces (Fig. 5-10 / 5-14)
-    fig, axes = new_figure(3, 1, title=f"{short}: cylinder forces", size=(7.0, 8.0))
+    fig, axes = new_figure(3, 1, title=titles[f"{cname}_forces.png"], size=(8.6, 8.0))
     for lbl in main:
         r = runs[lbl]
         for j in range(3):
-            axes[j].plot(r.t, r.u[:, j] * 1e-3, lw=1.0, label=lbl)
+            axes[j].plot(r.t, r.u[:, j] * 1e-3, label=labels[lbl], **sty[lbl])
     for j, jn in enumerate(("boom", "arm", "bucket")):
         axes[j].set_ylabel(f"u_{jn} [kN]")
     axes[2].set_xlabel("t [s]")
-    axes[0].legend(loc="best", fontsize=7, frameon=False)
+    legend_outside(axes[0])
     save_figure(fig, fig_dir / f"{cname}_forces.png")
 
 
