@@ -4,7 +4,7 @@
 
     hydrobs list                                   chapters available to reproduce
     hydrobs [--debug] reproduce <chapter|all> [--quick] [--out DIR] [--jobs N] [--runs-hz HZ]
-                      [--no-progress] [--force]
+                      [--no-progress] [--force] [--robustness]
     hydrobs play RUN.npz [--speed S] [--html OUT.html] [--robot R] [--host H] [--port P]
     hydrobs sweep SPEC.toml [--executor serial|processes|dask] [--scheduler ADDR] [--jobs N]
                   [--out DIR]                    a parameter sweep (see hydrobs.sweep)
@@ -15,6 +15,9 @@ manifest.json}``. The jobs of all requested chapters (``Chapter.jobs``, see
 ``--jobs 1`` runs them in this process, same results) and each chapter's report is written
 when its jobs are done (:mod:`hydrobs.runner`); a chapter that declares no jobs runs its
 ``run`` function in this process first. The metrics use every recorded sample; the saved
+``--robustness`` adds the chapter's robustness study under real sensors (its jobs run with the
+chapter's, its tables and figures go to ``DIR/<chapter>/robustness/``; a later run without it
+into the same folder is refused unless ``--force``, since it would drop the study). The saved
 ``runs/*.npz`` keep at most ``HZ`` samples per second (default
 :data:`hydrobs.runner.RUNS_HZ`, 0 = all). Progress: on a terminal a live line per running job and
 a total line with the time left; otherwise one line per job start and end; none with
@@ -100,6 +103,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="sample rate of the saved runs/*.npz (default 100; 0 = every recorded "
                    "sample; the metrics always use every sample)")
     r.add_argument("--no-progress", action="store_true", help="no progress lines")
+    r.add_argument("--robustness", action="store_true", help="also run the chapter's "
+                   "robustness study under real sensors (into DIR/<chapter>/robustness/)")
     r.add_argument("--force", action="store_true", help="replace an existing chapter folder "
                    "whole even if it holds another kind of run (--quick or not, another "
                    "hydrobs version, other overrides) or was not written by hydrobs")
@@ -191,6 +196,15 @@ def _reproduce(args, command) -> int:
     if not targets and not broken:
         print("hydrobs reproduce: no chapters registered yet; nothing to do", file=sys.stderr)
         return 0
+    if getattr(args, "robustness", False):
+        without = [c.id for c in targets if c.robustness_jobs is None]
+        if args.chapter != "all" and without:
+            print(f"hydrobs reproduce: chapter {args.chapter!r} has no robustness study; "
+                  f"the chapters with one: {[c.id for c in chs.values() if c.robustness_jobs]}",
+                  file=sys.stderr)
+            return 2
+        targets = [c if c.robustness_jobs is None else registry.with_robustness(c)
+                   for c in targets]
     from . import runner
     out = Path(args.out)
     workers = args.jobs or _cores()

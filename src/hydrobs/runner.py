@@ -1096,11 +1096,13 @@ def check_output(out_root: str | Path, chapter_ids: Iterable[str]) -> None:
 
 
 def check_rerun(out_root: str | Path, chapter_ids: Iterable[str], *, quick: bool,
-                overrides: tuple = (), force: bool = False) -> None:
+                overrides: tuple = (), force: bool = False,
+                jobs: Mapping[str, Iterable[str]] | None = None) -> None:
     """The rerun policy (module docstring, "Reruns"): ParameterError when an existing
     ``<out_root>/<id>`` was not written by hydrobs (no ``manifest.json``) or by a run
-    another one would not simply redo (other quick flag, hydrobs version or overrides),
-    unless ``force``."""
+    another one would not simply redo (other quick flag, hydrobs version or overrides, or
+    results of jobs this run does not make, e.g. a robustness study: ``jobs`` gives this run's
+    job names per chapter), unless ``force``."""
     if force:
         return
     from . import __version__
@@ -1128,6 +1130,12 @@ def check_rerun(out_root: str | Path, chapter_ids: Iterable[str], *, quick: bool
         if _ov_json(doc.get("overrides") or ()) != want_ov:
             diff.append(f"holds a run with overrides {_ov_text(doc.get('overrides') or ())}, "
                         f"this one has {_ov_text(overrides)}")
+        if jobs is not None and cid in jobs and isinstance(doc.get("jobs"), dict):
+            lost = sorted(set(doc["jobs"]) - set(jobs[cid]) - {REPORT_JOB})
+            if lost:
+                more = f" and {len(lost) - 3} more" if len(lost) > 3 else ""
+                diff.append(f"holds results of jobs this run does not make ({', '.join(lost[:3])}"
+                            f"{more})")
         if diff:
             problems.append(f"{final} " + " and ".join(diff))
     if problems:
@@ -1415,7 +1423,7 @@ def _reproduce_locked(chapters, out_root, quick, workers, display, runs_hz, ov, 
     for ch, _, _ in listed:
         clean_stale(out_root, ch.id)
     check_rerun(out_root, [ch.id for ch, _, _ in listed], quick=quick, overrides=ov,
-                force=force)
+                force=force, jobs={ch.id: names for ch, _, names in listed})
     summary: dict[str, tuple] = {}
     try:
         for ch, jobs, names in listed:

@@ -9,8 +9,8 @@ Law (per joint, e = y - x1_hat, both poles at -omega)::
 discretized like the ESO (:mod:`hydrobs.estimation.discretization`: ``"euler"``, ``"rk4"`` or
 ``"zoh"``, inputs held over the period). A constant acceleration disturbance d [rad/s^2]
 leaves a steady-state error of ``d / omega^2`` in angle and ``2 d / omega`` in velocity
-(``-A^-1 e_2 d``): the price of not estimating d. Stability of the discrete error dynamics is checked
-at construction (Euler: ``omega dt < 2``).
+(``-A^-1 e_2 d``): the price of not estimating d. Stability of the discrete error dynamics is
+checked at construction (Euler: ``omega dt < 2``).
 """
 
 from __future__ import annotations

@@ -636,10 +636,23 @@ def run_chapter(out_dir, *, quick: bool = False, progress: bool = False) -> dict
     return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
 
 
+def robustness_jobs(quick: bool = False) -> list:
+    """The jobs of the robustness study (:mod:`hydrobs.scenarios.robustness.ch2`)."""
+    from .robustness import ch2 as study
+    return study.jobs(quick)
+
+
+def robustness_report(d, results: dict, *, quick: bool = False) -> dict:
+    """The robustness study's tables and figures into ``d`` (``<out>/ch2/robustness``)."""
+    from .robustness import ch2 as study
+    return study.report(d, results, quick=quick)
+
+
 def _chapter():
     from .registry import Chapter
     return Chapter(id="ch2", title="Chapter 2: state and disturbance observers compared (ESO, "
                    "ESMO, SMO, momentum observer)", run=run_chapter, jobs=jobs, report=report,
+                   robustness_jobs=robustness_jobs, robustness_report=robustness_report,
                    description="torque-driven HyQ leg and UR5, friction + payload + step + "
                    "sinusoid; no thesis numbers (the chapter has proofs only)")
 

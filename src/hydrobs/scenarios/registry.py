@@ -52,6 +52,11 @@ class Chapter:
         ``jobs(quick: bool) -> list[hydrobs.runner.Job]`` (module docstring).
     report : callable or None
         ``report(out_dir: Path, results: dict, *, quick: bool) -> dict``; given with ``jobs``.
+    robustness_jobs, robustness_report : callable or None
+        The chapter's robustness study under real sensors (``hydrobs reproduce <id>
+        --robustness``, :func:`with_robustness`): jobs named ``robustness-*`` and a report
+        ``robustness_report(robustness_dir: Path, results, *, quick) -> dict`` writing
+        ``<out>/<id>/robustness/`` (tables, figures). Given together, with ``jobs``.
     """
 
     id: str
@@ -60,6 +65,8 @@ class Chapter:
     description: str = ""
     jobs: Callable[..., list] | None = None
     report: Callable[..., dict] | None = None
+    robustness_jobs: Callable[..., list] | None = None
+    robustness_report: Callable[..., dict] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not re.fullmatch(r"[A-Za-z0-9_\-]+", self.id):
@@ -70,9 +77,55 @@ class Chapter:
         if (self.jobs is None) != (self.report is None):
             raise ParameterError(f"Chapter {self.id!r}: give both jobs(quick) -> list[Job] and "
                                  "report(out_dir, results, *, quick) -> dict, or neither")
-        for attr in ("jobs", "report"):
+        if (self.robustness_jobs is None) != (self.robustness_report is None) or (
+                self.robustness_jobs is not None and self.jobs is None):
+            raise ParameterError(f"Chapter {self.id!r}: give both robustness_jobs and "
+                                 "robustness_report (with jobs and report), or neither")
+        for attr in ("jobs", "report", "robustness_jobs", "robustness_report"):
             if getattr(self, attr) is not None and not callable(getattr(self, attr)):
                 raise ParameterError(f"Chapter {self.id!r}: {attr} must be callable")
+
+
+ROBUSTNESS_PREFIX = "robustness-"
+
+
+class _WithRobustnessReport:
+    """The chapter's report, then its robustness report into ``robustness/`` (picklable: it
+    runs as the report job in a worker process)."""
+
+    def __init__(self, report: Callable[..., dict], robustness_report: Callable[..., dict]):
+        self.report, self.robustness_report = report, robustness_report
+
+    def __call__(self, out_dir, results: dict, *, quick: bool = False) -> dict:
+        own = {k: v for k, v in results.items() if not k.startswith(ROBUSTNESS_PREFIX)}
+        rob = {k: v for k, v in results.items() if k.startswith(ROBUSTNESS_PREFIX)}
+        doc = self.report(out_dir, own, quick=quick)
+        d = Path(out_dir) / "robustness"
+        d.mkdir(parents=True, exist_ok=True)
+        self.robustness_report(d, rob, quick=quick)
+        return doc
+
+
+def with_robustness(chapter: Chapter) -> Chapter:
+    """The chapter whose jobs are its own plus its robustness study's and whose report writes
+    both (``hydrobs reproduce <id> --robustness``): one run, one folder ``<out>/<id>/`` with
+    ``robustness/`` inside, one manifest. ParameterError for a chapter without a study."""
+    import dataclasses
+    if chapter.robustness_jobs is None:
+        raise ParameterError(f"chapter {chapter.id!r} has no robustness study")
+    base_jobs, rob_jobs = chapter.jobs, chapter.robustness_jobs
+
+    def jobs(quick: bool = False) -> list:
+        extra = list(rob_jobs(quick))
+        bad = [j.name for j in extra if not j.name.startswith(ROBUSTNESS_PREFIX)]
+        if bad:
+            raise ParameterError(f"chapter {chapter.id!r}: robustness jobs must be named "
+                                 f"{ROBUSTNESS_PREFIX}*; got {bad}")
+        return list(base_jobs(quick)) + extra
+
+    return dataclasses.replace(chapter, title=chapter.title + " + robustness study", jobs=jobs,
+                               report=_WithRobustnessReport(chapter.report,
+                                                            chapter.robustness_report))
 
 
 def _sort_key(cid: str):
