@@ -360,7 +360,7 @@ def test_readme_snippet(capsys):
     exec(compile(blocks[0], "README.md", "exec"), ns)
     ns_obs = {"np": np, "hydrobs": hydrobs}    # the observer example reuses the imports
     exec(compile(blocks[1], "README.md", "exec"), ns_obs)
-    assert np.all(np.isfinite(ns_obs["est"].d_hat))
+    assert np.allclose(ns_obs["est"].tau_d_hat, ns_obs["tau_d"], rtol=0, atol=1e-9)
     out = capsys.readouterr().out
     assert "M(q) =" in out and "G(q) =" in out and "foot (x, y) =" in out
     M, C, G = leg_closed_form(ns["q"], ns["v"])
