@@ -7,12 +7,15 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hydrobs-installed
 
-.PHONY: demo test test-all bench docs clean
+.PHONY: install demo test test-all bench docs clean mutation
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check -e ".[test]"
 	touch $(STAMP)
+
+# Only the environment (.venv with hydrobs and its test extras), nothing run.
+install: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/hydrobs reproduce all --out out $(if $(JOBS),--jobs $(JOBS))
@@ -30,6 +33,13 @@ bench: $(STAMP)
 docs: $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check -e ".[docs]"
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict -d site
+
+# Mutation testing of the laws (LONG: about 10 s per mutant, one to two hours for every
+# target; see tools/mutation.py). Select with MUTATION_ARGS, e.g.
+# `make mutation MUTATION_ARGS="--files estimation/levant.py"` or "--sample 20".
+MUTATION_ARGS ?=
+mutation: $(STAMP)
+	$(PY) tools/mutation.py --out tools/mutation_results.json $(MUTATION_ARGS)
 
 clean:
 	rm -rf $(VENV) out test-artifacts site .cache

@@ -1,5 +1,7 @@
 """Admittance filter of eqs. 4.13-4.14 against its analytic step response."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -144,3 +146,63 @@ def test_compiled_laws_equal_python():
             rng.normal(0, .1, 2))
     for x, y in zip(both(*args), both.py_func(*args)):
         assert np.array_equal(x, y)
+
+
+def test_accel_law_damping_sign_direct():
+    """admittance_accel_law itself (the jitable law, as the compiled ticks call it): a rate
+    alone decelerates, e'' = -M_d^-1 C_d e'; fails if the damping (or stiffness) sign flips."""
+    from hydrobs.control.admittance_filter import admittance_accel_law
+    M = np.array([[2.0, 0.0], [0.0, 4.0]])
+    C = np.array([[40.0, 0.0], [0.0, 10.0]])
+    K = np.array([[100.0, 0.0], [0.0, 30.0]])
+    zero = np.zeros(2)
+    a = admittance_accel_law(M, C, K, zero, zero, np.array([0.3, -0.2]))
+    np.testing.assert_allclose(a, [-6.0, 0.5], rtol=1e-15)
+    a = admittance_accel_law(M, C, K, zero, np.array([0.01, -0.02]), zero)
+    np.testing.assert_allclose(a, [-0.5, 0.15], rtol=1e-15)
+    a = admittance_accel_law(M, C, K, np.array([3.0, -8.0]), np.array([0.01, 0.0]),
+                             np.array([0.0, 0.1]))
+    np.testing.assert_allclose(a, [(3.0 - 1.0) / 2.0, (-8.0 - 1.0) / 4.0], rtol=1e-15)
+
+
+def test_system_matrices_written_out():
+    from hydrobs.control.admittance_filter import admittance_system_matrices
+    par = AdmittanceParams(M_d=[2.0, 4.0], C_d=[40.0, 10.0], K_d=[100.0, 30.0])
+    A, B = admittance_system_matrices(par)
+    np.testing.assert_allclose(A, [[0, 0, 1, 0], [0, 0, 0, 1], [-50.0, 0, -20.0, 0],
+                                   [0, -7.5, 0, -2.5]], rtol=1e-15)
+    np.testing.assert_allclose(B, [[0, 0], [0, 0], [0.5, 0], [0, 0.25]], rtol=1e-15)
+    # poles of the thesis axis s^2 + 20 s + 50: -2.93 and -17.07
+    A, _ = admittance_system_matrices(AdmittanceParams.thesis())
+    ev = np.sort(np.linalg.eigvals(A).real)
+    np.testing.assert_allclose(ev, [-10 - np.sqrt(50)] * 2 + [-10 + np.sqrt(50)] * 2,
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("m, c, k", [(1.0, math.sqrt(4.5), 1.0),    # c^2 - 4mk = 0.5 > 0
+                                     (1.0, 2.0, 1.0),                # critical, disc = 0
+                                     (2.0, 1.0, 1.0)])               # disc = -7 < 0
+def test_step_response_near_critical_damping(m, c, k):
+    """The analytic reference on either side of critical damping (small |c^2 - 4mk|):
+    finite, from rest, m e'' + c e' + k e = F (finite differences), static gain F/k."""
+    t = np.linspace(0.0, 2.0, 40001)
+    e = admittance_step_response(t, 2.0, m, c, k)
+    assert np.all(np.isfinite(e)) and abs(e[0]) < 1e-12
+    h = t[1] - t[0]
+    ed = np.gradient(e, h)
+    res = m * np.gradient(ed, h) + c * ed + k * e - 2.0
+    assert np.max(np.abs(res[5:-5])) < 1e-3 * 2.0
+    assert admittance_step_response(200.0, 2.0, m, c, k) == pytest.approx(2.0 / k, rel=1e-9)
+
+
+def test_commanded_is_eq_4_14_with_its_derivatives():
+    par = AdmittanceParams(M_d=[2.0, 4.0], C_d=[40.0, 10.0], K_d=[100.0, 30.0])
+    filt = AdmittanceFilter(par, 1e-3)
+    st = AdmittanceState(np.array([0.01, -0.02]), np.array([0.3, 0.1]))
+    F = np.array([3.0, -8.0])
+    p_c, p_c_dot, p_c_ddot = filt.commanded(st, F, [1.0, 2.0], [0.5, 0.0], [0.0, -1.0])
+    e_dd = np.array([(3.0 - 12.0 - 1.0) / 2.0, (-8.0 - 1.0 + 0.6) / 4.0])
+    np.testing.assert_allclose(filt.accel(st, F), e_dd, rtol=1e-14)
+    np.testing.assert_allclose(p_c, [1.01, 1.98], rtol=1e-15)
+    np.testing.assert_allclose(p_c_dot, [0.8, 0.1], rtol=1e-15)
+    np.testing.assert_allclose(p_c_ddot, [0.0 + e_dd[0], -1.0 + e_dd[1]], rtol=1e-14)

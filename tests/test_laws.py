@@ -364,3 +364,49 @@ def test_records_of_the_parameter_objects():
         s.law is laws.simscape_friction
     assert SpringWall(1e4, (0.0, -0.6)).law is laws.spring_wall
     assert isinstance(HydraulicActuators, type)
+
+
+def test_signed_root_small_regularisation_and_leakage_below_one_pascal():
+    """The branches hold down to the smallest arguments: a regularisation delta < 1 Pa is
+    still the smooth root d / (d^2 + delta^2)^(1/4) (not the exact root), and a pressure
+    difference 0 < dP < 1 Pa leaks C0 dP + C_t sqrt(dP)."""
+    for delta in (0.5, 1e-3):
+        for d in (1.0, -0.25, 2.0):
+            assert laws.signed_root(d, delta) == pytest.approx(
+                d / (d * d + delta * delta) ** 0.25, rel=1e-14)
+    assert laws.signed_root(1.0, 0.5) == pytest.approx(1.25 ** -0.25, rel=1e-14)   # != 1
+    C0, Ct = 1e-12, 1.5e-9
+    for dP in (0.25, 0.5, 0.999):
+        assert laws.internal_leakage(C0, Ct, 1e6 + dP, 1e6) == pytest.approx(
+            C0 * dP + Ct * math.sqrt(dP), rel=1e-6)
+        assert laws.internal_leakage(C0, Ct, 1e6, 1e6 + dP) == pytest.approx(
+            -(C0 * dP + Ct * math.sqrt(dP)), rel=1e-6)
+
+
+@pytest.mark.parametrize("sign_u", [0.0, 0.3, 1.0, 7.5])
+def test_control_terms_port_selection_by_hand(sign_u):
+    """sign_u >= 0 (any non-negative value, 0 included) selects the u >= 0 ports: supply to
+    chamber 1, chamber 2 to return; eq. 3.11 by hand, f_1 = k (g1 sqrt(P_s - P1) +
+    g2 sqrt(P2 - P_r)), g_i = A_i beta / V_i. A negative sign_u selects the other ports."""
+    beta, V1, V2, A1, A2, k, Ps, Pr = 1e9, 2e-5, 1e-5, 2e-4, 1e-4, 1e-8, 16e6, 0.0
+    P1, P2 = 7e6, 3e6
+    g1, g2 = A1 * beta / V1, A2 * beta / V2
+    f1, _, _ = laws.control_terms(sign_u, beta, V1, V2, A1, A2, 0.0, P1, P2, k, Ps, Pr, 0.0)
+    assert f1 == pytest.approx(k * (g1 * math.sqrt(Ps - P1) + g2 * math.sqrt(P2 - Pr)),
+                               rel=1e-14)
+    f1n, _, _ = laws.control_terms(-sign_u - 0.1, beta, V1, V2, A1, A2, 0.0, P1, P2, k, Ps, Pr,
+                                   0.0)
+    assert f1n == pytest.approx(k * (g1 * math.sqrt(P1 - Pr) + g2 * math.sqrt(Ps - P2)),
+                                rel=1e-14)
+
+
+def test_control_terms_roots_clamped_at_zero_for_u_negative():
+    """u < 0 ports outside the pressure range (P1 below return, P2 above supply): both roots
+    are clamped at exactly 0, so f_1 = 0 (the u >= 0 case is in the test above)."""
+    f1, _, _ = laws.control_terms(-1.0, 1e9, 1e-5, 1e-5, 2e-4, 1e-4, 0.0, VALVE.P_r - 1e6,
+                                  VALVE.P_s + 1e6, VALVE.k, VALVE.P_s, VALVE.P_r, 0.0)
+    assert f1 == 0.0
+    # just inside by 0.25 Pa: the roots are sqrt(0.25) = 0.5, not clamped
+    f1, _, _ = laws.control_terms(-1.0, 1e9, 1e-5, 1e-5, 2e-4, 1e-4, 0.0, VALVE.P_r + 0.25,
+                                  VALVE.P_s - 0.25, VALVE.k, VALVE.P_s, VALVE.P_r, 0.0)
+    assert f1 == pytest.approx(VALVE.k * 0.5 * (2e-4 + 1e-4) * 1e9 / 1e-5, rel=1e-12)
