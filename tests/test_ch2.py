@@ -88,3 +88,37 @@ def test_first_contact(out):
         assert set(body["health"]) == {name, f"{name}_nostep"}
         assert all(h["status"] == "completed" for h in body["health"].values())
     assert len(list((d / "figures").glob("*.png"))) == len(ch2.figure_titles())
+
+
+def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(monkeypatch, tmp_path):
+    """A chapter-2 run that stops (here: the reference turns NaN at 0.3 s, so the controller
+    output is non-finite) keeps its partial result; the metrics drop the windows it did not
+    reach and the tables say where it stopped."""
+    import math
+    from pathlib import Path
+
+    import hydrobs.scenarios.ch2 as ch2
+    from hydrobs.report.tables import (health_entry, run_label, write_metrics_json,
+                                       write_tables_md)
+    orig = ch2.reference
+
+    def broken(case, t):
+        qd, vd, ad = orig(case, t)
+        return (qd * math.nan, vd, ad) if t >= 0.3 else (qd, vd, ad)
+
+    monkeypatch.setattr(ch2, "reference", broken)
+    res, truth, case, _ = ch2.run_case("hyq_leg", t_end=0.6)
+    assert res.status != "completed" and abs(res.t_final - 0.3) < 2e-3
+    body = ch2.case_metrics(res, truth, case)
+    assert body["controllers"]["ESO"]["velocity joint1"] == {}        # no window reached
+    assert set(ch2.summary_rows(body, 2)[0][1:]) == {"–"}
+    h = health_entry(res)
+    assert run_label("hyq_leg", h) == f"hyq_leg ({res.status} at t = 0.3 s)"
+    body["health"] = {"hyq_leg": h}
+    write_metrics_json(Path(tmp_path) / "metrics.json", "ch2", {"hyq_leg": body}, quick=True)
+    write_tables_md(Path(tmp_path) / "tables.md", "ch2",
+                    {"hyq_leg": {"controllers": body["controllers"], "health": body["health"]}},
+                    title="t", quick=True, keys=ch2.KEYS)
+    text = (Path(tmp_path) / "tables.md").read_text()
+    assert f"hyq_leg ({res.status} at t = 0.3 s)" in text and "completed" not in text.split(
+        "Run health")[0]

@@ -281,6 +281,7 @@ def run_case(name: str, *, quick: bool = False, progress: bool = False, step: bo
              t_end: float | None = None):
     """Simulate one robot case; returns (SimResult, truth dict, RobotCase, nominal robot).
     ``step=False``: the twin run without the step (for the isolated step response)."""
+    from ..errors import SimulationError
     from ..robot import load_robot
     from ..sim import simulate
     case = CASES[name]
@@ -291,10 +292,16 @@ def run_case(name: str, *, quick: bool = False, progress: bool = False, step: bo
     if t_end is None:
         t_end = T_END_QUICK if quick else T_END
     tag = "" if step else "-nostep"
-    res = simulate(plant, ctrl, t_end=t_end, x0=np.concatenate([q0, v0]), dt_plant=DT_PLANT,
-                   dt_ctrl=DT_CTRL, progress=progress, name=f"ch2-{name}{tag}",
-                   meta={"case": name, "observers": list(OBSERVERS), "quick": quick,
-                         "step": step})
+    try:
+        res = simulate(plant, ctrl, t_end=t_end, x0=np.concatenate([q0, v0]),
+                       dt_plant=DT_PLANT, dt_ctrl=DT_CTRL, progress=progress,
+                       name=f"ch2-{name}{tag}",
+                       meta={"case": name, "observers": list(OBSERVERS), "quick": quick,
+                             "step": step})
+    except SimulationError as exc:      # diverged or failed: report what it reached
+        if exc.partial_result is None or not len(exc.partial_result.t):
+            raise
+        res = exc.partial_result
     return res, lumped_truth(res, plant, nominal), case, nominal
 
 
@@ -342,6 +349,8 @@ def case_metrics(res, truth, case: RobotCase, twin=None) -> dict:
                "step": (T_STEP, T_STEP + STEP_WINDOW)}
     if t[-1] < T_STEP:
         windows.pop("step")
+    if t[-1] <= T_TRANSIENT:                # a run that stopped before the window
+        windows.pop("after transient")
     ctrls, step, chat, tv = {}, {}, {}, {}
     in_step = (t >= T_STEP) & (t <= T_STEP + STEP_WINDOW)
     after = t >= T_TRANSIENT
@@ -374,10 +383,13 @@ def case_metrics(res, truth, case: RobotCase, twin=None) -> dict:
                             ti, ei[:, j], ref_level=case.step[j], band=0.05, after=T_STEP)
                         step[name][f"joint{j + 1}"]["isolated_peak_Nm"] = float(
                             np.abs(ei[:, j]).max())
+        enough = int(after.sum()) >= 3        # None: the run stopped before the window
         chat[name] = {f"joint{j + 1}": _sign_changes_per_s(res.logs[f"{key}_tau_d_hat"][after, j],
-                                                           DT_CTRL) for j in range(n)}
+                                                           DT_CTRL) if enough else None
+                      for j in range(n)}
         tv[name] = {f"joint{j + 1}": _tv_ratio(res.logs[f"{key}_tau_d_hat"][after, j],
-                                               truth["tau_d"][after, j]) for j in range(n)}
+                                               truth["tau_d"][after, j]) if enough else None
+                    for j in range(n)}
     return {"controllers": ctrls, "thesis": {}, "step": step,
             "chattering_sign_changes_per_s": chat, "total_variation_ratio": tv}
 
@@ -388,10 +400,12 @@ def summary_rows(body: dict, n: int) -> list[list]:
     rows = []
     for name in OBSERVERS:
         sig = body["controllers"][name]
-        v_rms = [sig[f"velocity joint{j + 1}"]["after transient"]["rmse"] for j in range(n)]
-        v_max = [sig[f"velocity joint{j + 1}"]["after transient"]["max"] for j in range(n)]
-        d_rms = [sig[f"tau_d joint{j + 1}"]["after transient"]["rmse"] for j in range(n)]
-        d_max = [sig[f"tau_d joint{j + 1}"]["after transient"]["max"] for j in range(n)]
+
+        def worst(signal, stat):               # "-" for a run that stopped before the window
+            vals = [sig[f"{signal} joint{j + 1}"].get("after transient", {}).get(stat)
+                    for j in range(n)]
+            return "–" if None in vals else f"{max(vals):.3g}"
+
         st = body.get("step", {}).get(name, {})
 
         def slowest(key):
@@ -406,10 +420,12 @@ def summary_rows(body: dict, n: int) -> list[list]:
 
         ch = body["chattering_sign_changes_per_s"][name]
         tv = body["total_variation_ratio"][name]
-        rows.append([name, f"{max(v_rms):.3g}", f"{max(v_max):.3g}", f"{max(d_rms):.3g}",
-                     f"{max(d_max):.3g}", slowest("t_5pct_s"), largest("peak_error_Nm"),
+        rows.append([name, worst("velocity", "rmse"), worst("velocity", "max"),
+                     worst("tau_d", "rmse"), worst("tau_d", "max"), slowest("t_5pct_s"),
+                     largest("peak_error_Nm"),
                      slowest("isolated_t_5pct_s"), largest("isolated_peak_Nm"),
-                     f"{max(ch.values()):.0f}", f"{max(tv.values()):.2g}"])
+                     "–" if None in ch.values() else f"{max(ch.values()):.0f}",
+                     "–" if None in tv.values() else f"{max(tv.values()):.2g}"])
     return rows
 
 
