@@ -15,6 +15,8 @@ def elementwise(fn, *args, nout: int = 1):
 
     Returns a float array of the broadcast shape (``nout`` of them, as a tuple, when ``fn``
     returns ``nout`` values); numpy float scalars when every argument is a scalar."""
+    if not args:
+        raise TypeError("elementwise(fn, *args) needs at least one argument to map fn over")
     arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in args])
     shape = arrays[0].shape
     columns = [a.ravel().tolist() for a in arrays]

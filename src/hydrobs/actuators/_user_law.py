@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, ClassVar
 
+import numpy as np
+
 from ..errors import ParameterError
 
 __all__ = ["UserLaw"]
@@ -39,6 +41,10 @@ class UserLaw:
         if not isinstance(self.params, tuple) or not getattr(self.params, "_fields", None):
             raise ParameterError(f"params must be a typing.NamedTuple of floats (at least one "
                                  f"field), got {type(self.params).__name__}")
+        for name, v in zip(self.params._fields, self.params):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+                raise ParameterError(f"params.{name} = {v!r} must be a number (the law is "
+                                     f"compiled over float records)")
 
     @property
     def law(self) -> Callable:

@@ -40,6 +40,8 @@ def flat_layout(layout) -> tuple[list, int]:
     try:
         for key, shape in layout:
             shape = (int(shape),) if np.ndim(shape) == 0 else tuple(int(n) for n in shape)
+            if any(n < 0 for n in shape):
+                raise ValueError
             size = int(np.prod(shape)) if shape else 1
             out.append((str(key), shape, off, size))
             off += size
