@@ -206,6 +206,10 @@ def test_cylinder_rates_is_the_composition_of_the_laws():
                                        w2)
         assert _bits(*r) == _bits(P1d, P2d, laws.load_force(CYL.A1, CYL.A2, P1, P2), c, J,
                                   J * v, c - m.c_min, V1, V2, Q1, Q2, qL)
+    # the record's fields, by name, in the documented order
+    assert type(r) is laws.CylinderRates
+    assert laws.CylinderRates(*r)._fields[:5] == ("P1_dot", "P2_dot", "x_3", "c", "J_a")
+    assert r.x_3 == r._asdict()["x_3"] == laws.load_force(CYL.A1, CYL.A2, P1, P2)
 
 
 # ------------------------------------------------------------------------------ friction
@@ -243,6 +247,9 @@ def test_no_friction_and_friction_law_dispatch():
         assert laws.friction_law(friction_law_params(ss), v) == ss.force_scalar(v)
         assert laws.friction_law(friction_law_params(None), v) == 0.0
     assert friction_law_params(None).kind == laws.FRICTION_NONE
+    rec = laws.FrictionLawParams(laws.FRICTION_SIMSCAPE, tv.record(), ss.record())
+    assert rec == friction_law_params(ss)._replace(tanh_viscous=tv.record())
+    assert laws.friction_law(rec, 0.3) == ss.force_scalar(0.3)     # kind picks the record
     # a FrictionLaw around a built-in law function is that built-in law
     wrapped = FrictionLaw(laws.tanh_viscous_friction, tv.record())
     assert friction_law_params(wrapped) == friction_law_params(tv)
