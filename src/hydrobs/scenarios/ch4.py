@@ -275,9 +275,10 @@ def controller_params(case: Ch4Case, cname: str) -> AdmittanceControllerParams:
 
 
 def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
-            actuators=None, t_end: float | None = None):
+            actuators=None, t_end: float | None = None, sensors=None):
     """Simulate one controller on one case; a diverged run returns its partial result
-    (status "diverged")."""
+    (status "diverged"). ``sensors``: a :class:`hydrobs.sim.SensorSet` between the plant's
+    measurements ("q", "P1", "P2", "F") and the controller (None: ideal sensors)."""
     import hydrobs
     robot = robot if robot is not None else hydrobs.load_robot("hyq_leg")
     actuators = actuators if actuators is not None else hyq_actuators(4)
@@ -287,7 +288,7 @@ def run_one(case: Ch4Case, cname: str, *, progress: bool = False, robot=None,
     try:
         return hydrobs.simulate(plant, ctrl, t_end=case.t_end if t_end is None else t_end,
                                 dt_plant=DT_PLANT, dt_ctrl=case.dt_ctrl, x0=x0,
-                                progress=progress,
+                                progress=progress, sensors=sensors,
                                 name=f"ch4 {case.name} {cname}",
                                 meta=dict(case.meta, robot="hyq_leg", case=case.name,
                                           controller=cname))
@@ -853,11 +854,24 @@ def _figures(fig_dir, all_runs: dict) -> None:
             save_figure(fig, fig_dir / "case2_reference.png")
 
 
+def robustness_jobs(quick: bool = False) -> list:
+    """The jobs of the robustness study (:mod:`hydrobs.scenarios.robustness.ch4`)."""
+    from .robustness import ch4 as study
+    return study.jobs(quick)
+
+
+def robustness_report(d, results: dict, *, quick: bool = False) -> dict:
+    """The robustness study's tables and figures into ``d`` (``<out>/ch4/robustness``)."""
+    from .robustness import ch4 as study
+    return study.report(d, results, quick=quick)
+
+
 def _make_chapter():
     from .registry import Chapter
     return Chapter(id="ch4", title="Chapter 4: force-sensorless admittance control of the "
                    "hydraulic HyQ leg (ESMO with load cells vs ESOLCC, ESOC)", run=run_chapter,
                    jobs=jobs, report=report,
+                   robustness_jobs=robustness_jobs, robustness_report=robustness_report,
                    description="Tables 4-3/4-4 for p - p_ideal and p - p_c, contact-force "
                    "estimation, wall contact")
 

@@ -238,8 +238,11 @@ THESIS_CLAIMS = [
 
 
 def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bool = False,
-            omega_e: float = 200.0, barrier=None, dt_ctrl: float = 1e-3, label: str | None = None):
-    """Simulate one controller on one case; a diverged run returns its partial result."""
+            omega_e: float = 200.0, barrier=None, dt_ctrl: float = 1e-3, label: str | None = None,
+            sensors=None):
+    """Simulate one controller on one case; a diverged run returns its partial result.
+    ``sensors``: a :class:`hydrobs.sim.SensorSet` between the plant's measured joint angles
+    ("q") and the controller (None: ideal sensors)."""
     from ..control.contouring_blf import BarrierTerm
     from ..errors import SimulationDivergedError
     from ..sim import loop
@@ -250,7 +253,8 @@ def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bo
     name = f"{setup.case.name}-{label or controller_name}"
     try:
         return loop.simulate(setup.plant, ctrl, t_end=t_end, x0=setup.x0, dt_plant=DT_PLANT,
-                             dt_ctrl=dt_ctrl, progress=progress, name=name, meta=meta)
+                             dt_ctrl=dt_ctrl, progress=progress, name=name, meta=meta,
+                             sensors=sensors)
     except SimulationDivergedError as err:
         return err.partial_result
 
@@ -690,10 +694,23 @@ def _figures(fig_dir, setup: Ch5Setup, runs: dict) -> None:
     save_figure(fig, fig_dir / f"{cname}_forces.png")
 
 
+def robustness_jobs(quick: bool = False) -> list:
+    """The jobs of the robustness study (:mod:`hydrobs.scenarios.robustness.ch5`)."""
+    from .robustness import ch5 as study
+    return study.jobs(quick)
+
+
+def robustness_report(d, results: dict, *, quick: bool = False) -> dict:
+    """The robustness study's tables and figures into ``d`` (``<out>/ch5/robustness``)."""
+    from .robustness import ch5 as study
+    return study.report(d, results, quick=quick)
+
+
 def _chapter():
     from .registry import Chapter
     return Chapter(id="ch5", title="Chapter 5: contouring control of a mini excavator (ESO + "
                    "task frame + BLF)", run=run_chapter, jobs=jobs, report=report,
+                   robustness_jobs=robustness_jobs, robustness_report=robustness_report,
                    description="surface flattening, 2 cases x (proposed, PD-CCC, DCC, ESO-DCC)")
 
 
