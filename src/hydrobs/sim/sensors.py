@@ -174,10 +174,15 @@ class Sensor:
     def pressure_transducer(cls, span: float, accuracy: float = 0.0025, *, bits: int = 16,
                             **kw) -> "Sensor":
         """A pressure transducer of measuring range ``[0, span]`` [Pa] with a total error of
-        ``accuracy`` of span (0.25 % is a common industrial class), read by a ``bits``-bit ADC.
-        The error band is read as two standard deviations of white noise (``noise_std =
-        accuracy span / 2``): 0.25 % of 250 bar gives 0.31 bar std. Give ``bias=`` to model a
-        calibration offset instead."""
+        ``accuracy`` of span, read by a ``bits``-bit ADC. Sources: a datasheet's accuracy is a
+        +- percentage of full-scale output that combines linearity, hysteresis and
+        repeatability (Taber Industries, "Performance accuracy",
+        https://www.tabertransducer.com/performance-accuracy); modern industrial transmitters
+        offer about 0.1-0.5 % of span (Pondus Instruments, "Pressure transmitter accuracy",
+        https://pondus-instruments.com/knowledge/pressure-transmitter-accuracy/), so 0.25 % is
+        the middle of that class. The error band is read as two standard deviations of white
+        noise (``noise_std = accuracy span / 2``): 0.25 % of 250 bar gives 0.31 bar std. Give
+        ``bias=`` to model a calibration offset instead."""
         s = check_positive("span", span, "Pa")
         a = check_positive("accuracy", accuracy)
         base = cls.adc(bits, 0.0, s)

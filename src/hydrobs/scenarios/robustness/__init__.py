@@ -15,8 +15,9 @@ signal       sensor
 q [rad]      17-bit absolute encoder: 2^17 counts/rev, step 4.79e-5 rad (the resolution is the
              definition of the encoder class, not a reading)
 P1, P2 [Pa]  pressure transducer 0..250 bar, total error 0.25 % of span read as 2 sigma of
-             white noise (0.31 bar std), 16-bit ADC (a common industrial accuracy class; the
-             span covers the 160 bar supply of Table 3-2 with margin)
+             white noise (0.31 bar std), 16-bit ADC (the middle of the 0.1-0.5 % class of
+             industrial transmitters; sources in :meth:`hydrobs.sim.Sensor.pressure_transducer`;
+             the span covers the 160 bar supply of Table 3-2 with margin)
 F [N]        load cell +-5 kN, noise 0.02 % of capacity (1 N std), 16-bit ADC
 ===========  ==================================================================================
 """
