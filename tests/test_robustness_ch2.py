@@ -141,3 +141,16 @@ def test_report_writes_json_csv_readme_and_figure(tmp_path, coarse_and_fine):
         assert (tmp_path / f).is_file(), f
     text = (tmp_path / "README.md").read_text()
     assert "Quick mode" in text and "| ESO |" in text.replace("  ", " ")
+
+
+def test_chapter_2_with_sensors_whose_effects_never_start_is_bit_identical():
+    from hydrobs.scenarios import ch2
+    from hydrobs.sim import Sensor, SensorFault, SensorSet
+    never = SensorSet({"q": Sensor(faults=(SensorFault("bias", 1e9, 1.0),)),
+                       "v": Sensor(faults=(SensorFault("gain", 1e9, 2.0),))}, seed=4)
+    a_res, a_truth, case, _ = ch2.run_case("hyq_leg", t_end=0.8)
+    b_res, b_truth, _, _ = ch2.run_case("hyq_leg", t_end=0.8, sensors=never)
+    assert b_res.meta["sensors"]["seed"] == 4 and "sensors" not in a_res.meta
+    assert np.array_equal(a_res.x, b_res.x) and np.array_equal(a_res.u, b_res.u)
+    assert all(np.array_equal(a_res.logs[k], b_res.logs[k]) for k in a_res.logs)
+    assert ch2.case_metrics(a_res, a_truth, case) == ch2.case_metrics(b_res, b_truth, case)

@@ -278,9 +278,10 @@ def lumped_truth(res, plant, nominal) -> dict:
 
 
 def run_case(name: str, *, quick: bool = False, progress: bool = False, step: bool = True,
-             t_end: float | None = None):
+             t_end: float | None = None, sensors=None):
     """Simulate one robot case; returns (SimResult, truth dict, RobotCase, nominal robot).
-    ``step=False``: the twin run without the step (for the isolated step response)."""
+    ``step=False``: the twin run without the step (for the isolated step response);
+    ``sensors``: a :class:`hydrobs.sim.SensorSet` for the measured q and v (None: ideal)."""
     from ..errors import SimulationError
     from ..robot import load_robot
     from ..sim import simulate
@@ -295,7 +296,7 @@ def run_case(name: str, *, quick: bool = False, progress: bool = False, step: bo
     try:
         res = simulate(plant, ctrl, t_end=t_end, x0=np.concatenate([q0, v0]),
                        dt_plant=DT_PLANT, dt_ctrl=DT_CTRL, progress=progress,
-                       name=f"ch2-{name}{tag}",
+                       name=f"ch2-{name}{tag}", sensors=sensors,
                        meta={"case": name, "observers": list(OBSERVERS), "quick": quick,
                              "step": step})
     except SimulationError as exc:      # diverged or failed: report what it reached

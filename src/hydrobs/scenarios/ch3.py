@@ -270,26 +270,30 @@ def build_controller(robot, mode: str, *, rho=None, gains: BacksteppingFTCGains 
                            differentiators=differentiators)
 
 
-def _simulate(plant, ctrl, t_end, *, progress=False, name=""):
+def _simulate(plant, ctrl, t_end, *, progress=False, name="", sensors=None):
+    """One run from the static state at q_d(0); ``sensors`` (a :class:`hydrobs.sim.SensorSet`
+    or None, the ideal sensors) between the plant's measurement and the controller."""
     from ..sim import simulate
     x0 = plant.static_state(SinusoidalReference()(0.0)[0])
     return simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=DT_PLANT, dt_ctrl=ctrl.dt,
-                    progress=progress, name=name)
+                    progress=progress, name=name, sensors=sensors)
 
 
 def calibrate_thresholds(robot, *, t_end: float = CALIBRATION_T, t_arm: float = T_ARM,
                          margin: float = RHO_MARGIN, progress: bool = False, dt: float = DT_CTRL,
                          gains: BacksteppingFTCGains | None = None,
-                         plant_options: dict | None = None):
+                         plant_options: dict | None = None, sensors=None):
     """Detection thresholds rho_i [N/s] from a healthy run (module docstring) of the plant
-    with ``plant_options`` (faults always off).
+    with ``plant_options`` (faults always off), measured through ``sensors`` (a
+    :class:`hydrobs.sim.SensorSet`; None: ideal sensors).
 
     Returns ``(rho, info)`` with ``info`` = peak, margin, window and the run itself."""
     opts = dict(plant_options or {})
     opts["faults"] = False
     plant = build_plant(robot, None, **opts)
     ctrl = build_controller(robot, "BC2", dt=dt, gains=gains, name="calibration")
-    res = _simulate(plant, ctrl, t_end, progress=progress, name="ch3-calibration")
+    res = _simulate(plant, ctrl, t_end, progress=progress, name="ch3-calibration",
+                    sensors=sensors)
     m = res.t >= t_arm
     peak = np.max(np.abs(res.logs["x5_hat"][m]), axis=0)
     rho = margin * peak
@@ -373,8 +377,10 @@ def control_authority(robot) -> dict:
 
 def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = False,
              dt: float = DT_CTRL, gains: BacksteppingFTCGains | None = None,
-             plant_options: dict | None = None, label: str = "") -> dict:
-    """Run the given controllers on one case; returns ``{mode: SimResult}``."""
+             plant_options: dict | None = None, label: str = "", sensors=None) -> dict:
+    """Run the given controllers on one case, measured through ``sensors`` (a
+    :class:`hydrobs.sim.SensorSet`, the same seed for every controller; None: ideal sensors);
+    returns ``{mode: SimResult}``."""
     out = {}
     for mode in modes:
         plant = build_plant(robot, case, **(plant_options or {}))
@@ -382,7 +388,7 @@ def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = F
                                 gains=gains)
         t0 = time.time()
         out[mode] = _simulate(plant, ctrl, case.t_end, progress=progress,
-                              name=f"ch3-{case.name}{label}-{mode}")
+                              name=f"ch3-{case.name}{label}-{mode}", sensors=sensors)
         if progress is True:
             print(f"[ch3] {case.name}{label} {mode}: {case.t_end:g} s simulated in "
                   f"{time.time() - t0:.0f} s wall", file=sys.stderr, flush=True)
@@ -787,7 +793,20 @@ def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -
     return run_serially(jobs(quick), report, out_dir, quick=quick, progress=progress)
 
 
+def robustness_jobs(quick: bool = False) -> list:
+    """The jobs of the robustness study (:mod:`hydrobs.scenarios.robustness.ch3`)."""
+    from .robustness import ch3 as study
+    return study.jobs(quick)
+
+
+def robustness_report(d, results: dict, *, quick: bool = False) -> dict:
+    """The robustness study's tables and figures into ``d`` (``<out>/ch3/robustness``)."""
+    from .robustness import ch3 as study
+    return study.report(d, results, quick=quick)
+
+
 CHAPTER = Chapter(id="ch3", title="Chapter 3: active fault-tolerant backstepping control of the "
                   "hydraulic HyQ leg (internal-leakage faults)", run=run_chapter,
                   jobs=jobs, report=report,
+                  robustness_jobs=robustness_jobs, robustness_report=robustness_report,
                   description="FTC vs BC2 vs BCA, Tables 3-3..3-6, Figs. 3-6..3-14")
