@@ -34,7 +34,8 @@ backward diff.     filtered backward difference of q, cut-off omega (velocity on
 Errors (after the start transient, t >= 0.5 s): RMS of v_hat - v [rad/s] and of tau_d_hat -
 tau_d [N m], the largest over the joints. For each estimator and sensor the bandwidth with the
 smallest velocity error is reported (``best omega``; the error at the thesis's 150 rad/s
-beside it). A bandwidth whose discretized error dynamics are unstable is "unstable" (not run);
+beside it); for MO + Levant, whose velocity is the differentiator's whatever K_O, the one with
+the smallest disturbance error. A bandwidth whose discretized error dynamics are unstable is "unstable" (not run);
 an estimate that turns non-finite on the sensed data is "diverged" (the switching observers on
 coarse encoders).
 
@@ -63,6 +64,9 @@ ROBOTS = ("hyq_leg", "ur5")
 QUICK = {"bits": (12, 16, 20), "noise": (0.0, 1e-4), "omegas": (50.0, 150.0, 300.0),
          "robots": ("hyq_leg",), "t_end": 1.0}
 SEED = 2026
+#: the error that picks an estimator's best bandwidth when not the velocity's: the momentum
+#: observer's velocity is the Levant differentiator's, which its K_O does not change
+BEST_BY = {"MO + Levant": "tau_d_rmse"}
 
 
 def _tracking_controller(case, nominal):
@@ -272,8 +276,9 @@ def _markdown(doc: dict, d: Path) -> None:
 
 
 def best_bandwidths(rows) -> list[dict]:
-    """Per robot, sensor and estimator: the bandwidth with the smallest velocity error, that
-    error, and the error at the thesis's omega = 150 rad/s."""
+    """Per robot, sensor and estimator: the bandwidth with the smallest velocity error (the
+    error of :data:`BEST_BY` for the estimators named there), that error, and the velocity
+    error at the thesis's omega = 150 rad/s."""
     out = []
     keys = sorted({(r["robot"], r["bits"], r["noise_rad"], r["estimator"]) for r in rows},
                   key=lambda k: (k[0], k[1], k[2], ESTIMATORS.index(k[3])))
@@ -282,7 +287,9 @@ def best_bandwidths(rows) -> list[dict]:
                 and r["v_rmse"] is not None and math.isfinite(r["v_rmse"])]
         if not cand:
             continue
-        b = min(cand, key=lambda r: r["v_rmse"])
+        by = BEST_BY.get(key[3], "v_rmse")
+        ranked = [r for r in cand if r[by] is not None and math.isfinite(r[by])] or cand
+        b = min(ranked, key=lambda r: r[by] if r[by] is not None else r["v_rmse"])
         at150 = next((r["v_rmse"] for r in cand if r["omega"] == 150.0), None)
         out.append({"robot": key[0], "bits": key[1], "noise_rad": key[2], "estimator": key[3],
                     "best_omega": b["omega"], "v_rmse": b["v_rmse"],
