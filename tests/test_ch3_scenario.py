@@ -153,3 +153,114 @@ def test_shared_prefixes_are_bit_identical(robot):
             assert np.array_equal(r.logs[k], ref.logs[k]), (name, k)
     # the faults differ only after the onsets: the recorded leakage is 0 in every run
     assert not np.any(runs["figures BC2"].truth["C_t"]) and not np.any(ref.truth["C_t"])
+
+
+#: a short case for the run that stops: onset 1 before the stop, onset 2 and the faulty window
+#: after it (step faults, detection armed from T_ARM = 1 s)
+STOPS = ch3.Ch3Case("stops", 1.6, (1.1, 1.45), rate=math.inf,
+                    windows={"healthy": (0.5, 1.0), "faulty": (1.5, 1.6)})
+T_STOP = 1.3
+
+
+def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monkeypatch,
+                                                                    tmp_path):
+    """An FTC run that stops (the reference turns NaN at 1.3 s, so the controller output is
+    non-finite) keeps its partial result in the chapter's job: its health says where it
+    stopped, its metrics keep only the healthy window (the faulty one was not reached), the
+    rankings and ratios that need its faulty window are not computed, the fault it stopped
+    before is "not reached", and the tables print "Proposed control (<status> at t = 1.3 s)"
+    with "–" for the cells it did not reach. BC2 and BCA complete. The chapter's report
+    (figures, metrics.json, tables.md) is built from these jobs' values."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from hydrobs.report.tables import health_markdown
+    saved = []
+    ctx = SimpleNamespace(deps={"cal": {"rho": np.array([2e4, 2e4])}}, progress=False,
+                          save_run=lambda res, name: saved.append((name, res.status)))
+    runs = {m: ch3._case_job(ctx, case=STOPS, mode=m, calibration=None, run_file=f"{m}.npz",
+                             figures=True) for m in ("BC2", "BCA")}
+    orig = ch3.SinusoidalReference.into
+    t_nan = [0.02]
+
+    def broken(self, t, out):
+        orig(self, t, out)
+        if t >= t_nan[0]:
+            out[0] = math.nan
+        return out
+
+    monkeypatch.setattr(ch3.SinusoidalReference, "into", broken)
+    with pytest.raises(hydrobs.errors.SimulationError):      # without keep_partial: raises
+        ch3.run_case(robot, replace(STOPS, t_end=0.05), None, modes=("BC2",))
+    t_nan[0] = T_STOP
+    runs["FTC"] = ch3._case_job(ctx, case=STOPS, mode="FTC", calibration="cal",
+                                run_file="FTC.npz", figures=True)
+    monkeypatch.undo()
+    h = runs["FTC"]["health"]
+    status = h["status"]
+    assert status != "completed" and abs(h["t_final_s"] - T_STOP) < 2e-3, h
+    assert ("FTC.npz", status) in saved and ("BC2.npz", "completed") in saved
+    assert all(runs[m]["health"]["status"] == "completed" for m in ("BC2", "BCA"))
+    # metrics: the healthy window only, equal to BC2's (FTC = BC2 before a detection)
+    ours = {m: r["ours"] for m, r in runs.items()}
+    for j in ("joint1", "joint2"):
+        assert set(ours["FTC"][j]) == {"healthy"} and set(ours["BC2"][j]) == {"healthy",
+                                                                              "faulty"}
+        assert ours["FTC"][j]["healthy"] == ours["BC2"][j]["healthy"]
+        assert set(runs["FTC"]["signed"][j]) == {"healthy"}
+    # rankings / ratios needing FTC's faulty window: not computed; the healthy ones are
+    checks = ch3.ranking_checks(ours)
+    for v in checks.values():
+        assert v["faulty_FTC_beats_BC2"] is None and v["faulty_FTC_matches_BCA"] is None
+        assert v["healthy_FTC_matches_BC2"] is True and isinstance(v["healthy_FTC_beats_BCA"],
+                                                                  bool)
+    ratio = ch3.ratio_to_thesis(ours)
+    assert ratio["FTC"]["joint1"]["faulty"]["rmse"] is None
+    assert ratio["BC2"]["joint1"]["faulty"]["rmse"] == pytest.approx(
+        ours["BC2"]["joint1"]["faulty"]["rmse"] / ch3.THESIS_TABLES["BC2"]["joint1"]["faulty"][
+            "rmse"])
+    # faults: the first reached (onset 1.1 s, detected with rho 2e4 against ~1e5 N/s), the
+    # second (1.45 s) and the faulty window not
+    f = runs["FTC"]["faults"]
+    assert f["fault_status"][1] == "not reached" and f["detection_delay_s"][1] is None
+    assert f["false_alarm"][1] is None
+    assert f["fault_status"][0] == "detected" and 0.0 <= f["detection_delay_s"][0] < 0.1, f
+    assert f["identification"]["max_rel_error"] is None
+    assert abs(f["stopped_at_s"] - T_STOP) < 2e-3
+    # the tables' text
+    health = {m: r["health"] for m, r in runs.items()}
+    label = f"Proposed control ({status} at t = 1.3 s)"
+    md = ch3._table_md(ours, "stops", "", health)
+    rows = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    ftc_rows = [ln for ln in rows if ln.startswith(f"| {label} |")]
+    assert len(ftc_rows) == 4, md                      # one per table (max, mean, std, rmse)
+    for ln in ftc_rows:
+        cells = [c.strip() for c in ln.strip("|").split("|")][1:]
+        assert cells[0][0].isdigit() and cells[2][0].isdigit()         # healthy: numbers
+        assert cells[1].startswith("– / ") and cells[3].startswith("– / ")   # faulty: "–"
+    assert all(not c.strip().startswith("–") for ln in rows if ln.startswith("| BC2 |")
+               for c in ln.strip("|").split("|"))
+    assert "did not reach" in md
+    assert f"| FTC | {status} at t = 1.3 s |" in health_markdown(health)
+    rank = ch3.ranking_text("stops", checks)
+    assert "Not checked" in rank and "faulty_FTC_beats_BC2" in rank.split("Not checked")[1]
+    assert "faulty_FTC_beats_BC2" not in rank.split("Not checked")[0]
+    text = ch3.fault_text("stops", np.array([2e4, 2e4]), f)
+    assert "'not reached']" in text and "stopped at t = 1.3 s" in text and "–" in text, text
+    # the whole report from the jobs' values (this case as the quick one): figures of runs of
+    # different lengths, metrics.json valid, tables.md with the stopped run's label
+    import json
+
+    from hydrobs.report.tables import validate_metrics
+    assert len(runs["FTC"]["figure_run"].t) < len(runs["BC2"]["figure_run"].t)
+    monkeypatch.setattr(ch3, "_cases", lambda quick: {"quick": STOPS})
+    results = {"calibration": {"rho": np.array([2e4, 2e4]), "info": {}, "health": None},
+               **{f"quick-{m}": r for m, r in runs.items()}}
+    ch3.report(tmp_path, results, quick=True)
+    validate_metrics(json.loads((tmp_path / "metrics.json").read_text()))
+    doc = json.loads((tmp_path / "metrics.json").read_text())["cases"]["quick"]
+    assert doc["health"]["FTC"]["status"] == status
+    assert doc["extra"]["ranking"]["joint1.rmse"]["faulty_FTC_beats_BC2"] is None
+    tables = (tmp_path / "tables.md").read_text()
+    assert f"| {label} |" in tables and "'not reached']" in tables
+    assert len(list((tmp_path / "figures").glob("fig3-*_stops.png"))) == 9

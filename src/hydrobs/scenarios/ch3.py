@@ -123,7 +123,8 @@ from .registry import Chapter
 
 __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
-           "case_metrics", "fault_report", "thesis_stats", "control_authority", "run_chapter",
+           "case_metrics", "fault_report", "stopped_at", "window_reached", "ranking_checks",
+           "ratio_to_thesis", "ranking_text", "fault_text", "thesis_stats", "control_authority", "run_chapter",
            "jobs", "report",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
@@ -311,8 +312,26 @@ def thesis_stats(t, e_deg, window) -> tuple[dict, float]:
     return leaf, signed
 
 
+def stopped_at(res) -> float | None:
+    """The time [s] of the last sample of a run that did not complete (diverged, failed or
+    interrupted: ``res.status != "completed"``), None for a completed run."""
+    if getattr(res, "status", "completed") == "completed":
+        return None
+    return float(res.t[-1]) if len(res.t) else -math.inf
+
+
+def window_reached(res, window) -> bool:
+    """True if ``res`` covers the whole ``window`` (t0, t1) [s]: a completed run always; a run
+    that stopped only if its last sample is at or after t1 (a window it stopped inside would
+    give statistics of part of the window as if of all of it)."""
+    t = stopped_at(res)
+    return t is None or t >= float(window[1]) - 1e-9 * max(1.0, abs(float(window[1])))
+
+
 def case_metrics(results: dict, case: Ch3Case) -> tuple[dict, dict]:
-    """Our statistics per controller/joint/window and the signed-error std (extra)."""
+    """Our statistics per controller/joint/window and the signed-error std (extra). A run that
+    stopped early (:func:`stopped_at`) has only the windows it reached to their end
+    (:func:`window_reached`); a joint with none is an empty dict."""
     ours, signed = {}, {}
     for mode, res in results.items():
         e = np.degrees(res.logs["z_1"])
@@ -321,6 +340,8 @@ def case_metrics(results: dict, case: Ch3Case) -> tuple[dict, dict]:
             sig = f"joint{j + 1}"
             ours[mode][sig], signed[mode][sig] = {}, {}
             for w, win in case.windows.items():
+                if not window_reached(res, win):
+                    continue
                 leaf, sd = thesis_stats(res.t, e[:, j], win)
                 ours[mode][sig][w] = leaf
                 signed[mode][sig][w] = sd
@@ -329,21 +350,40 @@ def case_metrics(results: dict, case: Ch3Case) -> tuple[dict, dict]:
 
 def fault_report(res, case: Ch3Case) -> dict:
     """Detection delay per fault, false alarms before each onset, identification error of
-    C_t in the faulty window (FTC run)."""
+    C_t in the faulty window (FTC run).
+
+    A run that stopped early (:func:`stopped_at`) also gets ``stopped_at_s`` and
+    ``fault_status`` per fault: "not reached" (stopped before its onset: delay None, false
+    alarm None unless one was seen), "detected" or "not detected before the stop"; and if it
+    stopped inside or before the faulty window, ``identification`` has None for the errors
+    and final values. A completed run's report is unchanged (no extra keys)."""
     t = res.t
     s = res.logs["s"]
     C_hat = res.logs["C_hat"]
     C_t = res.truth["C_t"]
+    t_stop = stopped_at(res)
     out = {"detection_delay_s": [], "false_alarm": [], "false_alarm_samples": [],
            "identification": {}}
+    status = []
     for i, on in enumerate(case.onsets):
         before = (t < on)
         fa = int(np.sum(s[before, i] > 0))
-        out["false_alarm"].append(bool(fa > 0))
+        reached = t_stop is None or t_stop >= on
+        out["false_alarm"].append(bool(fa > 0) if reached or fa > 0 else None)
         out["false_alarm_samples"].append(fa)
         after = np.flatnonzero((t >= on) & (s[:, i] > 0))
         out["detection_delay_s"].append(float(t[after[0]] - on) if after.size else None)
+        status.append("not reached" if not reached else "detected" if after.size
+                      else "not detected before the stop")
     w = case.windows["faulty"]
+    if t_stop is not None:
+        out["stopped_at_s"] = t_stop
+        out["fault_status"] = status
+        if not window_reached(res, w):
+            out["identification"] = {"window_s": list(w), "max_rel_error": None,
+                                     "mean_rel_error": None, "final_C_hat": None,
+                                     "final_C_t": None}
+            return out
     m = (t >= w[0]) & (t <= w[1])
     rel = np.abs(C_hat[m] - C_t[m]) / np.abs(C_t[m])
     out["identification"] = {
@@ -377,18 +417,29 @@ def control_authority(robot) -> dict:
 
 def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = False,
              dt: float = DT_CTRL, gains: BacksteppingFTCGains | None = None,
-             plant_options: dict | None = None, label: str = "", sensors=None) -> dict:
+             plant_options: dict | None = None, label: str = "", sensors=None,
+             keep_partial: bool = False) -> dict:
     """Run the given controllers on one case, measured through ``sensors`` (a
     :class:`hydrobs.sim.SensorSet`, the same seed for every controller; None: ideal sensors);
-    returns ``{mode: SimResult}``."""
+    returns ``{mode: SimResult}``. ``keep_partial=True``: a run that stops early (a
+    :class:`hydrobs.errors.SimulationError`, e.g. diverged) gives its ``partial_result``
+    (status not "completed"; :func:`case_metrics` and :func:`fault_report` then keep only what
+    it reached) instead of raising; it still raises if nothing was recorded."""
+    from ..errors import SimulationError
     out = {}
     for mode in modes:
         plant = build_plant(robot, case, **(plant_options or {}))
         ctrl = build_controller(robot, mode, rho=rho if mode == "FTC" else None, dt=dt,
                                 gains=gains)
         t0 = time.time()
-        out[mode] = _simulate(plant, ctrl, case.t_end, progress=progress,
-                              name=f"ch3-{case.name}{label}-{mode}", sensors=sensors)
+        try:
+            out[mode] = _simulate(plant, ctrl, case.t_end, progress=progress,
+                                  name=f"ch3-{case.name}{label}-{mode}", sensors=sensors)
+        except SimulationError as exc:      # diverged or failed: report what it reached
+            part = exc.partial_result
+            if not keep_partial or part is None or not len(part.t):
+                raise
+            out[mode] = part
         if progress is True:
             print(f"[ch3] {case.name}{label} {mode}: {case.t_end:g} s simulated in "
                   f"{time.time() - t0:.0f} s wall", file=sys.stderr, flush=True)
@@ -437,12 +488,16 @@ def _table_md(ours: dict, case_name: str, notes: str = "", health: dict | None =
             cells = []
             for j in ("joint1", "joint2"):
                 for w in ("healthy", "faulty"):
-                    o = ours[c][j][w][k]
+                    o = _stat(ours, c, j, w, k)
                     th = THESIS_TABLES[c][j][w][k]
-                    cells.append(f"{o:.4f} / {th:.4f}")
+                    cells.append(("–" if o is None else f"{o:.4f}") + f" / {th:.4f}")
             lines.append(f"| {run_label(THESIS_NAMES[c], (health or {}).get(c))} | "
                          + " | ".join(cells) + " |")
         lines.append("")
+    if any(_stat(ours, c, j, w, "max") is None for c in ours for j in ("joint1", "joint2")
+           for w in ("healthy", "faulty")):
+        lines.append("`–` = a window the run did not reach to its end (it stopped before: "
+                     "no statistics from part of a window).\n")
     if notes:
         lines.append(notes + "\n")
     return "\n".join(lines)
@@ -466,7 +521,6 @@ def _figures(results: dict, case: Ch3Case, fig_dir: Path) -> list[str]:
     from ..report.figures import (distinct_styles, legend_outside, new_figure, plot_signals,
                                   shade_windows)
     written = []
-    t = {m: r.t for m, r in results.items()}
     faults = [(on, case.t_end) for on in case.onsets]
     fault_label = "fault active (from its onset)"
     tag = f"{case.name}"
@@ -474,24 +528,29 @@ def _figures(results: dict, case: Ch3Case, fig_dir: Path) -> list[str]:
     sty = distinct_styles(list(CONTROLLERS), on_top=("FTC",))
     sty["reference"] = dict(color="k", lw=2.0, alpha=0.4, zorder=1)
     size = (7.6, 5.0)
-    t0 = t[CONTROLLERS[0]]
+    # every run against its own time axis (a run that stopped early is shorter); the
+    # reference from the longest
+    longest = max(results.values(), key=lambda r: len(r.t))
+
+    def each_run(ax, series_of, ylabel, xlabel):
+        for m, r in results.items():
+            plot_signals(ax, r.t, {m: series_of(r)}, ylabel=ylabel, styles=sty, legend=False,
+                         xlabel=xlabel)
     # 3-6 tracking (the errors themselves, fractions of a degree, are Fig. 3-7)
     fig, axes = new_figure(2, 1, title=_fig_title("fig3-6_tracking", tag), size=size)
     for j, ax in enumerate(axes):
-        series = {"reference": np.degrees(results[CONTROLLERS[0]].logs["q_d"][:, j])}
-        for m, r in results.items():
-            series[m] = np.degrees(r.y["q"][:, j])
-        plot_signals(ax, t0, series, ylabel=f"q{j + 1} [deg]", styles=sty, legend=False,
-                     xlabel="t [s]" if j == 1 else "")
+        plot_signals(ax, longest.t, {"reference": np.degrees(longest.logs["q_d"][:, j])},
+                     styles=sty, legend=False, xlabel="")
+        each_run(ax, lambda r: np.degrees(r.y["q"][:, j]), f"q{j + 1} [deg]",
+                 "t [s]" if j == 1 else "")
         shade_windows(ax, faults, label=fault_label)
     legend_outside(axes[0])
     written.append(_save(fig, fig_dir / f"fig3-6_tracking_{tag}.png"))
     # 3-7 errors
     fig, axes = new_figure(2, 1, title=_fig_title("fig3-7_errors", tag), size=size)
     for j, ax in enumerate(axes):
-        plot_signals(ax, t0, {m: np.degrees(r.logs["z_1"][:, j]) for m, r in results.items()},
-                     ylabel=f"e{j + 1} [deg]", styles=sty, legend=False,
-                     xlabel="t [s]" if j == 1 else "")
+        each_run(ax, lambda r: np.degrees(r.logs["z_1"][:, j]), f"e{j + 1} [deg]",
+                 "t [s]" if j == 1 else "")
         shade_windows(ax, faults, label=fault_label)
     legend_outside(axes[0])
     written.append(_save(fig, fig_dir / f"fig3-7_errors_{tag}.png"))
@@ -545,9 +604,7 @@ def _figures(results: dict, case: Ch3Case, fig_dir: Path) -> list[str]:
             written.append(_save(fig, fig_dir / f"fig3-{12 + j}_pressures{j + 1}_{tag}.png"))
     fig, axes = new_figure(2, 1, title=_fig_title("fig3-14_controls", tag), size=size)
     for j, ax in enumerate(axes):
-        plot_signals(ax, t0, {m: r.u[:, j] for m, r in results.items()},
-                     ylabel=f"u{j + 1} [V]", styles=sty, legend=False,
-                     xlabel="t [s]" if j == 1 else "")
+        each_run(ax, lambda r: r.u[:, j], f"u{j + 1} [V]", "t [s]" if j == 1 else "")
         shade_windows(ax, faults, label=fault_label)
     legend_outside(axes[0])
     written.append(_save(fig, fig_dir / f"fig3-14_controls_{tag}.png"))
@@ -569,28 +626,83 @@ FIGURE_TITLES = {
 }
 
 
+def _stat(ours: dict, c: str, j: str, w: str, k: str) -> float | None:
+    """ours[c][j][w][k], or None if that window is missing (a run that stopped before it)."""
+    leaf = ours.get(c, {}).get(j, {}).get(w)
+    return None if leaf is None else leaf[k]
+
+
 def ranking_checks(ours: dict, tol: float = 0.05) -> dict:
     """The thesis's ranking per statistic and joint: faulty window FTC < BC2 and
-    |FTC - BCA| <= tol BCA; healthy window |FTC - BC2| <= tol BC2 and FTC < BCA."""
+    |FTC - BCA| <= tol BCA; healthy window |FTC - BC2| <= tol BC2 and FTC < BCA. A check that
+    needs a window some run did not reach (:func:`case_metrics`) is None (not checked)."""
     out = {}
+
+    def check(a, b, test):
+        return None if a is None or b is None else bool(test(a, b))
+
     for j in ("joint1", "joint2"):
         for k in ("max", "mean", "std", "rmse"):
-            f = {c: ours[c][j]["faulty"][k] for c in CONTROLLERS}
-            h = {c: ours[c][j]["healthy"][k] for c in CONTROLLERS}
+            f = {c: _stat(ours, c, j, "faulty", k) for c in CONTROLLERS}
+            h = {c: _stat(ours, c, j, "healthy", k) for c in CONTROLLERS}
             out[f"{j}.{k}"] = {
-                "faulty_FTC_beats_BC2": bool(f["FTC"] < f["BC2"]),
-                "faulty_FTC_matches_BCA": bool(abs(f["FTC"] - f["BCA"]) <= tol * f["BCA"]),
-                "healthy_FTC_matches_BC2": bool(abs(h["FTC"] - h["BC2"]) <= tol * h["BC2"]),
-                "healthy_FTC_beats_BCA": bool(h["FTC"] < h["BCA"]),
+                "faulty_FTC_beats_BC2": check(f["FTC"], f["BC2"], lambda a, b: a < b),
+                "faulty_FTC_matches_BCA": check(f["FTC"], f["BCA"],
+                                                lambda a, b: abs(a - b) <= tol * b),
+                "healthy_FTC_matches_BC2": check(h["FTC"], h["BC2"],
+                                                 lambda a, b: abs(a - b) <= tol * b),
+                "healthy_FTC_beats_BCA": check(h["FTC"], h["BCA"], lambda a, b: a < b),
             }
     return out
 
 
 def ratio_to_thesis(ours: dict) -> dict:
-    return {c: {j: {w: {k: ours[c][j][w][k] / THESIS_TABLES[c][j][w][k]
-                        for k in ("max", "mean", "std", "rmse")}
+    """ours / thesis per controller, joint, window and statistic; None for a window the run
+    did not reach."""
+    def ratio(c, j, w, k):
+        o = _stat(ours, c, j, w, k)
+        return None if o is None else o / THESIS_TABLES[c][j][w][k]
+
+    return {c: {j: {w: {k: ratio(c, j, w, k) for k in ("max", "mean", "std", "rmse")}
                     for w in ("healthy", "faulty")} for j in ("joint1", "joint2")}
             for c in ours}
+
+
+def ranking_text(case_name: str, checks: dict) -> str:
+    """The tables.md line of the ranking checks: the failed ones, and (only if there are
+    any) those not checked because a run stopped before a window they need."""
+    failed = sorted(f"{k}: {n}" for k, v in checks.items() for n, ok in v.items()
+                    if ok is False)
+    skipped = sorted(f"{k}: {n}" for k, v in checks.items() for n, ok in v.items()
+                     if ok is None)
+    text = (f"Case `{case_name}`: thesis ranking checks failed: "
+            f"{'; '.join(failed) if failed else 'none'}.")
+    if skipped:
+        text += (" Not checked (a run stopped before a window they need): "
+                 f"{'; '.join(skipped)}.")
+    return text + "\n"
+
+
+def fault_text(case_name: str, rho, faults: dict) -> str:
+    """The tables.md line of the FTC run's detection and identification
+    (:func:`fault_report`); a fault the run stopped before is "not reached"."""
+    status = faults.get("fault_status")
+    dd = [None if d is None else round(d, 4) for d in faults["detection_delay_s"]]
+    if status:
+        dd = ["not reached" if st == "not reached" else d for st, d in zip(status, dd)]
+    ident = faults["identification"]["max_rel_error"]
+    ident = (np.round(ident, 3).tolist() if ident is not None
+             else "– (the run stopped before the end of the faulty window)")
+    fa = faults["false_alarm"]
+    if status:
+        fa = ["not reached" if st == "not reached" and a is None else a
+              for st, a in zip(status, fa)]
+    stop = (f" (FTC stopped at t = {faults['stopped_at_s']:.4g} s)"
+            if faults.get("stopped_at_s") is not None else "")
+    return (f"Case `{case_name}`: thresholds rho = {np.round(rho, 1).tolist()} N/s; detection "
+            f"delays {dd} s{stop}; false alarms before onset "
+            f"{fa}; identification max relative error in the faulty "
+            f"window {ident}.\n")
 
 
 # ----------------------------------------------------------------------------- jobs
@@ -660,7 +772,7 @@ def _case_job(ctx, *, case: Ch3Case, mode: str, calibration: str | None, run_fil
     robot = hydrobs.load_robot("hyq_leg")
     rho = ctx.deps[calibration]["rho"] if calibration else None
     res = run_case(robot, case, rho, modes=(mode,), progress=ctx.progress,
-                   plant_options=case.plant_options)[mode]
+                   plant_options=case.plant_options, keep_partial=True)[mode]
     ours, signed = case_metrics({mode: res}, case)
     counters = {k: v for k, v in res.counters.items() if k != "wall_time_s"}
     from ..report.tables import health_entry
@@ -766,15 +878,8 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
         md.append(keys_markdown([cname] + [THESIS_NAMES[c] for c in CONTROLLERS]
                                 + list(CONTROLLERS) + list(health), KEYS))
         md.append(health_markdown(health))
-        failed = sorted(f"{k}: {n}" for k, v in ranking_checks(ours).items()
-                        for n, ok in v.items() if not ok)
-        md.append(f"Case `{cname}`: thesis ranking checks failed: "
-                  f"{'; '.join(failed) if failed else 'none'}.\n")
-        dd = [None if d is None else round(d, 4) for d in faults["detection_delay_s"]]
-        md.append(f"Case `{cname}`: thresholds rho = {np.round(rho, 1).tolist()} N/s; detection "
-                  f"delays {dd} s; false alarms before onset "
-                  f"{faults['false_alarm']}; identification max relative error in the faulty "
-                  f"window {np.round(faults['identification']['max_rel_error'], 3).tolist()}.\n")
+        md.append(ranking_text(cname, ranking_checks(ours)))
+        md.append(fault_text(cname, rho, faults))
         if cname in FIGURE_CASES:
             _figures({m: r["figure_run"] for m, r in runs.items()}, case, out_dir / "figures")
     doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
