@@ -51,6 +51,18 @@ def leg_sensors(seed: int = 0, *, encoder_bits: int = ENCODER_BITS, pressure_noi
     return SensorSet({k: all_[k] for k in keys}, seed=seed)
 
 
+def fmt(v, spec: str = ".3g") -> str:
+    """A table cell: ``v`` formatted, "–" for a missing value."""
+    return "–" if v is None else format(v, spec)
+
+
+def study_in_process(jobs, rows_for, report, out_dir, *, quick: bool = False) -> dict:
+    """A study without the runner (by hand, in this process): ``rows_for(**job.kwargs)`` for
+    each job, then ``report`` into ``out_dir/robustness``; returns the report's document."""
+    results = {j.name: rows_for(**j.kwargs) for j in jobs}
+    return report(Path(out_dir) / "robustness", results, quick=quick)
+
+
 def write_study(d, name: str, doc: dict, rows: list[dict]) -> dict:
     """Write ``d/<name>.json`` (``doc`` with ``rows``) and ``d/<name>.csv`` (one line per row)
     atomically; returns the document."""

@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import ch2
-from . import write_study
+from . import study_in_process, write_study
 
 ENCODER_BITS = (12, 14, 16, 17, 18, 20)
 NOISE_RAD = (0.0, 1e-5, 1e-4)
@@ -241,16 +241,9 @@ def report(d, results: dict, *, quick: bool = False) -> dict:
     return doc
 
 
-def study(out_dir, *, quick: bool = False, progress=None) -> dict:
+def study(out_dir, *, quick: bool = False) -> dict:
     """The whole study in this process (no runner) into ``out_dir/robustness/``."""
-    results = {}
-    for j in jobs(quick):
-        results[j.name] = _rows_for(**{k: (list(v) if k == "noises" else v)
-                                       for k, v in j.kwargs.items()})
-        if progress is not None:
-            progress(len(results), len(jobs(quick)))
-    d = Path(out_dir) / "robustness"
-    return report(d, results, quick=quick)
+    return study_in_process(jobs(quick), _rows_for, report, out_dir, quick=quick)
 
 
 def _markdown(doc: dict, d: Path) -> None:
@@ -350,5 +343,5 @@ if __name__ == "__main__":                     # pragma: no cover - a study run 
     p.add_argument("--out", default="out/ch2")
     p.add_argument("--quick", action="store_true")
     a = p.parse_args()
-    d = study(a.out, quick=a.quick, progress=lambda i, n: print(f"{i}/{n}", flush=True))
+    d = study(a.out, quick=a.quick)
     print(d["headline"])

@@ -337,7 +337,7 @@ def headline(rows: list[dict]) -> str:
     r = det.get(("pressure", 0.3, 0.0, "recalibrated"))
     if r is not None:
         fa = r["false_alarm_1"] or r["false_alarm_2"]
-        parts.append(f"with 0.3 bar pressure noise and recalibrated thresholds the FTC "
+        parts.append("with 0.3 bar pressure noise and recalibrated thresholds the FTC "
                      + ("raises a false alarm" if fa else
                         f"detects both faults within {max(r['delay_1_s'], r['delay_2_s']):.3f} s"
                         if r["delay_1_s"] is not None and r["delay_2_s"] is not None

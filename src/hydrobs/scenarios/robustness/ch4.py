@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import ch4
-from . import leg_sensors, write_study
+from . import fmt, leg_sensors, study_in_process, write_study
 
 ENCODER_BITS = (12, 14, 17, 20)
 LC_NOISE_N = (0.0, 1.0, 5.0, 20.0)
@@ -184,12 +184,7 @@ def report(d, results: dict, *, quick: bool = False) -> dict:
 
 def study(out_dir, *, quick: bool = False) -> dict:
     """The whole study in this process (no runner) into ``out_dir/robustness/``."""
-    results = {j.name: _rows_for(**j.kwargs) for j in jobs(quick)}
-    return report(Path(out_dir) / "robustness", results, quick=quick)
-
-
-def _fmt(v, f=".3g") -> str:
-    return "–" if v is None else format(v, f)
+    return study_in_process(jobs(quick), _rows_for, report, out_dir, quick=quick)
 
 
 def _lookup(rows, controller, bits, noise):
@@ -217,8 +212,8 @@ def headline(rows) -> str:
             w = max(done, key=lambda r: r[key])
             at = f"{w['bits']} bits" + ("" if w["lc_noise_N"] is None else
                                         f", {w['lc_noise_N']:g} N noise")
-            items.append(f"{what} {_fmt(base[key])} {unit} with the finest sensors, at most "
-                         f"{_fmt(w[key])} {unit} ({at})")
+            items.append(f"{what} {fmt(base[key])} {unit} with the finest sensors, at most "
+                         f"{fmt(w[key])} {unit} ({at})")
         s += "; ".join(items)
         bad = [r for r in rs if r["status"] != "completed"]
         if bad:
@@ -248,8 +243,8 @@ def _markdown(doc: dict, rows, d: Path) -> None:
                                      r["lc_noise_N"] or 0.0))
     table = [[r["controller"], "yes" if r["load_cells"] else "no", r["bits"],
               "–" if r["lc_noise_N"] is None else f"{r['lc_noise_N']:g}", r["status"],
-              _fmt(r["force_rms_N"]), _fmt(r["force_rms_contact_N"]), _fmt(r["force_peak_N"]),
-              _fmt(r["adm_max_mm"]), _fmt(r["adm_rms_mm"]), _fmt(r["adm_rms_contact_mm"])]
+              fmt(r["force_rms_N"]), fmt(r["force_rms_contact_N"]), fmt(r["force_peak_N"]),
+              fmt(r["adm_max_mm"]), fmt(r["adm_rms_mm"]), fmt(r["adm_rms_contact_mm"])]
              for r in rs]
     lines.append(markdown_table(["controller", "load cells", "encoder [bits]",
                                  "load-cell noise std [N]", "status", "F_c error RMS [N]",

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import ch5
-from . import write_study
+from . import fmt, study_in_process, write_study
 
 ENCODER_BITS = (12, 14, 17, 20)
 DELAYS = (0, 1, 2, 5)
@@ -152,8 +152,7 @@ def report(d, results: dict, *, quick: bool = False) -> dict:
 
 def study(out_dir, *, quick: bool = False) -> dict:
     """The whole study in this process (no runner) into ``out_dir/robustness/``."""
-    results = {j.name: _rows_for(**j.kwargs) for j in jobs(quick)}
-    return report(Path(out_dir) / "robustness", results, quick=quick)
+    return study_in_process(jobs(quick), _rows_for, report, out_dir, quick=quick)
 
 
 def robust_limits(rows) -> list[dict]:
@@ -218,10 +217,6 @@ def _depth(r) -> str:
     return "a non-finite error" if m is None else f"{-m:.3g} mm"
 
 
-def _fmt(v, f=".3g") -> str:
-    return "–" if v is None else format(v, f)
-
-
 def _markdown(doc: dict, rows, d: Path) -> None:
     from ...report.tables import markdown_table
     from ...sim.result import atomic_write
@@ -238,9 +233,9 @@ def _markdown(doc: dict, rows, d: Path) -> None:
     rs = sorted(rows, key=lambda r: (r["case"], order.get(r["controller"], 99), -r["bits"],
                                      r["delay"]))
     table = [[r["case"], r["controller"], r["bits"], r["delay"], r["status"],
-              _fmt(r["min_margin_mm"]), _fmt(r["t_min_margin_s"], ".3f"),
-              "YES" if r["violated"] else "no", _fmt(r["first_violation_s"], ".3f"),
-              r["n_samples_outside"], _fmt(r["min_margin_sensed_mm"])] for r in rs]
+              fmt(r["min_margin_mm"]), fmt(r["t_min_margin_s"], ".3f"),
+              "YES" if r["violated"] else "no", fmt(r["first_violation_s"], ".3f"),
+              r["n_samples_outside"], fmt(r["min_margin_sensed_mm"])] for r in rs]
     lines.append(markdown_table(["case", "controller", "encoder [bits]", "delay [periods]",
                                  "status", "min margin [mm]", "at t [s]", "violated",
                                  "first violation t [s]", "samples outside",
