@@ -308,3 +308,23 @@ def test_inner_loop_law_is_eqs_4_12_to_4_15():
     a2 = (M @ (qddc - x4) + nle) / Ja
     for row, ref in enumerate((a2, pdot, pc, pcd, pcdd, z1, z2, a1, F, e_dd)):
         np.testing.assert_allclose(out[row], ref, rtol=1e-12, atol=1e-14)
+
+
+def test_esmo_laws_take_scalars_and_stacks_as_their_documented_vectors():
+    """The ESMO's pure forms read a scalar as a vector of one and a stack (k, n) row by row
+    (the array contract of ``estimation.esmo``)."""
+    from hydrobs.estimation import ESMOState, esmo_deriv, esmo_step, switching_term
+    e = np.array([[0.3, -2e-4], [-0.7, 1e-5], [2e-5, 0.0]])     # 3 stacked 2-vectors
+    stack = switching_term(e, 0.5, 1e-3)
+    assert stack.shape == (3, 2)
+    for r in range(3):
+        assert np.array_equal(stack[r], switching_term(e[r], 0.5, 1e-3))
+    assert switching_term(-0.3, 0.5) == switching_term(np.array([-0.3]), 0.5)[0] == -0.5
+    st = ESMOState(0.1, -0.2, 0.05)
+    vec = ESMOState(np.array([0.1]), np.array([-0.2]), np.array([0.05]))
+    for a, b in zip(esmo_step(st, 0.12, 1.5, 150.0, 0.5, 1e-3, 1e-3),
+                    esmo_step(vec, [0.12], [1.5], 150.0, 0.5, 1e-3, 1e-3)):
+        assert np.array_equal(np.ravel(a), b)
+    for a, b in zip(esmo_deriv(st, 0.12, 1.5, 150.0, 0.5),
+                    esmo_deriv(vec, [0.12], [1.5], 150.0, 0.5)):
+        assert np.array_equal(np.ravel(a), b)
