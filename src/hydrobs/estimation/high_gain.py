@@ -16,6 +16,7 @@ checked at construction (Euler: ``omega dt < 2``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -39,19 +40,25 @@ class HighGainState(NamedTuple):
     x2_hat: np.ndarray
 
 
+@lru_cache(maxsize=256)
+def _high_gain_matrices(omega: float, dt: float, method: str):
+    """``(Phi, g_y, g_a)`` of one period: ``x' = A x + l y + e_2 a`` with held inputs; the
+    forced response is ``Gamma = (Phi - I) A^-1`` (exact for zoh; for the explicit methods the
+    same polynomial in A that Phi is), ``g_y = Gamma l``, ``g_a = Gamma e_2``."""
+    A = high_gain_error_matrix(omega)
+    Phi = transition_matrix(A, dt, method)
+    Gamma = (Phi - np.eye(2)) @ np.linalg.inv(A)
+    return Phi, Gamma @ binomial_gains(2, omega), Gamma[:, 1].copy()
+
+
 def high_gain_step(state: HighGainState, y, a_known, omega: float, dt: float,
                    method: str = "euler") -> HighGainState:
     """One period (pure function) of the law in the module docstring, ``a_known`` and ``y``
-    held: ``x_{k+1} = Phi x_k + G_y y_k + G_a a_k`` with ``Phi`` of the method."""
-    A = high_gain_error_matrix(omega)               # x' = A x + l y + b a, b = e_2
-    Phi = transition_matrix(A, dt, method)
-    # the forced response of a held input: Gamma = (Phi - I) A^-1 (exact for zoh; for the
-    # explicit methods the same polynomial in A that Phi is, so inputs and state agree)
-    Gamma = (Phi - np.eye(2)) @ np.linalg.inv(A)
-    l = binomial_gains(2, omega)
+    held: ``x_{k+1} = Phi x_k + g_y y_k + g_a a_k`` with ``Phi`` of the method (the matrices
+    are computed once per (omega, dt, method))."""
+    Phi, g_y, g_a = _high_gain_matrices(float(omega), float(dt), method)
     x = np.stack([np.asarray(state.x1_hat, float), np.asarray(state.x2_hat, float)])
-    xn = Phi @ x + np.outer(Gamma @ l, np.asarray(y, float)) + np.outer(
-        Gamma[:, 1], np.asarray(a_known, float))
+    xn = Phi @ x + np.outer(g_y, np.asarray(y, float)) + np.outer(g_a, np.asarray(a_known, float))
     return HighGainState(xn[0], xn[1])
 
 

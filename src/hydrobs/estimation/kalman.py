@@ -45,7 +45,7 @@ import numpy as np
 
 from .._validation import check_nonnegative, check_positive
 from ..errors import ParameterError
-from .base import JointObserver, check_joint_space_robot
+from .base import JointObserver
 from .discretization import check_dt
 
 __all__ = ["KalmanParams", "KalmanState", "KalmanObserver", "ExtendedKalmanObserver",
@@ -226,8 +226,7 @@ class ExtendedKalmanObserver(JointObserver):
         import pinocchio as pin
         self._pin = pin
         self.params = KalmanParams(dt=dt, noise_std=noise_std, q_d=q_d, quant_step=quant_step)
-        super().__init__(robot, self.params.dt)
-        check_joint_space_robot(robot, self.law)
+        super().__init__(robot, self.params.dt)          # checks nq == nv
         n, dt = self.n, self.params.dt
         F1, B1, H1, Q1, R1 = self.params.matrices()
         _, P_ss = steady_state_gain(F1, H1, Q1, R1)

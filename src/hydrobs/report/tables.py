@@ -244,9 +244,11 @@ def health_markdown(health: Mapping[str, Mapping[str, Any]]) -> str:
                      "–" if sat is None else f"{100 * sat:.3g} %",
                      "–" if clamp is None else f"{clamp:.3g}",
                      "YES" if h["flagged"] else "no", h["reason"] or "–"])
+    from ..sim.metrics import CLAMP_SHARE_LIMIT, SATURATION_SHARE_LIMIT
     out = ["Run health (hydrobs.sim.metrics.run_health: flagged when the run did not "
-           "complete, clamps exceed 1 % of the plant steps or the input is saturated for more "
-           "than half the ticks):\n",
+           f"complete, clamps exceed {100 * CLAMP_SHARE_LIMIT:g} % of the plant steps or the "
+           f"input is saturated in more than {100 * SATURATION_SHARE_LIMIT:g} % of the "
+           "ticks):\n",
            markdown_table(["Run", "Status", "Saturated ticks", "Clamped per step", "Flagged",
                            "Reason"], rows)]
     flagged = [(k, h) for k, h in health.items() if h["flagged"]]

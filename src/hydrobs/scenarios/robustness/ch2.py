@@ -170,7 +170,7 @@ def _rows_for(robot: str, bits: int, noises, omegas, t_end: float, progress=None
     """The rows of one robot and encoder resolution, every noise level and bandwidth."""
     from ...errors import HydrobsError
     rows = []
-    for noise in noises:
+    for i_noise, noise in enumerate(noises):
         res, truth, nominal = closed_loop(robot, bits, noise, t_end)
         step = 2 * math.pi / 2 ** bits
         R = noise ** 2 + step ** 2 / 12.0
@@ -197,7 +197,7 @@ def _rows_for(robot: str, bits: int, noises, omegas, t_end: float, progress=None
                             row["status"], row["v_rmse"] = "diverged", None
                 rows.append(row)
         if progress is not None:
-            progress(noises.index(noise) + 1, len(noises))
+            progress(i_noise + 1, len(noises))
     return rows
 
 
