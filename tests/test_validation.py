@@ -57,3 +57,17 @@ def test_check_flag_refuses_non_bools(bad):
     with pytest.raises(ParameterError, match="flag_name"):
         check_flag("flag_name", bad)
     assert check_flag("f", np.bool_(True)) is True
+
+
+def test_one_or_each_broadcasts_one_value_and_names_a_wrong_shape():
+    from hydrobs._validation import one_or_each
+    from hydrobs.errors import ShapeError
+    assert one_or_each("rho", 2.0, 3).tolist() == [2.0, 2.0, 2.0]
+    a = np.array([1.0, 2.0])
+    out = one_or_each("rho", a, 2)
+    assert out.tolist() == [1.0, 2.0] and out is not a            # a new array
+    with pytest.raises(ShapeError, match=r"rho has shape \(3,\).*per joint \(2,\), one for all, "
+                                         r"or 'urdf'"):
+        one_or_each("rho", [1.0] * 3, 2, "N m", "joint", also="or 'urdf'")
+    with pytest.raises(ParameterError, match="'1'"):
+        one_or_each("rho", "1", 2)

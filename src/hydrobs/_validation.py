@@ -33,6 +33,19 @@ def numeric_array(name: str, x, unit: str = "") -> np.ndarray:
                              f"floats") from None
 
 
+def one_or_each(name: str, x, n: int, unit: str = "", each: str = "entry",
+                also: str = "") -> np.ndarray:
+    """``x`` (one number for all, or one per ``each``) as a new (n,) float array; a
+    :class:`ShapeError` names the shape and what to give (``also``: a further accepted form
+    for the message, e.g. "or 'urdf'")."""
+    a = np.atleast_1d(numeric_array(name, x, unit))
+    if a.shape not in ((1,), (n,)):
+        u = f" [{unit}]" if unit else ""
+        raise ShapeError(f"{name} has shape {a.shape}: give one value{u} per {each} ({n},), "
+                         f"one for all{', ' + also if also else ''}")
+    return np.broadcast_to(a, (n,)).copy()
+
+
 def check_flag(name: str, value) -> bool:
     """``value`` must be a bool (a string like ``"yes"`` or a number is refused, not read as
     true)."""

@@ -122,7 +122,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._jit import entry_point, jitable, kernel
-from .._validation import as_vector, check_nonnegative, check_positive, numeric_array
+from .._validation import as_vector, check_nonnegative, check_positive, one_or_each
 from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
                               control_terms, load_force, saturate, triangle_mount)
 from ..errors import ParameterError, ShapeError
@@ -870,11 +870,7 @@ class BacksteppingFTC(Controller):
 
     def _thresholds(self, rho) -> np.ndarray:
         """rho as (n,) floats [N/s] (one value is used for every actuator)."""
-        r = np.atleast_1d(numeric_array("rho", rho, "N/s"))
-        if r.shape not in ((1,), (self.n,)):
-            raise ShapeError(f"rho has shape {r.shape}: give one threshold [N/s] per actuator "
-                             f"({self.n},) or one for all")
-        return np.broadcast_to(r, (self.n,)).copy()
+        return one_or_each("rho", rho, self.n, "N/s", "actuator")
 
     # -- constants -----------------------------------------------------------------------------
     def _constants(self):

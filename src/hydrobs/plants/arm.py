@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validation import (as_vector, check_flag, check_nonnegative, check_positive,
-                           numeric_array)
+                           numeric_array, one_or_each)
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
 from ..sim.interfaces import Plant
 
@@ -252,11 +252,7 @@ class TorqueDrivenArm(Plant):
         else:
             lim = robot.tau_max if (isinstance(tau_limit, str) and tau_limit == "urdf") \
                 else tau_limit
-            lim = np.atleast_1d(numeric_array("tau_limit", lim, "N m"))
-            if lim.shape not in ((1,), (n,)):
-                raise ShapeError(f"tau_limit has shape {lim.shape}: give one limit [N m] per "
-                                 f"joint ({n},), one for all, or 'urdf'")
-            lim = np.broadcast_to(lim, (n,)).copy()
+            lim = one_or_each("tau_limit", lim, n, "N m", "joint", also="or 'urdf'")
             if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
                 raise ParameterError(f"tau_limit = {lim.tolist()} N m: every entry must be finite "
                                      "and > 0 (or pass tau_limit=None for no saturation)")
