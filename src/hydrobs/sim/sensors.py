@@ -270,36 +270,38 @@ class _BoundSensors:
                 if f.entries is not None and max(f.entries) >= n:
                     raise ShapeError(f"sensors[{k!r}] fault entries {list(f.entries)}: the "
                                      f"signal has {n} entries")
-            items.append((k, s, n, {}, []))     # stuck values, delay buffer
+            # the faults by stage, each with the entries it takes (a slice: all of them)
+            at = [(f, slice(None) if f.entries is None else list(f.entries)) for f in s.faults]
+            gains = [(f.t_on, e, f.value) for f, e in at if f.kind == "gain"]
+            biases = [(f.t_on, e, f.value) for f, e in at if f.kind == "bias"]
+            holds = [(j, f.kind, f.t_on, e) for j, (f, e) in enumerate(at)
+                     if f.kind in ("stuck", "dropout")]
+            items.append((k, s, n, gains, biases, holds, {}, []))  # stuck values, delay buffer
         return items
 
     def __call__(self, t: float, x):
         y = dict(self.measure(t, x))
         if self.items is None:
             self.items = self._setup(y)
-        for key, s, n, stuck, buf in self.items:
+        for key, s, n, gains, biases, holds, stuck, buf in self.items:
             v = np.array(y[key], dtype=float, copy=True).reshape(-1)
             if v.shape[0] != n:
                 raise ShapeError(f"measure()[{key!r}] changed from {n} to {v.shape[0]} "
                                  "entries during the run")
-            for f in s.faults:
-                if f.kind == "gain" and t >= f.t_on:
-                    _apply(v, f.entries, lambda a, f=f: a * f.value)
+            for t_on, e, g in gains:
+                if t >= t_on:
+                    v[e] = v[e] * g
             off = s.bias + s.drift * t
             if off:
                 v += off
-            for f in s.faults:
-                if f.kind == "bias" and t >= f.t_on:
-                    _apply(v, f.entries, lambda a, f=f: a + f.value)
+            for t_on, e, b in biases:
+                if t >= t_on:
+                    v[e] = v[e] + b
             if s.noise_std:
                 v += s.noise_std * self.rng.standard_normal(n)
-            for j, f in enumerate(s.faults):
-                if t >= f.t_on and f.kind == "stuck":
-                    held = stuck.setdefault(j, v.copy())
-                    _apply(v, f.entries, lambda a, held=held, f=f: (
-                        held if f.entries is None else held[list(f.entries)]))
-                elif t >= f.t_on and f.kind == "dropout":
-                    _apply(v, f.entries, lambda a: 0.0 * a)
+            for j, kind, t_on, e in holds:
+                if t >= t_on:
+                    v[e] = stuck.setdefault(j, v.copy())[e] if kind == "stuck" else 0.0 * v[e]
             lo = 0.0
             if s.range is not None:
                 lo = s.range[0]
@@ -311,14 +313,6 @@ class _BoundSensors:
                 v = buf[0] if len(buf) <= s.delay else buf.pop(0)
             y[key] = v.reshape(np.shape(y[key])) if np.ndim(y[key]) else v[0]
         return y
-
-
-def _apply(v: np.ndarray, entries, fn) -> None:
-    if entries is None:
-        v[:] = fn(v)
-    else:
-        idx = list(entries)
-        v[idx] = fn(v[idx])
 
 
 def _entries(name: str, entries):
