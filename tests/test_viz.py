@@ -5,6 +5,7 @@ the ``hydrobs play`` entry point. The browser tests are in test_viz_browser.py."
 from __future__ import annotations
 
 import argparse
+import base64
 import hashlib
 import json
 import re
@@ -332,16 +333,28 @@ def test_exported_page_is_self_contained_and_carries_the_scene(tmp_path):
     assert out.name == "run.html" and out.is_absolute()
     page = out.read_text()
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", page)
-    assert page.count('fetch("data:application/octet-binary;base64,') > 10
+    assert len(page_commands(page)) > 10
     cfg = json.loads(re.search(r"var cfg = (\{.*?\});\n", page).group(1))
     assert cfg["speed"] == 2.0 and cfg["robot"] == "hyq_leg"
     assert cfg["events"][0]["text"].startswith("HFE leakage")
     assert "<title>hydrobs: hyq_leg: viz-test</title>" in page
 
 
-def test_offline_page_equals_meshcat_servers_static_html():
+def page_commands(page: str) -> list[dict]:
+    """The meshcat commands of an exported page, decoded, in the order the page hands them
+    to the viewer."""
+    import umsgpack
+    body = page[page.index("})([") + 4:page.index("]);", page.index("})(["))]
+    return [umsgpack.unpackb(base64.b64decode(c)) for c in re.findall(r'"([A-Za-z0-9+/=]+)"',
+                                                                        body)]
+
+
+def test_offline_page_holds_meshcat_servers_commands_in_order():
     """Two forms of one thing: the RecordingWindow's page and meshcat's server page for the
-    same commands are the same string."""
+    same commands hold the same commands and the same viewer script; the page hands them to
+    the viewer synchronously (no fetch, whose completion order is not the page's order) with
+    every animation after every object and transform."""
+    import umsgpack
     from hydrobs.viz.offline import RecordingWindow
     from hydrobs.viz.scene import RunScene
     from hydrobs.viz.server import MeshcatServer
@@ -364,7 +377,20 @@ def test_offline_page_equals_meshcat_servers_static_html():
         scene = RunScene(r, fps=FPS)
         scene.draw(vis)
         vis.set_animation(scene.animation(), play=True)
-        assert rec.static_html() == live.static_html()
+        ours, theirs = rec.static_html(), live.static_html()
+    mine = page_commands(ours)
+    served = [umsgpack.unpackb(base64.b64decode(c)) for c in
+              re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"',
+                         theirs)]
+    key = lambda c: umsgpack.packb(c)   # noqa: E731
+    assert len(mine) == len(served) > 10
+    assert sorted(map(key, mine)) == sorted(map(key, served))
+    kinds = [c["type"] for c in mine]
+    assert kinds.count("set_animation") == 1 and kinds[-1] == "set_animation"
+    assert served[0]["type"] == "set_animation"    # meshcat's page: the animation first
+    assert "fetch(" not in ours.split("</script>", 1)[1]
+    script = lambda p: p[p.index("<script>"):p.index("</script>")]   # noqa: E731
+    assert script(ours) == script(theirs)          # the same viewer (main.min.js)
 
 
 # ----------------------------------------------------------------------------- server

@@ -4,10 +4,19 @@
 ``meshcat.Visualizer`` sends its commands to). It keeps the scene tree exactly as meshcat's
 server does (``meshcat.servers.zmqserver.ZMQWebSocketBridge.handle_zmq``: an object, a list
 of properties, a transform and an animation per node, ``delete`` drops a subtree) and
-:meth:`RecordingWindow.static_html` emits the same self-contained page as the server's
-``get_scene`` (the viewer's ``main.min.js`` inline plus one base64 ``fetch`` per command), so
-a scene can be exported to HTML without starting a process or opening a port. A test checks
-the two pages agree for one scene.
+:meth:`RecordingWindow.static_html` emits a self-contained page (the viewer's ``main.min.js``
+inline plus the recorded commands), so a scene can be exported to HTML without starting a
+process or opening a port.
+
+The page differs from meshcat's own ``get_scene`` page in one way, on purpose: meshcat's page
+hands each command to the viewer from its own ``fetch`` of a ``data:`` URL, so the commands
+are handled in whatever order the fetches finish. A node's animation then can arrive before
+the robot's meshes and transforms; a transform handled after the page has seeked (``#t=``) or
+after the animation has ended puts a link back at its initial pose (seen on a loaded machine:
+the leg drawn still at every time). Here the scene's commands are decoded and handled
+synchronously, in the tree's order, and the animations follow once that scene has been drawn.
+A test checks the page holds the same commands as meshcat's server page for one scene, in
+that order.
 """
 
 from __future__ import annotations
@@ -15,8 +24,8 @@ from __future__ import annotations
 import base64
 import os
 
-# The page meshcat's server builds in ZMQWebSocketBridge.handle_zmq("get_scene") (meshcat
-# 0.3.2), byte for byte, so that both routes give the same file.
+# The page of meshcat's server (ZMQWebSocketBridge.handle_zmq("get_scene"), meshcat 0.3.2),
+# with its commands handled in order (see the module's docstring).
 _PAGE = """
                 <!DOCTYPE html>
                 <html>
@@ -64,14 +73,40 @@ def _viewer_root() -> str:
     return os.path.join(os.path.dirname(meshcat.__file__), "viewer", "dist")
 
 
-def create_command(data: bytes) -> str:
-    """One drawing command of the page (as meshcat.servers.zmqserver.create_command; copied
-    so that exporting does not import the server's tornado/zmq stack)."""
-    return """
-fetch("data:application/octet-binary;base64,{}")
-    .then(res => res.arrayBuffer())
-    .then(buffer => viewer.handle_command_bytearray(new Uint8Array(buffer)));
-    """.format(base64.b64encode(data).decode("utf-8"))
+# Hands the recorded scene commands (base64 msgpack) to the viewer one after the other, in
+# order, while the page loads; the animations follow once the complete scene has been drawn
+# (two animation frames later), so that an animation that plays on load starts its clock on
+# a scene on screen, not while the browser is still compiling it. A command that fails is
+# reported on the console and does not stop the others.
+_HANDLE = """
+(function (scene, animations) {
+  function handle(commands) {
+    commands.forEach(function (c) {
+      var s = atob(c), b = new Uint8Array(s.length);
+      for (var i = 0; i < s.length; i++) { b[i] = s.charCodeAt(i); }
+      try { viewer.handle_command_bytearray(b); } catch (e) { console.error(e); }
+    });
+  }
+  handle(scene);
+  requestAnimationFrame(function () { requestAnimationFrame(function () {
+    handle(animations); }); });
+})([
+__SCENE__
+], [
+__ANIMATIONS__
+]);
+"""
+
+
+def _b64_list(packed: list[bytes]) -> str:
+    return ",\n".join('"' + base64.b64encode(p).decode("ascii") + '"' for p in packed)
+
+
+def page_commands(scene: list[bytes], animations: list[bytes]) -> str:
+    """The script that hands ``scene`` (msgpack-encoded meshcat commands) to the page's
+    ``viewer`` synchronously and in this order, then ``animations`` once it is drawn."""
+    return (_HANDLE.replace("__SCENE__", _b64_list(scene))
+            .replace("__ANIMATIONS__", _b64_list(animations)))
 
 
 class RecordingWindow:
@@ -115,21 +150,26 @@ class RecordingWindow:
         """The self-contained page (what ``meshcat.Visualizer.static_html`` returns)."""
         return self.static_html()
 
-    def static_html(self) -> str:
+    def commands(self) -> tuple[list[bytes], list[bytes]]:
+        """The recorded scene as msgpack-encoded commands, in the order the page handles
+        them: per node (tree order) its object, properties and transform; then, apart, every
+        node's animation, so that an animation starts on a scene that is complete."""
         from meshcat.servers.tree import walk
-        commands = []
+        scene, animations = [], []
         for node in walk(self.tree):
             if node.object is not None:
-                commands.append(create_command(node.object))
-            for p in node.properties:
-                commands.append(create_command(p))
+                scene.append(node.object)
+            scene.extend(node.properties)
             if node.transform is not None:
-                commands.append(create_command(node.transform))
+                scene.append(node.transform)
             if node.animation is not None:
-                commands.append(create_command(node.animation))
+                animations.append(node.animation)
+        return scene, animations
+
+    def static_html(self) -> str:
         with open(os.path.join(_viewer_root(), "main.min.js"), "r") as f:
             mainminjs = f.read()
-        return _PAGE.format(mainminjs=mainminjs, commands="".join(commands))
+        return _PAGE.format(mainminjs=mainminjs, commands=page_commands(*self.commands()))
 
     def close(self) -> None:
         pass
