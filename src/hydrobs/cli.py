@@ -160,6 +160,17 @@ def _interrupt_line(exc: BaseException, out: Path) -> str:
     return "; ".join(parts) + "; rerun the same command to redo it"
 
 
+def _claims_line(chapter_dir: Path) -> str | None:
+    """The count of the thesis's claims in ``chapter_dir/metrics.json`` (None without one)."""
+    import json
+
+    from .report.claims import count_line
+    try:
+        return count_line(json.loads((chapter_dir / "metrics.json").read_text("utf-8")))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def _cmd_reproduce(args, command: Sequence[str] | None = None) -> int:
     """``hydrobs reproduce``: usage and I/O errors as one line (exit 2; the traceback with
     ``--debug``), a signal (Ctrl-C, SIGTERM, SIGHUP) as one line (exit 128 + its number)."""
@@ -238,6 +249,9 @@ def _reproduce(args, command) -> int:
     print("\nsummary:", file=sys.stderr)
     for cid, status, wall, info in summary:
         print(f"  {cid:8s} {status:16s} {wall:8.1f} s  {info}", file=sys.stderr)
+        line = _claims_line(out / cid) if status == "ok" else None
+        if line:
+            print(f"  {'':8s} {line}", file=sys.stderr)
     failed = [s for s in summary if s[1] != "ok"]
     print(f"{len(summary) - len(failed)} ok, {len(failed)} failed", file=sys.stderr)
     return 1 if failed else 0

@@ -19,6 +19,8 @@ Optional parts (documents without them stay valid):
 
 * a top-level ``"quick": true | false``: whether the chapter ran with ``--quick`` (shortened
   horizons: its numbers and rankings are not the thesis's);
+* a top-level ``"claims"`` block: the thesis's claims checked on the chapter's runs (see
+  :mod:`hydrobs.report.claims`);
 * per case a ``"health"`` block ``{"<run label>": run_health}``: the dict of
   :func:`hydrobs.sim.metrics.run_health` of each run (``status``, ``flagged``, ``reason``,
   clamp and saturation shares, ...), with ``t_final_s`` [s] (the time the run reached; for a
@@ -111,10 +113,13 @@ def _check_health(where: str, block: Any) -> None:
 def validate_metrics(doc: Mapping[str, Any]) -> None:
     """Raise :class:`ParameterError` naming the first place where ``doc`` departs from the
     metrics.json schema (module docstring)."""
-    if (not isinstance(doc, Mapping) or set(doc) - {"chapter", "cases", "quick"}
+    if (not isinstance(doc, Mapping) or set(doc) - {"chapter", "cases", "quick", "claims"}
             or "cases" not in doc):
         raise ParameterError("a metrics document is {'chapter': str, 'cases': {...}} with an "
-                             "optional 'quick': bool")
+                             "optional 'quick': bool and an optional 'claims' block")
+    if "claims" in doc:
+        from .claims import validate_claims
+        validate_claims(doc["claims"])
     if "quick" in doc and not isinstance(doc["quick"], bool):
         raise ParameterError(f"metrics 'quick' = {doc['quick']!r} must be true or false")
     if not isinstance(doc.get("chapter"), str) or not doc["chapter"]:
@@ -134,21 +139,28 @@ def validate_metrics(doc: Mapping[str, Any]) -> None:
 
 
 def metrics_document(chapter: str, cases: Mapping[str, Any], *,
-                     quick: bool | None = None) -> dict:
+                     quick: bool | None = None, claims: Iterable[Mapping] | None = None
+                     ) -> dict:
     """The validated, JSON-clean metrics document for ``chapter``; ``quick`` (True/False)
-    adds the top-level quick flag (None: left out, as in older documents)."""
-    doc = {"chapter": chapter, "cases": jsonable(cases)}
+    adds the top-level quick flag (None: left out, as in older documents); ``claims`` (the
+    entries of :func:`hydrobs.report.claims.claim`) adds the claims block."""
+    doc: dict = {"chapter": chapter}
     if quick is not None:
-        doc = {"chapter": chapter, "quick": bool(quick), "cases": doc["cases"]}
+        doc["quick"] = bool(quick)
+    doc["cases"] = jsonable(cases)
+    if claims is not None:
+        from .claims import claims_block
+        doc["claims"] = jsonable(claims_block(claims))
     validate_metrics(doc)
     return doc
 
 
 def write_metrics_json(path: str | Path, chapter: str, cases: Mapping[str, Any], *,
-                       quick: bool | None = None) -> dict:
-    """Validate and write ``metrics.json`` atomically; return the document (``quick``: see
-    :func:`metrics_document`)."""
-    doc = metrics_document(chapter, cases, quick=quick)
+                       quick: bool | None = None, claims: Iterable[Mapping] | None = None
+                       ) -> dict:
+    """Validate and write ``metrics.json`` atomically; return the document (``quick``,
+    ``claims``: see :func:`metrics_document`)."""
+    doc = metrics_document(chapter, cases, quick=quick, claims=claims)
     text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
     atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
     return doc

@@ -1,0 +1,181 @@
+"""The thesis's claims as checked predicates on our runs.
+
+A *claim* is one ranking or qualitative statement of a results section of the thesis (for
+example "after the faults, the proposed controller tracks better than BC2", sec. 3.5.3). A
+chapter's report turns each claim into a predicate on its own runs and records the outcome
+with :func:`claim`: whether it holds in the chapter's default (thesis) configuration, and,
+where the chapter runs named variants (another reading of the thesis, an improvement),
+whether it holds in each of them. The verdict is
+
+* ``"holds"``: it holds in the default configuration;
+* ``"fails"``: it fails there and in every variant checked;
+* ``"variant only"``: it fails (or cannot be checked) in the default configuration but holds
+  in at least one named variant (the verdict text names them);
+* ``"not checked"``: no run gave the numbers it needs (for example a run that stopped before
+  the window the claim is about).
+
+The claims of a chapter go into ``metrics.json`` as a top-level ``"claims"`` block (see
+:func:`claims_block`, checked by :func:`validate_claims`), into ``tables.md`` as a table
+(:func:`claims_markdown`), and ``hydrobs reproduce`` prints their count per chapter
+(:func:`count_line`).
+
+A predicate's outcome is True, False or None (not checked); numpy booleans are accepted.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping
+
+from ..errors import ParameterError
+
+#: the verdicts, in the order tables and counts list them
+VERDICTS = ("holds", "fails", "variant only", "not checked")
+#: the keys of one claim entry (:func:`claim`)
+CLAIM_KEYS = ("id", "claim", "source", "predicate", "holds", "variants", "verdict",
+              "evidence", "figure")
+
+
+def _outcome(name: str, v: Any) -> bool | None:
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        return v
+    import numpy as np
+    if isinstance(v, np.bool_):
+        return bool(v)
+    raise ParameterError(f"{name} = {v!r} must be True, False or None (not checked)")
+
+
+def verdict(holds: bool | None, variants: Mapping[str, bool | None] | None = None) -> str:
+    """The verdict of a claim from its default outcome and its variants' (module docstring)."""
+    holds = _outcome("holds", holds)
+    variants = {k: _outcome(f"variants[{k!r}]", v) for k, v in dict(variants or {}).items()}
+    if holds:
+        return "holds"
+    if any(variants.values()):
+        return "variant only"
+    if holds is None and all(v is None for v in variants.values()):
+        return "not checked"
+    return "fails"
+
+
+def claim(id: str, claim: str, source: str, predicate: str, holds: bool | None, *,
+          variants: Mapping[str, bool | None] | None = None, evidence: str = "",
+          figure: str | None = None) -> dict:
+    """One claim entry.
+
+    ``id``: a short stable key (``"healthy.ftc_beats_bca"``); ``claim``: the thesis's statement
+    in a sentence; ``source``: where the thesis makes it (``"sec. 3.5.3, Table 3-6"``);
+    ``predicate``: what is checked on our runs, in words; ``holds``: its outcome in the
+    default configuration (True / False / None = not checked); ``variants``: ``{variant name:
+    outcome}``; ``evidence``: the numbers behind the outcome (``"RMSE 1.14 vs 1.07 deg"``);
+    ``figure``: the figure file (relative to the chapter's folder) that shows it."""
+    for name, v in (("id", id), ("claim", claim), ("source", source),
+                    ("predicate", predicate)):
+        if not isinstance(v, str) or not v.strip():
+            raise ParameterError(f"claim {name} = {v!r} must be a non-empty string")
+    if not isinstance(evidence, str):
+        raise ParameterError(f"claim {id!r}: evidence = {evidence!r} must be a string")
+    if figure is not None and (not isinstance(figure, str) or not figure):
+        raise ParameterError(f"claim {id!r}: figure = {figure!r} must be a file name or None")
+    var = {str(k): _outcome(f"claim {id!r} variants[{k!r}]", v)
+           for k, v in dict(variants or {}).items()}
+    h = _outcome(f"claim {id!r} holds", holds)
+    return {"id": id, "claim": claim, "source": source, "predicate": predicate, "holds": h,
+            "variants": var, "verdict": verdict(h, var), "evidence": evidence,
+            "figure": figure}
+
+
+def count(claims: Iterable[Mapping[str, Any]]) -> dict:
+    """``{"holds": n, "fails": n, "variant only": n, "not checked": n, "total": n}``."""
+    out = {v: 0 for v in VERDICTS}
+    for c in claims:
+        out[c["verdict"]] += 1
+    out["total"] = sum(out[v] for v in VERDICTS)
+    return out
+
+
+def claims_block(claims: Iterable[Mapping[str, Any]]) -> dict:
+    """The ``metrics.json`` block: ``{"count": count(claims), "items": [claim, ...]}``; ids
+    must be unique."""
+    items = [dict(c) for c in claims]
+    ids = [c.get("id") for c in items]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise ParameterError(f"claim ids must be unique within a chapter; repeated: {dup}")
+    block = {"count": count(items), "items": items}
+    validate_claims(block)
+    return block
+
+
+def validate_claims(block: Any, where: str = "claims") -> None:
+    """Raise :class:`ParameterError` naming the first place where ``block`` departs from the
+    claims block of :func:`claims_block`."""
+    if not isinstance(block, Mapping) or set(block) != {"count", "items"}:
+        raise ParameterError(f"{where} must be a dict {{'count': {{...}}, 'items': [...]}}")
+    items = block["items"]
+    if not isinstance(items, list):
+        raise ParameterError(f"{where}['items'] must be a list of claim entries")
+    for i, c in enumerate(items):
+        w = f"{where}['items'][{i}]"
+        if not isinstance(c, Mapping) or set(c) != set(CLAIM_KEYS):
+            got = sorted(c) if isinstance(c, Mapping) else type(c).__name__
+            raise ParameterError(f"{w} must have exactly the keys {list(CLAIM_KEYS)}, got {got}")
+        if c["verdict"] not in VERDICTS:
+            raise ParameterError(f"{w}['verdict'] = {c['verdict']!r}; one of {list(VERDICTS)}")
+        if c["verdict"] != verdict(c["holds"], c["variants"]):
+            raise ParameterError(f"{w} ({c['id']!r}): verdict {c['verdict']!r} does not follow "
+                                 f"from holds = {c['holds']!r} and variants = {c['variants']!r}")
+    n = block["count"]
+    if not isinstance(n, Mapping) or dict(n) != count(items):
+        raise ParameterError(f"{where}['count'] = {n!r} does not count the items "
+                             f"({count(items)})")
+
+
+def _cell(v: bool | None) -> str:
+    return "–" if v is None else ("yes" if v else "no")
+
+
+def claims_markdown(claims: Iterable[Mapping[str, Any]], *, title: str = "Thesis claims"
+                    ) -> str:
+    """A Markdown section: the count, then one row per claim (verdict, the statement and its
+    source, what is checked, the default outcome, each variant's, the evidence, the
+    figure)."""
+    from .tables import markdown_table
+    items = list(claims)
+    n = count(items)
+    head = (f"## {title}\n\n{n['total']} claims: {n['holds']} hold, {n['fails']} fail, "
+            f"{n['variant only']} hold only in a named variant, {n['not checked']} not "
+            "checked. \"Default\" is the chapter's thesis configuration; a variant column "
+            "gives the outcome in that named configuration (– = not checked there).\n\n")
+    if not items:
+        return head
+    names = []
+    for c in items:
+        names += [v for v in c["variants"] if v not in names]
+    rows = [[c["verdict"], f"{c['claim']} ({c['source']})", c["predicate"], _cell(c["holds"])]
+            + [_cell(c["variants"].get(v)) for v in names]
+            + [c["evidence"] or "", f"`{c['figure']}`" if c["figure"] else ""]
+            for c in items]
+    return head + markdown_table(["verdict", "thesis claim", "checked on our runs", "default",
+                                  *names, "evidence", "figure"], rows) + "\n"
+
+
+def count_line(doc: Mapping[str, Any]) -> str | None:
+    """One line for the end of ``hydrobs reproduce``: ``"claims: 9 hold, 3 fail, 1 only in a
+    variant, 0 not checked (of 13)"``; None when ``doc`` (a metrics.json document) has no
+    claims block."""
+    block = doc.get("claims") if isinstance(doc, Mapping) else None
+    if not block:
+        return None
+    n = block["count"]
+    return (f"claims: {n['holds']} hold, {n['fails']} fail, {n['variant only']} only in a "
+            f"variant, {n['not checked']} not checked (of {n['total']})")
+
+
+def versus(a: float | None, b: float | None, unit: str = "", digits: int = 3) -> str:
+    """``"1.14 vs 1.07 deg"`` for evidence strings; a missing or non-finite side is "–"."""
+    def f(x):
+        return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+    return f"{f(a)} vs {f(b)}" + (f" {unit}" if unit else "")
