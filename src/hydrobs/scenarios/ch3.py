@@ -114,18 +114,20 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
 from ..control.backstepping_ftc import (BacksteppingFTC, BacksteppingFTCGains,
                                         DifferentiatorSettings)
+from ..report.claims import versus
 from .registry import Chapter
 
 __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
            "case_metrics", "fault_report", "stopped_at", "window_reached", "ranking_checks",
            "ratio_to_thesis", "ranking_text", "fault_text", "thesis_stats", "control_authority", "run_chapter",
-           "jobs", "report",
+           "jobs", "report", "claims", "figure_numbers",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
 #: plant RK4 step and controller period [s] (module docstring, "Sampling")
@@ -467,6 +469,10 @@ KEYS = {
     "BCA": "the thesis's BCA: the backstepping with the identification always active, no "
            "detection (adaptive from t = 0)",
     "calibration": "the healthy BC2 run (no faults) that sets the detection thresholds rho",
+    "Thesis claims": "the ranking and qualitative statements of sec. 3.5.3 as checks on our "
+                     "runs (`claims`): default = the table run (the figure run for the "
+                     "claims only Figs. 3-10..3-14 show; the quick run in quick mode), a "
+                     "variant column = that named case",
 }
 
 
@@ -705,6 +711,396 @@ def fault_text(case_name: str, rho, faults: dict) -> str:
             f"window {ident}.\n")
 
 
+# ----------------------------------------------------------------------------- claims
+#: tolerances of the claims (:func:`claims`) [A]: "equals" / "close to" = within CLAIM_TOL
+#: relative (as :func:`ranking_checks`); "follows its reference" = max |e| at most
+#: FOLLOW_SHARE of the reference's amplitude (0.5 rad, so 2.86 deg; the thesis's worst cell is
+#: 1.81 deg); "very short" detection = at most DETECT_MAX_S (a quarter of the leakage's time
+#: constant 1/rate = 2 s); identification error at most IDENT_MAX_REL relative; "well
+#: estimated" = RMS estimation error at most ESTIMATE_MAX_REL of the RMS of the true signal;
+#: "not affected" = an RMS at most UNAFFECTED_MAX_RATIO times the healthy one; "the pressures
+#: change" = a mean chamber pressure that moves by at least PRESSURE_SHIFT_BAR.
+CLAIM_TOL = 0.05
+FOLLOW_SHARE = 0.10
+DETECT_MAX_S = 0.5
+IDENT_MAX_REL = 0.05
+ESTIMATE_MAX_REL = 0.2
+UNAFFECTED_MAX_RATIO = 1.25
+PRESSURE_SHIFT_BAR = 1.0
+#: the named variants the claims are also checked on (full mode): the figure run (another
+#: reading of "after the faults": 3-13 s after each onset instead of 30-60 s) and the run
+#: without joint friction (module docstring, closing note)
+CLAIM_VARIANTS = ("figures", "tables_no_joint_friction")
+_STATS = ("max", "mean", "std", "rmse")
+_JOINTS = ("joint1", "joint2")
+
+
+def _rms_in(t, v, window):
+    """RMS over ``window`` (t0, t1) [s] of each column of ``v``, a list."""
+    m = (t >= window[0]) & (t <= window[1])
+    return np.sqrt(np.mean(np.asarray(v, float)[m] ** 2, axis=0)).tolist()
+
+
+def figure_numbers(results: dict, case: Ch3Case) -> dict:
+    """The numbers behind the claims that only the figures show (Figs. 3-10..3-14), from the
+    figure runs ``{controller: SimResult}`` (decimated; :data:`FIGURE_HZ`) of ``case``.
+
+    Windows: the case's "healthy" and "faulty" ones and "single_fault" = [first onset, second
+    onset] (only fault 1 active). Per window (None where a run stopped before its end):
+    ``u_rms_V[controller]`` (RMS control signal per joint [V]); for FTC,
+    ``tracking_rmse_deg`` (per joint), ``tau_d_error_rel`` and ``x5_error_rel`` (RMS of the
+    mismatched / matched estimation error over the RMS of the true term, per joint [-]) and
+    ``pressure_mean_bar`` ({"P1": per cylinder, "P2": per cylinder} [bar])."""
+    wins = {"healthy": tuple(case.windows["healthy"]),
+            "single_fault": (float(case.onsets[0]), float(case.onsets[1])),
+            "faulty": tuple(case.windows["faulty"])}
+    out: dict = {"windows_s": {k: list(v) for k, v in wins.items()}, "u_rms_V": {}}
+    for m, r in results.items():
+        out["u_rms_V"][m] = {w: _rms_in(r.t, r.u, win) if window_reached(r, win) else None
+                             for w, win in wins.items()}
+    r = results.get("FTC")
+    keys = ("tracking_rmse_deg", "tau_d_error_rel", "x5_error_rel", "pressure_mean_bar")
+    for k in keys:
+        out[k] = {w: None for w in wins}
+    if r is None:
+        return out
+    for w, win in wins.items():
+        if not window_reached(r, win):
+            continue
+        m = (r.t >= win[0]) & (r.t <= win[1])
+        out["tracking_rmse_deg"][w] = _rms_in(r.t, np.degrees(r.logs["z_1"]), win)
+        for k, est, true in (("tau_d_error_rel", "tau_d_hat", "d"),
+                             ("x5_error_rel", "x5_hat", "f")):
+            err = np.asarray(_rms_in(r.t, r.logs[est] - r.truth[true], win))
+            ref = np.asarray(_rms_in(r.t, r.truth[true], win))
+            out[k][w] = (err / np.maximum(ref, 1e-300)).tolist()
+        out["pressure_mean_bar"][w] = {
+            p: [float(np.mean(r.state(f"{p}_{a}")[m]) / 1e5) for a in ("hfe", "kfe")]
+            for p in ("P1", "P2")}
+    return out
+
+
+def _g(d, *keys):
+    """d[k0][k1]..., or None where a level is missing or None."""
+    for k in keys:
+        if not isinstance(d, Mapping) or d.get(k) is None:
+            return None
+        d = d[k]
+    return d
+
+
+def _f(x, digits: int = 3) -> str:
+    return "–" if x is None else f"{x:.{digits}g}"
+
+
+def _beats(case: Mapping, winners, loser: str, window: str):
+    """Every controller of ``winners`` strictly below ``loser`` in max, mean, std and RMSE of
+    both joints in ``window``: (outcome, the failed comparisons, RMSE evidence)."""
+    ours = case.get("controllers", {})
+    fails, missing = [], False
+    for c in winners:
+        for j in _JOINTS:
+            for k in _STATS:
+                a, b = _stat(ours, c, j, window, k), _stat(ours, loser, j, window, k)
+                if a is None or b is None:
+                    missing = True
+                elif not a < b:
+                    fails.append(f"{c} {j} {k}")
+    ev = "; ".join(f"{j} RMSE " + " / ".join(f"{c} {_f(_stat(ours, c, j, window, 'rmse'))}"
+                                              for c in (*winners, loser)) + " deg"
+                   for j in _JOINTS)
+    ok = None if missing else not fails
+    n = len(winners) * len(_JOINTS) * len(_STATS)
+    more = ", ..." if len(fails) > 4 else ""
+    return ok, (ev + (f"; {len(fails)} of {n} not below {loser} ({', '.join(fails[:4])}{more})"
+                      if fails else ""))
+
+
+def _matches(case: Mapping, check: str, other: str, window: str):
+    """The ranking check ``check`` of :func:`ranking_checks` (FTC within CLAIM_TOL of
+    ``other``) in all four statistics of both joints."""
+    ours = case.get("controllers", {})
+    rc = ranking_checks(ours, tol=CLAIM_TOL)
+    vals = {k: v[check] for k, v in rc.items()}
+    ok = None if any(v is None for v in vals.values()) else all(vals.values())
+    dev = []
+    for j in _JOINTS:
+        for k in _STATS:
+            a, b = _stat(ours, "FTC", j, window, k), _stat(ours, other, j, window, k)
+            if a is not None and b is not None and b:
+                dev.append(abs(a - b) / b)
+    ev = (f"largest |FTC - {other}| / {other} {_f(max(dev) * 100 if dev else None, 2)} %"
+          + (f"; off: {', '.join(k for k, v in vals.items() if v is False)}"
+             if ok is False else ""))
+    return ok, ev
+
+
+def _p_follows(case):
+    ours = case.get("controllers", {})
+    lim = math.degrees(FOLLOW_SHARE * max(SinusoidalReference().amplitude))
+    vals = [_stat(ours, c, j, w, "max") for c in CONTROLLERS for j in _JOINTS
+            for w in ("healthy", "faulty")]
+    if any(v is None for v in vals):
+        return None, "a window not reached"
+    worst = max(vals)
+    return worst <= lim, f"largest max |e| {_f(worst)} deg (limit {lim:.3g} deg)"
+
+
+def _p_rmse_best(case):
+    ours = case.get("controllers", {})
+    fails, ev, missing = [], [], False
+    for j in _JOINTS:
+        for w in ("healthy", "faulty"):
+            a = _stat(ours, "FTC", j, w, "rmse")
+            others = [_stat(ours, c, j, w, "rmse") for c in ("BC2", "BCA")]
+            if a is None or any(o is None for o in others):
+                missing = True
+                continue
+            best = min(others)
+            ev.append(f"{j} {w} {versus(a, best)}")
+            if not a <= (1.0 + CLAIM_TOL) * best:
+                fails.append(f"{j} {w}")
+    text = "FTC vs best other: " + "; ".join(ev) + " deg"
+    return (None if missing else not fails), text
+
+
+def _faults(case):
+    return _g(case, "extra", "fault_detection") or {}
+
+
+def _p_detected(case):
+    rep = _faults(case)
+    dd, on = rep.get("detection_delay_s"), _g(case, "extra", "fault_onsets_s")
+    if not dd or on is None:
+        return None, "no detection record"
+    late = [f"fault {i + 1}" for i, d in enumerate(dd) if d is not None and d > DETECT_MAX_S]
+    t_stop = rep.get("stopped_at_s")
+    for i, d in enumerate(dd):
+        if d is None and (t_stop is None or t_stop >= on[i] + DETECT_MAX_S):
+            late.append(f"fault {i + 1} (not detected)")
+    ev = (f"delays {', '.join(_f(d) for d in dd)} s (limit {DETECT_MAX_S:g} s)"
+          + (f"; late: {', '.join(late)}" if late else ""))
+    if late:
+        return False, ev
+    if any(d is None for d in dd):
+        return None, ev + "; the run stopped before a fault could be detected"
+    return True, ev
+
+
+def _p_no_false_alarm(case):
+    fa = _faults(case).get("false_alarm")
+    if not fa:
+        return None, "no detection record"
+    if any(a is True for a in fa):
+        return False, f"false alarms {fa} (samples {_faults(case).get('false_alarm_samples')})"
+    if any(a is None for a in fa):
+        return None, "an onset not reached"
+    return True, f"false alarms before each onset {fa}"
+
+
+def _p_step_by_step(case):
+    dd = _faults(case).get("detection_delay_s")
+    on = _g(case, "extra", "fault_onsets_s")
+    if not dd or on is None or dd[0] is None:
+        return None, "fault 1 not detected or not reached"
+    t1 = on[0] + dd[0]
+    if t1 >= on[1]:
+        return False, f"joint 1 switched at {t1:.4g} s, after fault 2's onset {on[1]:g} s"
+    if dd[1] is None:
+        return None, f"joint 1 switched at {t1:.4g} s; fault 2 not detected or not reached"
+    return True, (f"joint 1 switched at {t1:.4g} s (fault 1 at {on[0]:g} s), joint 2 at "
+                  f"{on[1] + dd[1]:.4g} s (fault 2 at {on[1]:g} s)")
+
+
+def _p_identified(case):
+    e = _g(_faults(case), "identification", "max_rel_error")
+    if e is None:
+        return None, "faulty window not reached"
+    return max(e) <= IDENT_MAX_REL, (f"max relative error in the faulty window "
+                                     f"{', '.join(f'{x * 100:.2g} %' for x in e)} "
+                                     f"(limit {IDENT_MAX_REL * 100:g} %)")
+
+
+def _fig(case, key, *more):
+    return _g(case, "extra", "figure_checks", key, *more)
+
+
+def _p_estimated(key: str):
+    def p(case):
+        v = [_fig(case, key, w) for w in ("healthy", "faulty")]
+        if any(x is None for x in v):
+            return None, "no figure run over both windows"
+        worst = max(max(x) for x in v)
+        return worst <= ESTIMATE_MAX_REL, (
+            "RMS error / RMS true, healthy " + ", ".join(f"{x:.3g}" for x in v[0])
+            + "; faulty " + ", ".join(f"{x:.3g}" for x in v[1])
+            + f" (limit {ESTIMATE_MAX_REL:g})")
+    return p
+
+
+def _p_mismatched_unaffected(case):
+    h, f = _fig(case, "tau_d_error_rel", "healthy"), _fig(case, "tau_d_error_rel", "faulty")
+    if h is None or f is None:
+        return None, "no figure run over both windows"
+    r = [b / a for a, b in zip(h, f)]
+    return max(r) <= UNAFFECTED_MAX_RATIO, (
+        "faulty / healthy relative error " + ", ".join(f"{x:.3g}" for x in r)
+        + f" (limit {UNAFFECTED_MAX_RATIO:g})")
+
+
+def _p_pressures_change(case):
+    h, f = _fig(case, "pressure_mean_bar", "healthy"), _fig(case, "pressure_mean_bar", "faulty")
+    if h is None or f is None:
+        return None, "no figure run over both windows"
+    shift = {f"{p} cyl {i + 1}": abs(f[p][i] - h[p][i]) for p in ("P1", "P2") for i in range(2)}
+    return min(shift.values()) >= PRESSURE_SHIFT_BAR, (
+        "mean shift " + ", ".join(f"{k} {v:.3g}" for k, v in shift.items())
+        + f" bar (at least {PRESSURE_SHIFT_BAR:g})")
+
+
+def _p_other_unaffected(case):
+    h, s = _fig(case, "tracking_rmse_deg", "healthy"), _fig(case, "tracking_rmse_deg",
+                                                           "single_fault")
+    if h is None or s is None:
+        return None, "no figure run over both windows"
+    r = [b / a for a, b in zip(h, s)]
+    return r[1] <= UNAFFECTED_MAX_RATIO, (
+        f"joint 2 RMSE during fault 1 only / healthy {versus(s[1], h[1], 'deg')} = "
+        f"{r[1]:.3g} (limit {UNAFFECTED_MAX_RATIO:g}; joint 1: {r[0]:.3g})")
+
+
+def _p_controls_rise(case):
+    u = _g(case, "extra", "figure_checks", "u_rms_V")
+    if not u or any(_g(u, c, w) is None for c in CONTROLLERS for w in ("healthy", "faulty")):
+        return None, "no figure run of every controller over both windows"
+    fails = [f"{c} u{j + 1}" for c in CONTROLLERS for j in range(2)
+             if not u[c]["faulty"][j] > u[c]["healthy"][j]]
+    ev = "; ".join(f"{c} " + ", ".join(versus(u[c]["healthy"][j], u[c]["faulty"][j])
+                                       for j in range(2)) for c in CONTROLLERS)
+    return not fails, ("RMS u healthy vs faulty [V]: " + ev
+                       + (f"; no rise: {', '.join(fails)}" if fails else ""))
+
+
+def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
+    """The thesis's ranking and qualitative statements of sec. 3.5.3 (Tables 3-3..3-6,
+    Figs. 3-6..3-14) as checked predicates on ``cases`` (the "cases" of metrics.json, as
+    :func:`report` builds them); entries of :func:`hydrobs.report.claims.claim`.
+
+    Default configuration: the table run ``"tables"`` for the statements of the tables and of
+    Figs. 3-6..3-9 (the table run is the thesis's steady-state version of the figure run:
+    same plant, faults later), the figure run ``"figures"`` for those only its figures show
+    (Figs. 3-10..3-14: :func:`figure_numbers`, stored under ``extra["figure_checks"]``);
+    ``"quick"`` for all when ``quick``. Named variants (full mode, where present):
+    ``"figures"`` (the transient reading: its faulty window starts 3 s after the second
+    onset instead of 10 s) and ``"tables_no_joint_friction"``. "Except for the transient
+    response" is read as: the faulty window, which starts after the transients. A predicate
+    that needs a window or a number a run did not give is None (not checked). Tolerances:
+    :data:`CLAIM_TOL` and the constants beside it."""
+    from ..report.claims import claim
+
+    def run(pred, default, variants):
+        body = cases.get(default)
+        ok, ev = pred(body) if body is not None else (None, "case not run")
+        var, evs = {}, [f"{default}: {ev}"]
+        for v in variants:
+            if v in cases and v != default:
+                var[v], e = pred(cases[v])
+                evs.append(f"{v}: {e}")
+        return ok, var, " | ".join(evs)
+
+    main = "quick" if quick else "tables"
+    fig_case = "quick" if quick else "figures"
+    variants = () if quick else CLAIM_VARIANTS
+    tag = fig_case
+    spec = [
+        ("tracking.follows", "Every controller keeps both joints on their reference "
+         "trajectories.", "sec. 3.5.3, Fig. 3-6",
+         f"max |e| of every controller, both joints, healthy and faulty windows, at most "
+         f"{FOLLOW_SHARE * 100:g} % of the reference amplitude", _p_follows, main, variants,
+         f"fig3-6_tracking_{tag}.png"),
+        ("healthy.ftc_bc2_beat_bca", "Before the faults, FTC and BC2 track better than BCA "
+         "(the matched disturbance is the main problem).", "sec. 3.5.3, Fig. 3-7, Tables "
+         "3-3..3-6", "healthy window: FTC < BCA and BC2 < BCA in max, mean, std and RMSE of "
+         "both joints", lambda c: _beats(c, ("FTC", "BC2"), "BCA", "healthy"), main,
+         variants, f"fig3-7_errors_{tag}.png"),
+        ("faulty.ftc_bca_beat_bc2", "After the faults, except for the transient, FTC and BCA "
+         "track better than BC2 (the faults dominate the matched disturbance).",
+         "sec. 3.5.3, Figs. 3-7 and 3-11, Tables 3-3..3-6",
+         "faulty window (after the transients): FTC < BC2 and BCA < BC2 in max, mean, std "
+         "and RMSE of both joints", lambda c: _beats(c, ("FTC", "BCA"), "BC2", "faulty"),
+         main, variants, f"fig3-7_errors_{tag}.png"),
+        ("healthy.ftc_equals_bc2", "In healthy conditions FTC inherits BC2's performance.",
+         "sec. 3.5.3, Tables 3-3..3-6",
+         f"healthy window: |FTC - BC2| <= {CLAIM_TOL * 100:g} % of BC2 in max, mean, std "
+         "and RMSE of both joints", lambda c: _matches(c, "healthy_FTC_matches_BC2", "BC2",
+                                                       "healthy"),
+         main, variants, None),
+        ("faulty.ftc_equals_bca", "In faulty conditions FTC inherits BCA's performance "
+         "(it switches to the identification joint by joint).", "sec. 3.5.3, Tables 3-3..3-6",
+         f"faulty window: |FTC - BCA| <= {CLAIM_TOL * 100:g} % of BCA in max, mean, std and "
+         "RMSE of both joints", lambda c: _matches(c, "faulty_FTC_matches_BCA", "BCA",
+                                                   "faulty"),
+         main, variants, None),
+        ("rmse.ftc_best", "FTC has the best RMSE of the three controllers, healthy and "
+         "faulty.", "sec. 3.5.3, Table 3-6; sec. 3.6",
+         f"RMSE of FTC at most (1 + {CLAIM_TOL:g}) x the lower of BC2's and BCA's, each "
+         "joint and window", _p_rmse_best, main, variants, None),
+        ("detection.fast", "The detection law detects both faults in a very short time.",
+         "sec. 3.5.3, Fig. 3-8", f"both faults detected, each within {DETECT_MAX_S:g} s of "
+         "its onset (FTC run)", _p_detected, main, variants,
+         f"fig3-8_detection_{tag}.png"),
+        ("detection.no_false_alarm", "The detection law raises no alarm before a fault.",
+         "sec. 3.5.3, Fig. 3-8", "no switch s_i set before fault i's onset (FTC run)",
+         _p_no_false_alarm, main, variants, f"fig3-8_detection_{tag}.png"),
+        ("detection.step_by_step", "FTC switches from BC2 to BCA step by step, each joint "
+         "at its own fault.", "sec. 3.5.3, Figs. 3-7 and 3-8",
+         "joint 1 detected after fault 1 and before fault 2's onset, joint 2 detected after "
+         "fault 2 (FTC run)", _p_step_by_step, main, variants,
+         f"fig3-8_detection_{tag}.png"),
+        ("identification.converges", "The adaptive identification recovers the magnitude and "
+         "shape of both leakage faults.", "sec. 3.5.3, Fig. 3-9",
+         f"max |C_hat - C_t| / C_t over the faulty window at most {IDENT_MAX_REL * 100:g} % "
+         "for both faults (FTC run)", _p_identified, main, variants,
+         f"fig3-9_identification_{tag}.png"),
+        ("mismatched.estimated", "The mismatched DOB estimates the mismatched lumped "
+         "disturbance well.", "sec. 3.5.3, Fig. 3-10",
+         f"RMS(tau_d_hat - d) / RMS(d) at most {ESTIMATE_MAX_REL:g}, both joints, healthy "
+         "and faulty windows (FTC, figure run)", _p_estimated("tau_d_error_rel"), fig_case,
+         (), f"fig3-10_mismatched_{tag}.png"),
+        ("mismatched.unaffected_by_faults", "The mismatched estimation is not affected by the "
+         "leakage faults.", "sec. 3.5.3, Fig. 3-10",
+         f"relative mismatched estimation error in the faulty window at most "
+         f"{UNAFFECTED_MAX_RATIO:g} x the healthy one, both joints (FTC, figure run)",
+         _p_mismatched_unaffected, fig_case, (), f"fig3-10_mismatched_{tag}.png"),
+        ("matched.estimated_after_faults", "The matched DOB estimates the matched lumped "
+         "term well, even after the faults.", "sec. 3.5.3, Fig. 3-11",
+         f"RMS(x5_hat - x5) / RMS(x5) at most {ESTIMATE_MAX_REL:g}, both joints, healthy "
+         "and faulty windows (FTC, figure run)", _p_estimated("x5_error_rel"), fig_case, (),
+         f"fig3-11_matched_{tag}.png"),
+        ("pressures.change_after_fault", "After a leakage fault the pressures of both "
+         "chambers of its cylinder change.", "sec. 3.5.3, Figs. 3-12 and 3-13",
+         f"mean P1 and P2 of each cylinder, faulty vs healthy window, differ by at least "
+         f"{PRESSURE_SHIFT_BAR:g} bar (FTC, figure run)", _p_pressures_change, fig_case, (),
+         f"fig3-12_pressures1_{tag}.png"),
+        ("pressures.other_actuator_unaffected", "A fault in one actuator does not affect "
+         "the performance of the other.", "sec. 3.5.3, Figs. 3-12 and 3-13",
+         f"joint-2 tracking RMSE between the two onsets (fault 1 only, its transient "
+         f"included) at most {UNAFFECTED_MAX_RATIO:g} x the healthy window's (FTC, figure "
+         "run)", _p_other_unaffected, fig_case, (), f"fig3-13_pressures2_{tag}.png"),
+        ("controls.rise_after_faults", "When the faults occur the control signals grow, "
+         "to make up for the lost actuator efficiency.", "sec. 3.5.3, Fig. 3-14",
+         "RMS of u_i in the faulty window above the healthy window's, every controller and "
+         "joint (figure run)", _p_controls_rise, fig_case, (),
+         f"fig3-14_controls_{tag}.png"),
+    ]
+    out = []
+    for cid, text, source, pred_text, pred, default, var, figure in spec:
+        ok, vv, ev = run(pred, default, var)
+        out.append(claim(cid, text, source, pred_text, ok, variants=vv, evidence=ev,
+                         figure=figure))
+    return out
+
+
 # ----------------------------------------------------------------------------- jobs
 #: the cases whose runs the figures show, and the rate they are drawn at [Hz] (the metrics use
 #: every DT_CTRL sample; the saved runs/*.npz have the rate of ``hydrobs reproduce --runs-hz``)
@@ -826,6 +1222,7 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and the figures from the jobs' values (see :func:`jobs`)."""
     import hydrobs
     from . import convergence
+    from ..report.claims import claims_markdown
     from ..report.tables import (health_markdown, keys_markdown, quick_banner,
                                  write_metrics_csv, write_metrics_json)
     from ..sim.result import atomic_write
@@ -843,6 +1240,7 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
               f"{DT_CTRL:g} s sample, figures drawn at {FIGURE_HZ:g} Hz."
               + ("" if quick else f" {PREFIX_NOTE}") + "\n")
     md.append(convergence.statement("ch3", quick=quick))
+    intro_end = len(md)
     for cname, case in _cases(quick).items():
         cal = results[_calibration_name(case)]
         rho = cal["rho"]
@@ -864,6 +1262,9 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
                       "dt_plant_s": DT_PLANT, "dt_ctrl_s": DT_CTRL,
                       "counters": {m: r["counters"] for m, r in runs.items()}},
         }
+        if cname in FIGURE_CASES:
+            doc_cases[cname]["extra"]["figure_checks"] = figure_numbers(
+                {m: r["figure_run"] for m, r in runs.items()}, case)
         note = ("Thesis values are for the 100 s table run; this quick run only checks the "
                 "pipeline." if cname == "quick" else "")
         if cname == "tables_no_joint_friction":
@@ -884,7 +1285,12 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
             _figures({m: r["figure_run"] for m, r in runs.items()}, case, out_dir / "figures")
     doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
                                        "extra": control_authority(robot)})
-    doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases, quick=quick)
+    items = claims(doc_cases, quick=quick)
+    md.insert(intro_end, claims_markdown(items) + "\n"
+              + keys_markdown(["Thesis claims"] + [v for v in CLAIM_VARIANTS
+                                                   if v in doc_cases], KEYS))
+    doc = write_metrics_json(out_dir / "metrics.json", "ch3", doc_cases, quick=quick,
+                             claims=items)
     write_metrics_csv(out_dir / "metrics.csv", "ch3", doc_cases)
     text = "\n".join(md)
     atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))

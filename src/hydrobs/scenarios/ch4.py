@@ -93,7 +93,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -102,6 +102,7 @@ from ..control.admittance import (AdmittanceController, AdmittanceControllerPara
                                   ConstantReference, PiecewiseLinearReference)
 from ..control.admittance_filter import AdmittanceFilter, AdmittanceParams
 from ..errors import SimulationDivergedError
+from ..report.claims import versus
 from ..units import MM
 
 #: reference foot position of both cases [m] (section 4.4.1)
@@ -431,6 +432,51 @@ def steady_deflection_check(case: Ch4Case, res, settle: float = 3.0) -> dict | N
             "difference_mm": ((dev - expected) / MM).tolist()}
 
 
+#: length of the transient window after each force step in which the control signals are
+#: compared (Fig. 4-5) [s]
+CONTROL_TRANSIENT_S = 0.5
+#: the valves, in the column order of ``res.u``
+VALVES = ("hip", "knee")
+
+
+def control_signal_report(case: Ch4Case, runs: dict, reference: str = "ESOLCC") -> dict:
+    """The valve commands of Fig. 4-5, per completed run and valve [V]: ``peak_abs_V_after_<t>s``
+    = max |u| in the :data:`CONTROL_TRANSIENT_S` after each force step (cut at the next step);
+    ``steady_mean_V`` = mean u over the steady window of :func:`steady_deflection_check` (None
+    where that window overlaps the step's transient, e.g. in quick mode);
+    ``rms_diff_vs_<reference>_V`` = RMS of u - u_reference over the case window (None for the
+    reference itself, or when the two records do not share their time axis). Empty for a case
+    without foot force steps."""
+    if case.foot_force is None:
+        return {}
+    ok = {c: r for c, r in runs.items() if r.status == "completed"}
+    t_on, t_off = case.meta["t_on"], case.meta["t_off"]
+    t0_steady = t_off - 1.0
+    steady_ok = t0_steady >= t_on + min(3.0, 0.5 * (t_off - t_on))
+    ref = ok.get(reference)
+    out = {}
+    for c, r in ok.items():
+        t, u = np.asarray(r.t), np.asarray(r.u, dtype=float)
+        win = (t >= case.window[0]) & (t <= case.window[1])
+        same_axis = (ref is not None and c != reference and len(ref.t) == len(t)
+                     and np.allclose(np.asarray(ref.t), t))
+        ent = {}
+        for j, valve in enumerate(VALVES):
+            v = {}
+            for ts, t_next in ((t_on, t_off), (t_off, t[-1] + 1.0)):
+                m = (t >= ts) & (t < min(ts + CONTROL_TRANSIENT_S, t_next))
+                v[f"peak_abs_V_after_{ts:g}s"] = (float(np.max(np.abs(u[m, j])))
+                                                  if m.any() else None)
+            ms = (t >= t0_steady) & (t < t_off)
+            v["steady_mean_V"] = float(np.mean(u[ms, j])) if steady_ok and ms.any() else None
+            v[f"rms_diff_vs_{reference}_V"] = (
+                float(np.sqrt(np.mean((u[win, j] - np.asarray(ref.u, dtype=float)[win, j]) ** 2)))
+                if same_axis else None)
+            ent[valve] = v
+        out[c] = ent
+    return out
+
+
 def discrete_stability_report() -> dict:
     """Spectral radii of the explicit-Euler error dynamics of the observers, per period, at
     1 kHz (plain Euler) and at the case-2 setting (CASE2_DT_CTRL with CASE2_SUBSTEPS
@@ -505,6 +551,398 @@ def _rankings(case: Ch4Case, metrics: dict) -> dict:
     return out
 
 
+# --------------------------------------------------------------------------------- claims
+#: the named variants of the claims table: the controller that plays the proposed one and
+#: which window of case 2 (0: the whole run, 1: from :data:`CASE2_SETTLE` s on)
+CLAIM_VARIANTS = {"Proposed-eta5": {"proposed": "Proposed-eta5", "window": 0},
+                  "after start-up": {"proposed": "Proposed", "window": 1}}
+#: "high-quality" force estimation (case 1): the error settles into 5 % of each step within
+#: this time after it [s]
+T5_GOOD_S = 1.0
+#: steady admittance behaviour: |p - p_d - K_d^-1 F_c| within this share of |K_d^-1 F_c|
+STEADY_REL_TOL = 0.01
+#: "the control signals remain the same" in steady state: mean valve commands within [V]
+STEADY_U_TOL_V = 0.01
+#: "the force estimation error of ESOC exists" in free motion (case 2): its RMS is at least
+#: this many times that of every load-cell observer
+FREE_MOTION_RATIO = 10.0
+#: "all estimates track the contact force" (case 2): contact-phase RMS error below this share
+#: of the steady contact force
+CONTACT_TRACK_REL = 0.2
+
+_TABLE_STATS = ("max", "mean", "std")
+
+
+def _g(x, digits: int = 3) -> str:
+    return "–" if x is None else f"{x:.{digits}g}"
+
+
+class _Cfg:
+    """One configuration of a case for the claims: its body in ``cases``, the controller in
+    the proposed one's role, and the statistics window."""
+
+    def __init__(self, body: Mapping, proposed: str, window: int) -> None:
+        self.body, self.proposed = body, proposed
+        self.ex = body.get("extra") or {}
+        self.ctrl = body.get("controllers") or {}
+        wins = []
+        for sigs in self.ctrl.values():
+            for w in sigs.values():
+                wins += [k for k in w if k not in wins]
+        main = self.ex.get("window_s")
+        if main is not None:
+            mn = _win_name(main)
+            wins = [mn] + [k for k in wins if k != mn]
+        self.window = wins[window] if window < len(wins) else None
+
+    def role(self, c: str) -> str:
+        return self.proposed if c == "Proposed" else c
+
+    def missing(self, ctrls) -> str | None:
+        """Why the claim cannot be checked on ``ctrls`` (roles) here, or None."""
+        if self.window is None:
+            return "no statistics window"
+        status = self.ex.get("status") or {}
+        div = self.ex.get("diverged_at_s") or {}
+        for c in ctrls:
+            name = self.role(c)
+            if name not in self.ctrl or status.get(name, "completed") != "completed":
+                at = f" at {div[name]:.3g} s" if name in div else ""
+                return f"{name} {status.get(name, 'not run')}{at}"
+        return None
+
+    def stat(self, c: str, signal: str, stat: str) -> float:
+        return self.ctrl[self.role(c)][signal][self.window][stat]
+
+    def fe(self, c: str) -> dict:
+        return (self.ex.get("force_estimation") or {}).get(self.role(c)) or {}
+
+
+def _check(cases: Mapping, case: str, variants, ctrls, fn, window_variants: bool = True):
+    """Run ``fn(cfg) -> (outcome, evidence)`` in the default configuration and in each named
+    variant that changes something for ``ctrls``; returns (holds, {variant: outcome},
+    evidence)."""
+    body = cases.get(case)
+    configs = {"default": {"proposed": "Proposed", "window": 0}}
+    for v in variants:
+        spec = CLAIM_VARIANTS[v]
+        if spec["window"] and (not window_variants or case != "case2"):
+            continue
+        if spec["proposed"] != "Proposed" and "Proposed" not in ctrls:
+            continue
+        configs[v] = spec
+    out, ev = {}, []
+    for name, spec in configs.items():
+        if not isinstance(body, Mapping):
+            res, text = None, f"{case} not in the runs"
+        else:
+            cfg = _Cfg(body, spec["proposed"], spec["window"])
+            why = cfg.missing(ctrls)
+            if why is None:
+                try:
+                    res, text = fn(cfg)
+                except (KeyError, TypeError, IndexError) as exc:
+                    res, text = None, f"numbers missing ({exc!r})"
+            else:
+                res, text = None, f"not checked ({why})"
+        out[name] = None if res is None else bool(res)
+        ev.append(f"{name}: {text}")
+    holds = out.pop("default")
+    return holds, out, "; ".join(ev)
+
+
+def _order_text(vals: Mapping[str, float], unit: str = "") -> str:
+    return " < ".join(f"{c} {_g(v)}" for c, v in sorted(vals.items(), key=lambda kv: kv[1])) \
+        + (f" {unit}" if unit else "")
+
+
+def _t5_key(ts: float) -> str:
+    return f"t5_after_{ts:g}s"
+
+
+def _steps(cfg: _Cfg):
+    s = cfg.ex.get("setup") or {}
+    return (s["t_on"], s["t_off"])
+
+
+def _c1_loadcell_good(cfg):
+    parts, ok = [], True
+    for c in ("Proposed", "ESOLCC"):
+        for a in ("x", "y"):
+            ts5 = [cfg.fe(c)[a].get(_t5_key(ts)) for ts in _steps(cfg)]
+            ok &= all(v is not None and v <= T5_GOOD_S for v in ts5)
+            parts.append(f"{cfg.role(c)} {a} " + "/".join(
+                "never" if v is None else _g(v) for v in ts5))
+    return ok, "t5 on/off [s] " + ", ".join(parts)
+
+
+def _c1_esmo_fastest(cfg):
+    parts, ok = [], True
+    for a in ("x", "y"):
+        for ts in _steps(cfg):
+            v = {c: cfg.fe(c)[a].get(_t5_key(ts)) for c in ("Proposed", "ESOLCC", "ESOC")}
+            inf = {c: math.inf if x is None else x for c, x in v.items()}
+            ok &= v["Proposed"] is not None and inf["Proposed"] < min(inf["ESOLCC"], inf["ESOC"])
+            parts.append(f"{a} at {ts:g} s: " + " / ".join(
+                f"{_g(v[c])}" for c in ("Proposed", "ESOLCC", "ESOC")))
+    return ok, f"t5 [s] {cfg.proposed} / ESOLCC / ESOC: " + "; ".join(parts)
+
+
+def _c1_esoc_force_worst(cfg):
+    parts, ok = [], True
+    for a in ("x", "y"):
+        v = {cfg.role(c): cfg.fe(c)[a]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+        ok &= v["ESOC"] > max(x for c, x in v.items() if c != "ESOC")
+        parts.append(f"{a}: {_order_text(v, 'N')}")
+    return ok, "RMS force error " + "; ".join(parts)
+
+
+def _c1_esoc_steady(cfg):
+    t_on = _steps(cfg)[0]
+    v = {a: cfg.fe("ESOC")[a].get(_t5_key(t_on)) for a in ("x", "y")}
+    ok = all(x is not None for x in v.values())
+    return ok, ("ESOC error within 5 % of the step from " + ", ".join(
+        f"{a}: {'never' if x is None else _g(x) + ' s'}" for a, x in v.items())
+        + f" after the step at {t_on:g} s, to the release")
+
+
+def _steady_ok(cfg, ctrls, axes):
+    parts, ok = [], True
+    for c in ctrls:
+        sd = (cfg.ex.get("steady_deflection") or {}).get(cfg.role(c))
+        if not sd:
+            return None, f"no steady window for {cfg.role(c)}"
+        for a in axes:
+            j = "xy".index(a)
+            exp, diff = sd["K_d^-1 F_c_mm"][j], sd["difference_mm"][j]
+            ok &= abs(diff) <= STEADY_REL_TOL * abs(exp) if exp else abs(diff) <= 1e-3
+            parts.append(f"{cfg.role(c)} {a} {_g(diff)}")
+    return ok, "p - p_d - K_d^-1 F_c [mm]: " + ", ".join(parts)
+
+
+def _ranks_all(cfg, axes, who: str, largest: bool):
+    parts, ok = [], True
+    for a in axes:
+        sig = _signal_name(a, "admittance")
+        for s in _TABLE_STATS:
+            v = {cfg.role(c): cfg.stat(c, sig, s) for c in ("Proposed", "ESOLCC", "ESOC")}
+            name = cfg.role(who)
+            others = [x for c, x in v.items() if c != name]
+            ok &= v[name] > max(others) if largest else v[name] < min(others)
+            parts.append(f"{a} {s}: {_order_text(v)}")
+    return ok, f"p - p_ideal [mm], {cfg.window}: " + "; ".join(parts)
+
+
+def _order_holds(cfg, axis: str, stat: str, order):
+    sig = _signal_name(axis, "admittance")
+    v = {cfg.role(c): cfg.stat(c, sig, stat) for c in order}
+    vals = [v[cfg.role(c)] for c in order]
+    return all(a < b for a, b in zip(vals, vals[1:])), (
+        f"{stat} |p_{axis} - p_ideal|, {cfg.window}: {_order_text(v, 'mm')}")
+
+
+def _u(cfg, c):
+    return (cfg.ex.get("control_signals") or {}).get(cfg.role(c))
+
+
+def _c1_control_similar(cfg):
+    up, uc = _u(cfg, "Proposed"), _u(cfg, "ESOC")
+    if not up or not uc:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        a, b = up[valve]["rms_diff_vs_ESOLCC_V"], uc[valve]["rms_diff_vs_ESOLCC_V"]
+        if a is None or b is None:
+            return None, "no common time axis"
+        ok &= a < b
+        parts.append(f"{valve} {versus(a, b, 'V')}")
+    return ok, f"RMS of u - u_ESOLCC, {cfg.proposed} vs ESOC: " + ", ".join(parts)
+
+
+def _c1_control_transient(cfg):
+    up, ul = _u(cfg, "Proposed"), _u(cfg, "ESOLCC")
+    if not up or not ul:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        for ts in _steps(cfg):
+            k = f"peak_abs_V_after_{ts:g}s"
+            a, b = up[valve][k], ul[valve][k]
+            if a is None or b is None:
+                return None, f"no samples after {ts:g} s"
+            ok &= a > b
+            parts.append(f"{valve} at {ts:g} s {versus(a, b, 'V')}")
+    return ok, (f"max |u| in the {CONTROL_TRANSIENT_S:g} s after each step, {cfg.proposed} vs "
+                "ESOLCC: " + ", ".join(parts))
+
+
+def _c1_control_steady(cfg):
+    up, ul = _u(cfg, "Proposed"), _u(cfg, "ESOLCC")
+    if not up or not ul:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        a, b = up[valve]["steady_mean_V"], ul[valve]["steady_mean_V"]
+        if a is None or b is None:
+            return None, "no steady window (horizon too short)"
+        ok &= abs(a - b) <= STEADY_U_TOL_V
+        parts.append(f"{valve} {versus(a, b, 'V', 5)}")
+    return ok, f"mean u before the release, {cfg.proposed} vs ESOLCC: " + ", ".join(parts)
+
+
+def _c2_esoc_free(cfg):
+    v = {cfg.role(c): cfg.fe(c)["y_free_motion"]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+    worst_lc = max(x for c, x in v.items() if c != "ESOC")
+    return (v["ESOC"] >= FREE_MOTION_RATIO * worst_lc,
+            f"RMS force error before contact: {_order_text(v, 'N')}")
+
+
+def _c2_all_track(cfg):
+    parts, ok = [], True
+    for c in ("Proposed", "ESOLCC", "ESOC"):
+        sd = (cfg.ex.get("steady_deflection") or {}).get(cfg.role(c))
+        if not sd:
+            return None, f"no steady contact force for {cfg.role(c)}"
+        F = abs(sd["F_c_N"][1])
+        e = cfg.fe(c)["y_contact"]["rms_N"]
+        ok &= F > 0 and e < CONTACT_TRACK_REL * F
+        parts.append(f"{cfg.role(c)} {_g(e)} of {_g(F)} N")
+    return ok, "RMS force error in contact, of the steady contact force: " + ", ".join(parts)
+
+
+def _c2_esmo_best(cfg):
+    v = {cfg.role(c): cfg.fe(c)["y_contact"]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+    return (v[cfg.proposed] < min(x for c, x in v.items() if c != cfg.proposed),
+            f"RMS force error in contact: {_order_text(v, 'N')}")
+
+
+def _c2_proposed_best(cfg):
+    parts, ok = [], True
+    sig = _signal_name("y", "admittance")
+    for s in ("max", "std"):
+        v = {cfg.role(c): cfg.stat(c, sig, s) for c in ("Proposed", "ESOLCC", "ESOC")}
+        ok &= v[cfg.proposed] < min(x for c, x in v.items() if c != cfg.proposed)
+        parts.append(f"{s} |p_y - p_ideal|, {cfg.window}: {_order_text(v, 'mm')}")
+    return ok, "; ".join(parts)
+
+
+def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
+    """The rankings and qualitative statements of sec. 4.4.3 (cases 1 and 2, Tables 4-3 and
+    4-4, Figs. 4-3..4-8) as checked predicates on ``cases`` (the "cases" part of
+    metrics.json, as :func:`report` builds it); entries of :func:`hydrobs.report.claims.claim`.
+
+    Default configuration: the thesis's controllers (the proposed one with eta = 1) and, for
+    case 2, the whole-run window. Named variants (:data:`CLAIM_VARIANTS`): "Proposed-eta5"
+    (eta = 5 with the observer sub-stepped, in the proposed controller's role) and, for case
+    2's error tables, "after start-up" (eta = 1, the window from :data:`CASE2_SETTLE` s, after
+    the matched observer's start-up transient). Case 1 is the mirrored-force case "case1m"
+    (the tables' case 1). Errors are ``p - p_ideal`` (the signal the thesis's tables fit, see
+    the module docstring). A claim needing a run that did not complete is None (not checked)
+    in that configuration. ``quick``: the runs are the compressed quick ones (noted in the
+    evidence; predicates unchanged, so claims needing a steady window are not checked)."""
+    from ..report.claims import claim
+    V = tuple(CLAIM_VARIANTS)
+    three = ("Proposed", "ESOLCC", "ESOC")
+    tag = " [quick horizons]" if quick else ""
+    s1, s2 = "sec. 4.4.3.1", "sec. 4.4.3.2"
+    specs = [
+        ("c1.force.loadcell_observers_good", "case1m", ("Proposed", "ESOLCC"), _c1_loadcell_good,
+         "Both the ESMO and the ESO with load cells estimate the contact force well",
+         f"{s1}, Fig. 4-3",
+         f"the Proposed and ESOLCC force errors settle within 5 % of each force step (on and "
+         f"off, x and y) within {T5_GOOD_S:g} s", "case1_contact_force_steps.png"),
+        ("c1.force.esmo_fastest_at_steps", "case1m", three, _c1_esmo_fastest,
+         "The ESMO estimates best at the force steps (5 s, 15 s) thanks to its switching action",
+         f"{s1}, Fig. 4-3",
+         "after each step on each axis, the Proposed force error enters (and stays in) the 5 % "
+         "band sooner than those of ESOLCC and ESOC", "case1_contact_force_steps.png"),
+        ("c1.force.esoc_worst", "case1m", three, _c1_esoc_force_worst,
+         "The ESO without load cells (ESOC) estimates the contact force worst (cylinder friction)",
+         f"{s1}, Fig. 4-3",
+         "ESOC's RMS force-estimation error over the window is the largest of the three, on x "
+         "and on y", "case1_contact_force.png"),
+        ("c1.force.esoc_converges_in_steady_state", "case1m", ("ESOC",), _c1_esoc_steady,
+         "In steady state the ESOC estimate converges to the actual force (little friction at "
+         "low sliding velocity)", f"{s1}, Fig. 4-3",
+         "ESOC's force error settles within 5 % of the step (0.5 N) after the force is applied "
+         "and stays there until the release, on x and on y", "case1_contact_force.png"),
+        ("c1.admittance.steady_deflection", "case1m", three,
+         lambda cfg: _steady_ok(cfg, three, ("x", "y")),
+         "Under the contact force the controllers deviate from the reference and follow the "
+         "desired admittance behaviour", f"{s1}, Fig. 4-4",
+         f"in the last second before the release, p - p_d equals K_d^-1 F_c within "
+         f"{100 * STEADY_REL_TOL:g} % on x and y, for every controller", "case1_position.png"),
+        ("c1.tracking.proposed_best", "case1m", three,
+         lambda cfg: _ranks_all(cfg, ("x", "y"), "Proposed", largest=False),
+         "The proposed controller (ESMO) tracks the admittance behaviour best",
+         f"{s1}, Fig. 4-4, Table 4-3",
+         "Proposed has the smallest max, mean and std of |p - p_ideal| of the three, on x and "
+         "y (all six columns of Table 4-3)", "case1_position.png"),
+        ("c1.tracking.esoc_worst", "case1m", three,
+         lambda cfg: _ranks_all(cfg, ("x", "y"), "ESOC", largest=True),
+         "ESOC tracks the admittance behaviour worst (poor force estimate)",
+         f"{s1}, Fig. 4-4, Table 4-3",
+         "ESOC has the largest max, mean and std of |p - p_ideal| of the three, on x and y "
+         "(all six columns of Table 4-3)", "case1_position.png"),
+        ("c1.control.loadcell_signals_similar", "case1m", three, _c1_control_similar,
+         "The proposed controller and ESOLCC give similar valve signals, with small deviation",
+         f"{s1}, Fig. 4-5",
+         "on each valve, the RMS of u_Proposed - u_ESOLCC over the window is below that of "
+         "u_ESOC - u_ESOLCC", "case1_control.png"),
+        ("c1.control.proposed_larger_in_transient", "case1m", ("Proposed", "ESOLCC"),
+         _c1_control_transient,
+         "The proposed controller's valve signal is larger than ESOLCC's during the transient "
+         "(its ESMO sees the force sooner)", f"{s1}, Fig. 4-5",
+         f"on each valve, max |u| in the {CONTROL_TRANSIENT_S:g} s after each force step is "
+         "larger for Proposed than for ESOLCC", "case1_control.png"),
+        ("c1.control.same_in_steady_state", "case1m", ("Proposed", "ESOLCC"),
+         _c1_control_steady,
+         "In steady state the valve signals of the proposed controller and ESOLCC are the same",
+         f"{s1}, Fig. 4-5",
+         f"on each valve, the mean u over the last second before the release differs by at "
+         f"most {STEADY_U_TOL_V:g} V", "case1_control.png"),
+        ("c2.force.esoc_error_in_free_motion", "case2", three, _c2_esoc_free,
+         "Before contact only the ESOC force estimate has an error (friction without load "
+         "cells)", f"{s2}, Fig. 4-7",
+         f"before the reference reaches the wall, ESOC's RMS force error is at least "
+         f"{FREE_MOTION_RATIO:g}x that of each load-cell observer", "case2_contact_force.png"),
+        ("c2.force.all_track_contact", "case2", three, _c2_all_track,
+         "In contact all observers track the contact force", f"{s2}, Fig. 4-7",
+         f"each controller's RMS force error during contact is below "
+         f"{100 * CONTACT_TRACK_REL:g} % of its steady contact force",
+         "case2_contact_force.png"),
+        ("c2.force.esmo_best_in_contact", "case2", three, _c2_esmo_best,
+         "In contact the ESMO gives the best contact-force estimate", f"{s2}, Fig. 4-7",
+         "Proposed's RMS force error during contact is the smallest of the three",
+         "case2_contact_force.png"),
+        ("c2.tracking.proposed_best", "case2", three, _c2_proposed_best,
+         "The proposed controller has the best admittance accuracy, illustrated by Table 4-4",
+         f"{s2}, Fig. 4-8, Table 4-4",
+         "Proposed has the smallest max and std of |p_y - p_ideal| of the three (the columns "
+         "where Table 4-4 puts it first)", "case2_position.png"),
+        ("c2.table4_4.max_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "max", three),
+         "Table 4-4 by the maximum error: Proposed < ESOLCC < ESOC", f"{s2}, Table 4-4",
+         "max |p_y - p_ideal|: Proposed < ESOLCC < ESOC", "case2_position.png"),
+        ("c2.table4_4.mean_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "mean", ("ESOLCC", "Proposed", "ESOC")),
+         "Table 4-4 by the mean error: ESOLCC < Proposed < ESOC (as printed)", f"{s2}, Table 4-4",
+         "mean |p_y - p_ideal|: ESOLCC < Proposed < ESOC", "case2_position.png"),
+        ("c2.table4_4.std_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "std", three),
+         "Table 4-4 by the std of the error: Proposed < ESOLCC < ESOC", f"{s2}, Table 4-4",
+         "std |p_y - p_ideal|: Proposed < ESOLCC < ESOC", "case2_position.png"),
+    ]
+    out = []
+    for cid, case, ctrls, fn, text, source, pred, fig in specs:
+        # the window variant changes only the error statistics (case 2's tables)
+        window_variants = cid.split(".")[1] in ("tracking", "table4_4")
+        holds, var, ev = _check(cases, case, V, ctrls, fn, window_variants=window_variants)
+        out.append(claim(cid, text, source, pred + f" ({case})", holds, variants=var,
+                         evidence=ev + tag, figure=fig))
+    return out
+
+
 #: estimated wall time per simulated second of one run [s] and of the compile job [s] (job
 #: order and time estimate)
 COST_PER_SIM_S = {"case1m": 0.7, "case1": 0.7, "case2": 1.2}
@@ -530,6 +968,12 @@ KEYS = {
     "Proposed-eta5": "named variant, not a thesis controller: the proposed controller with "
                      "eta = 5 instead of 1, observer sub-stepped 10x (with eta = 1 the ESMO "
                      "loses sliding on the 10 N step)",
+    "Thesis claims": "the rankings and statements of sec. 4.4.3 checked on our runs "
+                     "(hydrobs.scenarios.ch4.claims; errors p - p_ideal, case 1 = case1m); "
+                     "default = the thesis's controllers, eta = 1",
+    "after start-up": "claims variant for case 2's error tables: the proposed controller "
+                      "(eta = 1) with the statistics from 0.5 s on (after the matched "
+                      "observer's start-up transient)",
 }
 
 
@@ -595,7 +1039,8 @@ def jobs(quick: bool = False) -> list:
 def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from . import convergence
-    from ..report.tables import (health_entry, load_metrics_json, write_metrics_csv,
+    from ..report.claims import claims_markdown
+    from ..report.tables import (health_entry, keys_markdown, load_metrics_json, write_metrics_csv,
                                  write_metrics_json, write_tables_md)
     out_dir = Path(out_dir)
     cases_doc: dict = {}
@@ -618,6 +1063,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                                   if r.status != "completed"},
                 "force_estimation": {c: force_estimation_report(case, r) for c, r in ok.items()},
                 "steady_deflection": {c: steady_deflection_check(case, r) for c, r in ok.items()},
+                "control_signals": control_signal_report(case, runs),
                 "rankings": _rankings(case, metrics),
                 "saturated_entries": {c: r.counters.get("saturated_entries")
                                       for c, r in runs.items()},
@@ -635,7 +1081,9 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         cases_doc[cname] = body
         notes[cname] = _notes(cname, case, body)
     _figures(out_dir / "figures", all_runs)
-    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc, quick=quick)
+    claim_list = claims(cases_doc, quick=quick)
+    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc, quick=quick,
+                       claims=claim_list)
     write_metrics_csv(out_dir / "metrics.csv", "ch4", cases_doc)
     write_tables_md(out_dir / "tables.md", "ch4",
                     {k: {kk: v[kk] for kk in ("controllers", "thesis", "health") if kk in v}
@@ -643,7 +1091,9 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                     title="Chapter 4: force-sensorless admittance control of the HyQ leg"
                     + (" (quick mode)" if quick else ""),
                     notes=notes,
-                    preamble=convergence.statement("ch4", quick=quick), quick=quick,
+                    preamble=convergence.statement("ch4", quick=quick) + "\n"
+                    + claims_markdown(claim_list) + "\n"
+                    + keys_markdown(["Thesis claims", *CLAIM_VARIANTS], KEYS), quick=quick,
                     quick_contains=quick_contains(), keys=KEYS)
     return load_metrics_json(out_dir / "metrics.json")
 

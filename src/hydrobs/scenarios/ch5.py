@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
@@ -225,18 +226,6 @@ STRESS_CONFIGS = {
         {"omega_e": 400.0, "barrier": {"guard": "clip", "rho": 0.9}},
 }
 
-#: What the thesis says about the results [T 5.5.3] (it gives figures only, no numbers).
-THESIS_CLAIMS = [
-    "Fig. 5-8a / 5-12a: the proposed controller has the highest contouring accuracy and keeps "
-    "the prescribed bound through the load step at 2.5 s; PD-CCC is worst (largest overshoot at "
-    "2.5 s and largest steady-state error before and after the load).",
-    "Fig. 5-8b-c: tangential and orientation errors of ESO-DCC and the proposed controller are "
-    "almost the same (decoupling).",
-    "Fig. 5-9/5-13: the ESO converges within a few milliseconds; overshoot at 2.5 s.",
-    "Fig. 5-10/5-14: forces rise abruptly at 1 s (arm-speed step) and at 2.5 s (load).",
-]
-
-
 def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bool = False,
             omega_e: float = 200.0, barrier=None, dt_ctrl: float = 1e-3, label: str | None = None,
             sensors=None):
@@ -332,6 +321,109 @@ def barrier_gain(res, dt: float) -> dict:
     return {"barrier_gain_per_s2": g, "barrier_gain_dt2": g * dt * dt}
 
 
+#: Windows of :func:`claim_data` [s, relative to the load step t_s = 2.5 s unless noted]: the
+#: overshoot after the step, the settled error before it, the settled error at the end of the
+#: 5 s run, and the force change after the two events of Figs. 5-10/5-14 (arm-speed step at
+#: 1 s, load step) against the change over the time just before each event.
+OVERSHOOT_WINDOW = 0.1
+SETTLED_BEFORE = 0.5
+SETTLED_END = (2.0, 2.5)
+FORCE_JUMP_AFTER = 0.05
+FORCE_JUMP_BEFORE = 0.1
+#: the window of the boom-force sign of Fig. 5-14 [s, absolute]
+BOOM_SIGN_WINDOW = (3.0, 5.0)
+
+
+def _reached(t: np.ndarray, t1: float) -> bool:
+    """Whether the run's samples reach ``t1`` [s] (within 1.5 sample periods)."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    return len(t) > 0 and float(t[-1]) >= t1 - 1.5 * dt
+
+
+def claim_data(res, onset: float) -> dict:
+    """The scalars the chapter's claims (:func:`claims`) need beyond :func:`case_metrics` and
+    :func:`bound_report`, from one run; an entry whose window the run did not reach is None.
+
+    * ``peak_eps_n_overshoot_mm``: max |eps_n| over [t_s, t_s + 0.1 s] [mm] (t_s: load step);
+    * ``mean_abs_eps_n_before_mm``: mean |eps_n| over [t_s - 0.5 s, t_s) (settled, loaded
+      only by the arm motion) [mm];
+    * ``mean_abs_eps_n_end_mm``: mean |eps_n| over [t_s + 2.0 s, t_s + 2.5 s] (settled after
+      the load step) [mm];
+    * ``force_jump_N``: ``{"1": {...}, "2.5": {...}}`` per event time t_e (arm-speed step,
+      load step): ``after`` = max over cylinders and [t_e, t_e + 50 ms] of |u(t) - u(t_e^-)|,
+      ``before`` = max over cylinders and [t_e - 100 ms, t_e) of |u(t) - u(t_e - 100 ms)| [N];
+    * ``boom_force_before_N``: mean boom-cylinder force over [t_s - 0.5 s, t_s) [N];
+      ``boom_force_max_3_5s_N`` / ``boom_force_min_3_5s_N``: its max / min over [3 s, 5 s];
+    * ESO runs only (else absent): ``eso_start_settle_s``: the time after which the
+      lumped-disturbance estimation error |x3_hat - x_e3| of every joint stays within 10 % of
+      its peak over [0, 1 s) (the start transient) [s]; ``eso_q_err_peak_deg`` /
+      ``eso_v_err_peak_deg_s``: ``{"before": peak over [t_s - 0.5 s, t_s), "after": peak
+      over [t_s, t_s + 0.1 s]}`` of max over joints |q - q_hat| [deg] / |v - v_hat| [deg/s];
+      ``tau_f_rms_before_Nm`` / ``tau_f_hat_rms_before_Nm``: per joint RMS of the true /
+      estimated lumped disturbance over [1 s, t_s) [N m]."""
+    t = res.t
+    eps_n = np.abs(res.logs["eps"][:, 0]) * 1e3
+    u = res.u
+
+    def win(t0, t1, closed=True):
+        if len(t) == 0 or not _reached(t, t1 if closed else t1 - 1e-9) or t[0] > t0:
+            return None
+        m = (t >= t0) & ((t <= t1) if closed else (t < t1))
+        return m if m.any() else None
+
+    def stat(f, x, m):
+        return None if m is None else float(f(x[m]))
+
+    out = {"t_end_s": float(t[-1]) if len(t) else 0.0,
+           "peak_eps_n_overshoot_mm": stat(np.max, eps_n, win(onset, onset + OVERSHOOT_WINDOW)),
+           "mean_abs_eps_n_before_mm": stat(np.mean, eps_n,
+                                            win(onset - SETTLED_BEFORE, onset, False)),
+           "mean_abs_eps_n_end_mm": stat(np.mean, eps_n, win(onset + SETTLED_END[0],
+                                                             onset + SETTLED_END[1]))}
+    jumps = {}
+    for te in (ARM_T_START, onset):
+        ma = win(te, te + FORCE_JUMP_AFTER)
+        mb = win(te - FORCE_JUMP_BEFORE, te, False)
+        if ma is None or mb is None:
+            jumps[f"{te:g}"] = None
+            continue
+        ib = np.flatnonzero(mb)
+        jumps[f"{te:g}"] = {"after": float(np.abs(u[ma] - u[ib[-1]]).max()),
+                            "before": float(np.abs(u[mb] - u[ib[0]]).max())}
+    out["force_jump_N"] = jumps
+    out["boom_force_before_N"] = stat(np.mean, u[:, 0], win(onset - SETTLED_BEFORE, onset,
+                                                            False))
+    mw = win(*BOOM_SIGN_WINDOW)
+    out["boom_force_max_3_5s_N"] = stat(np.max, u[:, 0], mw)
+    out["boom_force_min_3_5s_N"] = stat(np.min, u[:, 0], mw)
+    if (res.params.get("controller", {}).get("velocity") == "eso" and "x_e3" in res.truth
+            and "q_hat" in res.logs):
+        e3 = np.abs(res.logs["x3_hat"] - res.truth["x_e3"])
+        m0 = win(0.0, ARM_T_START, False)
+        if m0 is not None:
+            settle = 0.0
+            for j in range(e3.shape[1]):
+                ej = e3[m0, j]
+                big = np.flatnonzero(ej > 0.1 * ej.max())
+                settle = max(settle, float(t[m0][big[-1]] + (t[1] - t[0])) if big.size else 0.0)
+            out["eso_start_settle_s"] = settle
+        else:
+            out["eso_start_settle_s"] = None
+        eq = np.degrees(np.abs(res.x[:, :3] - res.logs["q_hat"])).max(axis=1)
+        ev = np.degrees(np.abs(res.x[:, 3:] - res.logs["v_hat"])).max(axis=1)
+        mb = win(onset - SETTLED_BEFORE, onset, False)
+        ma = win(onset, onset + OVERSHOOT_WINDOW)
+        out["eso_q_err_peak_deg"] = {"before": stat(np.max, eq, mb), "after": stat(np.max, eq, ma)}
+        out["eso_v_err_peak_deg_s"] = {"before": stat(np.max, ev, mb),
+                                       "after": stat(np.max, ev, ma)}
+        m1 = win(ARM_T_START, onset, False)
+        rms = (lambda x: None if m1 is None else
+               np.sqrt(np.mean(x[m1] ** 2, axis=0)).tolist())
+        out["tau_f_rms_before_Nm"] = rms(res.truth["tau_f"])
+        out["tau_f_hat_rms_before_Nm"] = rms(res.logs["tau_f_hat"])
+    return out
+
+
 #: estimated wall time per simulated second of one run [s] and of the compile job [s] (job
 #: order and time estimate)
 COST_PER_SIM_S = 0.6
@@ -347,6 +439,9 @@ QUICK_CONTAINS = (f"the arm-speed step at {ARM_T_START:g} s and the load step at
 
 #: label -> meaning: the "Key" under every table of tables.md (cases, controllers, variants)
 KEYS = {
+    "Thesis claims": "the ranking and qualitative statements of sec. 5.5.3 as checks on our "
+                     "runs (`claims`): default = the thesis's proposed controller, a variant "
+                     "column = that named configuration in the proposed controller's place",
     "case1": "the thesis's case 1: horizontal surface y = -0.6 m, bucket orientation 60 deg, "
              "tip load from 2.5 s",
     "case2": "the thesis's case 2: 45 deg slope through (2, 0.5) m, bucket orientation 105 deg, "
@@ -444,8 +539,10 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     """metrics.json, tables.md and figures from the jobs' runs (see :func:`jobs`)."""
     from . import convergence
     from pathlib import Path
-    from ..report.tables import (health_entry, load_metrics_json, write_metrics_csv,
-                                 write_metrics_json, write_tables_md)
+    from ..report.claims import claims_markdown
+    from ..report.tables import (health_entry, keys_markdown, load_metrics_json, tables_markdown,
+                                 validate_metrics, write_metrics_csv, write_metrics_json)
+    from ..sim.result import atomic_write, jsonable
     out_dir = Path(out_dir)
     t_end = _horizon(quick)
     cases_doc: dict = {}
@@ -460,10 +557,11 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                 "bound": {lbl: bound_report(r, onset) for lbl, r in runs.items()},
                 "eso": {lbl: eso_report(r, onset) for lbl, r in runs.items()},
                 "barrier": {lbl: barrier_gain(r, 1e-3) for lbl, r in runs.items()},
+                "claim_data": {lbl: claim_data(r, onset) for lbl, r in runs.items()},
                 "saturation": {lbl: {k: r.counters.get(k) for k in
                                      ("saturated_ticks", "saturated_entries")}
                                for lbl, r in runs.items()},
-                "setup": setup.meta, "thesis_claims": THESIS_CLAIMS,
+                "setup": setup.meta,
                 "horizon_s": t_end, "quick": quick}
         if not quick:
             F = tuple(float(STRESS_LOAD_FACTOR * f) for f in setup.case.F_d)
@@ -473,15 +571,20 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         cases_doc[cname] = body
         notes[cname] = _notes(cname, body)
         _figures(out_dir / "figures", setup, runs)
-    write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc, quick=quick)
+    items = claims(jsonable(cases_doc), quick=quick)
+    write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc, quick=quick, claims=items)
     write_metrics_csv(out_dir / "metrics.csv", "ch5", cases_doc)
-    write_tables_md(out_dir / "tables.md", "ch5",
-                    {k: {"controllers": v["controllers"], "health": v["health"]}
-                     for k, v in cases_doc.items()},
-                    title="Chapter 5: contouring control of the mini excavator"
-                    + (" (quick mode)" if quick else ""), notes=notes,
-                    preamble=convergence.statement("ch5", quick=quick), quick=quick,
-                    quick_contains=QUICK_CONTAINS, keys=KEYS)
+    tables = {k: {"controllers": v["controllers"], "health": v["health"]}
+              for k, v in cases_doc.items()}
+    validate_metrics({"chapter": "ch5", "cases": jsonable(tables)})
+    text = tables_markdown("ch5", tables, title="Chapter 5: contouring control of the mini "
+                           "excavator" + (" (quick mode)" if quick else ""), notes=notes,
+                           preamble=convergence.statement("ch5", quick=quick), quick=quick,
+                           quick_contains=QUICK_CONTAINS, keys=KEYS)
+    variants = sorted({v for c in items for v in c["variants"]})
+    text = (text.rstrip("\n") + "\n\n" + claims_markdown(items) + "\n"
+            + keys_markdown(["Thesis claims", *variants], KEYS))
+    atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
     return load_metrics_json(out_dir / "metrics.json")
 
 
@@ -500,6 +603,352 @@ def _stress_setup(cname: str) -> Ch5Setup:
     setup.plant = ForceDrivenExcavator(setup.robot, setup.linkage, damping=DAMPING,
                                        load=TipLoad(F, setup.case.onset))
     return setup
+
+
+# ============================================================================ claims
+#: Tolerances of :func:`claims`: "almost the same" = RMSEs within 10 % of the larger one;
+#: "best" = lowest, where a value within 2 % of the lowest counts as a tie; "a few
+#: milliseconds" = 20 ms (20 controller samples); "quickly" (the ESO after the load step) =
+#: 50 ms; "abruptly rise" = the force change in the 50 ms after an event at least 3 times the
+#: change over the 100 ms before it; "overshoot" of the ESO errors at the load step = a peak
+#: in the 0.1 s after it at least 2 times the peak over the 0.5 s before it; a "non-zero"
+#: lumped-disturbance estimate = RMS >= 1 N m over [1 s, 2.5 s) on some joint.
+CLAIM_TOL = {"same": 0.10, "tie": 0.02, "few_ms_s": 0.020, "quick_s": 0.050,
+             "jump_ratio": 3.0, "overshoot_ratio": 2.0, "nonzero_Nm": 1.0}
+#: the three baselines of the comparison (the proposed controller's rivals)
+BASELINES = ("PD-CCC", "DCC", "ESO-DCC")
+_PROPOSED = "Proposed controller"
+_WORK = "t >= 1 s"
+
+
+def _rmse(body, lbl, sig, window=_WORK):
+    """RMSE of ``sig`` over ``window`` of run ``lbl``; None if absent or the run stopped early."""
+    b = (body.get("bound") or {}).get(lbl) or {}
+    if b.get("status") not in (None, "completed"):
+        return None
+    leaf = (((body.get("controllers") or {}).get(lbl) or {}).get(sig) or {}).get(window)
+    v = None if leaf is None else leaf.get("rmse")
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _cd(body, lbl, key):
+    """One entry of a run's :func:`claim_data` (None if absent)."""
+    return ((body.get("claim_data") or {}).get(lbl) or {}).get(key)
+
+
+def _versus(a, b, unit=""):
+    """:func:`hydrobs.report.claims.versus` (imported late: the scenario modules import no
+    report code at load time)."""
+    from ..report.claims import versus as v
+    return v(a, b, unit)
+
+
+def _fmt(x, digits=3):
+    return "–" if x is None else f"{x:.{digits}g}"
+
+
+def _values(body, labels, get):
+    vals = {lbl: get(body, lbl) for lbl in labels}
+    return vals, any(v is None for v in vals.values())
+
+
+def _listing(vals, unit):
+    """``"proposed 0.16, PD-CCC 2.7, ... mm"`` (a variant in the proposed controller's place is
+    named "proposed": the evidence names the variant)."""
+    return ", ".join(f"{'proposed' if k == _PROPOSED or k in VARIANTS else k} {_fmt(v)}"
+                     for k, v in vals.items()) + f" {unit}"
+
+
+def _best(body, P, sigs, tie=0.0):
+    """P has the lowest RMSE (t >= 1 s) of ``sigs`` among P and the baselines, strictly when
+    ``tie`` is 0, else a value within that fraction of the lowest counts as lowest."""
+    ok, ev = True, []
+    for sig, unit in sigs:
+        vals, miss = _values(body, (P, *BASELINES), lambda b, l: _rmse(b, l, sig))
+        ev.append(f"{sig} RMSE (t >= 1 s): {_listing(vals, unit)}")
+        if miss:
+            return None, "; ".join(ev)
+        rival = min(v for k, v in vals.items() if k != P)
+        ok = ok and (vals[P] <= (1.0 + tie) * rival if tie > 0 else vals[P] < rival)
+    return ok, "; ".join(ev)
+
+
+def _keeps_bound(body, P):
+    b = (body.get("bound") or {}).get(P)
+    if not b:
+        return None, "no run"
+    ev = (f"min margin k_n - |eps_n| {_fmt(b['min_margin_mm'])} mm at {_fmt(b['t_min_margin_s'])}"
+          f" s, {b['n_samples_outside']} samples outside")
+    if b["violated"]:
+        return False, ev
+    if b.get("min_margin_after_onset_mm") is None or b.get("status") != "completed":
+        return None, ev + f" (run {b.get('status')}, did not cover the load step)"
+    return True, ev
+
+
+def _leaves_bound(body, lbl):
+    b = (body.get("bound") or {}).get(lbl)
+    if not b:
+        return None
+    if b["violated"]:
+        return True
+    return None if b.get("status") != "completed" or b.get(
+        "min_margin_after_onset_mm") is None else False
+
+
+def _c_best_contouring(body, P):
+    return _best(body, P, (("contouring error", "mm"),))
+
+
+def _c_pdccc_worst(key, unit):
+    def f(body, P):
+        vals, miss = _values(body, (P, *BASELINES), lambda b, l: _cd(b, l, key))
+        ev = _listing(vals, unit)
+        if miss:
+            return None, ev
+        return vals["PD-CCC"] > max(v for k, v in vals.items() if k != "PD-CCC"), ev
+    return f
+
+
+def _c_similar_ranking(body, P):
+    sigs = (("tangential error", "mm"), ("orientation error", "deg"))
+    best, ev = _best(body, P, sigs, tie=CLAIM_TOL["tie"])
+    worst = True
+    for sig, _ in sigs:
+        vals, miss = _values(body, (P, *BASELINES), lambda b, l: _rmse(b, l, sig))
+        if miss:
+            return None, ev
+        worst = worst and vals["PD-CCC"] >= max(vals.values())
+    return (best and worst), ev
+
+
+def _c_same_tangential(body, P):
+    ok, ev = True, []
+    for sig, unit in (("tangential error", "mm"), ("orientation error", "deg")):
+        a, b = _rmse(body, P, sig), _rmse(body, "ESO-DCC", sig)
+        if a is None or b is None:
+            return None, f"{sig} RMSE: {_versus(a, b, unit)}"
+        d = abs(a - b) / max(abs(a), abs(b), 1e-300)
+        ev.append(f"{sig} RMSE (t >= 1 s) {_versus(a, b, unit)} ({100 * d:.1f} %)")
+        ok = ok and d <= CLAIM_TOL["same"]
+    return ok, "; ".join(ev)
+
+
+def _c_poor_contour(body, P):
+    good, poor = (P, "ESO-DCC"), ("PD-CCC", "DCC")
+    ok, ev = True, []
+    for sig, unit in (("tangential error", "mm"), ("contouring error", "mm")):
+        vals, miss = _values(body, (*good, *poor), lambda b, l: _rmse(b, l, sig))
+        ev.append(f"{sig} RMSE (t >= 1 s): {_listing(vals, unit)}")
+        if miss:
+            return None, "; ".join(ev)
+        ok = ok and min(vals[k] for k in poor) > max(vals[k] for k in good)
+    return ok, "; ".join(ev)
+
+
+def _c_eso_fast(body, P):
+    s = _cd(body, P, "eso_start_settle_s")
+    ev = f"lumped-disturbance error within 10 % of its start peak after {_fmt(s)} s"
+    return (None if s is None else s <= CLAIM_TOL["few_ms_s"]), ev
+
+
+def _c_eso_overshoot(body, P):
+    q, v = _cd(body, P, "eso_q_err_peak_deg") or {}, _cd(body, P, "eso_v_err_peak_deg_s") or {}
+    vals = [q.get("before"), q.get("after"), v.get("before"), v.get("after")]
+    ev = (f"peak |q - q_hat| before / after the step {_versus(vals[0], vals[1], 'deg')}; "
+          f"|v - v_hat| {_versus(vals[2], vals[3], 'deg/s')}")
+    if any(x is None for x in vals):
+        return None, ev
+    r = CLAIM_TOL["overshoot_ratio"]
+    return (vals[1] >= r * vals[0] and vals[3] >= r * vals[2]), ev
+
+
+def _c_eso_recovers(body, P):
+    e = (body.get("eso") or {}).get(P) or {}
+    s = e.get("time_to_10pct_s")
+    ev = ("time to within 10 % of the x_e3 step (boom, arm, bucket) "
+          + ("–" if s is None else ", ".join(f"{1e3 * x:.0f}" for x in s) + " ms"))
+    return (None if s is None else max(s) <= CLAIM_TOL["quick_s"]), ev
+
+
+def _c_eso_nonzero(body, P):
+    est, tru = _cd(body, P, "tau_f_hat_rms_before_Nm"), _cd(body, P, "tau_f_rms_before_Nm")
+    ev = ("RMS over [1, 2.5) s of the estimate / true lumped disturbance (boom, arm, bucket) "
+          + ("–" if est is None or tru is None else
+             ", ".join(f"{a:.3g} / {b:.3g}" for a, b in zip(est, tru)) + " N m"))
+    if est is None:
+        return None, ev
+    return max(est) >= CLAIM_TOL["nonzero_Nm"], ev
+
+
+def _c_force_jumps(body, P):
+    j = _cd(body, P, "force_jump_N") or {}
+    ev, ok = [], True
+    for te in (f"{ARM_T_START:g}", "2.5"):
+        x = j.get(te)
+        if x is None:
+            return None, "; ".join(ev + [f"t = {te} s: not reached"])
+        ev.append(f"t = {te} s: change {x['after'] * 1e-3:.3g} kN in 50 ms after vs "
+                  f"{x['before'] * 1e-3:.3g} kN over 100 ms before")
+        ok = ok and x["after"] >= CLAIM_TOL["jump_ratio"] * x["before"]
+    return ok, "; ".join(ev)
+
+
+def _c_only_proposed_bound(body, P):
+    keeps, ev = _keeps_bound(body, P)
+    leaves = {lbl: _leaves_bound(body, lbl) for lbl in BASELINES}
+    ev = (f"proposed: {ev}; baselines left the bound: "
+          + ", ".join(f"{k} {'–' if v is None else ('yes' if v else 'no')}"
+                      for k, v in leaves.items()))
+    if keeps is False or any(v is False for v in leaves.values()):
+        return False, ev
+    if keeps is None or any(v is None for v in leaves.values()):
+        return None, ev
+    return True, ev
+
+
+def _c_boom_sign(body, P):
+    b0 = _cd(body, P, "boom_force_before_N")
+    hi, lo = _cd(body, P, "boom_force_max_3_5s_N"), _cd(body, P, "boom_force_min_3_5s_N")
+    ev = (f"boom force: mean {_fmt(b0)} N over [2, 2.5) s; over [3, 5] s from {_fmt(lo)} to "
+          f"{_fmt(hi)} N")
+    if b0 is None or lo is None:
+        return None, ev
+    return (b0 > 0.0 and lo < 0.0), ev
+
+
+def _claim_specs():
+    """(case, id, statement, source, predicate in words, check, figure[, with variants]) of
+    every claim; ``check(case body, label of the proposed controller or a variant)`` returns
+    (outcome, evidence)."""
+    s1, s2 = "sec. 5.5.3.1", "sec. 5.5.3.2"
+    t = CLAIM_TOL
+    return [
+        ("case1", "case1.proposed_best_contouring",
+         "the proposed controller has the highest contouring accuracy of the four",
+         f"{s1}, Fig. 5-8a", "contouring-error RMSE over t >= 1 s: proposed < PD-CCC, DCC and "
+         "ESO-DCC", _c_best_contouring, "errors"),
+        ("case1", "case1.proposed_keeps_bound",
+         "the proposed controller keeps the prescribed bound through the load step at 2.5 s",
+         f"{s1}, Fig. 5-8a", "|eps_n| < k_n(t) at every sample of the run (which covers the "
+         "load step)", lambda b, P: _keeps_bound(b, P), "errors"),
+        ("case1", "case1.pdccc_largest_overshoot",
+         "PD-CCC has the largest contouring overshoot at 2.5 s",
+         f"{s1}, Fig. 5-8a", f"peak |eps_n| over [2.5, {2.5 + OVERSHOOT_WINDOW:g}] s: PD-CCC > "
+         "each other controller", _c_pdccc_worst("peak_eps_n_overshoot_mm", "mm"), "errors"),
+        ("case1", "case1.pdccc_largest_error_before_load",
+         "PD-CCC has the largest steady-state contouring error before the load",
+         f"{s1}, Fig. 5-8a", f"mean |eps_n| over [{2.5 - SETTLED_BEFORE:g}, 2.5) s: PD-CCC > "
+         "each other controller", _c_pdccc_worst("mean_abs_eps_n_before_mm", "mm"), "errors"),
+        ("case1", "case1.pdccc_largest_error_after_load",
+         "PD-CCC has the largest steady-state contouring error after the load",
+         f"{s1}, Fig. 5-8a", f"mean |eps_n| over [{2.5 + SETTLED_END[0]:g}, "
+         f"{2.5 + SETTLED_END[1]:g}] s: PD-CCC > each other controller",
+         _c_pdccc_worst("mean_abs_eps_n_end_mm", "mm"), "errors"),
+        ("case1", "case1.same_ranking_tangential_orientation",
+         "tangential and orientation errors rank like the contouring error (proposed best, "
+         "PD-CCC worst)", f"{s1}, Fig. 5-8b-c", "tangential and orientation RMSE over t >= 1 s:"
+         f" proposed lowest (within {100 * t['tie']:g} % counts as a tie), PD-CCC highest",
+         _c_similar_ranking, "errors"),
+        ("case1", "case1.esodcc_same_tangential_orientation",
+         "ESO-DCC and the proposed controller have almost the same tangential and orientation "
+         "errors (decoupling)", f"{s1}, Fig. 5-8b-c", "tangential and orientation RMSE over "
+         f"t >= 1 s of the two within {100 * t['same']:g} % of the larger (no variants: "
+         "ESO-DCC shares the thesis configuration's ESO)", _c_same_tangential, "errors",
+         False),
+        ("case1", "case1.pdccc_dcc_poor_contour",
+         "PD-CCC and DCC track the tangential motion poorly and contour less accurately than "
+         "the proposed controller and ESO-DCC", f"{s1}, Fig. 5-8d", "tangential and contouring"
+         " RMSE over t >= 1 s: both of PD-CCC, DCC > both of proposed, ESO-DCC",
+         _c_poor_contour, "contour"),
+        ("case1", "case1.eso_converges_in_ms",
+         "the ESO needs only a few milliseconds to estimate positions, speeds and the lumped "
+         "disturbance", f"{s1}, Fig. 5-9", "lumped-disturbance estimation error of every joint"
+         f" within 10 % of its start peak after <= {1e3 * t['few_ms_s']:g} ms",
+         _c_eso_fast, "eso"),
+        ("case1", "case1.eso_overshoot_at_load",
+         "the position and speed estimation errors overshoot when the load steps in at 2.5 s",
+         f"{s1}, Fig. 5-9a-b", f"peak |q - q_hat| and |v - v_hat| over [2.5, "
+         f"{2.5 + OVERSHOOT_WINDOW:g}] s >= {t['overshoot_ratio']:g} x their peak over "
+         f"[{2.5 - SETTLED_BEFORE:g}, 2.5) s", _c_eso_overshoot, "eso"),
+        ("case1", "case1.eso_recovers_after_load",
+         "after the load step the estimation errors quickly converge again",
+         f"{s1}, Fig. 5-9", "lumped-disturbance estimate within 10 % of the x_e3 step on every "
+         f"joint within {1e3 * t['quick_s']:g} ms", _c_eso_recovers, "eso"),
+        ("case1", "case1.eso_nonzero_before_load",
+         "before the load the lumped-disturbance estimate is non-zero (unknown cylinder "
+         "damping)", f"{s1}, Fig. 5-9c", "RMS of the estimate over [1, 2.5) s >= "
+         f"{t['nonzero_Nm']:g} N m on some joint", _c_eso_nonzero, "eso"),
+        ("case1", "case1.forces_jump_at_1s_and_load",
+         "the cylinder forces rise abruptly at 1 s (arm-speed step) and at 2.5 s (load)",
+         f"{s1}, Fig. 5-10", f"largest change of a cylinder force in the "
+         f"{1e3 * FORCE_JUMP_AFTER:g} ms after each event >= {t['jump_ratio']:g} x its change "
+         f"over the {1e3 * FORCE_JUMP_BEFORE:g} ms before (proposed controller)",
+         _c_force_jumps, "forces"),
+        ("case2", "case2.proposed_keeps_bound",
+         "the proposed controller keeps the prescribed bound, also through the load step",
+         f"{s2}, Figs. 5-12a, 5-13", "|eps_n| < k_n(t) at every sample of the run (which "
+         "covers the load step)", lambda b, P: _keeps_bound(b, P), "errors"),
+        ("case2", "case2.only_proposed_keeps_bound",
+         "only the proposed controller keeps the prescribed bound", f"{s2}, Fig. 5-12a",
+         "proposed never outside k_n(t); PD-CCC, DCC and ESO-DCC each outside at some sample",
+         _c_only_proposed_bound, "errors"),
+        ("case2", "case2.proposed_best_tangential_orientation",
+         "the proposed controller tracks best in tangential and orientation error",
+         f"{s2}, Fig. 5-12b-c", "tangential and orientation RMSE over t >= 1 s: proposed lowest"
+         f" (within {100 * t['tie']:g} % counts as a tie)",
+         lambda b, P: _best(b, P, (("tangential error", "mm"), ("orientation error", "deg")),
+                            tie=CLAIM_TOL["tie"]), "errors"),
+        ("case2", "case2.eso_overshoot_at_load",
+         "the position and speed estimation errors change abruptly at 2.5 s",
+         f"{s2}, Fig. 5-13", f"peak |q - q_hat| and |v - v_hat| over [2.5, "
+         f"{2.5 + OVERSHOOT_WINDOW:g}] s >= {t['overshoot_ratio']:g} x their peak over "
+         f"[{2.5 - SETTLED_BEFORE:g}, 2.5) s", _c_eso_overshoot, "eso"),
+        ("case2", "case2.eso_recovers_after_load",
+         "the lumped-disturbance estimate follows the load step (small estimation errors)",
+         f"{s2}, Fig. 5-13", "lumped-disturbance estimate within 10 % of the x_e3 step on every"
+         f" joint within {1e3 * t['quick_s']:g} ms", _c_eso_recovers, "eso"),
+        ("case2", "case2.boom_force_changes_sign",
+         "between 3 s and 5 s the boom-cylinder force changes sign from positive to negative "
+         "(the load outweighs gravity)", f"{s2}, Fig. 5-14", "mean boom force over [2, 2.5) s "
+         "> 0 and its minimum over [3, 5] s < 0 (proposed controller)", _c_boom_sign,
+         "forces"),
+    ]
+
+
+def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
+    """The thesis's statements on its chapter-5 results [T 5.5.3] as checked predicates on
+    ``cases`` (the ``"cases"`` block of metrics.json as :func:`report` builds it); see
+    :func:`hydrobs.report.claims.claim`. The default outcome is that of the thesis
+    configuration ("Proposed controller"); each named variant of :data:`VARIANTS` present in a
+    case's runs replaces the proposed controller in the same check. A claim whose case or
+    window is missing (quick horizon 2.6 s, a run that stopped early) is None (not checked).
+    Tolerances: :data:`CLAIM_TOL`. Pure: reads ``cases`` only."""
+    from ..report.claims import claim
+    out = []
+    for cname, cid, text, source, pred, check, fig, *opt in _claim_specs():
+        with_variants = opt[0] if opt else True
+        body = cases.get(cname)
+        if not isinstance(body, Mapping):
+            out.append(claim(cid, text, source, pred, None, evidence=f"no {cname} in the runs"))
+            continue
+        runs = body.get("bound") or {}
+        if _PROPOSED in runs:
+            holds, ev = check(body, _PROPOSED)
+        else:
+            holds, ev = None, "no run of the proposed controller"
+        variants, vev = {}, []
+        for v in VARIANTS:
+            if with_variants and v in runs:
+                variants[v], e = check(body, v)
+                if not holds and variants[v] is not None:
+                    vev.append(f"{v}: {e}")
+        if quick and holds is None:
+            ev += f" (quick horizon {QUICK_T_END:g} s)"
+        out.append(claim(cid, text, source, pred, holds, variants=variants,
+                         evidence="; ".join([ev] + vev),
+                         figure=f"figures/{cname}_{fig}.png" if fig else None))
+    return out
 
 
 def _slug(s: str) -> str:
