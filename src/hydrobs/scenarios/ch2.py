@@ -74,6 +74,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .registry import slug
+
 OMEGA = 150.0
 ETA = 0.5
 EPS = 5e-4
@@ -204,11 +206,6 @@ def make_observers(nominal, dt: float = DT_CTRL) -> dict:
                         LevantDifferentiator(L=LEVANT_L, dt=dt, order=2, n=nominal.nv)),
         "MO (true v)": MomentumObserver(nominal, K_O=K_O, dt=dt),
     }
-
-
-def slug(name: str) -> str:
-    import re
-    return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_").lower()
 
 
 def _controller_class():

@@ -104,6 +104,7 @@ from ..control.admittance_filter import AdmittanceFilter, AdmittanceParams
 from ..errors import SimulationDivergedError
 from ..report.claims import versus
 from ..units import MM
+from .registry import slug
 
 #: reference foot position of both cases [m] (section 4.4.1)
 P_D = (0.0, -0.595)
@@ -514,11 +515,6 @@ def discrete_stability_report() -> dict:
 
 
 # ------------------------------------------------------------------------------- chapter
-def _slug(s: str) -> str:
-    import re
-    return re.sub(r"[^A-Za-z0-9]+", "_", s).strip("_").lower()
-
-
 def ranking(metrics: dict, signal_kind: str, axes, controllers=CONTROLLERS,
             window: str | None = None) -> dict:
     """Per axis: the controllers ordered by max error, and whether the thesis's ranking
@@ -1017,7 +1013,7 @@ def _run_job(ctx, *, case_name: str, controller: str, quick: bool):
     case = build_case(case_name, quick=quick)
     res = run_one(case, controller, progress=ctx.progress,
                   robot=hydrobs.load_robot("hyq_leg"), actuators=hyq_actuators(4))
-    ctx.save_run(res, f"{case_name}_{_slug(controller)}.npz")
+    ctx.save_run(res, f"{case_name}_{slug(controller)}.npz")
     return res
 
 
@@ -1029,7 +1025,7 @@ def jobs(quick: bool = False) -> list:
     for cname in _case_names(quick):
         case = build_case(cname, quick=quick)
         for ctrl in _controller_names(cname):
-            out.append(Job(f"{cname}-{_slug(ctrl)}", _run_job,
+            out.append(Job(f"{cname}-{slug(ctrl)}", _run_job,
                            kwargs=dict(case_name=cname, controller=ctrl, quick=quick),
                            deps=(COMPILE_JOB,),
                            cost=COST_PER_SIM_S.get(cname, 2.0) * case.t_end, t_end=case.t_end))
@@ -1048,7 +1044,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     all_runs: dict = {}
     for cname in _case_names(quick):
         case = build_case(cname, quick=quick)
-        runs = {ctrl: results[f"{cname}-{_slug(ctrl)}"] for ctrl in _controller_names(cname)}
+        runs = {ctrl: results[f"{cname}-{slug(ctrl)}"] for ctrl in _controller_names(cname)}
         all_runs[cname] = (case, runs)
         status = {c: r.status for c, r in runs.items()}
         ok = {c: r for c, r in runs.items() if r.status == "completed"}

@@ -57,6 +57,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ParameterError
+from .registry import slug
 
 DEG = math.pi / 180.0
 
@@ -497,7 +498,7 @@ def _run_job(ctx, *, case_name: str, controller: str, t_end: float, kwargs: dict
     :mod:`hydrobs.runner`) and returns it whole (1 kHz records of a few seconds: small)."""
     setup = build_case(case_name, t_end=t_end)
     res = run_one(setup, controller, t_end=t_end, progress=ctx.progress, **kwargs)
-    ctx.save_run(res, f"{case_name}_{_slug(kwargs.get('label', controller))}.npz")
+    ctx.save_run(res, f"{case_name}_{slug(kwargs.get('label', controller))}.npz")
     return res
 
 
@@ -522,13 +523,13 @@ def jobs(quick: bool = False) -> list:
     out = [Job(COMPILE_JOB, _compile_job, kwargs=dict(quick=quick), cost=COMPILE_COST_S)]
     for cname in CASES:
         for lbl, (ctrl, kw) in _labels(quick).items():
-            out.append(Job(f"{cname}-{_slug(lbl)}", _run_job,
+            out.append(Job(f"{cname}-{slug(lbl)}", _run_job,
                            kwargs=dict(case_name=cname, controller=ctrl, t_end=t_end,
                                        kwargs=kw),
                            deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * t_end, t_end=t_end))
         if not quick:
             for lbl, kw in STRESS_CONFIGS.items():
-                out.append(Job(f"{cname}-stress-{_slug(lbl)}", _stress_job,
+                out.append(Job(f"{cname}-stress-{slug(lbl)}", _stress_job,
                                kwargs=dict(case_name=cname, label=lbl, kwargs=kw),
                                deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * STRESS_T_END,
                                t_end=STRESS_T_END))
@@ -549,7 +550,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     notes: dict = {}
     for cname in CASES:
         setup = build_case(cname, t_end=t_end)
-        runs = {lbl: results[f"{cname}-{_slug(lbl)}"] for lbl in _labels(quick)}
+        runs = {lbl: results[f"{cname}-{slug(lbl)}"] for lbl in _labels(quick)}
         onset = setup.case.onset
         body = {"controllers": {lbl: case_metrics(r) for lbl, r in runs.items()},
                 "thesis": {},
@@ -566,7 +567,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         if not quick:
             F = tuple(float(STRESS_LOAD_FACTOR * f) for f in setup.case.F_d)
             body["stress"] = {"load_F_d": list(F), "horizon_s": STRESS_T_END,
-                              "runs": {lbl: results[f"{cname}-stress-{_slug(lbl)}"]
+                              "runs": {lbl: results[f"{cname}-stress-{slug(lbl)}"]
                                        for lbl in STRESS_CONFIGS}}
         cases_doc[cname] = body
         notes[cname] = _notes(cname, body)
@@ -949,11 +950,6 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
                          evidence="; ".join([ev] + vev),
                          figure=f"figures/{cname}_{fig}.png" if fig else None))
     return out
-
-
-def _slug(s: str) -> str:
-    import re
-    return re.sub(r"[^A-Za-z0-9]+", "_", s).strip("_").lower()
 
 
 def _notes(cname: str, body: dict) -> str:

@@ -128,6 +128,13 @@ def with_robustness(chapter: Chapter) -> Chapter:
                                                             chapter.robustness_report))
 
 
+def slug(name: str) -> str:
+    """A label as a lower-case name for files, jobs and log keys: every run of characters other
+    than letters and digits becomes one underscore (``"Proposed [omega_e = 400]"`` ->
+    ``"proposed_omega_e_400"``)."""
+    return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_").lower()
+
+
 def _sort_key(cid: str):
     m = re.match(r"([A-Za-z_]*)(\d+)(.*)", cid)
     return (m.group(1), int(m.group(2)), m.group(3)) if m else (cid, 0, "")

@@ -158,7 +158,7 @@ def jobs(quick: bool = False) -> list:
     for c in g["controllers"]:
         n = len(g["noise"]) if c in LOAD_CELL_CONTROLLERS else 1
         for b in g["bits"]:
-            out.append(Job(f"robustness-{ch4._slug(c)}-{b}bit", _setting_job,
+            out.append(Job(f"robustness-{ch4.slug(c)}-{b}bit", _setting_job,
                            kwargs={"controller": c, "bits": b, "noises": tuple(g["noise"]),
                                    "t_on": g["t_on"], "t_off": g["t_off"], "t_end": g["t_end"]},
                            deps=(ch4.COMPILE_JOB,), cost=COST_PER_SIM_S * g["t_end"] * n,

@@ -126,7 +126,7 @@ def jobs(quick: bool = False) -> list:
     from ...runner import Job
     g = _grid(quick)
     n = len(g["delays"])
-    return [Job(f"robustness-{c}-{ch5._slug(ctrl)}-{b}bit", _setting_job,
+    return [Job(f"robustness-{c}-{ch5.slug(ctrl)}-{b}bit", _setting_job,
                 kwargs={"case": c, "controller": ctrl, "bits": b, "delays": tuple(g["delays"]),
                         "t_end": g["t_end"]},
                 deps=(ch5.COMPILE_JOB,), cost=COST_PER_SIM_S * g["t_end"] * n,
