@@ -142,3 +142,42 @@ def test_example_specs_check(path):
     spec = load_spec(path)
     n = {"ch3_robustness": 300, "ch5_bound_margin": 24, "ch2_remark4": 48}[spec.name]
     assert len(spec.tasks()) == n
+
+
+@pytest.mark.parametrize("name, extra", [("ch3", {"rho1": 1e4, "rho2": 1e4}), ("ch5", {}),
+                                         ("ch2", {})])
+def test_sensor_settings_reach_the_measurements(name, extra):
+    """At their defaults a builder measures exactly (no sensor layer, so the run is the old
+    one bit for bit); set, the encoders quantize and delay the angles seen by the controller
+    (and, in ch3, the pressure transducers add noise and bias), seeded with the run's seed."""
+    from hydrobs.sim import simulate
+    plain, _ = _setup(name, **extra)
+    assert plain.options["sensors"] is None
+    pressures = {"pressure_noise": 2e4, "pressure_bias": -5e4} if name == "ch3" else {}
+    s, _ = _setup(name, t_end=0.02, encoder_bits=10, encoder_noise=1e-4, sensor_delay=2,
+                  **pressures, **({"rho1": 1e4, "rho2": 1e4, "healthy_window": [0.0, 0.01],
+                                   "faulty_window": [0.01, 0.02], "onset1": 0.012,
+                                   "onset2": 0.014, "t_arm": 0.001, "calibration_t": 0.02}
+                                  if name == "ch3" else {}))
+    sens = s.options["sensors"]
+    q = sens.sensors["q"]
+    assert q.step == 2 * np.pi / 2 ** 10 and q.noise_std == 1e-4 and q.delay == 2
+    assert sens.seed == 0                                    # _setup's run seed
+    assert set(sens.sensors) == ({"q", "P1", "P2"} if name == "ch3" else {"q"})
+    if name == "ch3":
+        assert sens.sensors["P1"].noise_std == 2e4 and sens.sensors["P2"].bias == -5e4
+        assert sens.sensors["P1"].delay == 2
+    res = simulate(s.plant, s.controller, x0=s.x0, **s.options)
+    assert res.meta["sensors"]["seed"] == 0
+    counts = np.asarray(res.y["q"]) / q.step
+    assert np.allclose(counts, np.round(counts), atol=1e-9)  # quantized to the encoder step
+    assert not np.allclose(np.asarray(res.y["q"]), res.q[:len(res.y["q"])], atol=1e-12)
+
+
+@pytest.mark.parametrize("bad, match", [({"encoder_bits": 2}, "encoder_bits"),
+                                        ({"sensor_delay": 1.5}, "sensor_delay"),
+                                        ({"pressure_noise": -1.0}, "pressure_noise")])
+def test_sensor_settings_are_checked_before_any_run(bad, match):
+    with pytest.raises(SpecError, match=match):
+        SweepSpec.from_dict({"sweep": {"name": "s", "builder": "ch3"},
+                             "parameters": bad}).tasks()

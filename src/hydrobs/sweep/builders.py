@@ -202,6 +202,46 @@ def resolve_builder(ref: str) -> RunBuilder:
 
 # ============================================================================ shared helpers
 @functools.lru_cache(maxsize=None)
+# ============================================================================ sensors
+def _sensor_params(pressures: bool = False) -> dict:
+    """The sensor settings a chapter builder takes (:mod:`hydrobs.sim.sensors`); at their
+    defaults the run measures perfectly, bit for bit as without the sensor layer."""
+    F = "float"
+    out = {
+        "encoder_bits": Param(None, "int", "bit", "joint-angle encoders of 2^bits counts per "
+                              "revolution, step 2 pi / 2^bits (None: exact angles)", 4, 32),
+        "encoder_noise": Param(0.0, F, "rad", "white-noise std on the measured joint angles",
+                               0.0, 1.0),
+        "sensor_delay": Param(0, "int", "", "transport delay of the measured angles"
+                              + (" and pressures" if pressures else "")
+                              + ", in whole controller periods", 0, 1000),
+    }
+    if pressures:
+        out["pressure_noise"] = Param(0.0, F, "Pa", "white-noise std on the measured chamber "
+                                      "pressures", 0.0, 1e7)
+        out["pressure_bias"] = Param(0.0, F, "Pa", "offset on both measured chamber pressures",
+                                     -1e7, 1e7)
+    return out
+
+
+def _sensors(p: Mapping[str, Any], seed: int):
+    """The :class:`hydrobs.sim.SensorSet` of a point's sensor settings (noise seeded with the
+    run's own seed), or None when all are at their defaults (exact measurements)."""
+    from ..sim import Sensor, SensorSet
+    bits, delay = p["encoder_bits"], p["sensor_delay"]
+    pn, pb = p.get("pressure_noise", 0.0), p.get("pressure_bias", 0.0)
+    if bits is None and p["encoder_noise"] == 0.0 and delay == 0 and pn == 0.0 and pb == 0.0:
+        return None
+    step = 0.0 if bits is None else 2.0 * np.pi / 2 ** bits
+    sensors = {"q": Sensor(noise_std=p["encoder_noise"], step=step, delay=delay,
+                           source="sweep: encoder_bits, encoder_noise, sensor_delay")}
+    if "pressure_noise" in p:
+        for k in ("P1", "P2"):
+            sensors[k] = Sensor(noise_std=pn, bias=pb, delay=delay,
+                                source="sweep: pressure_noise, pressure_bias, sensor_delay")
+    return SensorSet(sensors, seed=seed)
+
+
 def _robot(name: str):
     """The nominal robot of this process (loaded once; plants and controllers make their own
     ``pin.Data``)."""
@@ -279,6 +319,7 @@ def _ch3_params() -> dict:
                             1.0, 100.0),
         "calibration_t": Param(None, F, "s", "calibration horizon (derived: 3 s for quick, "
                                "ch3.CALIBRATION_T otherwise)", 0.01, 1e3),
+        **_sensor_params(pressures=True),
     }
 
 
@@ -436,7 +477,7 @@ def _ch3_make(p: dict, seed: int, context: dict | None) -> RunSetup:
                 "foot_load_rate": p["foot_load_rate"],
                 "rho1": None if rho is None else rho[0], "rho2": None if rho is None else rho[1]}
     opts = {"t_end": case.t_end, "dt_plant": ch3.DT_PLANT, "dt_ctrl": p["dt_ctrl"],
-            "name": f"sweep-ch3-{mode}", "meta": meta}
+            "name": f"sweep-ch3-{mode}", "meta": meta, "sensors": _sensors(p, seed)}
     return RunSetup(plant, ctrl, x0, opts, None, resolved)
 
 
@@ -464,6 +505,7 @@ def _ch5_params() -> dict:
         "eps_n0": Param(ch5.EPS_N0, F, "m", "initial normal offset of the tip", -0.5, 0.5),
         "damping_scale": Param(1.0, F, "", "factor on the plant's cylinder damping", 0.0,
                                1e3),
+        **_sensor_params(),
     }
 
 
@@ -497,7 +539,8 @@ def _ch5_make(p: dict, seed: int, context) -> RunSetup:
     ctrl = ch5.make_controller(setup, p["controller"], dt=p["dt_ctrl"], omega_e=p["omega_e"])
     meta = dict(setup.meta, controller=p["controller"])
     opts = {"t_end": t_end, "dt_plant": 1e-4, "dt_ctrl": p["dt_ctrl"],
-            "name": f"sweep-ch5-{p['case']}-{p['controller']}", "meta": meta}
+            "name": f"sweep-ch5-{p['case']}-{p['controller']}", "meta": meta,
+            "sensors": _sensors(p, seed)}
     return RunSetup(setup.plant, ctrl, setup.x0, opts, None, {"t_end": t_end, "onset": onset})
 
 
@@ -529,6 +572,7 @@ def _ch2_params() -> dict:
         "friction_scale": Param(1.0, F, "", "factor on the case's joint friction", 0.0, 1e3),
         "step_scale": Param(1.0, F, "", "factor on the case's torque step", 0.0, 1e3),
         "sine_scale": Param(1.0, F, "", "factor on the case's 2 Hz torque", 0.0, 1e3),
+        **_sensor_params(),
     }
 
 
@@ -631,7 +675,7 @@ def _ch2_make(p: dict, seed: int, context) -> RunSetup:
                     "step_window": ch2.STEP_WINDOW, "step": list(case.step)},
             "observer": p["observer"]}
     opts = {"t_end": p["t_end"], "dt_plant": ch2.DT_PLANT, "dt_ctrl": p["dt_ctrl"],
-            "name": f"sweep-ch2-{p['observer']}", "meta": meta}
+            "name": f"sweep-ch2-{p['observer']}", "meta": meta, "sensors": _sensors(p, seed)}
     return RunSetup(plant, ctrl, np.concatenate([q0, v0]), opts, finalize,
                     {"payload": case.payload_kg})
 
