@@ -69,6 +69,7 @@ nav:
   - Home: index.md
   - Architecture: ARCHITECTURE.md
   - Sweeps: sweeps.md
+  - Bring your own robot: own_robot.md
   - Notebooks:
       - notebooks/02_observers.ipynb
       - notebooks/03_fault_tolerant_control.ipynb
