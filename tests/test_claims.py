@@ -119,9 +119,11 @@ def test_markdown_lists_every_claim_with_its_variants():
     assert C.claims_markdown([]).startswith("## Thesis claims\n\n0 claims")
 
 
-def test_versus():
+def test_versus_and_num():
     assert C.versus(1.1423, 1.07, "deg") == "1.14 vs 1.07 deg"
     assert C.versus(None, float("nan")) == "– vs –"
+    assert C.num(0.000123456) == "0.000123" and C.num(12345.6, 2) == "1.2e+04"
+    assert C.num(None) == "–" and C.num(float("inf")) == "–"
 
 
 def test_reproduce_prints_the_claims_count(tmp_path):

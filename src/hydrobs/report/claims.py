@@ -174,8 +174,12 @@ def count_line(doc: Mapping[str, Any]) -> str | None:
             f"variant, {n['not checked']} not checked (of {n['total']})")
 
 
+def num(x: float | None, digits: int = 3) -> str:
+    """A number of an evidence string with ``digits`` significant digits; "–" for None or a
+    non-finite value."""
+    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
 def versus(a: float | None, b: float | None, unit: str = "", digits: int = 3) -> str:
-    """``"1.14 vs 1.07 deg"`` for evidence strings; a missing or non-finite side is "–"."""
-    def f(x):
-        return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
-    return f"{f(a)} vs {f(b)}" + (f" {unit}" if unit else "")
+    """``"1.14 vs 1.07 deg"`` for evidence strings (:func:`num` for each side)."""
+    return f"{num(a, digits)} vs {num(b, digits)}" + (f" {unit}" if unit else "")

@@ -120,7 +120,7 @@ import numpy as np
 
 from ..control.backstepping_ftc import (BacksteppingFTC, BacksteppingFTCGains,
                                         DifferentiatorSettings)
-from ..report.claims import versus
+from ..report.claims import num, versus
 from .registry import Chapter
 
 __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
@@ -789,10 +789,6 @@ def _g(d, *keys):
     return d
 
 
-def _f(x, digits: int = 3) -> str:
-    return "–" if x is None else f"{x:.{digits}g}"
-
-
 def _beats(case: Mapping, winners, loser: str, window: str):
     """Every controller of ``winners`` strictly below ``loser`` in max, mean, std and RMSE of
     both joints in ``window``: (outcome, the failed comparisons, RMSE evidence)."""
@@ -806,7 +802,7 @@ def _beats(case: Mapping, winners, loser: str, window: str):
                     missing = True
                 elif not a < b:
                     fails.append(f"{c} {j} {k}")
-    ev = "; ".join(f"{j} RMSE " + " / ".join(f"{c} {_f(_stat(ours, c, j, window, 'rmse'))}"
+    ev = "; ".join(f"{j} RMSE " + " / ".join(f"{c} {num(_stat(ours, c, j, window, 'rmse'))}"
                                               for c in (*winners, loser)) + " deg"
                    for j in _JOINTS)
     ok = None if missing else not fails
@@ -829,7 +825,7 @@ def _matches(case: Mapping, check: str, other: str, window: str):
             a, b = _stat(ours, "FTC", j, window, k), _stat(ours, other, j, window, k)
             if a is not None and b is not None and b:
                 dev.append(abs(a - b) / b)
-    ev = (f"largest |FTC - {other}| / {other} {_f(max(dev) * 100 if dev else None, 2)} %"
+    ev = (f"largest |FTC - {other}| / {other} {num(max(dev) * 100 if dev else None, 2)} %"
           + (f"; off: {', '.join(k for k, v in vals.items() if v is False)}"
              if ok is False else ""))
     return ok, ev
@@ -843,7 +839,7 @@ def _p_follows(case):
     if any(v is None for v in vals):
         return None, "a window not reached"
     worst = max(vals)
-    return worst <= lim, f"largest max |e| {_f(worst)} deg (limit {lim:.3g} deg)"
+    return worst <= lim, f"largest max |e| {num(worst)} deg (limit {lim:.3g} deg)"
 
 
 def _p_rmse_best(case):
@@ -878,7 +874,7 @@ def _p_detected(case):
     for i, d in enumerate(dd):
         if d is None and (t_stop is None or t_stop >= on[i] + DETECT_MAX_S):
             late.append(f"fault {i + 1} (not detected)")
-    ev = (f"delays {', '.join(_f(d) for d in dd)} s (limit {DETECT_MAX_S:g} s)"
+    ev = (f"delays {', '.join(num(d) for d in dd)} s (limit {DETECT_MAX_S:g} s)"
           + (f"; late: {', '.join(late)}" if late else ""))
     if late:
         return False, ev

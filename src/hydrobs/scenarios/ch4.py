@@ -102,7 +102,7 @@ from ..control.admittance import (AdmittanceController, AdmittanceControllerPara
                                   ConstantReference, PiecewiseLinearReference)
 from ..control.admittance_filter import AdmittanceFilter, AdmittanceParams
 from ..errors import SimulationDivergedError
-from ..report.claims import versus
+from ..report.claims import num, versus
 from ..units import MM
 from .registry import slug
 
@@ -569,10 +569,6 @@ CONTACT_TRACK_REL = 0.2
 _TABLE_STATS = ("max", "mean", "std")
 
 
-def _g(x, digits: int = 3) -> str:
-    return "–" if x is None else f"{x:.{digits}g}"
-
-
 class _Cfg:
     """One configuration of a case for the claims: its body in ``cases``, the controller in
     the proposed one's role, and the statistics window."""
@@ -648,7 +644,7 @@ def _check(cases: Mapping, case: str, variants, ctrls, fn, window_variants: bool
 
 
 def _order_text(vals: Mapping[str, float], unit: str = "") -> str:
-    return " < ".join(f"{c} {_g(v)}" for c, v in sorted(vals.items(), key=lambda kv: kv[1])) \
+    return " < ".join(f"{c} {num(v)}" for c, v in sorted(vals.items(), key=lambda kv: kv[1])) \
         + (f" {unit}" if unit else "")
 
 
@@ -668,7 +664,7 @@ def _c1_loadcell_good(cfg):
             ts5 = [cfg.fe(c)[a].get(_t5_key(ts)) for ts in _steps(cfg)]
             ok &= all(v is not None and v <= T5_GOOD_S for v in ts5)
             parts.append(f"{cfg.role(c)} {a} " + "/".join(
-                "never" if v is None else _g(v) for v in ts5))
+                "never" if v is None else num(v) for v in ts5))
     return ok, "t5 on/off [s] " + ", ".join(parts)
 
 
@@ -680,7 +676,7 @@ def _c1_esmo_fastest(cfg):
             inf = {c: math.inf if x is None else x for c, x in v.items()}
             ok &= v["Proposed"] is not None and inf["Proposed"] < min(inf["ESOLCC"], inf["ESOC"])
             parts.append(f"{a} at {ts:g} s: " + " / ".join(
-                f"{_g(v[c])}" for c in ("Proposed", "ESOLCC", "ESOC")))
+                f"{num(v[c])}" for c in ("Proposed", "ESOLCC", "ESOC")))
     return ok, f"t5 [s] {cfg.proposed} / ESOLCC / ESOC: " + "; ".join(parts)
 
 
@@ -698,7 +694,7 @@ def _c1_esoc_steady(cfg):
     v = {a: cfg.fe("ESOC")[a].get(_t5_key(t_on)) for a in ("x", "y")}
     ok = all(x is not None for x in v.values())
     return ok, ("ESOC error within 5 % of the step from " + ", ".join(
-        f"{a}: {'never' if x is None else _g(x) + ' s'}" for a, x in v.items())
+        f"{a}: {'never' if x is None else num(x) + ' s'}" for a, x in v.items())
         + f" after the step at {t_on:g} s, to the release")
 
 
@@ -712,7 +708,7 @@ def _steady_ok(cfg, ctrls, axes):
             j = "xy".index(a)
             exp, diff = sd["K_d^-1 F_c_mm"][j], sd["difference_mm"][j]
             ok &= abs(diff) <= STEADY_REL_TOL * abs(exp) if exp else abs(diff) <= 1e-3
-            parts.append(f"{cfg.role(c)} {a} {_g(diff)}")
+            parts.append(f"{cfg.role(c)} {a} {num(diff)}")
     return ok, "p - p_d - K_d^-1 F_c [mm]: " + ", ".join(parts)
 
 
@@ -802,7 +798,7 @@ def _c2_all_track(cfg):
         F = abs(sd["F_c_N"][1])
         e = cfg.fe(c)["y_contact"]["rms_N"]
         ok &= F > 0 and e < CONTACT_TRACK_REL * F
-        parts.append(f"{cfg.role(c)} {_g(e)} of {_g(F)} N")
+        parts.append(f"{cfg.role(c)} {num(e)} of {num(F)} N")
     return ok, "RMS force error in contact, of the steady contact force: " + ", ".join(parts)
 
 

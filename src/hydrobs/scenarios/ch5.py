@@ -57,6 +57,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ParameterError
+from ..report.claims import num, versus
 from .registry import slug
 
 DEG = math.pi / 180.0
@@ -637,17 +638,6 @@ def _cd(body, lbl, key):
     return ((body.get("claim_data") or {}).get(lbl) or {}).get(key)
 
 
-def _versus(a, b, unit=""):
-    """:func:`hydrobs.report.claims.versus` (imported late: the scenario modules import no
-    report code at load time)."""
-    from ..report.claims import versus as v
-    return v(a, b, unit)
-
-
-def _fmt(x, digits=3):
-    return "–" if x is None else f"{x:.{digits}g}"
-
-
 def _values(body, labels, get):
     vals = {lbl: get(body, lbl) for lbl in labels}
     return vals, any(v is None for v in vals.values())
@@ -656,7 +646,7 @@ def _values(body, labels, get):
 def _listing(vals, unit):
     """``"proposed 0.16, PD-CCC 2.7, ... mm"`` (a variant in the proposed controller's place is
     named "proposed": the evidence names the variant)."""
-    return ", ".join(f"{'proposed' if k == _PROPOSED or k in VARIANTS else k} {_fmt(v)}"
+    return ", ".join(f"{'proposed' if k == _PROPOSED or k in VARIANTS else k} {num(v)}"
                      for k, v in vals.items()) + f" {unit}"
 
 
@@ -678,7 +668,7 @@ def _keeps_bound(body, P):
     b = (body.get("bound") or {}).get(P)
     if not b:
         return None, "no run"
-    ev = (f"min margin k_n - |eps_n| {_fmt(b['min_margin_mm'])} mm at {_fmt(b['t_min_margin_s'])}"
+    ev = (f"min margin k_n - |eps_n| {num(b['min_margin_mm'])} mm at {num(b['t_min_margin_s'])}"
           f" s, {b['n_samples_outside']} samples outside")
     if b["violated"]:
         return False, ev
@@ -728,9 +718,9 @@ def _c_same_tangential(body, P):
     for sig, unit in (("tangential error", "mm"), ("orientation error", "deg")):
         a, b = _rmse(body, P, sig), _rmse(body, "ESO-DCC", sig)
         if a is None or b is None:
-            return None, f"{sig} RMSE: {_versus(a, b, unit)}"
+            return None, f"{sig} RMSE: {versus(a, b, unit)}"
         d = abs(a - b) / max(abs(a), abs(b), 1e-300)
-        ev.append(f"{sig} RMSE (t >= 1 s) {_versus(a, b, unit)} ({100 * d:.1f} %)")
+        ev.append(f"{sig} RMSE (t >= 1 s) {versus(a, b, unit)} ({100 * d:.1f} %)")
         ok = ok and d <= CLAIM_TOL["same"]
     return ok, "; ".join(ev)
 
@@ -749,15 +739,15 @@ def _c_poor_contour(body, P):
 
 def _c_eso_fast(body, P):
     s = _cd(body, P, "eso_start_settle_s")
-    ev = f"lumped-disturbance error within 10 % of its start peak after {_fmt(s)} s"
+    ev = f"lumped-disturbance error within 10 % of its start peak after {num(s)} s"
     return (None if s is None else s <= CLAIM_TOL["few_ms_s"]), ev
 
 
 def _c_eso_overshoot(body, P):
     q, v = _cd(body, P, "eso_q_err_peak_deg") or {}, _cd(body, P, "eso_v_err_peak_deg_s") or {}
     vals = [q.get("before"), q.get("after"), v.get("before"), v.get("after")]
-    ev = (f"peak |q - q_hat| before / after the step {_versus(vals[0], vals[1], 'deg')}; "
-          f"|v - v_hat| {_versus(vals[2], vals[3], 'deg/s')}")
+    ev = (f"peak |q - q_hat| before / after the step {versus(vals[0], vals[1], 'deg')}; "
+          f"|v - v_hat| {versus(vals[2], vals[3], 'deg/s')}")
     if any(x is None for x in vals):
         return None, ev
     r = CLAIM_TOL["overshoot_ratio"]
@@ -811,8 +801,8 @@ def _c_only_proposed_bound(body, P):
 def _c_boom_sign(body, P):
     b0 = _cd(body, P, "boom_force_before_N")
     hi, lo = _cd(body, P, "boom_force_max_3_5s_N"), _cd(body, P, "boom_force_min_3_5s_N")
-    ev = (f"boom force: mean {_fmt(b0)} N over [2, 2.5) s; over [3, 5] s from {_fmt(lo)} to "
-          f"{_fmt(hi)} N")
+    ev = (f"boom force: mean {num(b0)} N over [2, 2.5) s; over [3, 5] s from {num(lo)} to "
+          f"{num(hi)} N")
     if b0 is None or lo is None:
         return None, ev
     return (b0 > 0.0 and lo < 0.0), ev
