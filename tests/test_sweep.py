@@ -313,6 +313,29 @@ def test_figures_and_tables_from_a_store(tmp_path):
         F.plot_heatmap(rows, "kp", "c", "nope")
 
 
+def test_an_edited_spec_reports_and_exports_only_its_own_runs(tmp_path):
+    """The same name, another spec (t_end changed) into the same folder: the store keeps
+    both versions' rows (nothing computed is lost), but the exports and the report of the
+    second run hold only its own runs: an output folder never mixes two versions of a spec."""
+    import csv
+    d = toy_spec(grid={"kp": [400.0, 1000.0]})
+    d["report"] = {"wins": [{"metric": "final_error.rms", "by": "kp", "a": 1000.0, "b": 400.0}]}
+    first = run_sweep(SweepSpec.from_dict(d), executor="serial", out=tmp_path, progress=False)
+    d["parameters"] = {"t_end": 0.2}
+    spec = SweepSpec.from_dict(d)
+    second = run_sweep(spec, executor="serial", out=tmp_path, progress=False)
+    assert first.n_run == second.n_run == 6 and second.n_stored_before == 0
+    st = second.store()
+    assert len(st.rows(sweep="toy")) == 12                       # both versions kept
+    mine = {t.id for t in spec.tasks()}
+    assert {r["run_hash"] for r in st.rows(sweep="toy", runs=mine)} == mine
+    with open(tmp_path / "results.csv", newline="") as f:
+        exported = [r["run_hash"] for r in csv.DictReader(f)]
+    assert sorted(exported) == sorted(mine)
+    assert second.files["report"]["wins"][0]["pairs"] == 3      # not 6: its own draws only
+    assert "not drawn" not in str(second.files["report"])
+
+
 # ============================================================================ command line
 def _cli(argv):
     p = argparse.ArgumentParser(prog="hydrobs")

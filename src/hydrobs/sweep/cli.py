@@ -107,10 +107,11 @@ def run(args) -> int:
         from .store import Store
         if not (out / "sweep.sqlite").is_file():
             return _err(f"no store {out / 'sweep.sqlite'}; run the sweep first")
+        mine = {t.id for t in tasks}
         with Store(out / "sweep.sqlite") as st:
-            st.to_csv(out / "results.csv", sweep=spec.name)
+            st.to_csv(out / "results.csv", sweep=spec.name, runs=mine)
             try:
-                st.to_parquet(out / "results.parquet", sweep=spec.name)
+                st.to_parquet(out / "results.parquet", sweep=spec.name, runs=mine)
             except ImportError as exc:
                 print(f"hydrobs sweep: {exc}", file=sys.stderr)
             rep = make_report(st, spec, out)

@@ -83,13 +83,20 @@ def _note(msg: str, enabled: bool) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+def spec_runs(spec: SweepSpec) -> set[str]:
+    """The run hashes of ``spec`` as it is now: what its exports and report read from a store,
+    which may also hold rows an earlier version of the spec left under the same name."""
+    return {t.id for t in spec.tasks()}
+
+
 def make_report(store: Store, spec: SweepSpec, out: Path) -> dict:
-    """Draw the spec's ``[report]`` figures and tables from the store into ``out``; returns
-    ``{kind: [paths, values, or "not drawn: <reason>"]}``. A figure that cannot be drawn (e.g.
-    no ok run has the metric) is reported, never fatal: the rows are the result."""
+    """Draw the spec's ``[report]`` figures and tables from the store into ``out``, from the
+    rows of the spec's own runs (:func:`spec_runs`); returns ``{kind: [paths, values, or "not
+    drawn: <reason>"]}``. A figure that cannot be drawn (e.g. no ok run has the metric) is
+    reported, never fatal: the rows are the result."""
     from . import figures as F
     from ..sim.result import atomic_write
-    rows = store.rows(sweep=spec.name)
+    rows = store.rows(sweep=spec.name, runs=spec_runs(spec))
     done: dict[str, list] = {}
     rep = spec.report
 
@@ -276,10 +283,11 @@ def run_sweep(spec: SweepSpec | str | Path, *, executor: str = "processes",
         store.end_sweep(sweep_id, status, n_run, counts)
     files: dict[str, Any] = {"store": "sweep.sqlite"}
     try:
-        store.to_csv(out / "results.csv", sweep=spec.name)
+        mine = {t.id for t in tasks}
+        store.to_csv(out / "results.csv", sweep=spec.name, runs=mine)
         files["csv"] = "results.csv"
         try:
-            store.to_parquet(out / "results.parquet", sweep=spec.name)
+            store.to_parquet(out / "results.parquet", sweep=spec.name, runs=mine)
             files["parquet"] = "results.parquet"
         except ImportError as exc:
             files["parquet"] = f"not written: {exc}"

@@ -255,9 +255,12 @@ class Store:
     def __len__(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
-    def rows(self, where: str = "", args: tuple = (), *, sweep: str | None = None) -> list[dict]:
+    def rows(self, where: str = "", args: tuple = (), *, sweep: str | None = None,
+             runs: Iterable[str] | None = None) -> list[dict]:
         """Rows of ``runs`` as dicts, ordered by point (optional SQL ``where`` clause with
-        ``args``; ``sweep``: only that spec's rows)."""
+        ``args``; ``sweep``: only rows stored under that spec name; ``runs``: only the rows of
+        these run hashes, e.g. ``{t.id for t in spec.tasks()}``: the spec as it is now, not
+        rows an earlier version of it left under the same name)."""
         clauses, a = [], list(args)
         if where:
             clauses.append(f"({where})")
@@ -265,22 +268,28 @@ class Store:
             clauses.append("sweep = ?")
             a.append(sweep)
         q = "SELECT * FROM runs" + (" WHERE " + " AND ".join(clauses) if clauses else "")
-        return [dict(r) for r in self.conn.execute(q + " ORDER BY sweep_id, point", a)]
+        out = [dict(r) for r in self.conn.execute(q + " ORDER BY sweep_id, point", a)]
+        if runs is not None:
+            keep = set(runs)
+            out = [r for r in out if r["run_hash"] in keep]
+        return out
 
     # ------------------------------------------------------------------ exports
-    def to_dataframe(self, *, sweep: str | None = None):
+    def to_dataframe(self, *, sweep: str | None = None, runs: Iterable[str] | None = None):
         """All rows as a ``pandas.DataFrame`` (needs pandas: ``pip install hydrobs[sweep]``)."""
         try:
             import pandas as pd
         except ImportError:
             raise ImportError("Store.to_dataframe() needs pandas: pip install hydrobs[sweep]"
                               ) from None
-        return pd.DataFrame(self.rows(sweep=sweep), columns=self.columns())
+        return pd.DataFrame(self.rows(sweep=sweep, runs=runs), columns=self.columns())
 
-    def to_csv(self, path: str | Path, *, sweep: str | None = None) -> Path:
-        """Write every row to a CSV file (standard library; written atomically)."""
+    def to_csv(self, path: str | Path, *, sweep: str | None = None,
+               runs: Iterable[str] | None = None) -> Path:
+        """Write the rows (``sweep``, ``runs``: see :meth:`rows`) to a CSV file (standard
+        library; written atomically)."""
         from ..sim.result import atomic_write
-        rows, cols = self.rows(sweep=sweep), self.columns()
+        rows, cols = self.rows(sweep=sweep, runs=runs), self.columns()
 
         def write(f):
             import io
@@ -293,8 +302,10 @@ class Store:
             text.detach()
         return atomic_write(Path(path), write)
 
-    def to_parquet(self, path: str | Path, *, sweep: str | None = None) -> Path:
-        """Write every row to a Parquet file (needs pyarrow: ``pip install hydrobs[sweep]``)."""
+    def to_parquet(self, path: str | Path, *, sweep: str | None = None,
+                   runs: Iterable[str] | None = None) -> Path:
+        """Write the rows (``sweep``, ``runs``: see :meth:`rows`) to a Parquet file (needs
+        pyarrow: ``pip install hydrobs[sweep]``)."""
         try:
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -302,7 +313,7 @@ class Store:
             raise ImportError("Store.to_parquet() needs pyarrow: pip install hydrobs[sweep]"
                               ) from None
         from ..sim.result import atomic_write
-        rows, cols = self.rows(sweep=sweep), self.columns()
+        rows, cols = self.rows(sweep=sweep, runs=runs), self.columns()
         data = {}
         for c in cols:
             vals = [r.get(c) for r in rows]
