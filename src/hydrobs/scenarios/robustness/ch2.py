@@ -293,7 +293,7 @@ def best_bandwidths(rows) -> list[dict]:
 def figures(doc: dict, d: Path) -> None:
     """``ch2_<robot>_best.png``: best velocity error and best bandwidth against encoder bits,
     one line per estimator (noise-free encoders solid, the largest noise dashed)."""
-    from ...report.figures import _pyplot
+    from ...report.figures import _pyplot, save_figure
     plt = _pyplot()
     best = doc["best"]
     noises = sorted({b["noise_rad"] for b in best})
@@ -320,9 +320,7 @@ def figures(doc: dict, d: Path) -> None:
                    fontsize=7)
         fig.suptitle(f"Chapter 2 observers under real encoders ({robot}; beyond the thesis, "
                      "cf. Remark 4)" + (" [quick]" if doc["quick"] else ""))
-        fig.tight_layout()
-        fig.savefig(d / f"ch2_{robot}_best.png", dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        save_figure(fig, d / f"ch2_{robot}_best.png", dpi=110)
 
 
 def headline(doc: dict) -> str:

@@ -421,7 +421,7 @@ def _markdown(doc: dict, rows: list[dict], d: Path) -> None:
 def figures(rows: list[dict], d: Path, *, quick: bool = False) -> list[str]:
     """``ch3_robustness_detection.png`` (thresholds, delays with false alarms marked,
     identification error per setting) and ``ch3_robustness_tracking.png`` (RMSE bars)."""
-    from ...report.figures import _pyplot
+    from ...report.figures import _pyplot, save_figure
     plt = _pyplot()
     q = " [quick]" if quick else ""
     written = []
@@ -460,11 +460,7 @@ def figures(rows: list[dict], d: Path, *, quick: bool = False) -> list[str]:
         ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     fig.suptitle("Chapter 3 FTC: fault detection under pressure-sensor noise and bias "
                  f"(beyond the thesis){q}")
-    fig.tight_layout()
-    p = d / "ch3_robustness_detection.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    written.append(str(p))
+    written.append(str(save_figure(fig, d / "ch3_robustness_detection.png", dpi=110)))
     trk = {(r["sensors"], r["controller"]): r for r in rows if r["kind"] == "tracking"}
     cols = [("rmse_joint1_healthy", "joint 1 healthy"), ("rmse_joint1_faulty", "joint 1 faulty"),
             ("rmse_joint2_healthy", "joint 2 healthy"), ("rmse_joint2_faulty", "joint 2 faulty")]
@@ -483,9 +479,5 @@ def figures(rows: list[dict], d: Path, *, quick: bool = False) -> list[str]:
     axes[-1].legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
     fig.suptitle("Chapter 3: tracking under the realistic leg sensors vs perfect sensors "
                  f"(beyond the thesis){q}")
-    fig.tight_layout()
-    p = d / "ch3_robustness_tracking.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    written.append(str(p))
+    written.append(str(save_figure(fig, d / "ch3_robustness_tracking.png", dpi=110)))
     return written

@@ -261,7 +261,7 @@ def figures(doc: dict, rows, d: Path) -> None:
     the window) and the maximum admittance error against the load-cell noise (one line per
     load-cell controller and encoder) and against the encoder resolution (noise-free load
     cells; ESOC without)."""
-    from ...report.figures import _pyplot
+    from ...report.figures import _pyplot, save_figure
     plt = _pyplot()
     panels = (("force_rms_contact_N", "F_c error RMS, late contact [N]"),
               ("force_rms_N", "F_c error RMS, whole window [N]"),
@@ -296,6 +296,4 @@ def figures(doc: dict, rows, d: Path) -> None:
         ax.legend(fontsize=7)
     fig.suptitle("Chapter 4 admittance control under real load cells and encoders (beyond the "
                  "thesis)" + (" [quick]" if doc["quick"] else ""))
-    fig.tight_layout()
-    fig.savefig(d / "ch4_robustness.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, d / "ch4_robustness.png", dpi=110)

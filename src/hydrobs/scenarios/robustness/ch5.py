@@ -248,7 +248,7 @@ def _markdown(doc: dict, rows, d: Path) -> None:
 def figures(doc: dict, rows, d: Path) -> None:
     """``ch5_<case>_margin.png``: the smallest true margin against the delay, one line per
     controller and encoder (a symlog axis: violations below 0 stay visible)."""
-    from ...report.figures import _pyplot
+    from ...report.figures import _pyplot, save_figure
     plt = _pyplot()
     styles = {"Proposed controller": "-", "ESO-DCC": "--", "DCC": ":"}
     for case in dict.fromkeys(r["case"] for r in rows):
@@ -270,6 +270,4 @@ def figures(doc: dict, rows, d: Path) -> None:
         ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
         ax.set_title(f"Chapter 5 prescribed bound under real encoders, {case} (beyond the "
                      "thesis)" + (" [quick]" if doc["quick"] else ""), fontsize=10)
-        fig.tight_layout()
-        fig.savefig(d / f"ch5_{case}_margin.png", dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        save_figure(fig, d / f"ch5_{case}_margin.png", dpi=110)
