@@ -114,7 +114,7 @@ def run(args) -> int:
                 st.to_parquet(out / "results.parquet", sweep=spec.name, runs=mine)
             except ImportError as exc:
                 print(f"hydrobs sweep: {exc}", file=sys.stderr)
-            rep = make_report(st, spec, out)
+            rep = make_report(st, spec, out, mine)
         for kind, items in rep.items():
             for it in items:
                 print(f"{kind}: {it}")

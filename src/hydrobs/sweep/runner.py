@@ -89,14 +89,15 @@ def spec_runs(spec: SweepSpec) -> set[str]:
     return {t.id for t in spec.tasks()}
 
 
-def make_report(store: Store, spec: SweepSpec, out: Path) -> dict:
+def make_report(store: Store, spec: SweepSpec, out: Path, runs: set[str] | None = None
+                ) -> dict:
     """Draw the spec's ``[report]`` figures and tables from the store into ``out``, from the
-    rows of the spec's own runs (:func:`spec_runs`); returns ``{kind: [paths, values, or "not
+    rows of the spec's own runs (``runs``, default :func:`spec_runs`); returns ``{kind: [paths, values, or "not
     drawn: <reason>"]}``. A figure that cannot be drawn (e.g. no ok run has the metric) is
     reported, never fatal: the rows are the result."""
     from . import figures as F
     from ..sim.result import atomic_write
-    rows = store.rows(sweep=spec.name, runs=spec_runs(spec))
+    rows = store.rows(sweep=spec.name, runs=spec_runs(spec) if runs is None else runs)
     done: dict[str, list] = {}
     rep = spec.report
 
@@ -292,7 +293,7 @@ def run_sweep(spec: SweepSpec | str | Path, *, executor: str = "processes",
         except ImportError as exc:
             files["parquet"] = f"not written: {exc}"
         if report and status == "complete" and spec.report:
-            rep = make_report(store, spec, out)
+            rep = make_report(store, spec, out, mine)
             files["report"] = {k: [_rel(p, out) for p in v] for k, v in rep.items()}
     finally:
         store.close()
