@@ -128,7 +128,7 @@ from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volum
 from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.esmo_force import LAW_CODES, force_channel_rates, force_channel_update
-from ..sim.interfaces import Controller
+from ..contracts import Controller
 from ._kernels import Rebound, TaskTerms, matvec_into, solve_square_into, task_coordinates
 from .admittance_filter import (AdmittanceFilter, AdmittanceParams, admittance_accel_law,
                                admittance_filter_update)

@@ -132,7 +132,7 @@ from ..estimation.eso import eso_gains
 from ..estimation.fault_detection import detector_update
 from ..estimation.leakage_identification import identification_rate
 from ..estimation.levant import LEVANT_LAMBDAS, levant_update
-from ..sim.interfaces import Controller
+from ..contracts import Controller
 from ._kernels import gauss_solve_into
 
 __all__ = ["BacksteppingFTC", "BacksteppingFTCGains", "DifferentiatorSettings", "VirtualControls",

@@ -77,7 +77,7 @@ from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_
 from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..sim.interfaces import Controller
+from ..contracts import Controller
 from ._kernels import Rebound, TaskTerms, matvec, solve_square, task_coordinates
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
 from .task_frame import TaskFrame, decoupled_input_law

@@ -42,7 +42,7 @@ from .._validation import as_vector, check_positive
 from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_diagonal
 from ..errors import ParameterError
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..sim.interfaces import Controller
+from ..contracts import Controller
 from ._kernels import TaskTerms, matvec, solve_square, task_coordinates
 from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound, prescribed_bound
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample

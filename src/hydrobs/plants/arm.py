@@ -46,7 +46,7 @@ import pinocchio as pin
 from .._validation import (as_vector, check_flag, check_nonnegative, check_positive,
                            numeric_array, one_or_each)
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from ..sim.interfaces import Plant
+from ..contracts import Plant
 
 
 def check_joint_range(plant: str, labels, q, q_min, q_max, *, offset: int = 0) -> None:

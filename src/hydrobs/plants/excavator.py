@@ -53,7 +53,7 @@ from .._validation import as_vector, check_nonnegative
 from ..actuators.excavator_laws import (ExcavatorLinkageParams, linkage_jacobian_diagonal,
                                            linkage_lengths)
 from ..errors import ModelError, ParameterError
-from ..sim.interfaces import Plant
+from ..contracts import Plant
 
 #: Assumed cylinder viscous damping [N s/m] (boom, arm, bucket) [A].
 DEFAULT_DAMPING = (1000.0, 1000.0, 1000.0)

@@ -139,7 +139,7 @@ from ..actuators.leakage import LeakageFault, check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from ..sim.interfaces import Plant
+from ..contracts import Plant
 from . import _records
 from ._records import fixed_tuple
 from ._pluggable import contact_law, friction_laws

@@ -10,7 +10,7 @@ saturations and status of a run, flagged beyond documented limits).
 
 from . import metrics
 from .integrators import RK4, DormandPrince54, Integrator
-from .interfaces import Controller, Plant
+from ..contracts import Controller, Plant
 from .loop import SimulationInterrupted, simulate
 from .metrics import (error_metrics, first_crossing, metrics_table, overshoot, peak, run_health,
                       time_to_band)

@@ -101,7 +101,7 @@ from ..errors import (ParameterError, ShapeError, SimulationDivergedError, Simul
                       simulation_error_for)
 from .integrators import (Clock, Integrator, _Diverged, _Failed, _StepsInterrupted,
                           resolve_integrator)
-from .interfaces import Controller, Plant
+from ..contracts import Controller, Plant
 from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
 from .result import SimResult, jsonable, library_versions

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import ShapeError
 from .integrators import _Failed
-from .interfaces import Plant
+from ..contracts import Plant
 
 __all__ = ["PlantRHS", "StateChecker", "overrides"]
 

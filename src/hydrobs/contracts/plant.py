@@ -1,16 +1,11 @@
-"""The two contracts the simulator drives: a continuous :class:`Plant` and a sampled
-:class:`Controller`.
+"""The plant contract: a continuous "true" system ``x_dot = deriv(t, x, u)`` that the
+simulator (:func:`hydrobs.sim.simulate`) integrates.
 
-Time and state live outside both (the simulator owns them, see :func:`hydrobs.sim.simulate`):
-
-* a plant is a continuous system ``x_dot = deriv(t, x, u)`` over a flat float state with
-  labels; it never sees the step size. ``measure(t, x)`` gives what the sensors read, as a dict
-  of named arrays (for example ``{"q": ..., "P1": ..., "P2": ..., "F": ...}``); ``truth(t, x, u)``
-  gives true internal signals the report compares estimates with (true disturbance, contact
-  force, leakage coefficient); controllers never see it.
-* a controller is sampled: ``reset(t0, y0)`` once from the first measurement, then one call per
-  controller period ``step(t, y) -> (u, logs)`` returning the input to hold until the next call
-  and a dict of named internal signals (estimates, flags, virtual controls) to record.
+Time and state live outside the plant (the simulator owns them): a plant is a continuous system
+over a flat float state with labels; it never sees the step size. ``measure(t, x)`` gives what
+the sensors read, as a dict of named arrays (for example ``{"q": ..., "P1": ..., "P2": ...,
+"F": ...}``); ``truth(t, x, u)`` gives true internal signals the report compares estimates with
+(true disturbance, contact force, leakage coefficient); controllers never see it.
 """
 
 from __future__ import annotations
@@ -94,28 +89,4 @@ class Plant:
 
     def params(self) -> Mapping[str, object]:
         """The parameters used, JSON-serialisable, recorded in the result."""
-        return {}
-
-
-class Controller:
-    """Base class of sampled controllers (and of observers run as the controller runs them).
-
-    Attributes
-    ----------
-    dt : float
-        The controller period [s]; the simulator checks it equals its ``dt_ctrl``.
-    """
-
-    dt: float
-
-    def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
-        """Initialise the internal state from the first measurement."""
-        raise NotImplementedError
-
-    def step(self, t: float, y: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """One controller period: return the input to hold and the signals to log."""
-        raise NotImplementedError
-
-    def params(self) -> Mapping[str, object]:
-        """The gains and settings used, JSON-serialisable, recorded in the result."""
         return {}
