@@ -3,6 +3,8 @@ bandwidth scaling of eq. 2.11, discretization and stability checks, and bad inpu
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_lyapunov
@@ -23,9 +25,10 @@ def run_observer(omega, dt, n_steps, truth, state0=None, method="euler"):
     st = state0 or ESOState(np.array([x10]), np.array([x20]), np.zeros(1))
     S = np.empty_like(X)
     zero = np.zeros(1)
+    params = ESOParams(omega=omega, dt=dt, method=method)
     for k in range(n_steps):
         S[k] = st.x1_hat[0], st.x2_hat[0], st.x3_hat[0]
-        st = eso_step(st, X[k, :1], zero, omega, dt, method)
+        st = eso_step(st, X[k, :1], zero, params)
     return T, X, S
 
 
@@ -50,8 +53,9 @@ def test_euler_error_recursion_is_exact():
     st = ESOState(np.array([0.01]), np.array([-0.3]), np.array([0.2]))
     x = np.array([0.0, 0.5])
     e = np.array([x[0] - 0.01, x[1] + 0.3, d - 0.2])
+    params = ESOParams(omega=omega, dt=dt)
     for _ in range(300):
-        st = eso_step(st, x[:1], np.array([u]), omega, dt)
+        st = eso_step(st, x[:1], np.array([u]), params)
         x = np.array([x[0] + dt * x[1] + dt * dt / 2 * (u + d), x[1] + dt * (u + d)])
         e = Phi @ e + np.array([dt * dt / 2 * (u + d), 0.0, 0.0])
         got = np.array([x[0] - st.x1_hat[0], x[1] - st.x2_hat[0], d - st.x3_hat[0]])
@@ -165,7 +169,7 @@ def test_core_works_on_any_shape_and_matches_deriv():
     rng = np.random.default_rng(1)
     st = ESOState(*(rng.normal(size=(2, 3)) for _ in range(3)))
     y, a = rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
-    new = eso_step(st, y, a, 40.0, 1e-3)
+    new = eso_step(st, y, a, ESOParams(omega=40.0, dt=1e-3))
     der = eso_deriv(st, y, a, 40.0)
     for s, n_, d_ in zip(st, new, der):
         assert n_.shape == (2, 3)
@@ -190,8 +194,10 @@ def test_unstable_bandwidth_really_diverges():
     dt = 1e-3
     for w, diverges in ((1.95e3, False), (2.05e3, True)):
         st = ESOState(np.array([1e-3]), np.zeros(1), np.zeros(1))
+        # ESOParams refuses 2.05e3; the pure law reads the fields of any record
+        params = SimpleNamespace(omega=w, dt=dt, method="euler")
         for _ in range(4000):
-            st = eso_step(st, np.zeros(1), np.zeros(1), w, dt)
+            st = eso_step(st, np.zeros(1), np.zeros(1), params)
         assert (abs(st.x1_hat[0]) > 1.0) == diverges
 
 

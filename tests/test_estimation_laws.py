@@ -13,13 +13,14 @@ import pytest
 from hydrobs._jit import jit_enabled, kernel
 from hydrobs.estimation.discretization import (chain_matrices, chain_observer_rates,
                                                chain_observer_step, chain_observer_update)
-from hydrobs.estimation.eso import ESOState, eso_deriv, eso_step
+from hydrobs.estimation.eso import ESOParams, ESOState, eso_deriv, eso_step
 from hydrobs.estimation.fault_detection import detector_update, switching_term
 from hydrobs.estimation.leakage_identification import (identification_rate,
                                                        leakage_identification_rate)
 from hydrobs.estimation.levant import (LEVANT_LAMBDAS, LevantParams, levant_step,
                                       levant_update)
-from hydrobs.estimation.matched_disturbance import MatchedState, matched_disturbance_step
+from hydrobs.estimation.matched_disturbance import (MatchedDisturbanceParams, MatchedState,
+                                                   matched_disturbance_step)
 
 
 # ---- kernels that call the laws with floats (one channel), as the compiled tick does
@@ -64,9 +65,10 @@ def test_second_order_levant_step_by_hand():
     z = (np.array([0.625]), np.array([3.0]), np.array([0.5]))
     v1 = -1.5 * math.sqrt(8.0) + 0.5
     want = (0.625 + dt * 2.0 + dt * dt / 2 * 0.5, 3.0 + dt * v1, 0.5 - dt * 8.8)
-    got = levant_step(z, np.array([0.5]), L, dt)
+    got = levant_step(z, np.array([0.5]), None, LevantParams(L=L, dt=dt, order=2))
     np.testing.assert_allclose(np.ravel(got), want, rtol=1e-14)
-    euler = levant_step(z, np.array([0.5]), L, dt, method="euler")
+    euler = levant_step(z, np.array([0.5]), None,
+                        LevantParams(L=L, dt=dt, order=2, method="euler"))
     assert euler[0][0] == pytest.approx(0.625 + dt * 2.0, rel=1e-14)
     # the compiled law on one channel (floats) gives the array law's values bit for bit
     zc = np.array([0.625, 3.0, 0.5])
@@ -98,7 +100,7 @@ def test_eso_euler_step_by_hand():
     want = (st.x1_hat + dt * (st.x2_hat + 3 * w * e),
             st.x2_hat + dt * (a + st.x3_hat + 3 * w * w * e),
             st.x3_hat + dt * w ** 3 * e)
-    got = eso_step(st, q, a, w, dt)
+    got = eso_step(st, q, a, ESOParams(omega=w, dt=dt))
     for g, h in zip(got, want):
         np.testing.assert_allclose(g, h, rtol=1e-13)
     # the rates: the third one is the x4_hat_dot the controller uses
@@ -112,7 +114,7 @@ def test_matched_observer_euler_step_by_hand():
     st = MatchedState(np.array([150.0, -80.0]), np.array([2e3, -1e3]))
     x3, b = np.array([151.0, -79.5]), np.array([4e4, -2e4])
     e = x3 - st.x3_hat
-    got = matched_disturbance_step(st, x3, b, w, dt)
+    got = matched_disturbance_step(st, x3, b, MatchedDisturbanceParams(omega=w, dt=dt))
     np.testing.assert_allclose(got.x3_hat, st.x3_hat + dt * (b + st.x5_hat + 2 * w * e),
                                rtol=1e-13)
     np.testing.assert_allclose(got.x5_hat, st.x5_hat + dt * w * w * e, rtol=1e-13)

@@ -11,9 +11,13 @@ import pytest
 
 import hydrobs
 from hydrobs.errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from hydrobs.estimation import (ESMO, ESO, SMO, ESMOState, ESOState, MatchedDisturbanceObserver,
-                                MatchedState, MomentumObserver, MomentumState, SMOState,
-                                contact_force, contact_force_from_torque, esmo_step, eso_step,
+from hydrobs.timesignals import Onset
+from hydrobs.errors import ObserverStateError
+from hydrobs.estimation import (ESMO, ESO, SMO, ESMOParams, ESMOState, ESOParams, ESOState,
+                                MatchedDisturbanceObserver, MatchedDisturbanceParams,
+                                MatchedState, MomentumObserver, MomentumObserverParams,
+                                MomentumState, SMOParams, SMOState, contact_force,
+                                contact_force_from_torque, esmo_step, eso_step,
                                 estimate_contact_force, matched_disturbance_step,
                                 momentum_observer_step, smo_step)
 from hydrobs.estimation.discretization import binomial_gains
@@ -46,15 +50,19 @@ def test_class_equals_pure_form(name, request):
     q0, qs, taus = _sequence(robot, 200)
     cases = [
         (ESO(robot, omega=150.0, dt=dt), ESOState,
-         lambda s, q, a: eso_step(s, q, a, 150.0, dt), lambda s: s.x2_hat),
+         lambda s, q, a: eso_step(s, q, a, ESOParams(omega=150.0, dt=dt)), lambda s: s.x2_hat),
         (ESO(robot, omega=150.0, dt=dt, method="zoh"), ESOState,
-         lambda s, q, a: eso_step(s, q, a, 150.0, dt, "zoh"), lambda s: s.x2_hat),
+         lambda s, q, a: eso_step(s, q, a, ESOParams(omega=150.0, dt=dt, method="zoh")),
+         lambda s: s.x2_hat),
         (ESMO(robot, omega=80.0, eta=2.0, eps=0.01, dt=dt), ESMOState,
-         lambda s, q, a: esmo_step(s, q, a, 80.0, 2.0, dt, 0.01), lambda s: s.x2_hat),
+         lambda s, q, a: esmo_step(s, q, a, ESMOParams(omega=80.0, eta=2.0, dt=dt, eps=0.01)),
+         lambda s: s.x2_hat),
         (ESMO(robot, omega=80.0, eta=2.0, dt=dt), ESMOState,
-         lambda s, q, a: esmo_step(s, q, a, 80.0, 2.0, dt), lambda s: s.x2_hat),
+         lambda s, q, a: esmo_step(s, q, a, ESMOParams(omega=80.0, eta=2.0, dt=dt)),
+         lambda s: s.x2_hat),
         (SMO(robot, omega=80.0, eta=2.0, dt=dt), SMOState,
-         lambda s, q, a: smo_step(s, q, a, 80.0, 2.0, dt, 1 / 80.0), lambda s: s.s2),
+         lambda s, q, a: smo_step(s, q, a, SMOParams(omega=80.0, eta=2.0, dt=dt,
+                                                     tau_f=1 / 80.0)), lambda s: s.s2),
     ]
     for obs, State, step, vel in cases:
         obs.reset(q0)
@@ -87,7 +95,7 @@ def test_eso_on_ur5_estimates_constant_joint_torque(ur5):
     from hydrobs.sim import Controller, simulate
 
     tau_d = np.array([2.0, -3.0, 1.5, 0.5, -0.4, 0.2])
-    plant = TorqueDrivenArm(ur5, JointTorqueSignal(tau_d, t_on=0.05))
+    plant = TorqueDrivenArm(ur5, JointTorqueSignal(Onset(tuple(tau_d), t_on=0.05)))
     q_ref = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
 
     class PD(Controller):
@@ -98,7 +106,7 @@ def test_eso_on_ur5_estimates_constant_joint_torque(ur5):
             self.obs.reset(y0["q"])
 
         def step(self, t, y):
-            est = self.obs.estimate
+            est = self.obs.current
             u = ur5.G(y["q"]) + ur5.M(y["q"]) @ (100.0 * (q_ref - y["q"]) - 20.0 * est.v_hat)
             self.obs.update(y["q"], u)
             return u, {"tau_d_hat": est.tau_d_hat}
@@ -128,7 +136,7 @@ def test_momentum_observer_first_order_response(ur5):
 
     tau_d = np.array([2.0, -3.0, 1.5, 0.5, -0.4, 0.2])
     t_on, K = 0.05, 40.0
-    plant = TorqueDrivenArm(ur5, JointTorqueSignal(tau_d, t_on=t_on), measure_velocity=True)
+    plant = TorqueDrivenArm(ur5, JointTorqueSignal(Onset(tuple(tau_d), t_on=t_on)), measure_velocity=True)
     q_ref = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
 
     class PD(Controller):
@@ -136,11 +144,11 @@ def test_momentum_observer_first_order_response(ur5):
 
         def reset(self, t0, y0):
             self.mo = MomentumObserver(ur5, K_O=K, dt=self.dt)
-            self.mo.reset(y0["q"], y0["v"])
+            self.mo.reset((y0["q"], y0["v"]))
 
         def step(self, t, y):
             u = ur5.G(y["q"]) + ur5.M(y["q"]) @ (100.0 * (q_ref - y["q"]) - 20.0 * y["v"])
-            est = self.mo.update(y["q"], u, y["v"])
+            est = self.mo.update((y["q"], y["v"]), u)
             return u, {"r": est.tau_d_hat}
 
     res = simulate(plant, PD(), t_end=0.25, x0=np.concatenate([q_ref, np.zeros(6)]))
@@ -156,13 +164,13 @@ def test_momentum_observer_class_equals_pure(leg):
     rng = np.random.default_rng(2)
     vs = rng.normal(size=qs.shape)
     mo = MomentumObserver(leg, K_O=[30.0, 50.0], dt=1e-3)
-    mo.reset(q0, vs[0])
-    K = np.array([30.0, 50.0])
+    mo.reset((q0, vs[0]))
+    params = MomentumObserverParams(K_O=(30.0, 50.0), dt=1e-3)
     s = MomentumState(leg.M(q0) @ vs[0], np.zeros(2))
     for q, tau, v in zip(qs, taus, vs):
-        est = mo.update(q, tau, v)
+        est = mo.update((q, v), tau)
         beta = leg.G(q) - leg.C(q, v).T @ v
-        s = momentum_observer_step(s, leg.M(q) @ v, beta, tau, K, 1e-3)
+        s = momentum_observer_step(s, leg.M(q) @ v, tau - beta, params)
         np.testing.assert_array_equal(est.tau_d_hat, s.r)
         np.testing.assert_allclose(leg.M(q) @ est.d_hat, s.r, atol=1e-12)
 
@@ -204,12 +212,13 @@ def test_matched_observer_step_response_and_class():
     y_of_t = lambda t: np.array([50.0 * np.sin(t) + x5 * t])  # noqa: E731
     obs = MatchedDisturbanceObserver(omega=w, dt=dt, n=1, known_rate=b)
     obs.reset(y_of_t(0.0))
+    params = MatchedDisturbanceParams(omega=w, dt=dt)
     err = []
     for k in range(n):
         t = k * dt
         err.append(x5 - st.x5_hat[0])
         st_c = obs.update(y_of_t(t), t)
-        st = matched_disturbance_step(st, y_of_t(t), b(t), w, dt)
+        st = matched_disturbance_step(st, y_of_t(t), b(t), params)
         np.testing.assert_array_equal(st_c.x5_hat, st.x5_hat)
     t = np.arange(n) * dt
     np.testing.assert_allclose(err, x5 * (1 + w * t) * np.exp(-w * t), atol=2e-3 * x5)
@@ -223,7 +232,7 @@ def test_matched_observer_step_response_and_class():
 ])
 def test_update_rejects_bad_input(make, leg):
     obs = make(leg)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(ObserverStateError, match="reset"):
         obs.update([0.0, 1.0], [0.0, 0.0])
     with pytest.raises(ShapeError):
         obs.reset([0.0, 1.0, 2.0])
@@ -249,8 +258,8 @@ def test_bad_gains_and_models(leg):
         ESO(leg, omega=3000.0, dt=1e-3)
     with pytest.raises(ParameterError):
         ESMO(leg, omega=100.0, eta=0.0, dt=1e-3)
-    with pytest.raises(ParameterError):
-        ESMO(leg, omega=100.0, eta=1.0)                  # no dt
+    with pytest.raises(TypeError, match="dt"):
+        ESMO(leg, omega=100.0, eta=1.0)                  # no dt: a required keyword
     with pytest.raises(ParameterError):
         SMO(leg, omega=100.0, eta=-1.0, dt=1e-3)
     with pytest.raises(ParameterError):
@@ -270,15 +279,15 @@ def test_bad_gains_and_models(leg):
     with pytest.raises(ParameterError):
         m.update([0.0, 0.0])                             # neither b_known nor known_rate
     with pytest.raises(NonFiniteError):
-        m.update([0.0, np.nan], b_known=[0.0, 0.0])
+        m.update([0.0, np.nan], [0.0, 0.0])
     with pytest.raises(ShapeError):
-        m.update([0.0, 0.0], b_known=[0.0])
+        m.update([0.0, 0.0], [0.0])
     mo = MomentumObserver(leg, K_O=10.0, dt=1e-3)
-    mo.reset([0.0, 1.0], [0.0, 0.0])
+    mo.reset(([0.0, 1.0], [0.0, 0.0]))
     with pytest.raises(NonFiniteError):
-        mo.update([0.0, 1.0], [0.0, 0.0], [np.nan, 0.0])
+        mo.update(([0.0, 1.0], [np.nan, 0.0]), [0.0, 0.0])
     with pytest.raises(ShapeError):
-        mo.update([0.0, 1.0], [0.0, 0.0], [0.0])
+        mo.update(([0.0, 1.0], [0.0]), [0.0, 0.0])
     fake = SimpleNamespace(nq=7, nv=6, forward_dynamics=None, M=None, name="free")
     with pytest.raises(ModelError, match="nq = 7 != nv = 6"):
         ESO(fake, omega=100.0, dt=1e-3)

@@ -4,6 +4,8 @@ velocity bias and its equivalent-injection disturbance estimate, stability check
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -18,10 +20,11 @@ def run_esmo(omega, eta, eps, dt, n, truth, st0, n_ch=1):
     zero = np.zeros(n_ch)
     out = np.empty((n, 3, n_ch))
     X = np.empty((n, 3, n_ch))
+    params = ESMOParams(omega=omega, eta=eta, dt=dt, eps=eps)
     for k in range(n):
         X[k] = truth(k * dt)
         out[k] = st
-        st = esmo_step(st, X[k, 0], zero, omega, eta, dt, eps)
+        st = esmo_step(st, X[k, 0], zero, params)
     return X, out
 
 
@@ -52,6 +55,7 @@ def test_esmo_deriv_is_eq_2_12():
     rng = np.random.default_rng(3)
     omega, eta, dt = 30.0, 2.0, 2.5e-4
     for eps in (0.0, 1e-3):
+        p = SimpleNamespace(omega=omega, eta=eta, dt=dt, eps=eps)     # the law, unchecked
         for _ in range(10):
             x1, x2, x3, y, a = (rng.normal(0, s, 3) for s in (1.0, 0.5, 20.0, 1.0, 30.0))
             e = y - x1
@@ -60,17 +64,16 @@ def test_esmo_deriv_is_eq_2_12():
             st = ESMOState(x1, x2, x3)
             for got, want in zip(esmo_deriv(st, y, a, omega, eta, eps), ref):
                 np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-12)
-            for got, x, want in zip(esmo_step(st, y, a, omega, eta, dt, eps), st, ref):
+            for got, x, want in zip(esmo_step(st, y, a, p), st, ref):
                 np.testing.assert_allclose(got, x + dt * want, rtol=1e-14, atol=1e-12)
         # on the surface (e = 0) with eps = 0 the switching is 0, not NaN
         z = np.zeros(3)
         d = esmo_deriv(ESMOState(z, z + 1.0, z), z, z, omega, eta, eps)
         assert np.array_equal(d.x1_hat, z + 1.0) and np.array_equal(d.x3_hat, z)
     X = [rng.normal(0, 1, (4, 3)) for _ in range(5)]
-    batch = esmo_step(ESMOState(*X[:3]), X[3], X[4], omega, eta, dt, 1e-3)
+    batch = esmo_step(ESMOState(*X[:3]), X[3], X[4], p)
     for i in range(4):
-        row = esmo_step(ESMOState(X[0][i], X[1][i], X[2][i]), X[3][i], X[4][i], omega, eta,
-                        dt, 1e-3)
+        row = esmo_step(ESMOState(X[0][i], X[1][i], X[2][i]), X[3][i], X[4][i], p)
         for b, r in zip(batch, row):
             assert np.array_equal(b[i], r)
 
@@ -184,10 +187,11 @@ def run_smo(omega, eta, dt, n, truth, tau_f=None):
     st = SMOState(np.zeros(1), np.zeros(1), np.zeros(1))
     X = np.empty((n, 3))
     S = np.empty((n, 3))
+    params = SMOParams(omega=omega, eta=eta, dt=dt, tau_f=tau_f)
     for k in range(n):
         X[k] = truth(k * dt)[:, 0]
         S[k] = st.s1[0], st.s2[0], st.d_hat[0]
-        st = smo_step(st, X[k, :1], np.zeros(1), omega, eta, dt, tau_f)
+        st = smo_step(st, X[k, :1], np.zeros(1), params)
     return X, S
 
 

@@ -58,7 +58,7 @@ def linear_run(n_steps, d, sigma, seed=0):
 
 
 def test_the_filter_is_the_textbook_recursion():
-    p = KalmanParams(dt=DT, noise_std=1e-3, q_d=1e3)
+    p = KalmanParams(dt=DT, noise_std=1e-3, q_d=1e3, steady=False)
     F, B, H, Q, R = p.matrices()
     rng = np.random.default_rng(3)
     x_ref, P_ref = np.zeros(3), np.eye(3)
@@ -71,7 +71,7 @@ def test_the_filter_is_the_textbook_recursion():
         P_ref = (np.eye(3) - K @ H) @ P_ref
         x_ref = F @ x_ref + B * a
         P_ref = F @ P_ref @ F.T + Q
-        st = kalman_step(st, [y], [a], F, B, H, Q, R)
+        st = kalman_step(st, [y], [a], p)
     assert np.allclose(st.x_hat[0], x_ref, rtol=1e-9, atol=1e-12)
     assert np.allclose(st.P[0], P_ref, rtol=1e-7, atol=1e-18)
 
@@ -149,7 +149,7 @@ def test_the_ekf_is_the_kalman_filter_on_a_linear_model(xy):
     n = 2
     for i in range(n):                    # the same per-joint covariance
         idx = [i, n + i, 2 * n + i]
-        assert np.allclose(ekf.state.P[np.ix_(idx, idx)], kf.state.P[i], rtol=1e-8)
+        assert np.allclose(ekf.state.x.P[np.ix_(idx, idx)], kf.state.x.P[i], rtol=1e-8)
 
 
 def test_ekf_on_an_arm_tracks_velocity_better_than_a_backward_difference():
@@ -201,7 +201,7 @@ def test_high_gain_zoh_step_is_the_exact_solution():
     assert np.allclose(np.linalg.eigvals(A), [-w, -w], rtol=1e-6)
     st = HighGainState(np.array([0.1]), np.array([-0.2]))
     y, a = 0.05, 3.0
-    nxt = high_gain_step(st, [y], [a], w, DT, "zoh")
+    nxt = high_gain_step(st, [y], [a], HighGainParams(omega=w, dt=DT, method="zoh"))
     # x' = A x + l y + e2 a with held inputs: x(dt) from the augmented exponential
     l = np.array([2 * w, w * w])
     M = np.zeros((3, 3))
@@ -209,7 +209,7 @@ def test_high_gain_zoh_step_is_the_exact_solution():
     M[:2, 2] = l * y + np.array([0.0, a])
     x = expm(M * DT) @ np.array([0.1, -0.2, 1.0])
     assert np.allclose([nxt.x1_hat[0], nxt.x2_hat[0]], x[:2], rtol=1e-10)
-    eu = high_gain_step(st, [y], [a], w, DT, "euler")
+    eu = high_gain_step(st, [y], [a], HighGainParams(omega=w, dt=DT, method="euler"))
     e = y - 0.1
     assert eu.x1_hat[0] == pytest.approx(0.1 + DT * (-0.2 + 2 * w * e))
     assert eu.x2_hat[0] == pytest.approx(-0.2 + DT * (a + w * w * e))

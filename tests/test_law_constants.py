@@ -57,7 +57,7 @@ def test_levant_order1_hand_step():
     assert d[0][0] == pytest.approx(-2.5, abs=1e-15)
     assert d[1][0] == pytest.approx(-4.4, abs=1e-15)
     for method in ("euler", "taylor"):          # identical for n = 1
-        z1 = levant_step(z, f, L, dt, method=method)
+        z1 = levant_step(z, f, None, LevantParams(L=L, dt=dt, order=len(z) - 1, method=method))
         assert z1[0][0] == pytest.approx(1.0 - 0.025, abs=1e-15)
         assert z1[1][0] == pytest.approx(0.5 - 0.044, abs=1e-15)
     # below f the signs turn: z0 = -1: v0 = +3 + 0.5, z1' = +4.4
@@ -78,10 +78,10 @@ def test_levant_order2_hand_step():
     assert d[0][0] == pytest.approx(v0, abs=1e-13)
     assert d[1][0] == pytest.approx(v1, abs=1e-13)
     assert d[2][0] == pytest.approx(-8.8, abs=1e-13)
-    e = levant_step(z, f, L, dt, method="euler")
+    e = levant_step(z, f, None, LevantParams(L=L, dt=dt, order=len(z) - 1, method="euler"))
     np.testing.assert_allclose([x[0] for x in e], [8.0 + dt * v0, 1.0 + dt * v1, 0.5 - 8.8 * dt],
                                rtol=0, atol=1e-14)
-    t = levant_step(z, f, L, dt, method="taylor")
+    t = levant_step(z, f, None, LevantParams(L=L, dt=dt, order=len(z) - 1, method="taylor"))
     np.testing.assert_allclose([x[0] for x in t],
                                [8.0 + dt * v0 + dt * dt / 2 * 0.5, 1.0 + dt * v1,
                                 0.5 - 8.8 * dt], rtol=0, atol=1e-14)
@@ -112,14 +112,14 @@ def test_levant_higher_order_hand_step(order):
     z = tuple(np.array([x]) for x in z0)
     d = levant_deriv(z, f, L)
     np.testing.assert_allclose([x[0] for x in d], v, rtol=1e-13)
-    e = levant_step(z, f, L, dt, method="euler")
+    e = levant_step(z, f, None, LevantParams(L=L, dt=dt, order=len(z) - 1, method="euler"))
     np.testing.assert_allclose([x[0] for x in e], [z0[i] + dt * v[i] for i in range(order + 1)],
                                rtol=1e-13)
     # Livne-Levant: z_i+ = z_i + dt v_i + sum_{j=2}^{n-i} dt^j / j! z_{i+j}
     ref = [z0[i] + dt * v[i] + sum(dt ** j / math.factorial(j) * z0[i + j]
                                   for j in range(2, order - i + 1))
            for i in range(order + 1)]
-    t = levant_step(z, f, L, dt, method="taylor")
+    t = levant_step(z, f, None, LevantParams(L=L, dt=dt, order=len(z) - 1, method="taylor"))
     np.testing.assert_allclose([x[0] for x in t], ref, rtol=1e-13)
 
 
@@ -133,11 +133,11 @@ def test_levant_stage_with_zero_error_passes_the_next_state():
 def test_levant_class_uses_per_channel_L():
     lev = LevantDifferentiator(L=(4.0, 16.0), dt=0.01, order=1)
     # reset returns the estimate: z_0 = f0, the derivatives 0 (or the ones given)
-    np.testing.assert_array_equal(lev.reset([1.0, 1.0]), [[1.0, 1.0], [0.0, 0.0]])
-    np.testing.assert_array_equal(lev.reset([1.0, 1.0], derivatives=[[2.0, -3.0]]),
+    np.testing.assert_array_equal(lev.reset([1.0, 1.0]).z, [[1.0, 1.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(lev.reset([1.0, 1.0], derivatives=[[2.0, -3.0]]).z,
                                   [[1.0, 1.0], [2.0, -3.0]])
     lev.reset([1.0, 1.0])
-    z = lev.update([0.0, 0.0])
+    z = lev.update([0.0, 0.0]).z
     # v0 = -1.5 sqrt(L) * 1; z1' = -1.1 L
     np.testing.assert_allclose(z[0], [1 - 0.01 * 3.0, 1 - 0.01 * 6.0], atol=1e-15)
     np.testing.assert_allclose(z[1], [-0.01 * 4.4, -0.01 * 17.6], atol=1e-15)
@@ -154,11 +154,13 @@ def test_eso_and_matched_gains():
 
 
 def test_matched_hand_step():
-    from hydrobs.estimation import MatchedState, matched_disturbance_step
+    from hydrobs.estimation import (MatchedDisturbanceParams, MatchedState,
+                                    matched_disturbance_step)
     # x3' = b + x5 + 2w (y - x3), x5' = w^2 (y - x3); Euler
     w, dt = 10.0, 1e-3
     st = MatchedState(np.array([1.0]), np.array([2.0]))
-    out = matched_disturbance_step(st, np.array([1.5]), np.array([3.0]), w, dt)
+    out = matched_disturbance_step(st, np.array([1.5]), np.array([3.0]),
+                                   MatchedDisturbanceParams(omega=w, dt=dt))
     assert out.x3_hat[0] == pytest.approx(1.0 + dt * (3.0 + 2.0 + 20.0 * 0.5), abs=1e-15)
     assert out.x5_hat[0] == pytest.approx(2.0 + dt * 100.0 * 0.5, abs=1e-15)
 
@@ -171,7 +173,7 @@ def test_smo_hand_step_and_filter_default():
     st = SMOState(np.array([0.0, 0.0]), np.array([1.0, -1.0]), np.array([0.5, 0.0]))
     y = np.array([3.0, 4.0])                       # e = (3, 4), ||e|| = 5: v = eta e / 5
     v = np.array([1.2, 1.6])
-    out = smo_step(st, y, np.array([0.1, 0.2]), w, eta, dt, 0.02)
+    out = smo_step(st, y, np.array([0.1, 0.2]), SMOParams(omega=w, eta=eta, dt=dt, tau_f=0.02))
     np.testing.assert_allclose(out.s1, dt * (np.array([1.0, -1.0]) + v), atol=1e-15)
     np.testing.assert_allclose(out.s2, np.array([1.0, -1.0]) + dt * (np.array([0.1, 0.2])
                                                                      + w * v), atol=1e-15)
@@ -182,13 +184,17 @@ def test_smo_hand_step_and_filter_default():
 
 
 def test_esmo_hand_step():
+    from types import SimpleNamespace
+
     from hydrobs.estimation import ESMOState, esmo_step
     w, eta, dt, eps = 20.0, 1.0, 1e-3, 1.0
+    # eta/eps = 1 < omega/2 is refused by ESMOParams (the boundary layer is not Hurwitz); the
+    # pure law reads the four fields of any record
     st = ESMOState(np.zeros(2), np.array([0.5, 0.0]), np.array([0.0, 1.0]))
     y = np.array([3.0, 4.0])               # ||e|| = 5, v = eta e / (5 + 1) = (0.5, 2/3)
     v = np.array([0.5, 2.0 / 3.0])
     a = np.array([1.0, -1.0])
-    out = esmo_step(st, y, a, w, eta, dt, eps)
+    out = esmo_step(st, y, a, SimpleNamespace(omega=w, eta=eta, dt=dt, eps=eps))
     np.testing.assert_allclose(out.x1_hat, dt * (np.array([0.5, 0.0]) + v), atol=1e-15)
     np.testing.assert_allclose(out.x2_hat, np.array([0.5, 0.0])
                                + dt * (a + np.array([0.0, 1.0]) + 2 * w * v), atol=1e-14)
@@ -196,11 +202,12 @@ def test_esmo_hand_step():
 
 
 def test_momentum_observer_hand_step():
-    from hydrobs.estimation import MomentumState, momentum_observer_step
-    # r = K (p - p_hat); p_hat+ = p_hat + dt (u - beta + r)
+    from hydrobs.estimation import MomentumObserverParams, MomentumState, momentum_observer_step
+    # r = K (p - p_hat); p_hat+ = p_hat + dt (u - beta + r), the known rate u - beta given
     st = MomentumState(np.array([1.0, 2.0]), np.zeros(2))
-    out = momentum_observer_step(st, np.array([1.5, 1.0]), np.array([0.2, -0.4]),
-                                 np.array([1.0, 1.0]), np.array([10.0, 4.0]), 0.01)
+    u, beta = np.array([1.0, 1.0]), np.array([0.2, -0.4])
+    out = momentum_observer_step(st, np.array([1.5, 1.0]), u - beta,
+                                 MomentumObserverParams(K_O=(10.0, 4.0), dt=0.01))
     np.testing.assert_allclose(out.r, [5.0, -4.0], atol=1e-15)
     np.testing.assert_allclose(out.p_hat, [1.0 + 0.01 * (1.0 - 0.2 + 5.0),
                                            2.0 + 0.01 * (1.0 + 0.4 - 4.0)], atol=1e-15)
@@ -224,15 +231,15 @@ def test_matched_observer_class_reset_and_known_rate():
     st = obs.reset([1.0, 2.0], x5_0=[0.5, -0.5])
     np.testing.assert_array_equal(st.x5_hat, [0.5, -0.5])
     # one Euler step by hand with b_known given: x3+ = x3 + dt (b + x5 + 2w e), x5+ = ...
-    out = obs.update([1.5, 2.0], b_known=[3.0, 0.0])
+    out = obs.update([1.5, 2.0], [3.0, 0.0])             # u = b_known
     np.testing.assert_allclose(out.x3_hat, [1.0 + dt * (3.0 + 0.5 + 20.0 * 0.5),
                                             2.0 + dt * (-0.5)], atol=1e-15)
     np.testing.assert_allclose(out.x5_hat, [0.5 + dt * 100.0 * 0.5, -0.5], atol=1e-15)
-    # the same step with the rate from known_rate(*model_args)
+    # the same step with the rate from known_rate(*u)
     obs2 = MatchedDisturbanceObserver(omega=w, dt=dt, n=2,
                                       known_rate=lambda a, b: np.array([a, b]))
     obs2.reset([1.0, 2.0], x5_0=[0.5, -0.5])
-    out2 = obs2.update([1.5, 2.0], 3.0, 0.0)
+    out2 = obs2.update([1.5, 2.0], (3.0, 0.0))
     assert isinstance(out2, MatchedState)
     np.testing.assert_array_equal(out2.x3_hat, out.x3_hat)
     np.testing.assert_array_equal(out2.x5_hat, out.x5_hat)
@@ -241,23 +248,23 @@ def test_matched_observer_class_reset_and_known_rate():
 
 
 def test_momentum_observer_reset_starts_at_the_given_residual():
-    """reset(q0, v0, d0) chooses p_hat(0) = M v0 - M d0 / K_O: the residual of the first update
+    """reset((q0, v0), d0=d0) chooses p_hat(0) = M v0 - M d0 / K_O: the residual of the first update
     at the same (q0, v0) is r0 = M(q0) d0, and without d0 it is 0."""
     import hydrobs
     from hydrobs.estimation import MomentumObserver
     robot = hydrobs.load_robot("hyq_leg")
     q0, v0, d0 = np.array([-0.5, 1.1]), np.array([0.2, -0.1]), np.array([0.3, -0.6])
     obs = MomentumObserver(robot, K_O=(50.0, 20.0), dt=1e-3)
-    obs.reset(q0, v0, d0)
+    obs.reset((q0, v0), d0=d0)
     r0 = robot.M(q0) @ d0
-    np.testing.assert_allclose(obs.estimate.tau_d_hat, r0, rtol=1e-14)
-    np.testing.assert_allclose(obs.estimate.d_hat, d0, rtol=1e-14)
-    e = obs.update(q0, np.zeros(2), v0)
+    np.testing.assert_allclose(obs.current.tau_d_hat, r0, rtol=1e-14)
+    np.testing.assert_allclose(obs.current.d_hat, d0, rtol=1e-14)
+    e = obs.update((q0, v0), np.zeros(2))
     np.testing.assert_allclose(e.tau_d_hat, r0, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(e.d_hat, d0, rtol=1e-12, atol=1e-14)
-    obs.reset(q0, v0)
-    np.testing.assert_array_equal(obs.estimate.tau_d_hat, [0.0, 0.0])
-    e = obs.update(q0, np.zeros(2), v0)
+    obs.reset((q0, v0))
+    np.testing.assert_array_equal(obs.current.tau_d_hat, [0.0, 0.0])
+    e = obs.update((q0, v0), np.zeros(2))
     np.testing.assert_allclose(e.tau_d_hat, [0.0, 0.0], atol=1e-14)
 
 

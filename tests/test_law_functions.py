@@ -217,13 +217,13 @@ def test_directional_difference():
 def test_esmo_pure_forms_on_a_batch_of_joint_vectors():
     """esmo_deriv / esmo_step / switching_term on arrays (m, n): each joint vector (row) as
     the law on that vector alone (norms per row, not over the whole array)."""
-    from hydrobs.estimation import ESMOState, esmo_deriv, esmo_step, switching_term
+    from hydrobs.estimation import ESMOParams, ESMOState, esmo_deriv, esmo_step, switching_term
     rng = np.random.default_rng(3)
     st = ESMOState(*(rng.normal(size=(3, 2)) for _ in range(3)))
     y, a = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
     w, eta, eps, dt = 15.0, 0.7, 0.01, 1e-3
     d = esmo_deriv(st, y, a, w, eta, eps)
-    s = esmo_step(st, y, a, w, eta, dt, eps)
+    s = esmo_step(st, y, a, ESMOParams(omega=w, eta=eta, dt=dt, eps=eps))
     v = switching_term(y - st.x1_hat, eta, eps)
     assert v.shape == (3, 2)
     for r in range(3):
@@ -313,7 +313,7 @@ def test_inner_loop_law_is_eqs_4_12_to_4_15():
 def test_esmo_laws_take_scalars_and_stacks_as_their_documented_vectors():
     """The ESMO's pure forms read a scalar as a vector of one and a stack (k, n) row by row
     (the array contract of ``estimation.esmo``)."""
-    from hydrobs.estimation import ESMOState, esmo_deriv, esmo_step, switching_term
+    from hydrobs.estimation import ESMOParams, ESMOState, esmo_deriv, esmo_step, switching_term
     e = np.array([[0.3, -2e-4], [-0.7, 1e-5], [2e-5, 0.0]])     # 3 stacked 2-vectors
     stack = switching_term(e, 0.5, 1e-3)
     assert stack.shape == (3, 2)
@@ -322,8 +322,8 @@ def test_esmo_laws_take_scalars_and_stacks_as_their_documented_vectors():
     assert switching_term(-0.3, 0.5) == switching_term(np.array([-0.3]), 0.5)[0] == -0.5
     st = ESMOState(0.1, -0.2, 0.05)
     vec = ESMOState(np.array([0.1]), np.array([-0.2]), np.array([0.05]))
-    for a, b in zip(esmo_step(st, 0.12, 1.5, 150.0, 0.5, 1e-3, 1e-3),
-                    esmo_step(vec, [0.12], [1.5], 150.0, 0.5, 1e-3, 1e-3)):
+    p = ESMOParams(omega=150.0, eta=0.5, dt=1e-3, eps=1e-3)
+    for a, b in zip(esmo_step(st, 0.12, 1.5, p), esmo_step(vec, [0.12], [1.5], p)):
         assert np.array_equal(np.ravel(a), b)
     for a, b in zip(esmo_deriv(st, 0.12, 1.5, 150.0, 0.5),
                     esmo_deriv(vec, [0.12], [1.5], 150.0, 0.5)):

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hydrobs.errors import NonFiniteError, ParameterError, ShapeError
-from hydrobs.estimation import LEVANT_LAMBDAS, LevantDifferentiator, levant_step
+from hydrobs.errors import NonFiniteError, ObserverStateError, ParameterError, ShapeError
+from hydrobs.estimation import LEVANT_LAMBDAS, LevantDifferentiator, LevantParams, levant_step
 
 
 def run(order, L, dt, t_end, f, df, noise=None, channels=1, method="taylor"):
@@ -16,9 +16,10 @@ def run(order, L, dt, t_end, f, df, noise=None, channels=1, method="taylor"):
     z = tuple([np.full(channels, f(0.0))] + [np.zeros(channels)] * order)
     err = np.zeros(channels)
     half = len(t) // 2
+    params = LevantParams(L=L, dt=dt, order=order, method=method)
     for k in range(len(t) - 1):
         fk = f(t[k]) + (0.0 if noise is None else noise[k])
-        z = levant_step(z, fk, L, dt, method=method)
+        z = levant_step(z, fk, None, params)
         if k + 1 >= half:
             err = np.maximum(err, np.abs(z[1] - df(t[k + 1])))
     return err
@@ -71,10 +72,11 @@ def test_class_equals_pure_function():
     f0 = np.array([F(0.0), 2 * F(0.0)])
     D.reset(f0)
     z = (f0.copy(), np.zeros(2), np.zeros(2))
+    params = LevantParams(L=L, dt=dt, order=2, lambdas=LEVANT_LAMBDAS[:3])
     for k in range(500):
         fk = np.array([F(k * dt), 2 * F(k * dt)])
-        out = D.update(fk)
-        z = levant_step(z, fk, L, dt, LEVANT_LAMBDAS[:3])
+        out = D.update(fk).z
+        z = levant_step(z, fk, None, params)
         np.testing.assert_array_equal(out, np.array(z))
     assert out.shape == (3, 2)
 
@@ -83,7 +85,7 @@ def test_first_order_gains_are_levants():
     """n = 1: z_0' = -1.5 sqrt(L)|s|^1/2 sign(s) + z_1, z_1' = -1.1 L sign(s), s = z_0 - f."""
     z = (np.array([0.3]), np.array([0.2]))
     L, dt = 9.0, 1e-3
-    new = levant_step(z, np.array([0.1]), L, dt)
+    new = levant_step(z, np.array([0.1]), None, LevantParams(L=L, dt=dt))
     s = 0.2
     np.testing.assert_allclose(new[0], 0.3 + dt * (-1.5 * 3.0 * np.sqrt(s) + 0.2))
     np.testing.assert_allclose(new[1], 0.2 + dt * (-1.1 * L))
@@ -103,7 +105,7 @@ def test_bad_parameters(kw):
 
 def test_bad_inputs():
     D = LevantDifferentiator(L=[1.0, 2.0], dt=1e-3)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(ObserverStateError, match="reset"):
         D.update([0.0, 0.0])
     with pytest.raises(ShapeError):
         D.reset([0.0, 0.0, 0.0])

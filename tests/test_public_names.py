@@ -27,26 +27,29 @@ class _FakeRobot:
 
 
 def test_joint_observer_base_and_estimate():
-    from hydrobs.estimation import Estimate, JointObserver
+    from hydrobs.errors import HydrobsError, ObserverStateError
+    from hydrobs.estimation import Estimate, JointObserver, JointObserverState
 
     class Hold(JointObserver):
         """x_hat follows q; d_hat = the known acceleration of the last update."""
         law = "hold"
 
-        def _reset_state(self, q0, v0, d0):
-            self.state = (q0, v0, d0)
+        def _law_init(self, q0, v0, d0):
+            return (q0, v0, d0)
 
-        def _advance(self, q, tau):
-            self.state = (q, self.state[1], self.known_acceleration(q, self.state[1], tau))
+        def _law_step(self, x, q, tau):
+            return (q, x[1], self.known_acceleration(q, x[1], tau))
 
-        def _parts(self):
-            return self.state
+        def _parts(self, x):
+            return x
 
-    obs = Hold(_FakeRobot(), 1e-3)
-    with pytest.raises(RuntimeError, match="reset"):
+    obs = Hold(_FakeRobot(), dt=1e-3)
+    with pytest.raises(ObserverStateError, match="reset"):
         obs.update([0.0, 0.0], [0.0, 0.0])
+    assert issubclass(ObserverStateError, HydrobsError) and issubclass(ObserverStateError,
+                                                                       RuntimeError)
     e0 = obs.reset([0.1, 0.2])
-    assert isinstance(e0, Estimate)
+    assert isinstance(e0, Estimate) and isinstance(obs.state, JointObserverState)
     np.testing.assert_array_equal(e0.v_hat, [0.0, 0.0])          # v0, d0 default to 0
     np.testing.assert_array_equal(e0.d_hat, [0.0, 0.0])
     obs.reset([0.1, 0.2], v0=[1.0, 2.0])

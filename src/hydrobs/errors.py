@@ -38,6 +38,11 @@ class NonFiniteError(HydrobsError, ValueError):
     """An array argument contains NaN or infinity."""
 
 
+class ObserverStateError(HydrobsError, RuntimeError):
+    """An observer was used out of order: ``update()`` or ``current`` before ``reset()`` (or a
+    state of another observer passed to ``step``); the message names the call to make."""
+
+
 class SimulationError(HydrobsError, RuntimeError):
     """A simulation stopped part-way; ``partial_result`` holds everything recorded before.
 
@@ -129,3 +134,24 @@ class SimulationDivergedError(SimulationError):
                          partial_result=partial_result)
         self.subsystem = subsystem
         self.index = index
+
+
+class MissingExtraError(HydrobsError, ImportError):
+    """An optional package is not installed; the one-line message names the extra of
+    ``pyproject.toml`` that installs it, e.g. ``hydrobs.viz needs meshcat: pip install
+    'hydrobs[viz]'`` (raised by ``hydrobs._optional.require``).
+
+    Attributes
+    ----------
+    package : str | None
+        Import name of the missing package (also ``name``, as for any ``ImportError``).
+    extra : str | None
+        The extra that installs it (``fast``, ``viz``, ``plots``, ``notebooks``, ``dask``,
+        ``parquet``).
+    """
+
+    def __init__(self, message: str, *, package: str | None = None,
+                 extra: str | None = None) -> None:
+        super().__init__(message, name=package)
+        self.package = package
+        self.extra = extra

@@ -1,7 +1,12 @@
 """hydrobs.estimation: state and disturbance observers (thesis chapter 2, 3.19, 3.22, 4.8-4.12).
 
-Every law is a pure function over an explicit state (``*_step``) plus a class that binds it to a
-model and validates its inputs; a test shows both give identical numbers. Discretization at the
+Every law is a pure function over an explicit state, ``*_step(state, y, u, params)`` (``y`` the
+measurement, ``u`` the known term held over the period, ``params`` the law's frozen parameter
+record), plus a class of the one observer contract (:class:`hydrobs.contracts.Observer`:
+``init`` / ``step`` / ``estimate``, and ``reset`` / ``update`` / ``current``) that binds it to a
+model and validates its inputs; a test shows both give identical numbers. The pure steps read
+only the fields of ``params`` (any record with them will do: a test drives a law past its stable
+bandwidth that way); the Params classes are where the checks live. Discretization at the
 controller period is explicit, see :mod:`hydrobs.estimation.discretization`.
 
 ============================  =========================================  ================
@@ -20,7 +25,7 @@ contact force                 :func:`contact_force`                      4.12
 ============================  =========================================  ================
 """
 
-from .base import Estimate, JointObserver
+from .base import Estimate, JointMeasurement, JointObserver, JointObserverState
 from .contact_force import contact_force, contact_force_from_torque, estimate_contact_force
 from .discretization import (METHODS, chain_observer_step, largest_stable_bandwidth,
                              spectral_radius, transition_matrix)
@@ -30,24 +35,25 @@ from .high_gain import (HighGainObserver, HighGainParams, HighGainState, high_ga
                         high_gain_step)
 from .kalman import (ExtendedKalmanObserver, KalmanObserver, KalmanParams, KalmanState,
                      kalman_step, random_walk_covariance, steady_state_gain, triple_integrator)
-from .levant import (LEVANT_LAMBDAS, LevantDifferentiator, LevantParams, levant_deriv,
-                     levant_step)
+from .levant import (LEVANT_LAMBDAS, LevantDifferentiator, LevantEstimate, LevantParams,
+                     levant_deriv, levant_step)
 from .matched_disturbance import (MatchedDisturbanceObserver, MatchedDisturbanceParams,
                                   MatchedState, matched_disturbance_step)
-from .momentum_observer import (MomentumObserver, MomentumObserverParams, MomentumState,
-                                momentum_observer_step)
+from .momentum_observer import (MomentumObserver, MomentumObserverParams,
+                                MomentumObserverState, MomentumState, momentum_observer_step)
 from .smo import SMO, SMOParams, SMOState, smo_step
 
-__all__ = ["Estimate", "JointObserver", "contact_force", "contact_force_from_torque",
-           "estimate_contact_force", "METHODS", "chain_observer_step",
+__all__ = ["Estimate", "JointObserver", "JointObserverState", "JointMeasurement", "contact_force",
+           "contact_force_from_torque", "estimate_contact_force", "METHODS", "chain_observer_step",
            "largest_stable_bandwidth", "spectral_radius", "transition_matrix", "ESMO",
            "ESMOParams", "ESMOState", "esmo_deriv", "esmo_step", "switching_term", "ESO",
            "ESOParams", "ESOState", "eso_deriv", "eso_max_stable_omega", "eso_step",
-           "LEVANT_LAMBDAS", "LevantDifferentiator", "LevantParams", "levant_deriv",
-           "levant_step", "MatchedDisturbanceObserver", "MatchedDisturbanceParams",
+           "LEVANT_LAMBDAS", "LevantDifferentiator", "LevantEstimate", "LevantParams",
+           "levant_deriv", "levant_step", "MatchedDisturbanceObserver", "MatchedDisturbanceParams",
            "MatchedState", "matched_disturbance_step", "MomentumObserver",
-           "MomentumObserverParams", "MomentumState", "momentum_observer_step", "SMO",
-           "SMOParams", "SMOState", "smo_step", "HighGainObserver", "HighGainParams",
-           "HighGainState", "high_gain_error_matrix", "high_gain_step", "KalmanObserver",
-           "ExtendedKalmanObserver", "KalmanParams", "KalmanState", "kalman_step",
-           "random_walk_covariance", "steady_state_gain", "triple_integrator"]
+           "MomentumObserverParams", "MomentumObserverState", "MomentumState",
+           "momentum_observer_step", "SMO", "SMOParams", "SMOState", "smo_step",
+           "HighGainObserver", "HighGainParams", "HighGainState", "high_gain_error_matrix",
+           "high_gain_step", "KalmanObserver", "ExtendedKalmanObserver", "KalmanParams",
+           "KalmanState", "kalman_step", "random_walk_covariance", "steady_state_gain",
+           "triple_integrator"]

@@ -162,12 +162,15 @@ def esmo_deriv(state: ESMOState, y, a_known, omega: float, eta: float,
                                   (float(omega), float(eta), float(eps)), 3))
 
 
-def esmo_step(state: ESMOState, y, a_known, omega: float, eta: float, dt: float,
-              eps: float = 0.0) -> ESMOState:
+def esmo_step(state: ESMOState, y, u, params: "ESMOParams") -> ESMOState:
     """One controller period of the ESMO, explicit Euler (pure function;
-    :func:`esmo_update` on every joint vector)."""
-    return ESMOState(*_by_vectors(esmo_update, (*state, y, a_known),
-                                  (float(omega), float(eta), float(eps), float(dt)), 3))
+    :func:`esmo_update` on every joint vector): ``y`` the measured x1 and ``u = a_known`` the
+    known acceleration [rad/s^2], held over the period; ``params`` an :class:`ESMOParams`
+    (``omega``, ``eta``, ``eps``, ``dt``; ``eps = 0`` the switching of eq. 2.13, ``> 0`` that
+    of eq. 4.9)."""
+    return ESMOState(*_by_vectors(esmo_update, (*state, y, u),
+                                  (float(params.omega), float(params.eta), float(params.eps),
+                                   float(params.dt)), 3))
 
 
 def esmo_error_matrix(omega: float, eta: float = 1.0, eps: float = 0.0) -> np.ndarray:
@@ -227,28 +230,24 @@ class ESMOParams:
 class ESMO(JointObserver):
     """ESMO of eq. 2.12-2.13 (eq. 4.9 smoothing with ``eps > 0``) on a manipulator model.
 
-    ``ESMO(robot, *, omega, eta, dt, eps=0.0, method="euler")``; ``reset(q0, v0=None, d0=None)``;
-    ``update(q, tau) -> Estimate``; each update calls :func:`esmo_step` with
-    ``a_known = robot.forward_dynamics(q, v_hat, tau)``.
+    ``ESMO(robot, *, omega, eta, dt, eps=0.0, method="euler")``; the observer contract of
+    :mod:`hydrobs.estimation.base` (``init`` / ``step(state, q, tau)`` / ``estimate``, class
+    form ``reset`` / ``update(q, tau)`` / ``current``); each step calls :func:`esmo_step` with
+    ``u = a_known = robot.forward_dynamics(q, x2_hat, tau)``.
     """
 
     law = "ESMO"
 
-    def __init__(self, robot, *, omega: float, eta: float, dt: float | None = None,
-                 eps: float = 0.0,
+    def __init__(self, robot, *, omega: float, eta: float, dt: float, eps: float = 0.0,
                  method: str = "euler") -> None:
-        if dt is None:
-            check_dt(dt)
         self.params = ESMOParams(omega=omega, eta=eta, dt=dt, eps=eps, method=method)
-        super().__init__(robot, self.params.dt)
+        super().__init__(robot, dt=self.params.dt)
 
-    def _reset_state(self, q0, v0, d0):
-        self.state = ESMOState(q0.copy(), v0.copy(), d0.copy())
+    def _law_init(self, q0, v0, d0) -> ESMOState:
+        return ESMOState(q0, v0, d0)
 
-    def _advance(self, q, tau):
-        p = self.params
-        a = self.known_acceleration(q, self.state.x2_hat, tau)
-        self.state = esmo_step(self.state, q, a, p.omega, p.eta, p.dt, p.eps)
+    def _law_step(self, x: ESMOState, q, tau) -> ESMOState:
+        return esmo_step(x, q, self.known_acceleration(q, x.x2_hat, tau), self.params)
 
-    def _parts(self):
-        return self.state.x1_hat, self.state.x2_hat, self.state.x3_hat
+    def _parts(self, x: ESMOState):
+        return x.x1_hat, x.x2_hat, x.x3_hat

@@ -19,7 +19,7 @@ its x4 also carries the cylinder friction ``-M^-1 J_a^T F_a``.
 
 The known acceleration ``F1(x1, x2_hat) + F2(x1) F = M^-1 (J_a^T F - V(x1, x2_hat) - G(x1))`` is
 one ABA call, ``robot.forward_dynamics(q, x2_hat, tau)`` with ``tau = J_a^T F`` (or
-``J_a^T x3``): this is all the chapter-4 variant adds to the estimation engineer's joint-space
+``J_a^T x3``): this is all the chapter-4 variant adds to the joint-space
 laws (the ESMO's :func:`hydrobs.estimation.esmo.esmo_rates` and
 :func:`~hydrobs.estimation.esmo.esmo_update`, which :func:`~hydrobs.estimation.esmo.esmo_step`
 also runs; the ESO's chain observer of :mod:`hydrobs.estimation.discretization`), which this
@@ -80,11 +80,14 @@ import numpy as np
 
 from .._jit import jitable
 from .._validation import as_vector, check_nonnegative, check_positive
-from ..errors import ParameterError
+from ..contracts.observer import Observer
+from ..contracts.signals import Signal
+from ..errors import ObserverStateError, ParameterError
 from .discretization import chain_matrices, chain_observer_rates, chain_observer_update
 from .esmo import esmo_rates, esmo_update
 
-__all__ = ["ForceChannelState", "ForceChannelObserver", "esmo_linearized_matrix",
+__all__ = ["ForceChannelState", "ForceChannelRates", "ForceChannelEstimate",
+           "ForceChannelObserver", "esmo_linearized_matrix",
            "contact_force_estimate", "force_channel_rates",
            "force_channel_update", "LAWS", "LAW_CODES"]
 
@@ -98,11 +101,34 @@ HOLDS = ("zoh", "foh")
 
 
 class ForceChannelState(NamedTuple):
-    """Explicit observer state (each (n,)), or its time derivative."""
+    """Explicit state of :class:`ForceChannelObserver` (each (n,)): the observer's estimates
+    and ``q_prev``, the measured angle of the previous sample [rad] (from which the ``"foh"``
+    hold extrapolates inside a period; ``q0`` after ``init``)."""
 
     x1_hat: np.ndarray
     x2_hat: np.ndarray
     x4_hat: np.ndarray
+    q_prev: np.ndarray
+
+
+class ForceChannelRates(NamedTuple):
+    """Time derivative of the observer's estimates (each (n,)): what
+    :meth:`ForceChannelObserver.deriv` returns."""
+
+    x1_hat: np.ndarray
+    x2_hat: np.ndarray
+    x4_hat: np.ndarray
+
+
+class ForceChannelEstimate(NamedTuple):
+    """The estimate of :class:`ForceChannelObserver` (each (n,)): x1_hat [rad], x2_hat
+    [rad/s], x4_hat [rad/s^2] and the contact force F_c_hat = J^-T M x4_hat [N] of eq. 4.12 at
+    the latest measured angle (NaN while x4_hat is not finite)."""
+
+    x1_hat: np.ndarray
+    x2_hat: np.ndarray
+    x4_hat: np.ndarray
+    F_c_hat: np.ndarray
 
 
 def esmo_linearized_matrix(omega: float, eta: float, eps: float) -> np.ndarray:
@@ -153,23 +179,38 @@ def force_channel_update(law, x1_hat, x2_hat, x4_hat, y, a_known, omega, eta, ep
 
 
 def contact_force_estimate(J, M, x4_hat) -> np.ndarray:
-    """Eq. 4.12: F_c_hat = J^-T M x4_hat (the estimation engineer's
+    """Eq. 4.12: F_c_hat = J^-T M x4_hat (by
     :func:`hydrobs.estimation.contact_force.contact_force`)."""
     from .contact_force import contact_force
     return contact_force(J, M, x4_hat)
 
 
-class ForceChannelObserver:
+class ForceChannelObserver(Observer):
     """ESMO (eq. 4.8-4.9) or ESO on the mechanical channel, driven by a joint torque
     ``tau = J_a^T F`` computed by the caller from the load-cell force (or from x3).
 
-    ``ForceChannelObserver(robot, actuators, law, *, omega, dt, eta=1.0, eps=1e-3, substeps=1)``;
-    ``reset(q0, v0=None, x40=None)``; ``deriv(q, tau)`` (right-hand side at the current state);
-    ``update(q, tau)`` (one controller period); ``contact_force(q)`` (eq. 4.12).
+    ``ForceChannelObserver(robot, actuators, *, law, omega, dt, eta=1.0, eps=1e-3, substeps=1,
+    hold="foh")`` with ``law`` "esmo" or "eso"; the observer contract
+    (:class:`hydrobs.contracts.Observer`) with ``y = q`` (n,) and ``u = tau`` (n,) [N m]:
+    ``init(q0, v0=None, x40=None)``, ``step(state, q, tau)`` (one controller period, its own
+    pure form: the sub-steps re-evaluate the robot's forward dynamics), ``estimate(state) ->
+    ForceChannelEstimate``; class form ``reset`` / ``update(q, tau)`` / ``current``. Also
+    ``deriv(q, tau)`` (right-hand side at the current state) and ``contact_force(q)``
+    (eq. 4.12).
     """
 
-    def __init__(self, robot, actuators, law: str, *, omega: float, dt: float, eta: float = 1.0,
-                 eps: float = 1e-3, substeps: int = 1, hold: str = "foh") -> None:
+    estimates = (
+        Signal("x1_hat", ("n",), "rad", "\\hat{x}_1", "joint-angle estimate"),
+        Signal("x2_hat", ("n",), "rad/s", "\\hat{x}_2", "joint-velocity estimate",
+               role="joint_velocity_estimate"),
+        Signal("x4_hat", ("n",), "rad/s^2", "\\hat{x}_4", "lumped acceleration disturbance"),
+        Signal("F_c_hat", ("n",), "N", "\\hat{F}_c", "contact-force estimate (eq. 4.12)",
+               role="contact_force_estimate"),
+    )
+
+    def __init__(self, robot, actuators, *, law: str, omega: float, dt: float,
+                 eta: float = 1.0, eps: float = 1e-3, substeps: int = 1,
+                 hold: str = "foh") -> None:
         if law not in LAWS:
             raise ParameterError(f"law = {law!r} is not valid: choose one of {list(LAWS)}")
         self.robot = robot
@@ -179,13 +220,14 @@ class ForceChannelObserver:
         self.dt = check_positive("dt", dt, "s", "the controller period, e.g. 1e-3")
         self.eta = check_positive("eta", eta, "rad/s", "chapter 4 uses eta = 1")
         self.eps = check_nonnegative("eps", eps, "rad", "chapter 4 uses eps = 0.001")
-        if not isinstance(substeps, int) or substeps < 1:
-            raise ParameterError(f"substeps = {substeps!r} must be an integer >= 1")
-        self.substeps = substeps
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) \
+                or substeps < 1:
+            raise ParameterError(f"substeps = {substeps!r} must be an integer >= 1 (the Euler "
+                                 "sub-steps per controller period)")
+        self.substeps = int(substeps)
         if hold not in HOLDS:
             raise ParameterError(f"hold = {hold!r} is not valid: choose one of {list(HOLDS)}")
         self.hold = hold
-        self._q_prev = None
         self.n = robot.nv
         self.state: ForceChannelState | None = None
         self._check_stability()
@@ -220,62 +262,93 @@ class ForceChannelObserver:
                 f"dynamics); increase substeps (sub-step dt/substeps must be small enough) or "
                 f"lower omega")
 
-    # -- state -----------------------------------------------------------------------------------
-    def reset(self, q0, v0=None, x40=None) -> None:
+    def _started_state(self, what: str):
+        if self.state is None:
+            raise ObserverStateError(
+                f"ForceChannelObserver ({self.law}): {what} before reset(); call reset(q0) "
+                "first, or use the pure form state = init(q0); state = step(state, q, tau)")
+        return self.state
+
+    # -- the contract ----------------------------------------------------------------------------
+    def init(self, y0, *, v0=None, x40=None) -> ForceChannelState:
+        """x1_hat = q0 (``y0``), x2_hat = v0, x4_hat = x40 (defaults 0), q_prev = q0."""
         n = self.n
-        q0 = as_vector("q0", q0, n)
-        v0 = np.zeros(n) if v0 is None else as_vector("v0", v0, n)
-        x40 = np.zeros(n) if x40 is None else as_vector("x40", x40, n)
-        self.state = ForceChannelState(q0.copy(), v0.copy(), x40.copy())
-        self._q_prev = q0.copy()
+        q0 = as_vector("q0", y0, n).copy()
+        v0 = np.zeros(n) if v0 is None else as_vector("v0", v0, n).copy()
+        x40 = np.zeros(n) if x40 is None else as_vector("x40", x40, n).copy()
+        return ForceChannelState(q0, v0, x40, q0.copy())
+
+    def step(self, state: ForceChannelState, y, u=None) -> ForceChannelState:
+        """One controller period (explicit Euler, ``substeps`` sub-steps) with the measured
+        ``y = q`` and the joint torque ``u = tau = J_a^T F`` held over the period. A state
+        whose x2_hat is no longer finite is carried on unchanged (the caller stops the run)."""
+        self._check_state(state, ForceChannelState)
+        q = as_vector("q", y, self.n).copy()
+        if u is None:
+            raise ParameterError("ForceChannelObserver: step(state, q, tau) needs the joint "
+                                 f"torque tau = J_a^T F ({self.n},) [N m] as u")
+        tau = as_vector("tau", u, self.n)
+        ns = self.substeps
+        h = self.dt / ns
+        st = ForceChannelRates(state.x1_hat, state.x2_hat, state.x4_hat)
+        slope = (q - state.q_prev) / ns if (self.hold == "foh" and ns > 1) else 0.0 * q
+        for i in range(ns):
+            yi = q + i * slope
+            if not np.all(np.isfinite(st.x2_hat)):
+                # diverged: keep the non-finite state so the caller can stop the run
+                break
+            a = self.robot.forward_dynamics(yi, st.x2_hat, tau)
+            st = self._core_step(st, yi, a, h)
+        return ForceChannelState(st.x1_hat, st.x2_hat, st.x4_hat, q)
+
+    def estimate(self, state: ForceChannelState) -> ForceChannelEstimate:
+        """The estimates and F_c_hat (eq. 4.12) at the state's latest measured angle."""
+        self._check_state(state, ForceChannelState)
+        x4 = np.array(state.x4_hat, dtype=float)
+        if np.all(np.isfinite(x4)):
+            F_c = contact_force_estimate(self.robot.task_jacobian(state.q_prev),
+                                         self.robot.M(state.q_prev), x4)
+        else:
+            F_c = np.full(self.n, np.nan)
+        return ForceChannelEstimate(np.array(state.x1_hat, dtype=float),
+                                    np.array(state.x2_hat, dtype=float), x4, F_c)
+
+    def reset(self, y0, *, v0=None, x40=None) -> ForceChannelEstimate:
+        """Start the class form at ``q0 = y0``; returns :attr:`current`."""
+        return super().reset(y0, v0=v0, x40=x40)
+
+    def update(self, y, u=None) -> ForceChannelEstimate:
+        """Advance one controller period with ``q = y`` and ``tau = u``; returns
+        :attr:`current`."""
+        return super().update(y, u)
 
     @property
     def v_hat(self) -> np.ndarray:
-        return self.state.x2_hat
+        return self._started_state("v_hat").x2_hat
 
     @property
     def x4_hat(self) -> np.ndarray:
-        return self.state.x4_hat
+        return self._started_state("x4_hat").x4_hat
 
-    def _core_deriv(self, st: ForceChannelState, q, a_known) -> ForceChannelState:
-        return ForceChannelState(*force_channel_rates(
+    def _core_deriv(self, st, q, a_known) -> ForceChannelRates:
+        return ForceChannelRates(*force_channel_rates(
             self.law_code, st.x1_hat, st.x2_hat, st.x4_hat, np.asarray(q, dtype=float),
             np.asarray(a_known, dtype=float), self.omega, self.eta, self.eps, self.gains))
 
-    def _core_step(self, st: ForceChannelState, q, a_known, h) -> ForceChannelState:
+    def _core_step(self, st, q, a_known, h) -> ForceChannelRates:
         Phi, g_a, g_y = self.step_matrices
-        return ForceChannelState(*force_channel_update(
+        return ForceChannelRates(*force_channel_update(
             self.law_code, st.x1_hat, st.x2_hat, st.x4_hat, np.asarray(q, dtype=float),
             np.asarray(a_known, dtype=float), self.omega, self.eta, self.eps, self.gains, h, Phi,
             g_a, g_y))
 
-    def deriv(self, q, tau) -> ForceChannelState:
+    def deriv(self, q, tau) -> ForceChannelRates:
         """Right-hand side of the observer at its current state for the held (q, tau)."""
-        st = self.state
+        st = self._started_state("deriv()")
         a = self.robot.forward_dynamics(q, st.x2_hat, tau)
         return self._core_deriv(st, q, a)
-
-    def update(self, q, tau) -> ForceChannelState:
-        """Advance one controller period (explicit Euler, ``substeps`` sub-steps)."""
-        if self.state is None:
-            raise RuntimeError("ForceChannelObserver: call reset(q0) before update()")
-        ns = self.substeps
-        h = self.dt / ns
-        st = self.state
-        q = np.asarray(q, dtype=float)
-        slope = (q - self._q_prev) / ns if (self.hold == "foh" and ns > 1) else 0.0 * q
-        for i in range(ns):
-            y = q + i * slope
-            if not np.all(np.isfinite(st.x2_hat)):
-                # diverged: keep the non-finite state so the caller can stop the run
-                break
-            a = self.robot.forward_dynamics(y, st.x2_hat, tau)
-            st = self._core_step(st, y, a, h)
-        self.state = st
-        self._q_prev = q.copy()
-        return st
 
     def contact_force(self, q) -> np.ndarray:
         """Eq. 4.12 at the measured q."""
         return contact_force_estimate(self.robot.task_jacobian(q), self.robot.M(q),
-                                      self.state.x4_hat)
+                                      self._started_state("contact_force()").x4_hat)

@@ -97,11 +97,14 @@ def eso_deriv(state: ESOState, y, a_known, omega: float) -> ESOState:
     return ESOState(*out)
 
 
-def eso_step(state: ESOState, y, a_known, omega: float, dt: float,
-             method: str = "euler") -> ESOState:
+def eso_step(state: ESOState, y, u, params: "ESOParams") -> ESOState:
     """One controller period of the ESO (pure function; no checks, no allocation beyond the
-    result). ``y`` and ``a_known`` are held over the period; see module docstring."""
-    return ESOState(*chain_observer_step(tuple(state), y, a_known, omega, dt, method))
+    result): ``y`` the measured output x1 and ``u = a_known`` the known part of the
+    acceleration ``f1(x1) u + f2(x1, x2_hat)`` [rad/s^2], both held over the period;
+    ``params`` an :class:`ESOParams` (``omega``, ``dt``, ``method``). See the module
+    docstring."""
+    return ESOState(*chain_observer_step(tuple(state), y, u, params.omega, params.dt,
+                                         params.method))
 
 
 def eso_max_stable_omega(dt: float, method: str = "euler") -> float:
@@ -139,24 +142,24 @@ class ESOParams:
 class ESO(JointObserver):
     """ESO of eq. 2.4 on a manipulator model (``hydrobs.load_robot``).
 
-    ``ESO(robot, *, omega, dt, method="euler")``; ``reset(q0, v0=None, d0=None)``;
-    ``update(q, tau) -> Estimate``. The state is :class:`ESOState` in :attr:`state`; each update
-    calls :func:`eso_step` with ``a_known = robot.forward_dynamics(q, v_hat, tau)`` (ABA).
+    ``ESO(robot, *, omega, dt, method="euler")``; the observer contract
+    (:mod:`hydrobs.estimation.base`): ``init(q0, v0=None, d0=None)``, ``step(state, q, tau)``,
+    ``estimate(state) -> Estimate``, and the class form ``reset`` / ``update(q, tau)`` /
+    ``current``. The law state is :class:`ESOState`; each step calls :func:`eso_step` with
+    ``u = a_known = robot.forward_dynamics(q, x2_hat, tau)`` (ABA).
     """
 
     law = "ESO"
 
     def __init__(self, robot, *, omega: float, dt: float, method: str = "euler") -> None:
         self.params = ESOParams(omega=omega, dt=dt, method=method)
-        super().__init__(robot, self.params.dt)
+        super().__init__(robot, dt=self.params.dt)
 
-    def _reset_state(self, q0, v0, d0):
-        self.state = ESOState(q0.copy(), v0.copy(), d0.copy())
+    def _law_init(self, q0, v0, d0) -> ESOState:
+        return ESOState(q0, v0, d0)
 
-    def _advance(self, q, tau):
-        p = self.params
-        a = self.known_acceleration(q, self.state.x2_hat, tau)
-        self.state = eso_step(self.state, q, a, p.omega, p.dt, p.method)
+    def _law_step(self, x: ESOState, q, tau) -> ESOState:
+        return eso_step(x, q, self.known_acceleration(q, x.x2_hat, tau), self.params)
 
-    def _parts(self):
-        return self.state.x1_hat, self.state.x2_hat, self.state.x3_hat
+    def _parts(self, x: ESOState):
+        return x.x1_hat, x.x2_hat, x.x3_hat

@@ -51,14 +51,14 @@ def _high_gain_matrices(omega: float, dt: float, method: str):
     return Phi, Gamma @ binomial_gains(2, omega), Gamma[:, 1].copy()
 
 
-def high_gain_step(state: HighGainState, y, a_known, omega: float, dt: float,
-                   method: str = "euler") -> HighGainState:
-    """One period (pure function) of the law in the module docstring, ``a_known`` and ``y``
-    held: ``x_{k+1} = Phi x_k + g_y y_k + g_a a_k`` with ``Phi`` of the method (the matrices
-    are computed once per (omega, dt, method))."""
-    Phi, g_y, g_a = _high_gain_matrices(float(omega), float(dt), method)
+def high_gain_step(state: HighGainState, y, u, params: "HighGainParams") -> HighGainState:
+    """One period (pure function) of the law in the module docstring, ``y`` the measured x1 and
+    ``u = a_known`` the known acceleration [rad/s^2] held: ``x_{k+1} = Phi x_k + g_y y_k +
+    g_a u_k`` with ``Phi`` of the method (the matrices are computed once per (omega, dt,
+    method)); ``params`` a :class:`HighGainParams`."""
+    Phi, g_y, g_a = _high_gain_matrices(float(params.omega), float(params.dt), params.method)
     x = np.stack([np.asarray(state.x1_hat, float), np.asarray(state.x2_hat, float)])
-    xn = Phi @ x + np.outer(g_y, np.asarray(y, float)) + np.outer(g_a, np.asarray(a_known, float))
+    xn = Phi @ x + np.outer(g_y, np.asarray(y, float)) + np.outer(g_a, np.asarray(u, float))
     return HighGainState(xn[0], xn[1])
 
 
@@ -79,22 +79,22 @@ class HighGainParams:
 
 
 class HighGainObserver(JointObserver):
-    """``HighGainObserver(robot, *, omega, dt, method="euler")``; ``reset(q0, v0=None)``;
-    ``update(q, tau) -> Estimate`` (``d_hat`` is 0: this observer has no disturbance state)."""
+    """``HighGainObserver(robot, *, omega, dt, method="euler")``; the observer contract of
+    :mod:`hydrobs.estimation.base` (``init(q0, v0=None)`` / ``step(state, q, tau)`` /
+    ``estimate``, class form ``reset`` / ``update(q, tau)`` / ``current``); ``d_hat`` is 0:
+    this observer has no disturbance state (a ``d0`` given to ``init`` is ignored)."""
 
     law = "high-gain observer"
 
     def __init__(self, robot, *, omega: float, dt: float, method: str = "euler") -> None:
         self.params = HighGainParams(omega=omega, dt=dt, method=method)
-        super().__init__(robot, self.params.dt)
+        super().__init__(robot, dt=self.params.dt)
 
-    def _reset_state(self, q0, v0, d0):
-        self.state = HighGainState(q0.copy(), v0.copy())
+    def _law_init(self, q0, v0, d0) -> HighGainState:
+        return HighGainState(q0, v0)
 
-    def _advance(self, q, tau):
-        p = self.params
-        a = self.known_acceleration(q, self.state.x2_hat, tau)
-        self.state = high_gain_step(self.state, q, a, p.omega, p.dt, p.method)
+    def _law_step(self, x: HighGainState, q, tau) -> HighGainState:
+        return high_gain_step(x, q, self.known_acceleration(q, x.x2_hat, tau), self.params)
 
-    def _parts(self):
-        return self.state.x1_hat, self.state.x2_hat, np.zeros(self.n)
+    def _parts(self, x: HighGainState):
+        return x.x1_hat, x.x2_hat, np.zeros(self.n)

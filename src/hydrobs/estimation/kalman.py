@@ -19,8 +19,8 @@ standard deviation [rad], ``step`` its quantization step [rad] (quantization as 
 variance step^2/12), ``q_d`` [rad^2/s^5] the rate at which the disturbance may wander: the one
 tuning knob, larger follows faster steps and passes more noise.
 
-Three forms, one recursion (:func:`kalman_step`: update with y_k, then predict to k+1, the
-same timing as the ESO's ``update``):
+Three forms, one recursion (:func:`kalman_step` ``(state, y, u, params)``: update with y_k,
+then predict to k+1 with ``u = a_known``, the same timing as the ESO's ``update``):
 
 * :class:`KalmanObserver` with ``steady=True``: the steady-state gain of the discrete
   algebraic Riccati equation (:func:`steady_state_gain`, SciPy's ``solve_discrete_are``),
@@ -38,12 +38,13 @@ Symbols: ``x_hat`` (n, 3) rows [q_hat, v_hat, d_hat] per joint; ``P`` (n, 3, 3) 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from .._validation import check_nonnegative, check_positive
+from .._validation import check_flag, check_nonnegative, check_positive, numeric_array
 from ..errors import ParameterError
 from .base import JointObserver
 from .discretization import check_dt
@@ -89,19 +90,23 @@ class KalmanState(NamedTuple):
     P: np.ndarray | None
 
 
-def kalman_step(state: KalmanState, y, a_known, F, B, H, Q, R, K=None) -> KalmanState:
-    """One period (pure function), per joint: update the prior with ``y`` (n,), then predict
-    with the held known acceleration ``a_known`` (n,)::
+def kalman_step(state: KalmanState, y, u, params: "KalmanParams") -> KalmanState:
+    """One period (pure function), per joint: update the prior with the measured angles ``y``
+    (n,), then predict with the held known acceleration ``u = a_known`` (n,) [rad/s^2];
+    ``params`` a :class:`KalmanParams` (its :attr:`~KalmanParams.matrices` and, with
+    ``steady=True``, its steady-state gain :attr:`~KalmanParams.K`)::
 
-        K_k = P H^T (H P H^T + R)^-1        (or the given steady-state K)
+        K_k = P H^T (H P H^T + R)^-1        (or the steady-state K)
         x   = x^- + K_k (y - H x^-),        P = (I - K_k H) P^- (I - K_k H)^T + K_k R K_k^T
         x^-_{k+1} = F x + B a,              P^-_{k+1} = F P F^T + Q
 
     (the Joseph form keeps P symmetric positive semi-definite). Returns the prior for the next
     sample."""
+    F, B, H, Q, R = params.matrices()
+    K = params.K if params.steady else None
     x = np.asarray(state.x_hat, dtype=float)
     y = np.asarray(y, dtype=float)
-    a = np.asarray(a_known, dtype=float)
+    a = np.asarray(u, dtype=float)
     h = H[0]
     innov = y - x @ h                                           # (n,)
     if K is None:
@@ -135,12 +140,16 @@ class KalmanParams:
     quant_step : float
         Quantization step of the angle sensor [rad], >= 0 (adds step^2/12 to the noise
         variance).
+    steady : bool
+        True: the steady-state gain :attr:`K` (DARE); False: the time-varying filter
+        (the state carries the covariance P).
     """
 
     dt: float
     noise_std: float
     q_d: float
     quant_step: float = 0.0
+    steady: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", check_dt(self.dt))
@@ -150,6 +159,7 @@ class KalmanParams:
                                                        "it sets how fast d_hat may change"))
         object.__setattr__(self, "quant_step", check_nonnegative("quant_step",
                                                                  self.quant_step, "rad"))
+        object.__setattr__(self, "steady", check_flag("steady", self.steady))
         if self.R <= 0.0:
             raise ParameterError("noise_std = 0 and quant_step = 0 give a noiseless sensor "
                                  "(R = 0): a Kalman filter needs R > 0; give the sensor's "
@@ -161,14 +171,34 @@ class KalmanParams:
         return self.noise_std ** 2 + self.quant_step ** 2 / 12.0
 
     @classmethod
-    def from_sensor(cls, sensor, dt: float, q_d: float) -> "KalmanParams":
+    def from_sensor(cls, sensor, dt: float, q_d: float, steady: bool = True) -> "KalmanParams":
         """From a :class:`hydrobs.sim.Sensor` of the joint angles (its noise and step)."""
-        return cls(dt=dt, noise_std=sensor.noise_std, q_d=q_d, quant_step=sensor.step)
+        return cls(dt=dt, noise_std=sensor.noise_std, q_d=q_d, quant_step=sensor.step,
+                   steady=steady)
 
     def matrices(self):
-        """``(F, B, H, Q, R)`` of one joint."""
+        """``(F, B, H, Q, R)`` of one joint (computed once, then read-only)."""
+        return self._cache["matrices"]
+
+    @property
+    def K(self) -> np.ndarray:
+        """Steady-state Kalman gain (3,) of one joint (:func:`steady_state_gain`)."""
+        return self._cache["K"]
+
+    @property
+    def P_ss(self) -> np.ndarray:
+        """Steady-state prior covariance (3, 3) of one joint."""
+        return self._cache["P_ss"]
+
+    @functools.cached_property
+    def _cache(self) -> dict:
         F, B, H = triple_integrator(self.dt)
-        return F, B, H, random_walk_covariance(self.dt, self.q_d), np.array([[self.R]])
+        mats = (F, B, H, random_walk_covariance(self.dt, self.q_d), np.array([[self.R]]))
+        K, P_ss = steady_state_gain(mats[0], mats[2], mats[3], mats[4])
+        out = {"matrices": mats, "K": K[:, 0], "P_ss": P_ss}
+        for a in (*mats, out["K"], P_ss):
+            a.flags.writeable = False
+        return out
 
 
 class KalmanObserver(JointObserver):
@@ -176,38 +206,39 @@ class KalmanObserver(JointObserver):
     known acceleration from the nominal model (ABA), as the ESO uses it.
 
     ``KalmanObserver(robot, *, dt, noise_std, q_d, quant_step=0.0, steady=True, P0=None)``;
-    ``reset(q0, v0=None, d0=None)``; ``update(q, tau) -> Estimate`` (the
-    :class:`~hydrobs.estimation.base.JointObserver` contract). ``steady``: the steady-state
-    gain (:attr:`K`, :attr:`P_ss`); else the time-varying filter from ``P0`` (3, 3) per joint
-    (default: the steady-state prior covariance times 100).
+    the observer contract of :mod:`hydrobs.estimation.base` (``init(q0, v0=None, d0=None)``,
+    ``step(state, q, tau)``, ``estimate``; class form ``reset`` / ``update(q, tau)`` /
+    ``current``); each step calls :func:`kalman_step` with ``u = a_known`` (ABA).
+    ``steady``: the steady-state gain (:attr:`K`, :attr:`P_ss`); else the time-varying filter
+    from ``P0`` (3, 3) per joint (default: the steady-state prior covariance times 100).
     """
 
     law = "Kalman"
 
     def __init__(self, robot, *, dt: float, noise_std: float, q_d: float,
                  quant_step: float = 0.0, steady: bool = True, P0=None) -> None:
-        self.params = KalmanParams(dt=dt, noise_std=noise_std, q_d=q_d, quant_step=quant_step)
-        super().__init__(robot, self.params.dt)
+        self.params = KalmanParams(dt=dt, noise_std=noise_std, q_d=q_d, quant_step=quant_step,
+                                   steady=steady)
+        super().__init__(robot, dt=self.params.dt)
         self.F, self.B, self.H, self.Q, self.R = self.params.matrices()
-        K, self.P_ss = steady_state_gain(self.F, self.H, self.Q, self.R)
-        self.K = K[:, 0]
-        self.steady = bool(steady)
-        self.P0 = 100.0 * self.P_ss if P0 is None else np.asarray(P0, dtype=float)
+        self.K, self.P_ss = self.params.K, self.params.P_ss
+        self.steady = self.params.steady
+        self.P0 = 100.0 * self.P_ss if P0 is None else numeric_array("P0", P0)
         if self.P0.shape != (3, 3):
-            raise ParameterError(f"P0 must have shape (3, 3), got {self.P0.shape}")
+            raise ParameterError(f"P0 must have shape (3, 3), got {self.P0.shape}; give the "
+                                 "prior covariance of one joint's [q, v, d]")
 
-    def _reset_state(self, q0, v0, d0):
+    def _law_init(self, q0, v0, d0) -> KalmanState:
         P = None if self.steady else np.repeat(self.P0[None], self.n, axis=0)
-        self.state = KalmanState(np.stack([q0, v0, d0], axis=1), P)
+        return KalmanState(np.stack([q0, v0, d0], axis=1), P)
 
-    def _advance(self, q, tau):
-        a = self.known_acceleration(q, self.state.x_hat[:, 1], tau)
-        self.state = kalman_step(self.state, q, a, self.F, self.B, self.H, self.Q, self.R,
-                                 self.K if self.steady else None)
+    def _law_step(self, x: KalmanState, q, tau) -> KalmanState:
+        a = self.known_acceleration(q, x.x_hat[:, 1], tau)
+        return kalman_step(x, q, a, self.params)
 
-    def _parts(self):
-        x = self.state.x_hat
-        return x[:, 0], x[:, 1], x[:, 2]
+    def _parts(self, x: KalmanState):
+        z = x.x_hat
+        return z[:, 0], z[:, 1], z[:, 2]
 
 
 class ExtendedKalmanObserver(JointObserver):
@@ -216,7 +247,9 @@ class ExtendedKalmanObserver(JointObserver):
     ``expm(A dt)`` and the per-joint random-walk Q; measurement q.
 
     ``ExtendedKalmanObserver(robot, *, dt, noise_std, q_d, quant_step=0.0, P0=None)``
-    (``P0`` (3, 3) per joint, default 100 times the linear filter's steady-state prior).
+    (``P0`` (3, 3) per joint, default 100 times the linear filter's steady-state prior); the
+    observer contract of :mod:`hydrobs.estimation.base`. Its pure form is :meth:`step` (it
+    needs the model's ABA derivatives, so there is no free ``*_step`` function).
     """
 
     law = "EKF"
@@ -225,21 +258,23 @@ class ExtendedKalmanObserver(JointObserver):
                  quant_step: float = 0.0, P0=None) -> None:
         import pinocchio as pin
         self._pin = pin
-        self.params = KalmanParams(dt=dt, noise_std=noise_std, q_d=q_d, quant_step=quant_step)
-        super().__init__(robot, self.params.dt)          # checks nq == nv
+        self.params = KalmanParams(dt=dt, noise_std=noise_std, q_d=q_d, quant_step=quant_step,
+                                   steady=False)
+        super().__init__(robot, dt=self.params.dt)          # checks nq == nv
         n, dt = self.n, self.params.dt
         F1, B1, H1, Q1, R1 = self.params.matrices()
-        _, P_ss = steady_state_gain(F1, H1, Q1, R1)
-        P0 = 100.0 * P_ss if P0 is None else np.asarray(P0, dtype=float)
+        P_ss = self.params.P_ss
+        P0 = 100.0 * P_ss if P0 is None else numeric_array("P0", P0)
         if P0.shape != (3, 3):
-            raise ParameterError(f"P0 must have shape (3, 3), got {P0.shape}")
+            raise ParameterError(f"P0 must have shape (3, 3), got {P0.shape}; give the prior "
+                                 "covariance of one joint's [q, v, d]")
         # joint-major blocks ([q_i, v_i, d_i] for each joint) -> the (3n) layout [q, v, d]
         self._perm = np.array([3 * i + k for k in range(3) for i in range(n)])
         self.P0 = self._blocks(P0)
         self.Q = self._blocks(Q1)
         self.R = R1[0, 0] * np.eye(n)
         self.H = np.hstack([np.eye(n), np.zeros((n, 2 * n))])
-        self._data = robot.model.createData()
+        self._data = robot.model.createData()      # scratch of the ABA derivatives, no state
         self._dt = dt
 
     def _blocks(self, M3: np.ndarray) -> np.ndarray:
@@ -247,13 +282,13 @@ class ExtendedKalmanObserver(JointObserver):
         big = np.kron(np.eye(n), M3)                    # joint-major
         return big[np.ix_(self._perm, self._perm)]
 
-    def _reset_state(self, q0, v0, d0):
-        self.state = KalmanState(np.concatenate([q0, v0, d0]), self.P0.copy())
+    def _law_init(self, q0, v0, d0) -> KalmanState:
+        return KalmanState(np.concatenate([q0, v0, d0]), self.P0.copy())
 
-    def _advance(self, q, tau):
+    def _law_step(self, x: KalmanState, q, tau) -> KalmanState:
         from scipy.linalg import expm
         pin, n, dt = self._pin, self.n, self._dt
-        z, P = self.state.x_hat, self.state.P
+        z, P = x.x_hat, x.P
         # update with the measured q
         S = self.H @ P @ self.H.T + self.R
         K = np.linalg.solve(S, self.H @ P).T                 # P H^T S^-1 (S symmetric)
@@ -272,8 +307,8 @@ class ExtendedKalmanObserver(JointObserver):
         Phi = expm(A * dt)
         acc = a + dh
         z_next = np.concatenate([qh + dt * vh + 0.5 * dt * dt * acc, vh + dt * acc, dh])
-        self.state = KalmanState(z_next, Phi @ P @ Phi.T + self.Q)
+        return KalmanState(z_next, Phi @ P @ Phi.T + self.Q)
 
-    def _parts(self):
-        z, n = self.state.x_hat, self.n
+    def _parts(self, x: KalmanState):
+        z, n = x.x_hat, self.n
         return z[:n], z[n:2 * n], z[2 * n:]

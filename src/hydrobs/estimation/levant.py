@@ -61,16 +61,19 @@ tau         ``dt``           sample period [s]
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import jitable
-from .._validation import as_vector, check_positive
-from ..errors import ParameterError, ShapeError
+from .._validation import as_vector, check_positive, numeric_array
+from ..contracts.observer import Observer
+from ..contracts.signals import Signal
+from ..errors import ObserverStateError, ParameterError, ShapeError
 from .discretization import check_dt, check_method
 
-__all__ = ["LEVANT_LAMBDAS", "LevantParams", "LevantDifferentiator", "levant_deriv",
-           "levant_step", "levant_rates", "levant_update"]
+__all__ = ["LEVANT_LAMBDAS", "LevantParams", "LevantEstimate", "LevantDifferentiator",
+           "levant_deriv", "levant_step", "levant_rates", "levant_update"]
 
 #: Levant (2003) gains lambda_0..lambda_5
 LEVANT_LAMBDAS = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
@@ -128,13 +131,14 @@ def levant_deriv(z: tuple, f, L, lambdas=LEVANT_LAMBDAS) -> tuple:
     return tuple(out)
 
 
-def levant_step(z: tuple, f, L, dt: float, lambdas=LEVANT_LAMBDAS,
-                method: str = "taylor") -> tuple:
-    """One sample period of the differentiator (pure function); ``method`` "taylor" (Livne and
-    Levant 2014, default) or "euler"."""
-    zl = list(z)
-    levant_update(zl, np.asarray(f, dtype=float), _as_gain(L), dt, lambdas, method == "taylor",
-                  [None] * len(zl))
+def levant_step(state: tuple, y, u, params: "LevantParams") -> tuple:
+    """One sample period of the differentiator (pure function): ``state`` the tuple
+    (z_0, ..., z_n), ``y`` the sample of f, ``u`` None (the differentiator has no known input;
+    a value is ignored), ``params`` a :class:`LevantParams` (``L``, ``dt``, ``lambdas``,
+    ``method``: "taylor", Livne and Levant 2014, or "euler")."""
+    zl = list(state)
+    levant_update(zl, np.asarray(y, dtype=float), _as_gain(params.L), params.dt,
+                  params.lambdas, params.method == "taylor", [None] * len(zl))
     return tuple(zl)
 
 
@@ -157,15 +161,19 @@ class LevantParams:
         number n of derivatives estimated, >= 1.
     lambdas : tuple
         gains lambda_0..lambda_n (default Levant 2003, :data:`LEVANT_LAMBDAS`), each > 0.
+    method : str
+        discretization: "taylor" (Livne and Levant 2014, default) or "euler".
     """
 
     L: object
     dt: float
     order: int = 1
     lambdas: tuple | None = None
+    method: str = "taylor"
 
     def __post_init__(self) -> None:
-        L = np.asarray(self.L, dtype=float)
+        check_method(self.method, LEVANT_METHODS, "Levant differentiator")
+        L = numeric_array("L", self.L, "unit of f / s^(n+1)")
         if L.ndim > 1 or not np.all(np.isfinite(L)) or np.any(L <= 0):
             raise ParameterError(f"L = {self.L!r} is not valid: it must be a number > 0 (or one "
                                  "per channel), the bound of |f^(n+1)| of the signal")
@@ -192,58 +200,101 @@ class LevantParams:
         object.__setattr__(self, "lambdas", lam)
 
 
-class LevantDifferentiator:
+class LevantEstimate(NamedTuple):
+    """The estimate of :class:`LevantDifferentiator`: ``z`` (order + 1, n), row i the estimate
+    of f^(i) [unit of f / s^i]."""
+
+    z: np.ndarray
+
+
+class LevantDifferentiator(Observer):
     """Levant's arbitrary-order differentiator on a vector signal.
 
-    ``LevantDifferentiator(*, L, dt, order=1, lambdas=None, n=None, method="taylor")``;
-    ``reset(f0, derivatives=None)``;
-    ``update(f) -> z`` with ``z`` an array of shape (order + 1, n): row i estimates f^(i) at the
-    next sample time (timing as the observers, see :mod:`hydrobs.estimation.base`).
-    ``n`` fixes the number of channels (otherwise set by ``reset``).
+    ``LevantDifferentiator(*, L, dt, order=1, lambdas=None, n=None, method="taylor")``; the
+    observer contract (:class:`hydrobs.contracts.Observer`) with ``y = f`` (n,) and no known
+    input (``u = None``): ``init(f0, derivatives=None)``, ``step(state, f)``,
+    ``estimate(state) -> LevantEstimate(z)`` with ``z`` (order + 1, n): row i estimates f^(i)
+    at the next sample time (timing as the observers, see :mod:`hydrobs.estimation.base`);
+    class form ``reset(f0)``, ``update(f)``, ``current``. The state is the tuple
+    (z_0, ..., z_n) of :func:`levant_step`. ``n`` fixes the number of channels (otherwise
+    ``f0`` does).
     """
 
     law = "Levant differentiator"
+    estimates = (Signal("z", ("r", "n"), "f/s^i", "z_i",
+                        "row i: estimate of the i-th derivative of f (unit of f per s^i)"),)
 
     def __init__(self, *, L, dt: float, order: int = 1, lambdas=None, n: int | None = None,
                  method: str = "taylor") -> None:
-        check_method(method, LEVANT_METHODS, self.law)
-        self.method = method
-        self.params = LevantParams(L=L, dt=dt, order=order, lambdas=lambdas)
-        self.n = n
+        self.params = LevantParams(L=L, dt=dt, order=order, lambdas=lambdas, method=method)
+        self.method = self.params.method
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer))
+                              or n < 1):
+            raise ParameterError(f"n = {n!r} is not valid: the number of channels must be an "
+                                 "integer >= 1 (or None: set by the first sample)")
+        self.n = None if n is None else int(n)
         L_arr = np.asarray(self.params.L, dtype=float)
         if L_arr.ndim == 1:
             if n is not None and L_arr.shape[0] != n:
-                raise ShapeError(f"L has {L_arr.shape[0]} entries but n = {n} channels")
+                raise ShapeError(f"L has {L_arr.shape[0]} entries but n = {n} channels; give "
+                                 "one L per channel or a single L for all")
             self.n = L_arr.shape[0]
         self._L = L_arr
         self.dt = self.params.dt
         self.state = None
 
-    def reset(self, f0, derivatives=None) -> np.ndarray:
-        """z_0 = f0, z_i = derivatives[i-1] (default 0)."""
-        f0 = as_vector("f0", f0, self.n)
-        self.n = f0.shape[0]
-        z = [f0.copy()]
+    @property
+    def dims(self) -> dict[str, int]:
+        """``{"r": order + 1, "n": channels}`` (n once known)."""
+        n = self.n if self.n is not None else (
+            None if self.state is None else len(self.state[0]))
+        out = {"r": self.params.order + 1}
+        if n is not None:
+            out["n"] = int(n)
+        return out
+
+    def init(self, y0, *, derivatives=None) -> tuple:
+        """z_0 = f0 (``y0``), z_i = derivatives[i-1] (default 0)."""
+        f0 = as_vector("f0", y0, self.n).copy()
+        n = f0.shape[0]
+        z = [f0]
         order = self.params.order
         if derivatives is None:
-            z += [np.zeros(self.n) for _ in range(order)]
+            z += [np.zeros(n) for _ in range(order)]
         else:
-            d = np.asarray(derivatives, dtype=float)
-            if d.shape != (order, self.n):
-                raise ShapeError(f"derivatives must have shape ({order}, {self.n}), got {d.shape}")
-            z += [as_vector(f"derivatives[{i}]", d[i], self.n) for i in range(order)]
-        self.state = tuple(z)
-        return self.estimate
+            d = numeric_array("derivatives", derivatives)
+            if d.shape != (order, n):
+                raise ShapeError(f"derivatives must have shape ({order}, {n}), got {d.shape}; "
+                                 "give one row per derivative order, one column per channel")
+            z += [as_vector(f"derivatives[{i}]", d[i], n).copy() for i in range(order)]
+        return tuple(z)
 
-    def update(self, f) -> np.ndarray:
-        """Advance one sample period with the sample ``f``; return z (order + 1, n)."""
-        if self.state is None:
-            raise RuntimeError("Levant differentiator: call reset(f0) before update()")
-        f = as_vector("f", f, self.n)
-        self.state = levant_step(self.state, f, self._L, self.dt, self.params.lambdas,
-                                 self.method)
-        return self.estimate
+    def step(self, state: tuple, y, u=None) -> tuple:
+        """One sample period with the sample ``y = f`` (``u`` must be None: no known input)."""
+        self._check_z(state)
+        if u is not None:
+            raise ParameterError(f"{self.law}: the differentiator has no known input; call "
+                                 "step(state, f) / update(f) without u")
+        f = as_vector("f", y, len(state[0]))
+        return levant_step(state, f, None, self.params)
 
-    @property
-    def estimate(self) -> np.ndarray:
-        return np.array(self.state)
+    def estimate(self, state: tuple) -> LevantEstimate:
+        """``LevantEstimate(z)``, z = the state as an array (order + 1, n)."""
+        self._check_z(state)
+        return LevantEstimate(np.array(state))
+
+    def _check_z(self, state) -> None:
+        """The state must be the tuple (z_0, ..., z_n) of arrays that :meth:`init` returns."""
+        self._check_state(state, tuple)
+        r = self.params.order + 1
+        if len(state) != r or not all(isinstance(z, np.ndarray) for z in state):
+            raise ObserverStateError(f"{self.law}: the state must be a tuple of {r} arrays "
+                                     f"(z_0..z_{r - 1}); start with state = obs.init(f0)")
+
+    def reset(self, y0, *, derivatives=None) -> LevantEstimate:
+        """Start the class form at ``f0 = y0``; returns :attr:`current`."""
+        return super().reset(y0, derivatives=derivatives)
+
+    def update(self, y, u=None) -> LevantEstimate:
+        """Advance one sample period with the sample ``f = y``; returns :attr:`current`."""
+        return super().update(y, u)

@@ -46,6 +46,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from .._validation import as_vector, check_positive
+from ..contracts.observer import Observer
+from ..contracts.signals import Signal
 from ..errors import ParameterError
 from .discretization import (METHODS, binomial_gains, chain_error_matrix, chain_observer_step,
                              check_dt, check_method, check_stable_bandwidth)
@@ -66,10 +68,13 @@ def matched_error_matrix(omega: float) -> np.ndarray:
     return chain_error_matrix(binomial_gains(2, omega))
 
 
-def matched_disturbance_step(state: MatchedState, y, b_known, omega: float, dt: float,
-                             method: str = "euler") -> MatchedState:
-    """One controller period of eq. 3.22 / 4.11 (pure function; inputs held over the period)."""
-    return MatchedState(*chain_observer_step(tuple(state), y, b_known, omega, dt, method))
+def matched_disturbance_step(state: MatchedState, y, u,
+                             params: "MatchedDisturbanceParams") -> MatchedState:
+    """One controller period of eq. 3.22 / 4.11 (pure function): ``y`` the measured x3 and
+    ``u = b_known = f1 u - f2`` the known rate [N/s in the hydraulic use], both held over the
+    period; ``params`` a :class:`MatchedDisturbanceParams` (``omega``, ``dt``, ``method``)."""
+    return MatchedState(*chain_observer_step(tuple(state), y, u, params.omega, params.dt,
+                                             params.method))
 
 
 @dataclass(frozen=True)
@@ -99,17 +104,26 @@ class MatchedDisturbanceParams:
                                "matched-disturbance observer")
 
 
-class MatchedDisturbanceObserver:
+class MatchedDisturbanceObserver(Observer):
     """Eq. 3.22 / 4.11 on n channels.
 
-    ``MatchedDisturbanceObserver(*, omega, dt, n, known_rate=None, method="euler")``;
-    ``reset(y0, x5_0=None)``; ``update(y, *model_args, b_known=None) -> MatchedState`` (state
-    for the next sample). Either pass ``b_known`` (the known rate f1 u - f2, shape (n,)) or give
-    ``known_rate`` at construction, called as ``known_rate(*model_args)`` (for example
-    ``known_rate(q, v_bar, u)``).
+    ``MatchedDisturbanceObserver(*, omega, dt, n, known_rate=None, method="euler")``; the
+    observer contract (:class:`hydrobs.contracts.Observer`) with ``y = x3`` (n,) the measured
+    quantity and ``u`` the known rate: ``init(y0, x5_0=None)``, ``step(state, y, u)``,
+    ``estimate(state) -> MatchedState`` (the state for the next sample); class form
+    ``reset(y0)``, ``update(y, u)``, ``current``. ``u`` is ``b_known`` (the known rate
+    f1 u - f2, shape (n,)), or, for an observer built with ``known_rate``, the argument of
+    ``known_rate``: ``b_known = known_rate(*u)`` for a tuple ``u`` (for example
+    ``(q, v_bar, u)``), ``known_rate(u)`` otherwise.
     """
 
     law = "matched-disturbance observer"
+    estimates = (
+        Signal("x3_hat", ("n",), "N", "\\hat{x}_3",
+               "estimate of the measured quantity (the load force in chapters 3-4)"),
+        Signal("x5_hat", ("n",), "N/s", "\\hat{x}_5", "matched lumped disturbance",
+               role="disturbance_estimate"),
+    )
 
     def __init__(self, *, omega: float, dt: float, n: int,
                  known_rate: Callable[..., np.ndarray] | None = None,
@@ -125,22 +139,39 @@ class MatchedDisturbanceObserver:
         self.dt = self.params.dt
         self.state = None
 
-    def reset(self, y0, x5_0=None) -> MatchedState:
-        y0 = as_vector("y0", y0, self.n)
-        x5 = np.zeros(self.n) if x5_0 is None else as_vector("x5_0", x5_0, self.n)
-        self.state = MatchedState(y0.copy(), x5.copy())
-        return self.state
+    def init(self, y0, *, x5_0=None) -> MatchedState:
+        """x3_hat = y0, x5_hat = x5_0 (default 0)."""
+        y0 = as_vector("y0", y0, self.n).copy()
+        x5 = np.zeros(self.n) if x5_0 is None else as_vector("x5_0", x5_0, self.n).copy()
+        return MatchedState(y0, x5)
 
-    def update(self, y, *model_args, b_known=None) -> MatchedState:
-        if self.state is None:
-            raise RuntimeError("matched-disturbance observer: call reset(y0) before update()")
+    def step(self, state: MatchedState, y, u=None) -> MatchedState:
+        """One period with the measured ``y`` and the known rate (or ``known_rate``'s
+        argument) ``u``."""
+        self._check_state(state, MatchedState)
         y = as_vector("y", y, self.n)
-        if b_known is None:
-            if self.known_rate is None:
-                raise ParameterError("pass b_known (the known rate f1 u - f2) or construct the "
-                                     "observer with known_rate=")
-            b_known = self.known_rate(*model_args)
+        if self.known_rate is not None:
+            b_known = self.known_rate(*u) if isinstance(u, tuple) else self.known_rate(u)
+        elif u is None:
+            raise ParameterError(f"{self.law}: pass the known rate b_known = f1 u - f2 "
+                                 f"({self.n},) as u (update(y, b_known)), or construct the "
+                                 "observer with known_rate=")
+        else:
+            b_known = u
         b = as_vector("b_known", b_known, self.n)
-        p = self.params
-        self.state = matched_disturbance_step(self.state, y, b, p.omega, p.dt, p.method)
-        return self.state
+        return matched_disturbance_step(state, y, b, self.params)
+
+    def estimate(self, state: MatchedState) -> MatchedState:
+        """The estimate is the state itself (copied): x3_hat, x5_hat."""
+        self._check_state(state, MatchedState)
+        return MatchedState(np.array(state.x3_hat, dtype=float),
+                            np.array(state.x5_hat, dtype=float))
+
+    def reset(self, y0, *, x5_0=None) -> MatchedState:
+        """Start the class form at ``x3_hat = y0``; returns :attr:`current`."""
+        return super().reset(y0, x5_0=x5_0)
+
+    def update(self, y, u=None) -> MatchedState:
+        """One period with the measured ``y`` and the known rate ``u``; returns
+        :attr:`current` (the state for the next sample)."""
+        return super().update(y, u)

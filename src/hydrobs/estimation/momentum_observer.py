@@ -31,6 +31,11 @@ for ``K_O dt < 2`` (checked, ParameterError with the largest stable gain).
 Timing: unlike the ESO family, the residual r_k depends on the current sample (q_k, v_k); update
 returns the estimate *for the sample time of its inputs*.
 
+The contract (:class:`hydrobs.contracts.Observer`): the measurement is
+``y = JointMeasurement(q, v)`` (or any pair ``(q, v)``), the known input ``u`` the applied
+torque; the pure law :func:`momentum_observer_step` ``(state, y, u, params)`` takes the
+momentum ``y = p = M(q) v`` and the known momentum rate ``u = tau - beta``.
+
 Symbols
 -------
 =========  ================  ================================================
@@ -52,12 +57,14 @@ from typing import NamedTuple
 import numpy as np
 
 from .._validation import as_vector, numeric_array
+from ..contracts.observer import Observer
+from ..contracts.signals import Signal
 from ..errors import ParameterError
-from .base import Estimate, check_joint_space_robot
+from .base import Estimate, check_joint_space_robot, joint_torque
 from .discretization import check_dt, check_stable_bandwidth
 
-__all__ = ["MomentumState", "MomentumObserverParams", "MomentumObserver",
-           "momentum_observer_step"]
+__all__ = ["MomentumState", "MomentumObserverState", "MomentumObserverParams",
+           "MomentumObserver", "momentum_observer_step"]
 
 
 class MomentumState(NamedTuple):
@@ -67,12 +74,26 @@ class MomentumState(NamedTuple):
     r: np.ndarray
 
 
-def momentum_observer_step(state: MomentumState, p, beta, u, K_O, dt: float) -> MomentumState:
-    """One period (pure function): ``r = K_O (p - p_hat)``,
-    ``p_hat+ = p_hat + dt (u - beta + r)``; returns (p_hat+, r)."""
-    r = K_O * (np.asarray(p, dtype=float) - state.p_hat)
-    return MomentumState(state.p_hat + dt * (np.asarray(u, dtype=float)
-                                             - np.asarray(beta, dtype=float) + r), r)
+class MomentumObserverState(NamedTuple):
+    """Explicit state of :class:`MomentumObserver`: the law's :class:`MomentumState` ``x`` and
+    the latest measurement ``q`` [rad], ``v`` [rad/s] (where the estimate is evaluated)."""
+
+    x: MomentumState
+    q: np.ndarray
+    v: np.ndarray
+
+
+def momentum_observer_step(state: MomentumState, y, u,
+                           params: "MomentumObserverParams") -> MomentumState:
+    """One period (pure function): ``y = p = M(q) v`` the generalized momentum of the sample
+    [N m s], ``u = tau - beta = tau + C^T v - G`` the known momentum rate held over the period
+    [N m], ``params`` a :class:`MomentumObserverParams` (``K_O``, ``dt``)::
+
+        r = K_O (p - p_hat),   p_hat+ = p_hat + dt (u + r)
+
+    returns (p_hat+, r)."""
+    r = np.asarray(params.K_O, dtype=float) * (np.asarray(y, dtype=float) - state.p_hat)
+    return MomentumState(state.p_hat + params.dt * (np.asarray(u, dtype=float) + r), r)
 
 
 @dataclass(frozen=True)
@@ -102,15 +123,25 @@ class MomentumObserverParams:
                                    "momentum observer", " (residual dynamics, gain K_O)")
 
 
-class MomentumObserver:
+class MomentumObserver(Observer):
     """De Luca's generalized momentum observer on a manipulator model.
 
-    ``MomentumObserver(robot, *, K_O, dt)``; ``reset(q0, v0)``; ``update(q, tau, v) -> Estimate``
-    with ``tau_d_hat = r``, ``d_hat = M^-1 r``, ``v_hat = v`` (the velocity it was given) and
-    ``q_hat = q``.
+    ``MomentumObserver(robot, *, K_O, dt)``; the observer contract
+    (:class:`hydrobs.contracts.Observer`) with ``y = JointMeasurement(q, v)`` (or a pair
+    ``(q, v)``) and ``u = tau``: ``init((q0, v0), d0=None)``, ``step(state, (q, v), tau)``,
+    ``estimate(state) -> Estimate`` with ``tau_d_hat = r``, ``d_hat = M(q)^-1 r``,
+    ``v_hat = v`` (the velocity it was given) and ``q_hat = q``; class form
+    ``reset((q0, v0))``, ``update((q, v), tau)``, ``current``.
     """
 
     law = "momentum observer"
+    estimates = (
+        Signal("q_hat", ("n",), "rad", "q", "the measured joint angles"),
+        Signal("v_hat", ("n",), "rad/s", "\\dot{q}", "the velocity given in y"),
+        Signal("d_hat", ("n",), "rad/s^2", "M^{-1} r", "acceleration-level disturbance"),
+        Signal("tau_d_hat", ("n",), "N m", "r", "the residual, estimate of tau_d",
+               role="disturbance_estimate"),
+    )
 
     def __init__(self, robot, *, K_O, dt: float) -> None:
         self.n = check_joint_space_robot(robot, self.law)
@@ -122,43 +153,56 @@ class MomentumObserver:
         self._K = np.broadcast_to(np.asarray(self.params.K_O), (self.n,)).copy()
         self.dt = self.params.dt
         self.state = None
-        self._last = None
+
+    def _measurement(self, y, name: str):
+        try:
+            q, v = y
+        except (TypeError, ValueError):
+            raise ParameterError(f"{self.law}: {name} must be a JointMeasurement(q, v) (or a "
+                                 f"pair (q, v)) of joint angles and velocities, got "
+                                 f"{type(y).__name__}") from None
+        return (as_vector(f"{name}.q", q, self.n).copy(),
+                as_vector(f"{name}.v", v, self.n).copy())
 
     def _momentum_terms(self, q, v):
-        """p = M v and beta = G - C^T v (Pinocchio on the robot's own data)."""
+        """M, p = M v and beta = G - C^T v (Pinocchio on the robot's own data)."""
         r = self.robot
         M = r.M(q)
         C = r.C(q, v)
         G = r.G(q)
         return M, M @ v, G - C.T @ v
 
-    def reset(self, q0, v0, d0=None) -> None:
-        """Start the integral at p(0) = M(q0) v0 (the residual starts at 0, or M d0)."""
-        q0 = as_vector("q0", q0, self.n)
-        v0 = as_vector("v0", v0, self.n)
+    def init(self, y0, *, d0=None) -> MomentumObserverState:
+        """Start the integral at p(0) = M(q0) v0 (the residual starts at 0, or M(q0) d0):
+        ``y0 = (q0, v0)``."""
+        q0, v0 = self._measurement(y0, "y0")
         M, p, _ = self._momentum_terms(q0, v0)
         r0 = np.zeros(self.n) if d0 is None else M @ as_vector("d0", d0, self.n)
         # choose p_hat(0) so that the first residual equals r0
-        self.state = MomentumState(p - r0 / self._K, r0)
-        self._last = Estimate(q0.copy(), v0.copy(),
-                              np.zeros(self.n) if d0 is None else np.asarray(d0, float), r0)
+        return MomentumObserverState(MomentumState(p - r0 / self._K, r0), q0, v0)
 
-    def update(self, q, tau, v) -> Estimate:
-        if self.state is None:
-            raise RuntimeError("momentum observer: call reset(q0, v0) before update()")
-        q = as_vector("q", q, self.n)
-        tau = as_vector("tau", tau, self.n)
-        v = as_vector("v", v, self.n)
+    def step(self, state: MomentumObserverState, y, u=None) -> MomentumObserverState:
+        """One period with ``y = (q, v)`` of this sample and the applied torque ``u``."""
+        self._check_state(state, MomentumObserverState)
+        q, v = self._measurement(y, "y")
+        tau = joint_torque(self.law, u, self.n)
         M, p, beta = self._momentum_terms(q, v)
-        self.state = momentum_observer_step(self.state, p, beta, tau, self._K, self.dt)
-        r = self.state.r
-        d_hat = np.linalg.solve(M, r)
-        self._last = Estimate(q_hat=q.copy(), v_hat=v.copy(), d_hat=d_hat, tau_d_hat=r.copy())
-        return self._last
+        x = momentum_observer_step(state.x, p, tau - beta, self.params)
+        return MomentumObserverState(x, q, v)
 
-    @property
-    def estimate(self) -> Estimate:
-        if self._last is None:
-            raise RuntimeError("momentum observer: call reset(q0, v0) first")
-        return self._last
+    def estimate(self, state: MomentumObserverState) -> Estimate:
+        """``Estimate(q, v, M(q)^-1 r, r)`` at the state's sample (a linear solve, no
+        inverse)."""
+        self._check_state(state, MomentumObserverState)
+        r = state.x.r
+        d_hat = np.linalg.solve(self.robot.M(state.q), r)
+        return Estimate(q_hat=state.q.copy(), v_hat=state.v.copy(), d_hat=d_hat,
+                        tau_d_hat=r.copy())
 
+    def reset(self, y0, *, d0=None) -> Estimate:
+        """Start the class form at ``y0 = (q0, v0)``; returns :attr:`current`."""
+        return super().reset(y0, d0=d0)
+
+    def update(self, y, u=None) -> Estimate:
+        """One period with ``y = (q, v)`` and ``u = tau``; the estimate for this sample."""
+        return super().update(y, u)

@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._validation import check_positive
+from ..contracts.signals import Signal
 from .base import JointObserver
 from .discretization import SWITCHING_METHODS, check_dt, check_method, check_stable_bandwidth
 from .esmo import switching_term
@@ -69,13 +70,15 @@ class SMOState(NamedTuple):
     d_hat: np.ndarray
 
 
-def smo_step(state: SMOState, y, a_known, omega: float, eta: float, dt: float,
-             tau_f: float) -> SMOState:
-    """One controller period of the SMO (Euler for s1, s2; exact first-order filter for d_hat)."""
-    v = switching_term(np.asarray(y, dtype=float) - state.s1, eta)
-    g = -np.expm1(-dt / tau_f)
+def smo_step(state: SMOState, y, u, params: "SMOParams") -> SMOState:
+    """One controller period of the SMO (Euler for s1, s2; exact first-order filter for d_hat);
+    ``y`` the measured x1, ``u = a_known`` the known acceleration at s2 [rad/s^2], held over
+    the period; ``params`` an :class:`SMOParams` (``omega``, ``eta``, ``dt``, ``tau_f``)."""
+    omega, dt = params.omega, params.dt
+    v = switching_term(np.asarray(y, dtype=float) - state.s1, params.eta)
+    g = -np.expm1(-dt / params.tau_f)
     return SMOState(state.s1 + dt * (state.s2 + v),
-                    state.s2 + dt * (np.asarray(a_known, dtype=float) + omega * v),
+                    state.s2 + dt * (np.asarray(u, dtype=float) + omega * v),
                     state.d_hat + g * (omega * v - state.d_hat))
 
 
@@ -125,24 +128,31 @@ class SMOParams:
 class SMO(JointObserver):
     """SMO of eq. 2.24-2.25 on a manipulator model; d_hat = low-pass filtered omega v.
 
-    ``SMO(robot, *, omega, eta, dt, tau_f=None, method="euler")``; ``reset(q0, v0=None, d0=None)``;
-    ``update(q, tau) -> Estimate`` with v_hat = s2.
+    ``SMO(robot, *, omega, eta, dt, tau_f=None, method="euler")``; the observer contract of
+    :mod:`hydrobs.estimation.base` (``init`` / ``step(state, q, tau)`` / ``estimate``, class
+    form ``reset`` / ``update(q, tau)`` / ``current``) with ``v_hat = s2``.
     """
 
     law = "SMO"
+    estimates = (
+        Signal("q_hat", ("n",), "rad", "s_1", "estimated joint angles"),
+        Signal("v_hat", ("n",), "rad/s", "s_2", "estimated joint velocities (biased by d/omega)",
+               role="joint_velocity_estimate"),
+        Signal("d_hat", ("n",), "rad/s^2", "\\hat{d}", "filtered equivalent injection omega v"),
+        Signal("tau_d_hat", ("n",), "N m", "\\hat{\\tau}_d", "torque-level M(q) d_hat",
+               role="disturbance_estimate"),
+    )
 
     def __init__(self, robot, *, omega: float, eta: float, dt: float, tau_f: float | None = None,
                  method: str = "euler") -> None:
         self.params = SMOParams(omega=omega, eta=eta, dt=dt, tau_f=tau_f, method=method)
-        super().__init__(robot, self.params.dt)
+        super().__init__(robot, dt=self.params.dt)
 
-    def _reset_state(self, q0, v0, d0):
-        self.state = SMOState(q0.copy(), v0.copy(), d0.copy())
+    def _law_init(self, q0, v0, d0) -> SMOState:
+        return SMOState(q0, v0, d0)
 
-    def _advance(self, q, tau):
-        p = self.params
-        a = self.known_acceleration(q, self.state.s2, tau)
-        self.state = smo_step(self.state, q, a, p.omega, p.eta, p.dt, p.tau_f)
+    def _law_step(self, x: SMOState, q, tau) -> SMOState:
+        return smo_step(x, q, self.known_acceleration(q, x.s2, tau), self.params)
 
-    def _parts(self):
-        return self.state.s1, self.state.s2, self.state.d_hat
+    def _parts(self, x: SMOState):
+        return x.s1, x.s2, x.d_hat
