@@ -154,7 +154,9 @@ def _probes() -> list[Probe]:
     P = Probe
     from hydrobs import estimation as est
     from hydrobs import sim
-    from hydrobs.actuators import (Cylinder, Fluid, LeakageFault, ServoValve, SimscapeFriction,
+    from hydrobs.timesignals import Onset
+    from hydrobs.plants.hydraulic_leg import HydraulicLeg
+    from hydrobs.actuators import (Cylinder, Fluid, ServoValve, SimscapeFriction,
                                    TanhViscousFriction, hyq_actuators, hyq_valve)
     from hydrobs.plants import JointFriction, TorqueDrivenArm
     out: list[Probe] = []
@@ -322,12 +324,12 @@ def _probes() -> list[Probe]:
           lambda c: _leg_foot(c, lambda t: np.zeros(5)), "(5,)"))
 
     # ----------------------------------------------------------- actuator parameters
-    add(P("actuators", "LeakageFault onset=-1",
-          lambda c: LeakageFault(onset=-1.0, C_final=1e-12), "-1"))
-    add(P("actuators", "LeakageFault C_final=-1e-12",
-          lambda c: LeakageFault(onset=1.0, C_final=-1e-12), "-1e-12"))
-    add(P("actuators", "LeakageFault rate=0",
-          lambda c: LeakageFault(onset=1.0, C_final=1e-12, rate=0.0), "rate"))
+    add(P("timesignals", "Onset t_on=-1",
+          lambda c: Onset(1e-12, t_on=-1.0), "-1"))
+    add(P("plant HydraulicLeg", "leakage Onset amplitude=-1e-12",
+          lambda c: HydraulicLeg(c.leg_robot, leakage=(Onset(-1e-12, t_on=1.0), None)), "-1e-12"))
+    add(P("timesignals", "Onset rate=0",
+          lambda c: Onset(1e-12, t_on=1.0, rate=0.0), "rate"))
     add(P("actuators", "Cylinder A1=0",
           lambda c: Cylinder(A1=0.0, A2=1e-4, V01=1e-5, V02=1e-5, stroke=0.1), "A1"))
     add(P("actuators", "Cylinder stroke=-0.1",

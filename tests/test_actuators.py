@@ -11,11 +11,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from hydrobs import ParameterError
-from hydrobs.actuators import (Cylinder, Fluid, HydraulicActuators, LeakageFault,
+from hydrobs.actuators import (Cylinder, Fluid, HydraulicActuators,
                                ServoValve, SimscapeFriction, TanhViscousFriction,
                                control_terms, hyq_actuators, hyq_cylinder, hyq_fluid,
                                hyq_mounting, hyq_valve, internal_leakage, pressure_rates,
                                signed_sqrt)
+from hydrobs.actuators.leakage import check_leakage_coefficient
 from hydrobs.units import BAR, CM2, CM3, LPM, MM
 
 RNG_SEED = 20261212
@@ -157,15 +158,9 @@ def test_locked_piston_turbulent_leakage_closed_form():
     np.testing.assert_allclose(sol.y[0] - sol.y[1], dP_ref, rtol=1e-7)
 
 
-def test_leakage_law_and_fault_profile():
+def test_leakage_law():
     assert internal_leakage(0.0, 3e6, 1e6, 1e-15) == pytest.approx(2e-9)
     assert internal_leakage(1e-9, 1e6, 5e6, 0.0) == pytest.approx(-1e-9 * 2000.0)
-    f = LeakageFault(onset=15.0, C_final=1.5e-9, rate=0.5)
-    assert f(0.0) == 0.0 and f(14.999) == 0.0 and f(15.0) == 0.0
-    assert f(17.0) == pytest.approx(1.5e-9 * (1 - math.exp(-1.0)), rel=1e-14)
-    assert f(1e4) == pytest.approx(1.5e-9, rel=1e-14)
-    step = LeakageFault(onset=1.0, C_final=1e-9, rate=math.inf)
-    assert step(0.99) == 0.0 and step(1.0) == 1e-9
 
 
 # ------------------------------------------------------------------- pressure dynamics, f1-f3
@@ -301,9 +296,8 @@ _C = dict(A1=2.01e-4, A2=1.23e-4, V01=9.65e-6, V02=5.88e-6, stroke=0.08)
     (lambda: Cylinder(**{**_C, "stroke": 80.0}), "millimetres"),
     (lambda: Cylinder(**{**_C, "x_ref": 0.1}), "outside the stroke"),
     (lambda: Cylinder.from_bore_rod(0.01, 0.016, 0.08, dead_length=0.008), "smaller than"),
-    (lambda: LeakageFault(15.0, 1.5), "plausible"),
-    (lambda: LeakageFault(-1.0, 1e-9), ">= 0"),
-    (lambda: LeakageFault(1.0, 1e-9, rate=0.0), "> 0"),
+    (lambda: check_leakage_coefficient("C_final", 1.5), "plausible"),
+    (lambda: check_leakage_coefficient("C_final", -1e-9), ">= 0"),
     (lambda: TanhViscousFriction(-5.0, 50.0), ">= 0"),
     (lambda: TanhViscousFriction(5.0, 50.0, v_s=0.0), "> 0"),
     (lambda: SimscapeFriction(F_brk=5.0, F_c=10.0, f_v=50.0, v_brk=0.01), "breakaway"),

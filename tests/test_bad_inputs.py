@@ -17,6 +17,7 @@ from hydrobs.plants.arm import FunctionDisturbance
 from hydrobs.plants.hydraulic_leg import HydraulicLeg
 from hydrobs.robot import robots_dir
 from hydrobs.sim import Controller, simulate
+from hydrobs.timesignals import Onset
 
 BAR = 1e5
 
@@ -146,15 +147,15 @@ def test_excavator_start_outside_joint_limits_and_nan_load_are_refused():
     assert "x0[2] (q3) = 5 rad" in str(ei.value) and "4.53786" in str(ei.value)
     assert ctrl.resets == ctrl.steps == 0
 
-    class NanLoad:
-        F_d = (float("nan"), 0.0, 0.0)
-        onset = 0.0
+    with pytest.raises(ParameterError, match="finite"):
+        Onset((float("nan"), 0.0, 0.0), t_on=0.0)
 
+    class UserLoad:           # the hot path needs the Onset record, not any callable
         def __call__(self, t):
-            return np.array(self.F_d)
+            return np.zeros(3)
 
-    with pytest.raises(NonFiniteError, match="load.F_d"):
-        ForceDrivenExcavator(robot, presets.excavator_linkage(), load=NanLoad())
+    with pytest.raises(ParameterError, match="Onset of three amplitudes"):
+        ForceDrivenExcavator(robot, presets.excavator_linkage(), load=UserLoad())
 
 
 # -------------------------------------------------------------- user signals going NaN

@@ -13,7 +13,8 @@ from hydrobs.control.dcc import backstepping_normal_law
 from hydrobs.control.pd_ccc import contouring_joint_error
 from hydrobs.control.task_frame import TaskFrame, decoupled_input, task_transform
 from hydrobs.errors import ParameterError
-from hydrobs.plants.excavator import ForceDrivenExcavator, TipLoad
+from hydrobs.plants.excavator import ForceDrivenExcavator
+from hydrobs.timesignals import Onset
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,7 @@ def test_T_orthogonal_and_separates_normal_error(theta):
 def test_decoupled_law_gives_eps_ddot_equal_u3(robot, with_load):
     """Perfect model and estimates: (5.15) into (5.9) gives eps_ddot = u3 (5.16)."""
     linkage = presets.excavator_linkage()
-    load = TipLoad((-300.0, -100.0, -300.0), onset=0.0) if with_load else None
+    load = Onset((-300.0, -100.0, -300.0), t_on=0.0) if with_load else None
     plant = ForceDrivenExcavator(robot, linkage, damping=(800.0, 1000.0, 1200.0), load=load)
     rng = np.random.default_rng(5)
     theta = 0.4
@@ -193,7 +194,7 @@ def test_tick_equals_the_readable_laws(name):
     """One period of each compiled controller against the readable laws (decoupled_input,
     blf_normal_law / backstepping_normal_law, the ESO step, contouring_joint_error,
     pd_ccc_torque, the filtered difference) at a state off the reference."""
-    from hydrobs.estimation.eso import ESOState, eso_step
+    from hydrobs.estimation.eso import ESOParams, ESOState, eso_step
     from hydrobs.estimation.filtered_difference import filtered_difference_step
     from hydrobs.control.pd_ccc import pd_ccc_torque
     from hydrobs.scenarios.ch5 import build_case, make_controller
@@ -243,7 +244,8 @@ def test_tick_equals_the_readable_laws(name):
     np.testing.assert_allclose(u, u_ref, rtol=1e-9)
     if c.velocity == "eso":
         a = np.linalg.solve(M, J_a.T @ np.clip(u_ref, -c.force_limits, c.force_limits) - nle)
-        e = eso_step(ESOState(X0[0:3], X0[3:6], X0[6:9]), q, a, c.omega_e, c.dt)
+        e = eso_step(ESOState(X0[0:3], X0[3:6], X0[6:9]), q, a,
+                     ESOParams(omega=c.omega_e, dt=c.dt))
         np.testing.assert_allclose(c._X[0:9], np.concatenate(e), rtol=1e-9, atol=1e-12)
 
 

@@ -6,7 +6,8 @@ import pytest
 import hydrobs
 from hydrobs.actuators import presets
 from hydrobs.errors import ParameterError
-from hydrobs.plants.excavator import ForceDrivenExcavator, TipLoad
+from hydrobs.plants.excavator import ForceDrivenExcavator
+from hydrobs.timesignals import Onset
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +42,7 @@ def test_joint_torque_is_Ja_transpose_force_virtual_work(parts):
 def test_dynamics_with_damping_and_tip_load(parts):
     """M qdd + C v + G + tau_f = J_a^T u with tau_f = J^T F_d + J_a^T D J_a v (5.9)."""
     robot, linkage = parts
-    load = TipLoad((-300.0, -100.0, -300.0), onset=1.0)
+    load = Onset((-300.0, -100.0, -300.0), t_on=1.0)
     plant = ForceDrivenExcavator(robot, linkage, damping=(500.0, 800.0, 1000.0), load=load)
     rng = np.random.default_rng(2)
     q, v = _state(rng)
@@ -57,7 +58,7 @@ def test_dynamics_with_damping_and_tip_load(parts):
         assert np.allclose(tr["F"], u - np.array([500.0, 800.0, 1000.0]) * (J_a @ v))
     # the load of (5.4) is the opposite of the force the environment applies (f_ext = -F_d)
     qdd_ref = robot.forward_dynamics(q, v, J_a.T @ (u - np.array([500., 800., 1000.]) * (J_a @ v)),
-                                     f_ext=-np.array(load.F_d))
+                                     f_ext=-np.array(load.amplitude))
     assert np.allclose(plant.deriv(1.5, np.concatenate((q, v)), u)[3:], qdd_ref, atol=1e-9)
     assert not np.allclose(plant.deriv(0.5, np.concatenate((q, v)), u)[3:], qdd_ref)
 
@@ -88,7 +89,7 @@ def test_deriv_floats_is_deriv_and_the_printed_law(parts):
     ABA on tau = J_a^T (u - D J_a v) - J^T F_d built from the linkage's array API."""
     import pinocchio as pin
     robot, linkage = parts
-    load = TipLoad((-300.0, -100.0, -300.0), onset=1.0)
+    load = Onset((-300.0, -100.0, -300.0), t_on=1.0)
     plant = ForceDrivenExcavator(robot, linkage, damping=(500.0, 800.0, 1000.0), load=load)
     rng = np.random.default_rng(7)
     data = robot.model.createData()
@@ -102,8 +103,8 @@ def test_deriv_floats_is_deriv_and_the_printed_law(parts):
             assert np.array_equal(np.array(xf), xa)
             J_a = linkage.jacobian(q)
             tau = J_a.T @ (u - plant.damping * (J_a @ v))
-            if t >= load.onset:
-                tau = tau - robot.task_jacobian(q).T @ np.array(load.F_d)
+            if t >= load.t_on:
+                tau = tau - robot.task_jacobian(q).T @ np.array(load.amplitude)
             np.testing.assert_allclose(xa[3:], pin.aba(robot.model, data, q, v, tau),
                                        rtol=1e-12, atol=1e-9)
             assert np.array_equal(xa[:3], v)
@@ -123,7 +124,7 @@ def test_float_and_array_paths_simulate_alike(parts):
         def step(self, t, y):
             return np.array([2e4 * np.cos(5 * t), 4e3, -2e3]), {}
 
-    plant = ForceDrivenExcavator(robot, linkage, load=TipLoad((-300.0, -100.0, -300.0), 0.02))
+    plant = ForceDrivenExcavator(robot, linkage, load=Onset((-300.0, -100.0, -300.0), t_on=0.02))
     x0 = np.array([0.1, -1.5, 2.8, 0.0, 0.0, 0.0])
     a = simulate(plant, Hold(), t_end=0.05, x0=x0, use_floats=True)
     b = simulate(plant, Hold(), t_end=0.05, x0=x0, use_floats=False)
@@ -137,7 +138,7 @@ def test_truth_is_consistent_with_the_plant(parts):
     """truth (and its flat row) against the array forms: tau_f of (5.9), x_e3 = -M^-1 tau_f,
     F of (5.8), r, c, and F_ext = -F_d."""
     robot, linkage = parts
-    load = TipLoad((-150.0, -100.0, -300.0), onset=1.0)
+    load = Onset((-150.0, -100.0, -300.0), t_on=1.0)
     plant = ForceDrivenExcavator(robot, linkage, damping=(500.0, 800.0, 1000.0), load=load)
     rng = np.random.default_rng(9)
     for t in (0.5, 1.5):
@@ -161,7 +162,7 @@ def test_truth_is_consistent_with_the_plant(parts):
 def test_copies_rebuild_the_hot_path(parts):
     import copy
     robot, linkage = parts
-    plant = ForceDrivenExcavator(robot, linkage, load=TipLoad((-300.0, -100.0, -300.0), 0.0))
+    plant = ForceDrivenExcavator(robot, linkage, load=Onset((-300.0, -100.0, -300.0), t_on=0.0))
     twin = copy.deepcopy(plant)
     x = [0.1, -1.5, 2.8, 0.3, -0.2, 0.1]
     u = (1e4, -2e3, 3e3)
@@ -176,7 +177,7 @@ def test_kernels_compiled_equal_python(parts):
     if not _jit.jit_enabled():
         pytest.skip("numba not available or HYDROBS_JIT=0")
     robot, linkage = parts
-    plant = ForceDrivenExcavator(robot, linkage, load=TipLoad((-300.0, -100.0, -300.0), 0.0))
+    plant = ForceDrivenExcavator(robot, linkage, load=Onset((-300.0, -100.0, -300.0), t_on=0.0))
     rng = np.random.default_rng(3)
     import pinocchio as pin
     for _ in range(5):

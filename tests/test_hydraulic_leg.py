@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import hydrobs
+from hydrobs.timesignals import Onset
 from hydrobs import ModelError, ParameterError, ShapeError
-from hydrobs.actuators import (HydraulicActuators, LeakageFault, hyq_actuators, hyq_cylinder,
+from hydrobs.actuators import (HydraulicActuators, hyq_actuators, hyq_cylinder,
                                hyq_cylinder_friction, hyq_fluid, hyq_joint_friction,
                                hyq_mounting, hyq_valve)
 from hydrobs.plants.contact import SpringWall
@@ -32,7 +33,7 @@ def _full_plant(robot, **kw):
                 foot_force=lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t)),
                 matched_disturbance=lambda t: np.array([[3e6 * math.sin(t), -2e6],
                                                         [1e6, 4e6 * t]]),
-                leakage=(LeakageFault(0.5, 1.5e-9), 0.7e-9),
+                leakage=(Onset(1.5e-9, t_on=0.5, rate=0.5), 0.7e-9),
                 contact=SpringWall(1e4, (0.0, -0.62), (0.0, 1.0), damping=20.0))
     args.update(kw)
     return HydraulicLeg(robot, **args)
@@ -105,7 +106,7 @@ def test_hot_path_equals_reference_forms(robot):
         xd = plant.deriv(t, x, u)
         q, v, P1, P2 = x[:2], x[2:4], x[4:6], x[6:8]
         us = np.clip(u, -12, 12)
-        C_t = np.array([LeakageFault(0.5, 1.5e-9)(t), 0.7e-9])
+        C_t = np.array([Onset(1.5e-9, t_on=0.5, rate=0.5)(t), 0.7e-9])
         w1 = np.array([3e6 * math.sin(t), -2e6])
         w2 = np.array([1e6, 4e6 * t])
         P1d, P2d = act.pressure_rates(q, v, P1, P2, us, C_t, w1, w2)
@@ -335,11 +336,10 @@ def test_float_path_equals_array_path(robot):
 
 
 def test_foot_load_signal(robot):
-    from hydrobs.plants.hydraulic_leg import FootLoad
-    ramp = FootLoad((10.0, -20.0), rate=1.0)
+    ramp = Onset((10.0, -20.0), rate=1.0)
     assert ramp(0.0) == (0.0, 0.0)
     assert ramp(2.0) == pytest.approx((10 * (1 - math.exp(-2)), -20 * (1 - math.exp(-2))))
-    step = FootLoad((10.0, -10.0), t_on=5.0, t_off=15.0)
+    step = Onset((10.0, -10.0), t_on=5.0, t_off=15.0)
     assert step(4.999) == (0.0, 0.0) and step(5.0) == (10.0, -10.0)
     assert step(14.99) == (10.0, -10.0) and step(15.0) == (0.0, 0.0)
     a = HydraulicLeg(robot, foot_force=ramp)
@@ -348,9 +348,9 @@ def test_foot_load_signal(robot):
     np.testing.assert_allclose(a.deriv(1.3, x, np.ones(2)), b.deriv(1.3, x, np.ones(2)),
                                rtol=1e-13)
     with pytest.raises(ParameterError, match="t_off"):
-        FootLoad((1.0, 1.0), t_on=2.0, t_off=1.0)
+        Onset((1.0, 1.0), t_on=2.0, t_off=1.0)
     with pytest.raises(ParameterError, match="rate"):
-        FootLoad((1.0, 1.0), rate=0.0)
+        Onset((1.0, 1.0), rate=0.0)
 
 
 def test_matched_disturbance_signal_and_signal_cache(robot):
@@ -362,18 +362,18 @@ def test_matched_disturbance_signal_and_signal_cache(robot):
     (a, b), (c, d) = md(t)
     assert (a, b, c, d) == pytest.approx((s, 0.5 * s, -s, 0.0), rel=1e-14)
     plant = HydraulicLeg(robot, matched_disturbance=md,
-                         leakage=(LeakageFault(0.1, 1e-9), None))
+                         leakage=(Onset(1e-9, t_on=0.1, rate=0.5), None))
     act = plant.actuators
     x = plant.static_state([-0.2, 1.4])
     tr = plant.truth(t, x, np.zeros(2))
     np.testing.assert_allclose(tr["f_w"], act.A1 * np.array([s, 0.5 * s])
                                - act.A2 * np.array([-s, 0.0]), rtol=1e-12)
     # the per-time cache gives the same values as a fresh plant, in any call order
-    fresh = HydraulicLeg(robot, matched_disturbance=md, leakage=(LeakageFault(0.1, 1e-9), None))
+    fresh = HydraulicLeg(robot, matched_disturbance=md, leakage=(Onset(1e-9, t_on=0.1, rate=0.5), None))
     for tt in (0.5, 0.5, 0.2, 0.5, 0.2, 0.2):
         xd = plant.deriv(tt, x, np.ones(2))
         ref = HydraulicLeg(robot, matched_disturbance=md,
-                           leakage=(LeakageFault(0.1, 1e-9), None)).deriv(tt, x, np.ones(2))
+                           leakage=(Onset(1e-9, t_on=0.1, rate=0.5), None)).deriv(tt, x, np.ones(2))
         np.testing.assert_array_equal(xd, ref)
     del fresh
     with pytest.raises(ParameterError, match="at least one"):

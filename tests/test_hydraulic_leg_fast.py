@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 
 import hydrobs
-from hydrobs.actuators import (FrictionLaw, HydraulicActuators, LeakageFault,
+from hydrobs.timesignals import Onset
+from hydrobs.actuators import (FrictionLaw, HydraulicActuators,
                                SimscapeFriction, TanhViscousFriction, hyq_actuators,
                                hyq_cylinder, hyq_cylinder_friction, hyq_fluid,
                                hyq_joint_friction, hyq_mounting, hyq_valve, laws)
 from hydrobs.plants.contact import ContactLaw, SpringWall
-from hydrobs.plants.hydraulic_leg import (TRUTH_LAYOUT, FootLoad, HydraulicLeg, LegTruth,
+from hydrobs.plants.hydraulic_leg import (TRUTH_LAYOUT, HydraulicLeg, LegTruth,
                                           MatchedDisturbance, make_rhs, rhs_kernel)
 from hydrobs.sim import Controller, simulate
 
@@ -59,14 +60,14 @@ CONFIGS = {
         foot_force=lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t))),
     "ch3_scenario_like": dict(
         cylinder_friction=hyq_cylinder_friction(3), joint_friction=hyq_joint_friction(),
-        foot_force=FootLoad((10.0, -20.0), rate=1.0),
+        foot_force=Onset((10.0, -20.0), rate=1.0),
         matched_disturbance=MatchedDisturbance(((3.75e7, 2 * math.pi / 3, 0.0),
                                                 (1.25e7, 4 * math.pi / 3, 0.0)),
                                                w1_gain=(1.0, 0.5), w2_gain=(-1.0, 0.2)),
-        leakage=(LeakageFault(0.5, 1.5e-9, rate=3.0), LeakageFault(0.2, 0.7e-9))),
+        leakage=(Onset(1.5e-9, t_on=0.5, rate=3.0), Onset(0.7e-9, t_on=0.2, rate=0.5))),
     "ch4_like": dict(
         cylinder_friction=hyq_cylinder_friction(4), joint_friction=hyq_joint_friction(),
-        foot_force=FootLoad((10.0, -10.0), t_on=0.3, t_off=1.5), leakage=(None, 0.7e-9),
+        foot_force=Onset((10.0, -10.0), t_on=0.3, t_off=1.5), leakage=(None, 0.7e-9),
         contact=SpringWall(1e4, (0.0, -0.62), (0.0, 1.0), damping=20.0)),
     "generic_callables": dict(
         cylinder_friction=(_OddFriction(), None), joint_friction=(None, _OddFriction()),
@@ -230,14 +231,14 @@ def _option_axes():
     return {
         "cylinder_friction": (None, hyq_cylinder_friction(3), (hyq_cylinder_friction(4), None)),
         "joint_friction": (None, hyq_joint_friction(), (None, tanh_j)),
-        "foot_force": (None, np.array([4.0, -3.0]), FootLoad((10.0, -20.0), rate=1.0),
+        "foot_force": (None, np.array([4.0, -3.0]), Onset((10.0, -20.0), rate=1.0),
                        lambda t: np.array([10.0, -20.0]) * (1 - math.exp(-t))),
         "matched_disturbance": (
             None,
             MatchedDisturbance(((3.75e7, 2 * math.pi / 3, 0.0), (1.25e7, 4 * math.pi / 3, 0.0)),
                                w1_gain=(1.0, 0.5), w2_gain=(-1.0, 0.2)),
             lambda t: np.array([[3e6 * math.sin(t), -2e6], [1e6, 4e6 * t]])),
-        "leakage": (None, (LeakageFault(0.5, 1.5e-9, rate=3.0), 0.7e-9),
+        "leakage": (None, (Onset(1.5e-9, t_on=0.5, rate=3.0), 0.7e-9),
                     (lambda t: np.float64(1e-9 * min(t, 1.0)), None)),
         "contact": (None, SpringWall(1e4, (0.0, -0.62), (0.0, 1.0), damping=20.0)),
         "end_stops": (True, False),

@@ -11,6 +11,7 @@ from hydrobs.errors import ParameterError, ShapeError
 from hydrobs.plants import (FunctionDisturbance, JointFriction, JointTorqueSignal, TaskForce,
                             TorqueDrivenArm)
 from hydrobs.sim import Controller, simulate
+from hydrobs.timesignals import Onset
 
 
 class ZeroTorque(Controller):
@@ -67,7 +68,7 @@ def test_deriv_matches_manipulator_forward_dynamics(leg):
 
 def test_truth_d_is_M_inverse_tau_d_and_task_force_by_virtual_work(leg):
     F = np.array([3.0, -7.0])
-    plant = TorqueDrivenArm(leg, TaskForce(F, t_on=1.0))
+    plant = TorqueDrivenArm(leg, TaskForce(Onset(tuple(F), t_on=1.0)))
     q, v = np.array([0.3, 1.1]), np.array([0.2, -0.4])
     x = np.concatenate((q, v))
     assert np.all(plant.truth(0.5, x, np.zeros(2))["tau_d"] == 0.0)

@@ -4,6 +4,7 @@ own functions on the same run, and the example specs check."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +44,8 @@ def test_ch3_true_plant_parameters_reach_the_plant_and_only_it():
     assert [t[0] for t in pp["matched_disturbance"]["terms"]] == [
         0.5 * t[0] for t in pn["matched_disturbance"]["terms"]]
     d = pp["leakage"]
-    assert [x["onset"] for x in d] == [1.6, 1.7] and [x["rate"] for x in d] == [3.0, 3.0]
-    assert [x["C_final"] for x in d] == [2 * 1.5e-9, 2 * 0.7e-9]
+    assert [x["t_on"] for x in d] == [1.6, 1.7] and [x["rate"] for x in d] == [3.0, 3.0]
+    assert [x["amplitude"] for x in d] == [2 * 1.5e-9, 2 * 0.7e-9]
     m_true = sum(i.mass for i in s.plant.robot.model.inertias)
     m_nom = sum(i.mass for i in nominal.plant.robot.model.inertias)
     assert m_true == pytest.approx(m_nom + 0.3)
@@ -102,7 +103,9 @@ def test_ch5_load_and_speed_reach_the_case_and_bad_speeds_fail_early():
     s, _ = _setup("ch5", load_scale=2.5, arm_speed=0.1, onset=2.0, damping_scale=2.0,
                   omega_e=300.0)
     F = ch5.CASES["case1"].F_d
-    assert s.plant.params()["load"] == {"F_d": [2.5 * f for f in F], "onset": 2.0}
+    load = s.plant.params()["load"]
+    assert load["type"] == "Onset" and load["amplitude"] == [2.5 * f for f in F]
+    assert load["t_on"] == 2.0 and load["rate"] == math.inf and load["t_off"] == math.inf
     assert s.plant.params()["damping"] == [2.0 * d for d in ch5.DAMPING]
     assert s.options["meta"]["arm_speed"]["speed"] == 0.1
     assert s.controller.params()["omega_e"] == 300.0

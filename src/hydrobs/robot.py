@@ -398,6 +398,28 @@ class Manipulator:
             return np.array([lin[0], lin[2], -acc.angular[1]])
         return lin[self._rows].copy()
 
+    def inverse_kinematics(self, p, q0, *, tol: float = 1e-13, max_iter: int = 50) -> np.ndarray:
+        """Joint angles q with ``task_pose(q) = p``, by Newton iterations
+        ``q <- q + J(q)^-1 (p - task_pose(q))`` from ``q0`` (which picks the branch, e.g. the
+        knee-positive one of a leg), until the largest residual is <= ``tol`` (task units: m,
+        and rad for an orientation row). Needs a square task Jacobian (task_dim = nv).
+        Raises :class:`ParameterError` if ``p`` is not reached in ``max_iter`` iterations (out of
+        reach, or a singular start)."""
+        if self.task_dim != self.nv:
+            raise ParameterError(f"inverse_kinematics needs as many task coordinates as joints; "
+                                 f"{self.name!r} has task_dim = {self.task_dim}, nv = {self.nv}")
+        p = _vector("p", p, self.task_dim)
+        q = self._q(q0).copy()
+        for _ in range(int(max_iter)):
+            dp = p - self.task_pose(q)
+            if float(np.max(np.abs(dp))) <= tol:
+                return q
+            q = q + np.linalg.solve(self.task_jacobian(q), dp)
+        raise ParameterError(f"inverse_kinematics: task point {p.tolist()} not reached from "
+                             f"q0 = {np.asarray(q0, dtype=float).tolist()} in {max_iter} Newton "
+                             f"iterations (residual {np.max(np.abs(p - self.task_pose(q))):.3g});"
+                             " it may be out of the robot's reach: check p, or start nearer")
+
     # ------------------------------------------------------------------ utilities
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A configuration drawn uniformly within the joint limits (infinite limits: +-pi)."""

@@ -12,7 +12,7 @@ from . import laws, presets
 from .cylinder import Cylinder
 from .friction import FrictionLaw, SimscapeFriction, TanhViscousFriction
 from .hydraulics import Fluid, HydraulicActuators, control_terms, pressure_rates
-from .leakage import LeakageFault, internal_leakage
+from .leakage import internal_leakage
 from .excavator_laws import ExcavatorLinkage
 from .mounting import HyQLegMounting, TriangleMount
 from .presets import (EXCAVATOR_FORCE_LIMITS, HYQ_C0, excavator_linkage, hyl_rough_friction,
@@ -21,7 +21,7 @@ from .presets import (EXCAVATOR_FORCE_LIMITS, HYQ_C0, excavator_linkage, hyl_rou
 from .valve import ServoValve, signed_sqrt
 
 __all__ = ["laws", "Cylinder", "TanhViscousFriction", "SimscapeFriction", "FrictionLaw", "Fluid", "HydraulicActuators",
-           "control_terms", "pressure_rates", "LeakageFault", "internal_leakage",
+           "control_terms", "pressure_rates", "internal_leakage",
            "ExcavatorLinkage", "HyQLegMounting", "TriangleMount", "ServoValve", "signed_sqrt",
            "presets", "EXCAVATOR_FORCE_LIMITS", "HYQ_C0", "excavator_linkage",
            "hyl_rough_friction", "hyq_actuators", "hyq_cylinder", "hyq_cylinder_friction",

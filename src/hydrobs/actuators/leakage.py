@@ -1,4 +1,4 @@
-"""Internal (cross-piston) leakage, eq. 3.7, and fault-coefficient profiles C_t(t).
+"""Internal (cross-piston) leakage, eq. 3.7, and the plausible range of its coefficients.
 
 Equations
 ---------
@@ -15,7 +15,8 @@ would be a leakage that *increases* the pressure difference (an energy source); 
 model the physical leakage of eq. 3.7 (flow from high to low pressure). The matched
 observers estimate whatever sign it has.
 
-Fault profile (chapter 3, sec. 3.5.1):
+Fault profile (chapter 3, sec. 3.5.1), an exponential onset of :mod:`hydrobs.timesignals`
+(``Onset(C_final, t_on=t_onset, rate=0.5)``):
     C_t(t) = 0                                          t < t_onset
     C_t(t) = C_final (1 - exp(-rate (t - t_onset)))     t >= t_onset
 
@@ -32,10 +33,7 @@ q_L     q_L       internal leakage flow, chamber 1 -> 2 [m^3/s]
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
-from .._validation import check_finite_scalar, check_nonnegative
+from .._validation import check_nonnegative
 from ..errors import ParameterError
 from . import laws
 from ._arrays import elementwise
@@ -58,47 +56,4 @@ def check_leakage_coefficient(name: str, value) -> float:
     return v
 
 
-@dataclass(frozen=True)
-class LeakageFault:
-    """Slowly growing internal-leakage fault C_t(t) (sec. 3.5.1); call it with t [s].
-
-    Parameters
-    ----------
-    onset : float
-        Fault onset time t_onset [s] (>= 0).
-    C_final : float
-        Final coefficient C_final [m^3/(s sqrt(Pa))] (chapter 3: 1.5e-9 and 0.7e-9).
-    rate : float
-        Growth rate [1/s] (chapter 3: 0.5); math.inf gives a step at the onset.
-    """
-
-    onset: float
-    C_final: float
-    rate: float = 0.5
-
-    def __post_init__(self) -> None:
-        onset = check_finite_scalar("onset", self.onset)
-        if onset < 0.0:
-            raise ParameterError(f"onset = {onset:g} s must be >= 0 s")
-        check_leakage_coefficient("C_final", self.C_final)
-        try:
-            rate = float(self.rate)
-        except (TypeError, ValueError):
-            raise ParameterError(f"rate must be a number, got {self.rate!r}") from None
-        if not rate > 0.0:
-            raise ParameterError(f"rate = {rate} 1/s must be > 0 (math.inf for a step)")
-
-    def __call__(self, t: float) -> float:
-        s = t - self.onset
-        if s < 0.0:
-            return 0.0
-        if math.isinf(self.rate):
-            return self.C_final
-        return self.C_final * (1.0 - math.exp(-self.rate * s))
-
-    def to_dict(self) -> dict:
-        return {"type": "LeakageFault", "onset": self.onset, "C_final": self.C_final,
-                "rate": self.rate}
-
-
-__all__ = ["internal_leakage", "LeakageFault", "check_leakage_coefficient"]
+__all__ = ["internal_leakage", "check_leakage_coefficient"]

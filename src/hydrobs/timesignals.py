@@ -1,0 +1,175 @@
+"""Time signals of the scenarios: loads, faults and disturbances as functions of time alone.
+
+Two forms cover every case study of the thesis:
+
+* :class:`Onset`: an amplitude switched on over ``[t_on, t_off)`` as a step, an exponential
+  onset or a linear ramp::
+
+      s(t) = amplitude * g(t - t_on)   for t_on <= t < t_off,   else 0
+      g(s) = 1                          step (rate = inf, ramp = 0; the default)
+      g(s) = 1 - exp(-rate s)           exponential onset, rate [1/s]
+      g(s) = min(s / ramp, 1)           linear ramp over ``ramp`` seconds
+
+  the foot load of chapter 3 (``Onset((10, -20), rate=1.0)`` N), the force step of chapter 4
+  case 1 (``Onset((10, -10), t_on=5, t_off=15)`` N), the internal-leakage faults of chapter 3
+  (``Onset(1.5e-9, t_on=40, rate=0.5)`` m^3/(s sqrt(Pa))), the tip-load step of chapter 5
+  (``Onset((-300, -100, -300), t_on=2.5)``), and a joint-torque step (chapter 2).
+* :class:`SumOfSines`: ``s(t) = offset + sum_j a_j sin(omega_j t + phi_j)``, the matched
+  disturbance of chapter 3 and sinusoidal test inputs.
+
+Both are frozen records of plain floats: called with ``t`` [s] they return a Python float (a
+scalar amplitude) or a tuple of floats (a vector one), cheap enough for a plant's hot path, and
+:meth:`to_dict` records them in a result's parameters. The unit is the amplitude's: the
+consumer (plant, disturbance term) documents what it expects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._validation import check_finite_scalar
+from .errors import ParameterError
+
+__all__ = ["Onset", "SumOfSines"]
+
+
+def _floats(name: str, value) -> float | tuple[float, ...]:
+    """A finite float, or a non-empty tuple of finite floats."""
+    if isinstance(value, (list, tuple)) or hasattr(value, "__array__"):
+        try:
+            items = [float(v) for v in (value.tolist() if hasattr(value, "tolist") else value)]
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} must be a number or a sequence of numbers, got "
+                                 f"{value!r}") from None
+        if not items or not all(math.isfinite(v) for v in items):
+            raise ParameterError(f"{name} = {items} must be one or more finite numbers")
+        if any(isinstance(v, bool) for v in (value if isinstance(value, (list, tuple)) else ())):
+            raise ParameterError(f"{name} = {value!r}: booleans are not numbers here")
+        return tuple(items)
+    return check_finite_scalar(name, value)
+
+
+@dataclass(frozen=True)
+class Onset:
+    """An amplitude switched on at ``t_on`` (step, exponential onset or ramp) and off at
+    ``t_off`` (module docstring).
+
+    Parameters
+    ----------
+    amplitude : float or sequence of floats
+        Final value (any unit: the consumer's), finite.
+    t_on : float
+        Switch-on time [s], >= 0.
+    t_off : float
+        Switch-off time [s], > t_on (math.inf: never).
+    rate : float
+        Exponential onset rate [1/s], > 0; math.inf (default) means no exponential onset.
+    ramp : float
+        Linear rise time [s], >= 0; 0 (default) means no ramp. ``rate`` and ``ramp`` exclude
+        each other.
+    """
+
+    amplitude: float | tuple[float, ...]
+    t_on: float = 0.0
+    t_off: float = math.inf
+    rate: float = math.inf
+    ramp: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", _floats("amplitude", self.amplitude))
+        t_on = check_finite_scalar("t_on", self.t_on)
+        if t_on < 0.0:
+            raise ParameterError(f"t_on = {t_on:g} s must be >= 0 s")
+        if isinstance(self.t_off, bool) or not isinstance(self.t_off, (int, float)) \
+                or not float(self.t_off) > t_on:
+            raise ParameterError(f"t_off = {self.t_off!r} s must be a number later than "
+                                 f"t_on = {t_on:g} s (math.inf: never switched off)")
+        if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
+                or not float(self.rate) > 0.0:
+            raise ParameterError(f"rate = {self.rate!r} 1/s must be a number > 0 "
+                                 "(math.inf, the default, for no exponential onset)")
+        ramp = check_finite_scalar("ramp", self.ramp)
+        if ramp < 0.0:
+            raise ParameterError(f"ramp = {ramp:g} s must be >= 0 (0: no ramp)")
+        if ramp > 0.0 and not math.isinf(float(self.rate)):
+            raise ParameterError(f"give either rate = {self.rate:g} 1/s (exponential onset) or "
+                                 f"ramp = {ramp:g} s (linear ramp), not both")
+        object.__setattr__(self, "t_on", t_on)
+        object.__setattr__(self, "t_off", float(self.t_off))
+        object.__setattr__(self, "rate", float(self.rate))
+        object.__setattr__(self, "ramp", ramp)
+        # the value outside the window, and whether the amplitude is held as it is (a step)
+        a = self.amplitude
+        object.__setattr__(self, "_zero", tuple(0.0 for _ in a) if isinstance(a, tuple) else 0.0)
+        object.__setattr__(self, "_step", ramp == 0.0 and math.isinf(self.rate))
+
+    @property
+    def size(self) -> int | None:
+        """Length of a vector amplitude, None for a scalar one."""
+        return len(self.amplitude) if isinstance(self.amplitude, tuple) else None
+
+    def gain(self, t: float) -> float:
+        """g(t - t_on) inside [t_on, t_off), 0 outside (dimensionless, in [0, 1])."""
+        if t < self.t_on or t >= self.t_off:
+            return 0.0
+        if self.ramp > 0.0:
+            return min((t - self.t_on) / self.ramp, 1.0)
+        if self.rate == math.inf:
+            return 1.0
+        return 1.0 - math.exp(-self.rate * (t - self.t_on))
+
+    def __call__(self, t: float):
+        if t < self.t_on or t >= self.t_off:
+            return self._zero
+        if self._step:                    # the amplitude itself (= amplitude * 1.0)
+            return self.amplitude
+        g = self.gain(t)
+        a = self.amplitude
+        if isinstance(a, tuple):
+            return tuple([v * g for v in a])
+        return a * g
+
+    def to_dict(self) -> dict:
+        return {"type": "Onset", "amplitude": (list(self.amplitude)
+                                               if isinstance(self.amplitude, tuple)
+                                               else self.amplitude),
+                "t_on": self.t_on, "t_off": self.t_off, "rate": self.rate, "ramp": self.ramp}
+
+
+@dataclass(frozen=True)
+class SumOfSines:
+    """s(t) = offset + sum_j a_j sin(omega_j t + phi_j) (any unit: the consumer's).
+
+    Parameters
+    ----------
+    terms : sequence of (a, omega [rad/s], phi [rad])
+        The sine terms, finite numbers.
+    offset : float
+        Constant part.
+    """
+
+    terms: tuple
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        try:
+            terms = tuple(tuple(float(v) for v in term) for term in self.terms)
+        except (TypeError, ValueError):
+            raise ParameterError(f"terms must be (a, omega, phi) triples of numbers, got "
+                                 f"{self.terms!r}") from None
+        if any(len(term) != 3 or not all(map(math.isfinite, term)) for term in terms):
+            raise ParameterError(f"terms = {self.terms!r}: each term must be three finite "
+                                 "numbers (a, omega [rad/s], phi [rad])")
+        object.__setattr__(self, "terms", terms)
+        object.__setattr__(self, "offset", check_finite_scalar("offset", self.offset))
+
+    def __call__(self, t: float) -> float:
+        s = self.offset
+        for a, w, p in self.terms:
+            s += a * math.sin(w * t + p)
+        return s
+
+    def to_dict(self) -> dict:
+        return {"type": "SumOfSines", "terms": [list(term) for term in self.terms],
+                "offset": self.offset}
