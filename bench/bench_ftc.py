@@ -185,7 +185,7 @@ def main(argv=None) -> dict:
             s[s == 0] = 1.0
             return float(np.max(np.abs(A - B) / s))
         out["old_vs_compiled_max_rel_diff"] = {
-            "z_1": rel(o.logs["z_1"][:m], n_.logs["z_1"][:m]),
+            "z1": rel(o.logs["z1" if "z1" in o.logs else "z_1"][:m], n_.logs["z1"][:m]),
             "u": rel(o.u_cmd[:m], n_.u_cmd[:m]),
             "C_hat": rel(o.logs["C_hat"][:m], n_.logs["C_hat"][:m]),
             "s_equal": bool(np.array_equal(o.logs["s"][:m], n_.logs["s"][:m]))}

@@ -205,12 +205,13 @@ def test_tick_equals_the_readable_laws(config, kw):
     from hydrobs.control.admittance import AdmittanceController
     from hydrobs.control.admittance_filter import AdmittanceState
     from hydrobs.estimation.esmo_force import ForceChannelObserver, ForceChannelState
-    from hydrobs.estimation.matched_disturbance import MatchedState, matched_disturbance_step
+    from hydrobs.estimation.matched_disturbance import (MatchedDisturbanceParams, MatchedState,
+                                                       matched_disturbance_step)
     from hydrobs.scenarios import ch4
     robot, act, case, p = _tick_setup(config, **kw)
     rng = np.random.default_rng(11)
     ctrl = AdmittanceController(robot, act, p, case.reference)
-    x0 = ch4.initial_state(robot, act, case.reference(0.0)[0])
+    x0 = ch4.initial_state(ch4.make_plant(case, robot, act), case.reference(0.0)[0])
     y = {"q": x0[:2], "P1": x0[4:6], "P2": x0[6:8], "F": np.array([-75.0, -22.0])}
     ctrl.reset(0.0, y)
     s = _random_state(ctrl, rng)
@@ -227,10 +228,10 @@ def test_tick_equals_the_readable_laws(config, kw):
     alpha2 = (x3 - F) + il.alpha2_model
     z3 = x3 - alpha2
     tau = act.jacobian(q) * F
-    obs = ForceChannelObserver(robot, act, p.observer, omega=p.omega_e1, dt=p.dt, eta=p.eta,
-                               eps=p.eps, substeps=p.observer_substeps, hold=p.observer_hold)
-    obs.reset(s["q_prev"])
-    obs.state = ForceChannelState(s["x1_hat"], s["x2_hat"], s["x4_hat"])
+    obs = ForceChannelObserver(robot, act, law=p.observer, omega=p.omega_e1, dt=p.dt,
+                               eta=p.eta, eps=p.eps, substeps=p.observer_substeps,
+                               hold=p.observer_hold)
+    obs.state = ForceChannelState(s["x1_hat"], s["x2_hat"], s["x4_hat"], s["q_prev"])
     if p.alpha2_dot == "observer":
         d = obs.deriv(q, tau)
         v_dot, x4_dot = d.x2_hat, d.x4_hat
@@ -252,8 +253,7 @@ def test_tick_equals_the_readable_laws(config, kw):
         np.testing.assert_allclose(logs[key], ref, rtol=1e-9, atol=1e-9, err_msg=key)
     # ---- the state after the period
     md = matched_disturbance_step(MatchedState(s["x3_hat"], s["x5_hat"]), x3, f1 * np.clip(
-        u_raw, -12.0, 12.0) - f2, p.omega_e2, p.dt, "euler")
-    obs._q_prev = s["q_prev"]
+        u_raw, -12.0, 12.0) - f2, MatchedDisturbanceParams(omega=p.omega_e2, dt=p.dt))
     ob = obs.update(q, tau)
     adm = AdmittanceFilter(p.admittance, p.dt).step(AdmittanceState(s["e_d"], s["e_d_dot"]),
                                                     il.F_c_hat)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import hydrobs
+from hydrobs.report.chapters import ch4 as ch4_report
 from hydrobs.scenarios import ch4
 
 
@@ -20,7 +21,7 @@ def setup():
 def test_wall_force_is_stiffness_times_penetration(setup, delta):
     robot, act, case, plant = setup
     p = np.array([0.01, ch4.WALL_Y - delta])
-    x = ch4.initial_state(robot, act, p)
+    x = ch4.initial_state(plant, p)
     np.testing.assert_allclose(robot.task_pose(x[:2]), p, atol=1e-12)
     tr = plant.truth(0.0, x, np.zeros(2))
     np.testing.assert_allclose(tr["F_contact"], [0.0, ch4.WALL_STIFFNESS * delta], atol=1e-9)
@@ -29,10 +30,10 @@ def test_wall_force_is_stiffness_times_penetration(setup, delta):
 
 def test_no_force_above_the_wall_and_force_enters_through_JT(setup):
     robot, act, case, plant = setup
-    above = ch4.initial_state(robot, act, [0.0, ch4.WALL_Y + 1e-3])
+    above = ch4.initial_state(plant, [0.0, ch4.WALL_Y + 1e-3])
     assert np.all(plant.truth(0.0, above, np.zeros(2))["F_contact"] == 0.0)
     delta = 4e-3
-    x = ch4.initial_state(robot, act, [0.0, ch4.WALL_Y - delta])
+    x = ch4.initial_state(plant, [0.0, ch4.WALL_Y - delta])
     x[2:4] = [0.0, 0.0]
     free = ch4.make_plant(ch4.build_case("case1m"), robot, act)   # same leg, no wall, F_d = 0
     a_wall = plant.deriv(0.0, x, np.zeros(2))[2:4]
@@ -52,7 +53,7 @@ def test_reference_reaches_the_wall_at_4s():
 
 
 def test_case1_as_printed_is_outside_the_workspace():
-    note = ch4._case1_reach_note()
+    note = ch4_report._case1_reach_note()
     assert note["norm_p_c_m"] > note["reach_m"] > note["reach_at_knee_limit_m"]
     mirrored = np.array(ch4.P_D) - np.array(ch4.CASE1_FORCE) / 100.0
     assert np.linalg.norm(mirrored) < note["reach_at_knee_limit_m"]

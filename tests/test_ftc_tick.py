@@ -157,7 +157,7 @@ def test_general_mounting_path(robot):
         a, b, ref = fast.step(t, y), slow.step(t, y), tri_c.step(t, y)
         _assert_same_tick(a, b)
         np.testing.assert_allclose(a[0], ref[0], rtol=1e-7)
-        np.testing.assert_allclose(a[1]["alpha_2_dot"], ref[1]["alpha_2_dot"], rtol=1e-6)
+        np.testing.assert_allclose(a[1]["alpha2_dot"], ref[1]["alpha2_dot"], rtol=1e-6)
 
 
 def test_strided_and_list_inputs(robot):
@@ -364,9 +364,9 @@ def test_tick_equals_the_free_functions(robot):
         x4_dot = c.gains.omega_e1 ** 3 * (q - before.eso[0])
         vc = virtual_controls(robot.model, data, q, v_bar, a, x4, x4_dot, *Reference()(t), J,
                               Jp, c.gains.k_1, c.gains.k_2)
-        np.testing.assert_allclose(vc.alpha_2, logs["alpha_2"], rtol=1e-13)
-        np.testing.assert_allclose(vc.alpha_2_dot, logs["alpha_2_dot"], rtol=1e-12)
-        np.testing.assert_allclose(vc.z_2, logs["z_2"], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(vc.alpha_2, logs["alpha2"], rtol=1e-13)
+        np.testing.assert_allclose(vc.alpha_2_dot, logs["alpha2_dot"], rtol=1e-12)
+        np.testing.assert_allclose(vc.z_2, logs["z2"], rtol=1e-13, atol=1e-15)
         np.testing.assert_allclose(-(vc.M @ x4), logs["tau_d_hat"], rtol=1e-12)
 
         def f_1(sign, q=q, v=v_bar, P1=y["P1"], P2=y["P2"]):
@@ -374,7 +374,7 @@ def test_tick_equals_the_free_functions(robot):
         _, f_2, f_3 = act.control_terms(q, v_bar, y["P1"], y["P2"], np.ones(2))
         u_raw, z_3 = control_input(f_1, f_2, f_3, x3, vc, J, logs["x5_hat"], logs["C_hat"],
                                    logs["s"], c.gains.k_3)
-        np.testing.assert_allclose(z_3, logs["z_3"], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(z_3, logs["z3"], rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(u_raw, logs["u_raw"], rtol=1e-9)
         np.testing.assert_array_equal(u, np.clip(logs["u_raw"], -12.0, 12.0))
 
@@ -384,10 +384,11 @@ def test_tick_advances_the_estimators_as_their_pure_forms(robot):
     identification exactly as levant_step, eso_step, matched_disturbance_step and
     leakage_identification_step do with the tick's own inputs (FTC mode, detection forced)."""
     import pinocchio as pin
-    from hydrobs.estimation.eso import ESOState, eso_step
+    from hydrobs.estimation.eso import ESOParams, ESOState, eso_step
     from hydrobs.estimation.leakage_identification import leakage_identification_step
-    from hydrobs.estimation.levant import levant_step
-    from hydrobs.estimation.matched_disturbance import MatchedState, matched_disturbance_step
+    from hydrobs.estimation.levant import LevantParams, levant_step
+    from hydrobs.estimation.matched_disturbance import (MatchedDisturbanceParams, MatchedState,
+                                                       matched_disturbance_step)
     act = hyq_actuators(3)
     d = DifferentiatorSettings()
     c = BacksteppingFTC(robot, act, Reference(), mode="FTC", rho=[1e-6, 1e-6], t_arm=0.0,
@@ -404,17 +405,20 @@ def test_tick_advances_the_estimators_as_their_pure_forms(robot):
         u, logs = c.step(t, y)
         a = c.state
         x3 = act.A1 * y["P1"] - act.A2 * y["P2"]
-        np.testing.assert_array_equal(a.lev_q, levant_step(tuple(b.lev_q), y["q"], d.L_q, DT))
-        np.testing.assert_array_equal(a.lev_x3, levant_step(tuple(b.lev_x3), x3, d.L_x3, DT))
+        lev_q = LevantParams(L=d.L_q, dt=DT, order=len(b.lev_q) - 1)
+        lev_x3 = LevantParams(L=d.L_x3, dt=DT, order=len(b.lev_x3) - 1)
+        np.testing.assert_array_equal(a.lev_q, levant_step(tuple(b.lev_q), y["q"], None, lev_q))
+        np.testing.assert_array_equal(a.lev_x3, levant_step(tuple(b.lev_x3), x3, None, lev_x3))
         J = c._mount_terms(y["q"])[0]
         a_model = pin.aba(robot.model, data, y["q"], b.lev_q[1], J * x3)
         np.testing.assert_array_equal(a.eso, eso_step(ESOState(*b.eso), y["q"], a_model,
-                                                      g.omega_e1, DT))
+                                                      ESOParams(omega=g.omega_e1, dt=DT)))
         f_1_u = a.f1u_prev
         _, f_2, f_3 = act.control_terms(y["q"], b.lev_q[1], y["P1"], y["P2"], np.sign(u))
-        np.testing.assert_allclose(a.mdo, matched_disturbance_step(MatchedState(*b.mdo), x3,
-                                                                   f_1_u - f_2, g.omega_e2, DT),
-                                   rtol=1e-12)
+        np.testing.assert_allclose(a.mdo, matched_disturbance_step(
+            MatchedState(*b.mdo), x3, f_1_u - f_2, MatchedDisturbanceParams(omega=g.omega_e2,
+                                                                            dt=DT)),
+            rtol=1e-12)
         assert logs["s"].tolist() == [1.0, 1.0]
         np.testing.assert_allclose(
             a.C_hat, leakage_identification_step(b.C_hat, b.lev_x3[1], b.f1u_prev, f_2, f_3,

@@ -214,8 +214,8 @@ def test_ftc_head_and_tail_compose_to_the_controller_tick(leg):
                                 before.eso[2], np.zeros(n), *ref[:4], W[B._W_J],
                                 W[B._W_JP], ctrl.gains.k_1, ctrl.gains.k_2)
         assert isinstance(vc, B.VirtualControls)
-        for name, key in (("z_1", "z_1"), ("z_2", "z_2"), ("alpha_1", "alpha_1"),
-                          ("alpha_2", "alpha_2")):
+        for name, key in (("z_1", "z1"), ("z_2", "z2"), ("alpha_1", "alpha1"),
+                          ("alpha_2", "alpha2")):
             np.testing.assert_allclose(getattr(vc, name), logs[key], rtol=1e-13, atol=1e-12,
                                        err_msg=name)
 

@@ -115,18 +115,22 @@ def good(tmp_path):
 
 
 # ----------------------------------------------------------------------------- what loads
-def test_versions_1_and_2_load_and_the_source_is_recorded(tmp_path, good):
+def test_versions_1_2_and_3_load_and_the_source_is_recorded(tmp_path, good):
     path, members = good
     back = SimResult.load(path)
     assert back.source == path.resolve() and back.every == 1
     np.testing.assert_array_equal(back.x, make_run().x)
     assert back.logs["mode"].dtype == bool
     md = meta_of(members)
-    assert md["format_version"] == 2
+    assert md["format_version"] == 3
+    md["format_version"] = 2
+    del md["signals"]
+    v2 = SimResult.load(write_npz(tmp_path / "v2.npz", with_meta(members, md)))
+    assert v2.signals is None and np.array_equal(v2.t, back.t)
     md["format_version"] = 1
     del md["every"]
     old = SimResult.load(write_npz(tmp_path / "v1.npz", with_meta(members, md)))
-    assert old.every == 1 and np.array_equal(old.t, back.t)
+    assert old.every == 1 and np.array_equal(old.t, back.t) and old.signals is None
 
 
 # ----------------------------------------------------------------------------- wrong files
@@ -184,7 +188,7 @@ def test_an_archive_without_meta_or_of_another_format_is_refused(tmp_path, good)
 
 
 @pytest.mark.parametrize("version, what", [
-    (3, "newer"), (99, "newer"), (None, "missing"), ("2", "not a version"),
+    (4, "newer"), (99, "newer"), (None, "missing"), ("2", "not a version"),
     (2.5, "not a version"), (True, "not a version"), (0, "not a version")])
 def test_a_newer_missing_or_garbled_version_names_it_and_the_fix(tmp_path, good, version,
                                                                  what):
@@ -196,7 +200,7 @@ def test_a_newer_missing_or_garbled_version_names_it_and_the_fix(tmp_path, good,
         md["format_version"] = version
     msg = refusal(write_npz(tmp_path / "v.npz", with_meta(members, md)))
     assert f"format version {version!r}" in msg and what in msg
-    assert "reads versions [1, 2]" in msg
+    assert "reads versions [1, 2, 3]" in msg
     assert ("update hydrobs" in msg) == (what == "newer")
     if what != "newer":
         assert "SimResult.save" in msg

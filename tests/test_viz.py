@@ -22,9 +22,26 @@ from hydrobs.sim.result import SimResult
 FPS = 30.0
 
 
+def _sig(name, role, shape=None):
+    from hydrobs.contracts import Signal
+    return Signal(name, (f"{name}_cols",) if shape is None else shape, "1", role=role)
+
+
+def standard_signals():
+    """Declarations of the keys these tests log, with the roles the viewer looks up (the
+    viewer finds overlays by role only; the names are free)."""
+    from hydrobs.contracts import SignalSet
+    return SignalSet(
+        truth=(_sig("F_c", "contact_force"), _sig("C_t", "leakage")),
+        logs=(_sig("F_c_hat", "contact_force_estimate"), _sig("q_d", "joint_reference"),
+              _sig("p_d", "task_reference"), _sig("k_n", "contour_bound", ()),
+              _sig("fault_detected", "fault_detection"), _sig("s", "fault_detection")))
+
+
 def make_run(robot="hyq_leg", t_end=2.0, *, meta=None, logs=None, truth=None, q=None,
-             dt=1e-3, name="viz-test"):
-    """A hand-made run with a smooth joint trajectory (state [q, v])."""
+             dt=1e-3, name="viz-test", signals="standard"):
+    """A hand-made run with a smooth joint trajectory (state [q, v]); ``signals`` its
+    declarations ("standard": :func:`standard_signals`)."""
     t = np.arange(0.0, t_end + 0.5 * dt, dt)
     if q is None:
         q = np.stack([-0.2 + 0.4 * np.sin(2 * np.pi * t / t_end),
@@ -37,7 +54,8 @@ def make_run(robot="hyq_leg", t_end=2.0, *, meta=None, logs=None, truth=None, q=
     m.update(meta or {})
     return SimResult(t=t, x=x, u=np.zeros((len(t), nq)), u_cmd=np.zeros((len(t), nq)),
                      logs=dict(logs or {}), truth=dict(truth or {}), labels=labels, meta=m,
-                     name=name, t_final=float(t[-1]))
+                     name=name, t_final=float(t[-1]),
+                     signals=standard_signals() if signals == "standard" else signals)
 
 
 def keys(anim, path_suffix, prop):
@@ -209,9 +227,11 @@ def test_fault_onset_from_true_leakage_and_detection_from_switching_signal():
     assert f.joint == 0
     assert 0.6 <= f.onset <= 0.6 + 1e-3 + 1e-12     # the first sample after the rise starts
     assert f.detected == pytest.approx(0.9, abs=1e-9)
-    # a non-binary "s" (e.g. a sliding surface) is not a detection flag
+    # a non-binary signal declared as detection flags is refused with a warning
+    from hydrobs.viz.overlays import OverlayWarning
     r.logs["s"] = s * 0.3 + 0.2
-    (f,) = read_overlays(r, nq=2, joint_names=["hfe", "kfe"]).faults
+    with pytest.warns(OverlayWarning, match="fault_detection"):
+        (f,) = read_overlays(r, nq=2, joint_names=["hfe", "kfe"]).faults
     assert f.detected is None
 
 

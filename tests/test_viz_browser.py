@@ -33,10 +33,13 @@ def leg_run():
     import hydrobs
     from hydrobs.plants.contact import SpringWall
     from hydrobs.plants.hydraulic_leg import HydraulicLeg
+    from hydrobs.contracts import Signal
     from hydrobs.sim import Controller, simulate
 
     class JointPD(Controller):
         dt = 1e-3
+        log_signals = (Signal("q_d", (2,), "rad", "q_d", "joint reference",
+                              "joint_reference"),)
 
         def reset(self, t0, y0):
             pass

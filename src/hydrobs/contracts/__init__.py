@@ -7,7 +7,9 @@ This is the base layer (see ``docs/ARCHITECTURE.md``): it imports only numpy and
 """
 
 from .controller import Controller
+from .observer import Observer
 from .plant import Plant
-from .signals import Signal, check_signal_name
+from .signals import (ROLES, Signal, SignalSet, UndeclaredSignalWarning, check_signal_name)
 
-__all__ = ["Plant", "Controller", "Signal", "check_signal_name"]
+__all__ = ["Plant", "Controller", "Observer", "Signal", "SignalSet", "ROLES",
+           "UndeclaredSignalWarning", "check_signal_name"]

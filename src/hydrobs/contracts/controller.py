@@ -3,13 +3,26 @@
 ``reset(t0, y0)`` once from the first measurement, then ``step(t, y) -> (u, logs)`` per period,
 returning the input to hold until the next call and a dict of named internal signals
 (estimates, flags, virtual controls) to record.
+
+Declared logs: ``log_signals`` (a tuple of :class:`~hydrobs.contracts.signals.Signal`, may be a
+property) names every key of the logs with its per-sample shape, SI unit and thesis symbol;
+None (the default) leaves the logs undeclared (rule in :mod:`hydrobs.contracts.signals`).
+
+State: a controller keeps everything that changes from tick to tick in one record,
+``controller.state`` (a NamedTuple or a small record class of arrays; None before
+:meth:`Controller.reset`). Reading it gives the live record (``copy.deepcopy`` it to keep a
+checkpoint); assigning a record of the same layout restores it, so that the next steps repeat
+bit for bit; ``copy.deepcopy(controller)`` gives an independent controller; ``reset`` puts the
+state back to the initial one for the given first measurement.
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
+
+from .signals import Signal
 
 
 class Controller:
@@ -19,9 +32,12 @@ class Controller:
     ----------
     dt : float
         The controller period [s]; the simulator checks it equals its ``dt_ctrl``.
+    log_signals : tuple[Signal, ...] or None
+        Declaration of every key of the logs :meth:`step` returns (None: not declared).
     """
 
     dt: float
+    log_signals: tuple[Signal, ...] | None = None
 
     def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
         """Initialise the internal state from the first measurement."""
@@ -34,3 +50,80 @@ class Controller:
     def params(self) -> Mapping[str, object]:
         """The gains and settings used, JSON-serialisable, recorded in the result."""
         return {}
+
+
+class RowState:
+    """A controller state record over one float array ``data`` whose leading-axis entries or
+    slices are named fields (a subclass lists them in ``FIELDS``: ``(name, index or slice)``
+    pairs, each readable as an attribute giving a view of ``data``).
+
+    It is what compiled ticks advance in place: the controller keeps one ``data`` array and
+    hands it to its kernels; :attr:`Controller.state` wraps it. ``copy.deepcopy`` and
+    :meth:`copy` give an independent record (a checkpoint); two records are equal when their
+    types and arrays are (the same values, NaN equal to NaN)."""
+
+    __slots__ = ("data",)
+    FIELDS: tuple[tuple[str, Any], ...] = ()
+
+    def __init_subclass__(cls, **kw) -> None:
+        super().__init_subclass__(**kw)
+        for name, index in cls.FIELDS:
+            setattr(cls, name, property(lambda self, i=index: self.data[i],
+                                        doc=f"field {name!r} of the state (a view of data)"))
+
+    def __init__(self, data: np.ndarray) -> None:
+        self.data = data
+
+    def copy(self) -> "RowState":
+        return type(self)(np.array(self.data, dtype=float))
+
+    def __deepcopy__(self, memo) -> "RowState":
+        return self.copy()
+
+    def __getstate__(self):
+        return np.array(self.data, dtype=float)
+
+    def __setstate__(self, data) -> None:
+        self.data = data
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """The fields as named copies."""
+        return {name: np.array(self.data[i]) for name, i in self.FIELDS}
+
+    # mapping-style access to the views (``state["x2_hat"]``), as for a dict of views
+    def __getitem__(self, name: str) -> np.ndarray:
+        for k, i in self.FIELDS:
+            if k == name:
+                return self.data[i]
+        raise KeyError(f"{type(self).__name__} has no field {name!r}; fields are "
+                       f"{[k for k, _ in self.FIELDS]}")
+
+    def keys(self) -> list[str]:
+        return [k for k, _ in self.FIELDS]
+
+    def items(self) -> list[tuple[str, np.ndarray]]:
+        """``(name, view)`` pairs."""
+        return [(k, self.data[i]) for k, i in self.FIELDS]
+
+    def __eq__(self, other) -> bool:
+        return (type(other) is type(self) and self.data.shape == other.data.shape
+                and bool(np.array_equal(self.data, other.data, equal_nan=True)))
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v.tolist()}" for k, v in self.as_dict().items())
+        return f"{type(self).__name__}({fields})"
+
+
+def assign_state(owner, live: np.ndarray, value, cls: type) -> None:
+    """Copy the record ``value`` into the live array ``live`` of controller ``owner`` (in
+    place: the views and kernel arguments bound to it stay valid), after checking its type
+    and shape; raise :class:`~hydrobs.errors.ParameterError` naming the fix otherwise."""
+    from ..errors import ParameterError
+
+    if type(value) is not cls or np.shape(value.data) != live.shape:
+        raise ParameterError(f"state must be a {cls.__name__} of data shape {live.shape} (this "
+                             f"{type(owner).__name__}'s), got {value!r}; take it from "
+                             "controller.state (copy.deepcopy it to keep a checkpoint)")
+    live[...] = value.data

@@ -14,6 +14,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .signals import Signal
+
 
 class Plant:
     """Base class of the "true" systems. Subclasses set the label tuples and implement
@@ -38,10 +40,25 @@ class Plant:
         One label per entry of the flat state ``x`` (for example ``("q1", "q2", "v1", ...)``).
     input_labels : tuple[str, ...]
         One label per entry of the input ``u``.
+    input_signals : tuple[Signal, ...] or None
+        Declaration of the input vector ``u`` (normally one :class:`Signal` of shape
+        ``(nu,)`` with its unit and symbol).
+    measurement_signals : tuple[Signal, ...] or None
+        Declaration of every key :meth:`measure` returns (name, per-sample shape, SI unit,
+        thesis symbol, role).
+    truth_signals : tuple[Signal, ...] or None
+        Declaration of every key :meth:`truth` returns.
+
+    The three declarations may be properties when shapes depend on the instance. None (the
+    default) means "not declared": the simulator records the keys as they come, without units
+    or roles (rule in :mod:`hydrobs.contracts.signals`).
     """
 
     state_labels: tuple[str, ...] = ()
     input_labels: tuple[str, ...] = ()
+    input_signals: tuple[Signal, ...] | None = None
+    measurement_signals: tuple[Signal, ...] | None = None
+    truth_signals: tuple[Signal, ...] | None = None
 
     @property
     def nx(self) -> int:

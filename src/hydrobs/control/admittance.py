@@ -3,8 +3,8 @@
 
 Structure (Fig. 4-1)
 --------------------
-1. **Mismatched observer** on the mechanical channel (eqs. 4.7-4.8; estimation engineer's cores,
-   bound in :mod:`hydrobs.estimation.esmo_force`): joint velocity estimate ``x2_hat`` and
+1. **Mismatched observer** on the mechanical channel (eqs. 4.7-4.8; the joint-space observer
+   laws bound in :mod:`hydrobs.estimation.esmo_force`): joint velocity estimate ``x2_hat`` and
    lumped acceleration ``x4_hat = M^-1 (-tau_d + J^T F_c)``. The driving torque is
    ``J_a^T F`` with the load-cell force ``F`` (proposed, ESOLCC) or ``J_a^T x3`` from the
    pressures (ESOC).
@@ -128,7 +128,8 @@ from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volum
 from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.esmo_force import LAW_CODES, force_channel_rates, force_channel_update
-from ..contracts import Controller
+from ..contracts import Controller, Signal
+from ..contracts.controller import RowState, assign_state
 from ._kernels import Rebound, TaskTerms, matvec_into, solve_square_into, task_coordinates
 from .admittance_filter import (AdmittanceFilter, AdmittanceParams, admittance_accel_law,
                                admittance_filter_update)
@@ -136,7 +137,8 @@ from .admittance_filter import (AdmittanceFilter, AdmittanceParams, admittance_a
 __all__ = ["BacksteppingGains", "AdmittanceControllerParams", "ConstantReference",
            "PiecewiseLinearReference", "InnerLoop", "inner_loop", "alpha2_directional_derivative",
            "valve_command", "AdmittanceController", "CONFIG_NAMES", "smoothed_ramp",
-           "piecewise_linear_sample", "inner_loop_law", "directional_difference", "valve_terms"]
+           "piecewise_linear_sample", "inner_loop_law", "directional_difference", "valve_terms",
+           "AdmittanceState", "admittance_log_signals"]
 
 #: how alpha2' is formed: along the observer's own right-hand side ("observer") or along the
 #: nominal model with the estimates taken as exact and x4 as constant ("model")
@@ -659,6 +661,44 @@ _LOG_KEYS = ("p", "p_c", "p_d", "e_d", "F_c_hat", "v_hat", "x4_hat", "x5_hat", "
              "alpha2", "alpha2_dot", "u_raw", "friction_meas")
 
 
+def admittance_log_signals(n: int) -> tuple[Signal, ...]:
+    """The declarations of the logs of :class:`AdmittanceController` (``n`` joints = task
+    dimension), in the order of the output rows."""
+    def sig(name, unit, symbol, doc, role=None):
+        return Signal(name, (n,), unit, symbol, doc, role)
+    return (
+        sig("p", "m", "p", "foot position from the measured angles (thesis plane)"),
+        sig("p_c", "m", "p_c", "commanded position p_d + e_d (4.14)"),
+        sig("p_d", "m", "p_d", "position reference", "task_reference"),
+        sig("e_d", "m", "e_d", "admittance deflection (4.13)"),
+        sig("F_c_hat", "N", "\\hat{F}_c", "contact-force estimate J^-T M x4_hat (4.12)",
+            "contact_force_estimate"),
+        sig("v_hat", "rad/s", "\\hat{x}_2", "estimated joint velocities",
+            "joint_velocity_estimate"),
+        sig("x4_hat", "rad/s^2", "\\hat{x}_4", "lumped acceleration disturbance estimate",
+            "disturbance_estimate"),
+        sig("x5_hat", "N/s", "\\hat{x}_5", "matched disturbance estimate (4.11)"),
+        sig("z1", "m", "z_1", "position error p - p_c (4.15)"),
+        sig("z2", "m/s", "z_2", "velocity error J x2_hat - alpha_1 (4.15)"),
+        sig("z3", "N", "z_3", "force error x_3 - alpha_2 (4.15)"),
+        sig("alpha2", "N", "\\alpha_2", "second virtual control (4.15)"),
+        sig("alpha2_dot", "N/s", "\\dot{\\alpha}_2", "directional rate of alpha_2"),
+        sig("u_raw", "V", "u", "valve command before the clip to the valve limit"),
+        sig("friction_meas", "N", "x_3 - F", "cylinder friction measured by the load cell "
+            "(0 without load cells)"),
+    )
+
+
+class AdmittanceState(RowState):
+    """State of :class:`AdmittanceController`: ``data`` (8, n), rows x1_hat [rad], x2_hat
+    [rad/s], x4_hat [rad/s^2] (mismatched observer), q_prev [rad] (the last angle, for the
+    sub-steps' first-order hold), x3_hat [N], x5_hat [N/s] (matched observer), e_d [m], e_d_dot
+    [m/s] (admittance filter)."""
+
+    FIELDS = (("x1_hat", 0), ("x2_hat", 1), ("x4_hat", 2), ("q_prev", 3), ("x3_hat", 4),
+              ("x5_hat", 5), ("e_d", 6), ("e_d_dot", 7))
+
+
 @jitable
 def _drive_force(c, P1, P2, F, i):
     """(x3, the force driving the observer) of joint i: F (load cells) or x3."""
@@ -880,7 +920,6 @@ class AdmittanceController(Rebound, Controller):
             robot, actuators, law=params.observer, omega=params.omega_e1, dt=params.dt,
             eta=params.eta, eps=params.eps, substeps=params.observer_substeps,
             hold=params.observer_hold)
-        self._u_max = np.asarray(actuators.u_max, dtype=float)
         n = self.n
         self._terms = tuple(TaskTerms(robot) for _ in range(3))   # at s, s + h s', s - h s'
         self._S = np.zeros((8, n))
@@ -939,11 +978,20 @@ class AdmittanceController(Rebound, Controller):
         return C, CM
 
     @property
-    def state(self) -> dict:
-        """The controller state as named views: x1_hat, x2_hat, x4_hat (mismatched observer),
-        q_prev, x3_hat, x5_hat (matched observer), e_d, e_d_dot (admittance filter)."""
-        names = ("x1_hat", "x2_hat", "x4_hat", "q_prev", "x3_hat", "x5_hat", "e_d", "e_d_dot")
-        return dict(zip(names, self._S))
+    def state(self) -> AdmittanceState:
+        """The live state (:class:`AdmittanceState`, named views of the array the kernels
+        advance; zeros before :meth:`reset`). ``copy.deepcopy`` it to keep a checkpoint;
+        assign one to restore it (copied in)."""
+        return AdmittanceState(self._S)
+
+    @state.setter
+    def state(self, value: AdmittanceState) -> None:
+        assign_state(self, self._S, value, AdmittanceState)
+
+    @property
+    def log_signals(self) -> tuple[Signal, ...]:
+        """The declarations of the logs (:func:`admittance_log_signals`)."""
+        return admittance_log_signals(self.n)
 
     def params(self) -> Mapping[str, object]:
         """The configuration (``self.config``) and the reference, JSON-serialisable."""

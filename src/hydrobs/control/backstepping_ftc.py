@@ -99,8 +99,8 @@ x_1, x_2            ``q``, ``v``         joint angles [rad], velocities [rad/s]
 x2_bar              ``v_bar``            Levant velocity [rad/s]
 x_3                 ``x_3``              cylinder forces A_1 P_1 - A_2 P_2 [N]
 x_d                 ``q_d``              reference [rad] (and its derivatives)
-z_1, z_2, z_3       ``z_1, z_2, z_3``    backstepping errors [rad], [rad/s], [N]
-alpha_1, alpha_2    ``alpha_1, alpha_2`` virtual controls [rad/s], [N]
+z_1, z_2, z_3       ``z1, z2, z3``       backstepping errors [rad], [rad/s], [N]
+alpha_1, alpha_2    ``alpha1, alpha2``   virtual controls [rad/s], [N]
 x_4                 ``x4_hat``           mismatched disturbance -M^-1 d [rad/s^2]
 x_5                 ``x5_hat``           matched disturbance f - f_3 C_t [N/s]
 J_a                 ``J_a``              diagonal of dc/dq [m/rad]
@@ -132,20 +132,46 @@ from ..estimation.eso import eso_gains
 from ..estimation.fault_detection import detector_update
 from ..estimation.leakage_identification import identification_rate
 from ..estimation.levant import LEVANT_LAMBDAS, levant_update
-from ..contracts import Controller
+from ..contracts import Controller, Signal
 from ._kernels import gauss_solve_into
 
 __all__ = ["BacksteppingFTC", "BacksteppingFTCGains", "DifferentiatorSettings", "VirtualControls",
            "FTCState", "virtual_controls", "control_input", "mounting_jacobian_prime", "MODES",
            "mount_terms", "backstepping_errors", "beta_rate", "tau_beta_rate", "alpha_2_rate",
            "control_numerator", "valve_command", "state_rows", "ftc_head",
-           "ftc_tail", "LOG_KEYS"]
+           "ftc_tail", "LOG_KEYS", "ftc_log_signals"]
 
 #: the three controllers of section 3.5.2
 MODES = ("FTC", "BC2", "BCA")
 #: the signals :meth:`BacksteppingFTC.step` logs, in the order of the rows ftc_tail writes
-LOG_KEYS = ("q_d", "z_1", "z_2", "z_3", "alpha_1", "alpha_2", "alpha_2_dot", "v_bar", "x4_hat",
+LOG_KEYS = ("q_d", "z1", "z2", "z3", "alpha1", "alpha2", "alpha2_dot", "v_bar", "x4_hat",
             "tau_d_hat", "x5_hat", "C_hat", "s", "z", "u_raw")
+
+
+def ftc_log_signals(n: int) -> tuple[Signal, ...]:
+    """The declarations of :data:`LOG_KEYS` for ``n`` actuators (each one value per joint)."""
+    def sig(name, unit, symbol, doc, role=None):
+        return Signal(name, (n,), unit, symbol, doc, role)
+    return (
+        sig("q_d", "rad", "x_d", "joint reference", "joint_reference"),
+        sig("z1", "rad", "z_1", "joint tracking error x_1 - x_d (3.34)", "tracking_error"),
+        sig("z2", "rad/s", "z_2", "velocity error x2_bar - alpha_1 (3.36)"),
+        sig("z3", "N", "z_3", "force error x_3 - alpha_2 (3.38)"),
+        sig("alpha1", "rad/s", "\\alpha_1", "first virtual control (3.35)"),
+        sig("alpha2", "N", "\\alpha_2", "second virtual control (3.37)"),
+        sig("alpha2_dot", "N/s", "\\dot{\\alpha}_2", "analytic rate of alpha_2"),
+        sig("v_bar", "rad/s", "\\bar{x}_2", "Levant velocity estimate",
+            "joint_velocity_estimate"),
+        sig("x4_hat", "rad/s^2", "\\hat{x}_4", "mismatched disturbance estimate (ESO 3.19)"),
+        sig("tau_d_hat", "N m", "\\hat{\\tau}_d", "joint disturbance torque estimate "
+            "-M x4_hat", "disturbance_estimate"),
+        sig("x5_hat", "N/s", "\\hat{x}_5", "matched disturbance estimate (3.22)"),
+        sig("C_hat", "m^3/(s Pa^0.5)", "\\hat{C}_t", "identified leakage coefficient (3.25)",
+            "leakage_estimate"),
+        sig("s", "1", "s", "switching term of the detector (3.33), 0/1", "fault_detection"),
+        sig("z", "N/s", "\\bar{x}_3", "Levant rate of the load force x_3"),
+        sig("u_raw", "V", "u", "valve command before the saturation (3.46)"),
+    )
 
 
 @dataclass(frozen=True)
@@ -931,6 +957,11 @@ class BacksteppingFTC(Controller):
             cyl = CylinderParams(*KC[_CYL:_CYL + 8, j].tolist())
             out[:, j] = mount_terms(mount, cyl, float(q[j]))
         return out[0], out[1], out[2], out[3]
+
+    @property
+    def log_signals(self) -> tuple[Signal, ...]:
+        """The declarations of the logs (:func:`ftc_log_signals`)."""
+        return ftc_log_signals(self.n)
 
     # -- state ---------------------------------------------------------------------------------
     @property

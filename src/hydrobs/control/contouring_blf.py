@@ -77,7 +77,8 @@ from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_
 from ..errors import ParameterError
 from ..estimation.discretization import chain_matrices, chain_observer_update
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..contracts import Controller
+from ..contracts import Controller, Signal
+from ..contracts.controller import RowState, assign_state
 from ._kernels import Rebound, TaskTerms, matvec, solve_square, task_coordinates
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
 from .task_frame import TaskFrame, decoupled_input_law
@@ -309,6 +310,50 @@ _VEC_KEYS = ("eps", "eps_dot", "u3", "q_hat", "v_hat", "x3_hat", "tau_f_hat", "r
 _SCALAR_KEYS = ("k_n", "margin", "alpha", "z", "barrier", "lambda_n")
 _OUT_ROWS = 13
 
+#: per-component units of the task-frame vectors (normal, tangential, orientation)
+_TASK_UNIT = "(m, m, rad)"
+
+
+def contouring_log_signals() -> tuple[Signal, ...]:
+    """The declarations of the logs of :class:`TaskFrameContouringController` and its
+    subclasses (a vector's unit in parentheses gives each component's)."""
+    return (
+        Signal("eps", (3,), _TASK_UNIT, "\\varepsilon", "task-frame errors (eps_n, eps_t, "
+               "eps_phi) (5.13)", "contour_error"),
+        Signal("eps_dot", (3,), "(m/s, m/s, rad/s)", "\\dot{\\varepsilon}",
+               "rates of the task-frame errors"),
+        Signal("u3", (3,), "(m/s^2, m/s^2, rad/s^2)", "u_3", "task-frame acceleration "
+               "command (5.16)"),
+        Signal("q_hat", (3,), "rad", "\\hat{x}_1", "ESO joint-angle estimate"),
+        Signal("v_hat", (3,), "rad/s", "\\hat{x}_2", "joint velocities used (ESO or "
+               "filtered difference)", "joint_velocity_estimate"),
+        Signal("x3_hat", (3,), "rad/s^2", "\\hat{x}_3", "ESO lumped disturbance (5.11)"),
+        Signal("tau_f_hat", (3,), "N m", "\\hat{\\tau}_f", "disturbance torque estimate "
+               "-M x3_hat (5.12)", "disturbance_estimate"),
+        Signal("r_d", (3,), _TASK_UNIT, "r_d", "task reference (x, y, phi)"),
+        Signal("q_d", (3,), "rad", "q_d", "joint reference of the generator",
+               "joint_reference"),
+        Signal("p_d", (2,), "m", "p_d", "tip position reference (x, y), thesis plane",
+               "task_reference"),
+        Signal("k_n", (), "m", "k_n", "prescribed contouring bound (5.18)", "contour_bound"),
+        Signal("margin", (), "m", "k_n - |eps_n|", "distance to the bound"),
+        Signal("alpha", (), "m/s", "\\alpha", "virtual control of the normal channel"),
+        Signal("z", (), "m/s", "z", "velocity error alpha - eps_n_dot"),
+        Signal("barrier", (), "m/s^2", "w eps_n/(k_n^2 - eps_n^2)", "barrier term of (5.19) "
+               "(0 without a barrier)"),
+        Signal("lambda_n", (), "1/s", "\\lambda_n", "time-varying gain of (5.22) (0 "
+               "without a barrier)"),
+    )
+
+
+class ContouringState(RowState):
+    """State of :class:`TaskFrameContouringController`: ``data`` (15,), fields x1_hat [rad],
+    x2_hat [rad/s], x3_hat [rad/s^2] (ESO), q_prev [rad] (last angle), v_f [rad/s] (filtered
+    difference), 3 entries each."""
+
+    FIELDS = (("x1_hat", slice(0, 3)), ("x2_hat", slice(3, 6)), ("x3_hat", slice(6, 9)),
+              ("q_prev", slice(9, 12)), ("v_f", slice(12, 15)))
+
 
 @kernel
 def difference_estimates(q, X, a, dt):
@@ -522,6 +567,22 @@ class TaskFrameContouringController(Rebound, Controller):
         self._v_view = X[_VF:_VF + 3] if self.velocity == "difference" else X[_X2:_X2 + 3]
         if self._ready:
             self._prepare(np.array(X[_QP:_QP + 3]))
+
+    # -- state and declarations
+    @property
+    def state(self) -> ContouringState:
+        """The live state (:class:`ContouringState`, views of the array the kernel advances;
+        zeros before :meth:`reset`); ``copy.deepcopy`` it to keep a checkpoint, assign one to
+        restore it (copied in)."""
+        return ContouringState(self._X)
+
+    @state.setter
+    def state(self, value: ContouringState) -> None:
+        assign_state(self, self._X, value, ContouringState)
+
+    #: the declarations of the logs (:func:`contouring_log_signals`); a subclass whose
+    #: :meth:`normal_law` logs other keys extends it
+    log_signals = contouring_log_signals()
 
     # -- hooks
     def normal_law(self, t: float, eps_n: float, eps_n_dot: float) -> tuple[float, dict]:

@@ -42,7 +42,8 @@ from .._validation import as_vector, check_positive
 from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_diagonal
 from ..errors import ParameterError
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..contracts import Controller
+from ..contracts import Controller, Signal
+from ..contracts.controller import RowState, assign_state
 from ._kernels import TaskTerms, matvec, solve_square, task_coordinates
 from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound, prescribed_bound
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
@@ -117,6 +118,34 @@ def _linkage(P):
 #: output rows of :func:`pd_ccc_tick`: the vectors of _VEC_KEYS, u, then (k_n, margin, 0)
 _VEC_KEYS = ("eps", "eps_dot", "eps_q", "tau", "v_hat", "r_d", "q_d")
 _OUT_ROWS = 9
+
+#: the declarations of the logs of :class:`PDCCCController`
+PDCCC_LOG_SIGNALS = (
+    Signal("eps", (3,), "(m, m, rad)", "\\varepsilon", "task-frame errors (eps_n, eps_t, "
+           "eps_phi) (5.13)", "contour_error"),
+    Signal("eps_dot", (3,), "(m/s, m/s, rad/s)", "\\dot{\\varepsilon}",
+           "rates of the task-frame errors"),
+    Signal("eps_q", (3,), "rad", "\\varepsilon_q", "joint-space image of the contouring "
+           "error J^-1 T^-1 [eps_n, 0, 0]"),
+    Signal("tau", (3,), "N m", "\\tau", "joint torques of (5.40)"),
+    Signal("v_hat", (3,), "rad/s", "v_f", "filtered-difference joint velocities",
+           "joint_velocity_estimate"),
+    Signal("r_d", (3,), "(m, m, rad)", "r_d", "task reference (x, y, phi)"),
+    Signal("q_d", (3,), "rad", "q_{ref}", "joint reference of the generator",
+           "joint_reference"),
+    Signal("p_d", (2,), "m", "p_d", "tip position reference (x, y), thesis plane",
+           "task_reference"),
+    Signal("k_n", (), "m", "k_n", "prescribed contouring bound (5.18), for comparison",
+           "contour_bound"),
+    Signal("margin", (), "m", "k_n - |eps_n|", "distance to the bound"),
+)
+
+
+class PDCCCState(RowState):
+    """State of :class:`PDCCCController`: ``data`` (6,), fields q_prev [rad] (last angle) and
+    v_f [rad/s] (filtered difference), 3 entries each."""
+
+    FIELDS = (("q_prev", slice(0, 3)), ("v_f", slice(3, 6)))
 
 
 @kernel
@@ -230,6 +259,19 @@ class PDCCCController(Controller):
 
     def _tick_args(self, t, q, J6, p, out):
         return (float(t), q, J6) + self._tail + (out,)
+
+    log_signals = PDCCC_LOG_SIGNALS
+
+    @property
+    def state(self) -> PDCCCState:
+        """The live state (:class:`PDCCCState`, views of the array the kernel advances; zeros
+        before :meth:`reset`); ``copy.deepcopy`` it to keep a checkpoint, assign one to
+        restore it (copied in)."""
+        return PDCCCState(self._X)
+
+    @state.setter
+    def state(self, value: PDCCCState) -> None:
+        assign_state(self, self._X, value, PDCCCState)
 
     def reset(self, t0: float, y0: Mapping[str, np.ndarray]) -> None:
         q0 = as_vector("y0['q']", y0["q"], 3)

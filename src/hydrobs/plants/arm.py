@@ -14,14 +14,19 @@ term                torque [N m] (per joint unless said)
 =================== ====================================================================
 JointFriction       -(F_c tanh(q_dot / v_s) + b q_dot)   (smooth Coulomb + viscous)
 TaskForce           J(q)^T F(t)  (force at the task point in task coordinates, see
-                    :meth:`hydrobs.robot.Manipulator.task_jacobian`), from ``t_on``
-JointTorqueSignal   tau(t) from ``t_on`` (any time signal)
+                    :meth:`hydrobs.robot.Manipulator.task_jacobian`)
+JointTorqueSignal   tau(t) (any time signal)
 FunctionDisturbance f(t, q, q_dot), any callable
 =================== ====================================================================
 
 Symbols: q (joint angles, state ``q1..qn``), q_dot (``v1..vn``), u (input torque ``tau1..``),
 tau_d (lumped disturbance torque), d (its acceleration form M^-1 tau_d), F_c (Coulomb level),
 b (viscous coefficient), v_s (tanh velocity scale).
+
+A force or torque signal is a constant, or a callable of t: a step, ramp or exponential onset
+over ``[t_on, t_off)`` is an :class:`~hydrobs.timesignals.Onset` (``JointTorqueSignal(Onset((0,
+3), t_on=1.5))``: 3 N m on joint 2 from 1.5 s), a sum of sines a
+:class:`~hydrobs.timesignals.SumOfSines`.
 
 A user-supplied function (a callable force or torque signal, a FunctionDisturbance) that
 returns NaN/inf at a finite state stops the run with a
@@ -43,10 +48,10 @@ from typing import Callable, Mapping
 import numpy as np
 import pinocchio as pin
 
-from .._validation import (as_vector, check_flag, check_nonnegative, check_positive,
+from .._validation import (as_vector, check_flag, check_positive,
                            numeric_array, one_or_each)
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from ..contracts import Plant
+from ..contracts import Plant, Signal
 
 
 def check_joint_range(plant: str, labels, q, q_min, q_max, *, offset: int = 0) -> None:
@@ -114,6 +119,15 @@ def _nonfinite_signal(what: str, fn, t: float, value) -> NonFiniteError:
         f"(at t = {t:.6g} s); the plant's state is not the cause: fix {fn!r}")
 
 
+def _describe(signal):
+    """A JSON-able record of a signal: its to_dict(), a constant's list, else its repr."""
+    if hasattr(signal, "to_dict"):
+        return signal.to_dict()
+    if callable(signal):
+        return repr(signal)
+    return np.asarray(signal, dtype=float).tolist()
+
+
 def _signal(name: str, value) -> Callable[[float], np.ndarray]:
     if callable(value):
         def checked(t, _f=value):
@@ -134,43 +148,37 @@ class TaskForce(DisturbanceTerm):
     Parameters
     ----------
     force : array (task_dim,) or callable t -> (task_dim,)
-        Force in task coordinates [N] (and [N m] for an orientation row).
-    t_on : float
-        Time [s] from which the force acts (zero before).
+        Force in task coordinates [N] (and [N m] for an orientation row); for a step, ramp or
+        exponential onset an :class:`~hydrobs.timesignals.Onset`.
     """
 
-    def __init__(self, force, t_on: float = 0.0) -> None:
+    def __init__(self, force) -> None:
         self._force = _signal("force", force)
-        self.force_repr = force if not callable(force) else repr(force)
-        self.t_on = check_nonnegative("t_on", t_on, "s")
+        self.force_repr = _describe(force)
 
     def force(self, t: float) -> np.ndarray:
         return np.asarray(self._force(t), dtype=float)
 
     def torque(self, t, q, v, robot):
-        if t < self.t_on:
-            return np.zeros(robot.nv)
         return robot.task_jacobian(q).T @ self.force(t)
 
     def params(self):
-        return {"type": "TaskForce", "force": self.force_repr, "t_on": self.t_on}
+        return {"type": "TaskForce", "force": self.force_repr}
 
 
 class JointTorqueSignal(DisturbanceTerm):
-    """A joint-torque time signal tau(t) [N m] (constant or callable), zero before ``t_on``."""
+    """A joint-torque time signal tau(t) [N m]: a constant, or a callable of t (for a step,
+    ramp or exponential onset an :class:`~hydrobs.timesignals.Onset`)."""
 
-    def __init__(self, signal, t_on: float = 0.0) -> None:
+    def __init__(self, signal) -> None:
         self._signal = _signal("signal", signal)
-        self.signal_repr = signal if not callable(signal) else repr(signal)
-        self.t_on = check_nonnegative("t_on", t_on, "s")
+        self.signal_repr = _describe(signal)
 
     def torque(self, t, q, v, robot):
-        if t < self.t_on:
-            return np.zeros(robot.nv)
         return np.asarray(self._signal(t), dtype=float)
 
     def params(self):
-        return {"type": "JointTorqueSignal", "signal": self.signal_repr, "t_on": self.t_on}
+        return {"type": "JointTorqueSignal", "signal": self.signal_repr}
 
 
 class FunctionDisturbance(DisturbanceTerm):
@@ -292,6 +300,25 @@ class TorqueDrivenArm(Plant):
         else:
             tau = u
         return np.concatenate((v, pin.aba(self.model, self.data, q, v, tau)))
+
+    # ------------------------------------------------------------------ declarations
+    @property
+    def input_signals(self) -> tuple[Signal, ...]:
+        return (Signal("u", (self.n,), "N m", "\\tau", "joint torques", "control_input"),)
+
+    @property
+    def measurement_signals(self) -> tuple[Signal, ...]:
+        q = Signal("q", (self.n,), "rad", "q", "joint angles", "joint_angle")
+        if not self.measure_velocity:
+            return (q,)
+        return (q, Signal("v", (self.n,), "rad/s", "\\dot{q}", "joint velocities"))
+
+    @property
+    def truth_signals(self) -> tuple[Signal, ...]:
+        n = self.n
+        return (Signal("tau_d", (n,), "N m", "\\tau_d", "lumped disturbance torque",
+                       "disturbance"),
+                Signal("d", (n,), "rad/s^2", "d", "disturbance as an acceleration M^-1 tau_d"))
 
     def measure(self, t, x):
         n = self.n

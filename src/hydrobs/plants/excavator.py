@@ -13,8 +13,8 @@ simulator). Dynamics:
 i.e. ``M qdd + C v + G + tau_f = J_a^T u`` with the lumped disturbance
 ``tau_f = J^T F_d + J_a^T D J_a v`` of (5.9). ``F_d = [F_x, F_y, M_z]`` [N, N, N m] is written as
 in (5.4): a load on the left side, so the environment pushes on the bucket tip with ``-F_d``
-(``f_ext = -F_d`` of :meth:`Manipulator.forward_dynamics`). It switches on as a step at
-``onset``. Forward dynamics by Pinocchio's ABA on the plant's own copy of the robot model.
+(``f_ext = -F_d`` of :meth:`Manipulator.forward_dynamics`). It is a time signal
+:class:`~hydrobs.timesignals.Onset` (the thesis: a step at 2.5 s). Forward dynamics by Pinocchio's ABA on the plant's own copy of the robot model.
 
 Hot path (the simulator's float path, :mod:`hydrobs.sim.loop`): :meth:`deriv_floats` runs one
 compiled kernel over the linkage laws of :mod:`hydrobs.actuators.excavator_laws` (J_a of
@@ -32,8 +32,8 @@ lengths); ``truth_flat`` is the same numbers as one row (``truth_layout``), comp
 kernel plus ``computeMinverse``, ``computeFrameJacobian`` and ``updateFramePlacement``.
 
 Start state: :meth:`~ForceDrivenExcavator.check_initial_state` (called by the simulator before
-anything runs) refuses joint angles outside the robot's limits; a load whose ``F_d`` is not
-finite is refused by the constructor.
+anything runs) refuses joint angles outside the robot's limits; a load that is not an
+``Onset`` of three finite amplitudes is refused by the constructor.
 
 Assumed value [A] (MODEL_DATA.md sec. 2, the thesis gives none): D = diag(1000, 1000, 1000)
 N s/m (the upper end of the 1e2-1e3 N s/m common in public excavator models).
@@ -43,45 +43,21 @@ Symbols: q ``q``, v ``v``, u ``u``, J_a ``J_a``, D ``damping``, F_d ``F_d``, tau
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pinocchio as pin
 
 from .._jit import entry_point, jitable, kernel
-from .._validation import as_vector, check_nonnegative
+from .._validation import as_vector
 from ..actuators.excavator_laws import (ExcavatorLinkageParams, linkage_jacobian_diagonal,
                                            linkage_lengths)
 from ..errors import ModelError, ParameterError
-from ..contracts import Plant
+from ..contracts import Plant, Signal
+from ..timesignals import Onset
 
 #: Assumed cylinder viscous damping [N s/m] (boom, arm, bucket) [A].
 DEFAULT_DAMPING = (1000.0, 1000.0, 1000.0)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-@dataclass(frozen=True)
-class TipLoad:
-    """A step load ``F_d`` at the bucket tip, in the sense of eq. 5.4.
-
-    Attributes
-    ----------
-    F_d : tuple of 3 floats
-        [F_x [N], F_y [N], M_z [N m]] (thesis case 1: [-300, -100, -300]).
-    onset : float
-        Switch-on time [s] (thesis: 2.5 s).
-    """
-
-    F_d: tuple[float, float, float]
-    onset: float = 2.5
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "F_d", tuple(float(v) for v in as_vector("F_d", self.F_d, 3)))
-        check_nonnegative("onset", self.onset, "s")
-
-    def __call__(self, t: float) -> np.ndarray:
-        return np.array(self.F_d) if t >= self.onset else np.zeros(3)
 
 
 # ------------------------------------------------------------------------------ laws
@@ -176,17 +152,36 @@ class ForceDrivenExcavator(Plant):
         Diagonal of D in eq. 5.8.
     force_limits : (3,) [N]
         Saturation limits of eq. 5.39.
-    load : TipLoad or None
-        External load at the bucket tip.
+    load : Onset or None
+        External load F_d = (F_x [N], F_y [N], M_z [N m]) at the bucket tip, in the sense of
+        eq. 5.4, an :class:`~hydrobs.timesignals.Onset` of three amplitudes (thesis case 1: the
+        step ``Onset((-300, -100, -300), t_on=2.5)``).
     """
 
     state_labels = ("q1", "q2", "q3", "v1", "v2", "v3")
     input_labels = ("u_boom", "u_arm", "u_bucket")
     truth_layout = (("v", 3), ("tau_f", 3), ("x_e3", 3), ("F", 3), ("F_d", 3), ("F_ext", 3),
                     ("r", 3), ("c", 3))
+    #: declarations of the input, :meth:`measure` and :meth:`truth` (the keys of
+    #: ``truth_layout``; a vector's unit in parentheses gives each component's)
+    input_signals = (Signal("u", (3,), "N", "u", "cylinder force commands (boom, arm, bucket)",
+                            "control_input"),)
+    measurement_signals = (Signal("q", (3,), "rad", "q", "joint angles", "joint_angle"),)
+    truth_signals = (
+        Signal("v", (3,), "rad/s", "\\dot{q}", "joint velocities"),
+        Signal("tau_f", (3,), "N m", "\\tau_f", "lumped disturbance torque (5.9)",
+               "disturbance"),
+        Signal("x_e3", (3,), "rad/s^2", "x_{e3}", "extended state -M^-1 tau_f (5.10)"),
+        Signal("F", (3,), "N", "F", "cylinder forces applied (5.8)"),
+        Signal("F_d", (3,), "(N, N, N m)", "F_d", "tip load applied (x, y, moment)"),
+        Signal("F_ext", (3,), "(N, N, N m)", "F_{ext}", "force of the environment on the tip "
+               "-F_d (x, y, moment)", "contact_force"),
+        Signal("r", (3,), "(m, m, rad)", "r", "tip pose (x, y, phi)"),
+        Signal("c", (3,), "m", "c", "cylinder lengths"),
+    )
 
     def __init__(self, robot, linkage, *, damping=DEFAULT_DAMPING, force_limits=(50e3, 50e3, 40e3),
-                 load: TipLoad | None = None) -> None:
+                 load: Onset | None = None) -> None:
         if getattr(robot, "nq", None) != 3 or getattr(robot, "task_dim", None) != 3:
             raise ParameterError(f"robot {getattr(robot, 'name', robot)!r} must have 3 joints and "
                                  "a (x, y, phi) task; use hydrobs.load_robot('mini_excavator')")
@@ -198,12 +193,9 @@ class ForceDrivenExcavator(Plant):
         self.force_limits = as_vector("force_limits", force_limits, 3)
         if np.any(self.force_limits <= 0):
             raise ParameterError(f"force_limits = {self.force_limits.tolist()} N must be > 0")
-        if load is not None and not (hasattr(load, "F_d") and hasattr(load, "onset")
-                                     and callable(load)):
-            raise ParameterError(f"load must be a TipLoad (F_d, onset) or None, got "
-                                 f"{type(load).__name__}")
-        if load is not None:     # the hot path reads load.F_d as constants: refuse NaN here
-            as_vector("load.F_d", load.F_d, 3)
+        if load is not None and not (isinstance(load, Onset) and load.size == 3):
+            raise ParameterError(f"load must be an Onset of three amplitudes (F_x [N], F_y [N], "
+                                 f"M_z [N m]) or None, got {load!r}")
         self.load = load
         self._model = self.robot.model
         self._data = self.robot.data
@@ -273,7 +265,7 @@ class ForceDrivenExcavator(Plant):
         J_a = self.linkage.jacobian(q)
         tau_f = J_a.T @ (self.damping * (J_a @ v))
         if self.load is not None:
-            F_d = self.load(t)
+            F_d = np.array(self.load(t))
             if np.any(F_d):
                 tau_f = tau_f + self.robot.task_jacobian(q).T @ F_d
         return tau_f
@@ -284,9 +276,9 @@ class ForceDrivenExcavator(Plant):
         K = self._K
         self._k_aba(self._P, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], u[2], K)
         load = self.load
-        if load is not None and t >= load.onset:
+        if load is not None and load.gain(t) != 0.0:
             J = pin.computeFrameJacobian(self._model, self._data, self._qb, self._fid, _LWA)
-            F = load.F_d
+            F = load(t)
             self._k_load(J, F[0], F[1], F[2], K)
         a = pin.aba(self._model, self._data, self._qb, self._vb, self._tb)
         return [x[3], x[4], x[5], *a.tolist()]
@@ -307,7 +299,7 @@ class ForceDrivenExcavator(Plant):
         qb = self._qb
         qb[0], qb[1], qb[2] = x[0], x[1], x[2]
         load = self.load
-        F = load.F_d if (load is not None and t >= load.onset) else (0.0, 0.0, 0.0)
+        F = load(t) if load is not None else (0.0, 0.0, 0.0)
         Minv = pin.computeMinverse(m, d, qb)
         J = pin.computeFrameJacobian(m, d, qb, self._fid, _LWA)
         p = pin.updateFramePlacement(m, d, self._fid).translation
@@ -341,6 +333,5 @@ class ForceDrivenExcavator(Plant):
     def params(self):
         return {"robot": self.robot.name, "damping": self.damping.tolist(),
                 "force_limits": self.force_limits.tolist(),
-                "load": None if self.load is None else {"F_d": list(self.load.F_d),
-                                                         "onset": self.load.onset},
+                "load": None if self.load is None else self.load.to_dict(),
                 "linkage": self.linkage.to_dict() if hasattr(self.linkage, "to_dict") else None}

@@ -23,7 +23,7 @@ Hydraulics per cylinder (eqs. 3.6-3.8): chamber pressures P_1 (cap side) and P_2
 
 valve flows Q_1, Q_2 of eq. 3.8 with the signed root (valve.py), internal leakage
 q_L = C_0 dP + C_t(t) sgn(dP) sqrt|dP| (eq. 3.7; leakage faults C_t(t), e.g.
-:class:`~hydrobs.actuators.LeakageFault`; chapter 4's eq. 4.21 is C_t = C_l constant), and
+:class:`~hydrobs.timesignals.Onset`; chapter 4's eq. 4.21 is C_t = C_l constant), and
 the matched pressure-rate disturbances w_1(t), w_2(t) [Pa/s] (x3_dot then carries
 f = A_1 w_1 - A_2 w_2). The plant's actuator parameters are the *true* ones; controllers get
 their own (nominal) :class:`~hydrobs.actuators.HydraulicActuators`.
@@ -135,20 +135,55 @@ from .._validation import as_vector, check_range
 from ..actuators.hydraulics import HydraulicActuators
 from ..actuators.laws import (control_terms, cylinder_rates, end_stop_force, friction_law,
                               load_force, saturate, spring_wall, triangle_mount)
-from ..actuators.leakage import LeakageFault, check_leakage_coefficient
+from ..actuators.leakage import check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from ..contracts import Plant
+from ..contracts import Plant, Signal
 from . import _records
 from ._records import fixed_tuple
 from ._pluggable import contact_law, friction_laws
+from ..timesignals import Onset, SumOfSines
 from .planar import PlanarLegParams, identify_planar_leg, planar_foot
 
 #: (name, length) of the entries of ``truth`` / ``truth_flat``, in order.
 TRUTH_LAYOUT = (("F_d", 2), ("F_contact", 2), ("F_ext", 2), ("penetration", 1), ("C_t", 2),
                 ("w1", 2), ("w2", 2), ("x3", 2), ("F_a", 2), ("F_stop", 2), ("tau_ext", 2),
                 ("d", 2), ("x3_dot", 2), ("f", 2), ("f_w", 2))
+
+
+def _leg(name, unit, symbol, doc, role=None, shape=(2,)):
+    return Signal(name, shape, unit, symbol, doc, role)
+
+
+#: the input of :class:`HydraulicLeg`: valve voltages (hip, knee)
+LEG_INPUT_SIGNALS = (_leg("u", "V", "u", "servo-valve voltages (hip, knee)", "control_input"),)
+#: what :meth:`HydraulicLeg.measure` returns
+LEG_MEASUREMENT_SIGNALS = (
+    _leg("q", "rad", "x_1", "joint angles (hip, knee)", "joint_angle"),
+    _leg("P1", "Pa", "P_1", "chamber-1 pressures"),
+    _leg("P2", "Pa", "P_2", "chamber-2 pressures"),
+    _leg("F", "N", "F", "load-cell cylinder forces x_3 - F_a (4.2)"),
+)
+#: what :meth:`HydraulicLeg.truth` returns (the fields of :class:`LegTruth`, in order)
+LEG_TRUTH_SIGNALS = (
+    _leg("F_d", "N", "F_d", "given foot load (thesis plane)"),
+    _leg("F_contact", "N", "F_{wall}", "wall contact force on the foot (thesis plane)"),
+    _leg("F_ext", "N", "F_c", "total external force on the foot F_d + F_contact",
+         "contact_force"),
+    _leg("penetration", "m", "\\delta", "wall penetration", shape=(1,)),
+    _leg("C_t", "m^3/(s Pa^0.5)", "C_t", "leakage fault coefficients (3.7)", "leakage"),
+    _leg("w1", "Pa/s", "w_1", "matched pressure disturbance, chamber 1"),
+    _leg("w2", "Pa/s", "w_2", "matched pressure disturbance, chamber 2"),
+    _leg("x3", "N", "x_3", "hydraulic force A_1 P_1 - A_2 P_2"),
+    _leg("F_a", "N", "F_a", "cylinder friction"),
+    _leg("F_stop", "N", "F_{stop}", "end-stop force"),
+    _leg("tau_ext", "N m", "J^T F_{ext}", "joint torques of the external force"),
+    _leg("d", "N m", "d", "lumped mismatched disturbance of eq. 3.4", "disturbance"),
+    _leg("x3_dot", "N/s", "\\dot{x}_3", "rate of the hydraulic force"),
+    _leg("f", "N/s", "f", "lumped matched disturbance of eq. 3.10"),
+    _leg("f_w", "N/s", "A_1 w_1 - A_2 w_2", "pressure-disturbance part of f"),
+)
 
 
 def _floats(a) -> list:
@@ -398,56 +433,9 @@ _COMPILE_ERRORS: dict = {}
 
 
 @dataclass(frozen=True)
-class FootLoad:
-    """Force on the foot F(t) [N] (thesis plane x, y), a plain-float signal for the hot path:
-
-        F(t) = amplitude (1 - exp(-rate (t - t_on)))   for t_on <= t < t_off, else 0;
-        rate = inf gives a step.
-
-    Chapter 3 (sec. 3.5.1): ``FootLoad((10, -20), rate=1.0)``, F_d = [10, -20](1 - e^-t) N.
-    Chapter 4 case 1: ``FootLoad((10, -10), t_on=5.0, t_off=15.0)``, a 10 s step.
-
-    Parameters
-    ----------
-    amplitude : (float, float)
-        Final force (F_x, F_y) [N].
-    rate : float
-        Rise rate [1/s] (> 0; math.inf for a step).
-    t_on, t_off : float
-        Start and end times [s], 0 <= t_on < t_off (t_off may be inf).
-    """
-
-    amplitude: tuple[float, float]
-    rate: float = math.inf
-    t_on: float = 0.0
-    t_off: float = math.inf
-
-    def __post_init__(self) -> None:
-        a = as_vector("amplitude", self.amplitude, 2)
-        object.__setattr__(self, "amplitude", (float(a[0]), float(a[1])))
-        if not (float(self.rate) > 0.0):
-            raise ParameterError(f"rate = {self.rate} 1/s must be > 0 (math.inf for a step)")
-        t_on = check_range("t_on", self.t_on, 0.0, 1e9, "s")
-        if not (float(self.t_off) > t_on):
-            raise ParameterError(f"t_off = {self.t_off} s must be later than t_on = {t_on} s")
-
-    def __call__(self, t: float) -> tuple[float, float]:
-        if t < self.t_on or t >= self.t_off:
-            return 0.0, 0.0
-        if self.rate == math.inf:
-            return self.amplitude
-        g = 1.0 - math.exp(-self.rate * (t - self.t_on))
-        return self.amplitude[0] * g, self.amplitude[1] * g
-
-    def to_dict(self) -> dict:
-        return {"type": "FootLoad", "amplitude": list(self.amplitude), "rate": self.rate,
-                "t_on": self.t_on, "t_off": self.t_off}
-
-
-@dataclass(frozen=True)
 class MatchedDisturbance:
     """Matched pressure-rate disturbances w_1(t), w_2(t) [Pa/s] of eq. 3.6 built from one sum
-    of sines, a plain-float signal for the hot path:
+    of sines (:class:`~hydrobs.timesignals.SumOfSines`), a plain-float signal for the hot path:
 
         s(t) = sum_j a_j sin(omega_j t + phi_j)                    [Pa/s]
         w_1,i(t) = g1_i s(t),   w_2,i(t) = g2_i s(t)               (i = cylinder)
@@ -470,13 +458,11 @@ class MatchedDisturbance:
     w2_gain: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        terms = []
-        for i, term in enumerate(self.terms):
-            a = as_vector(f"terms[{i}]", term, 3)
-            terms.append((float(a[0]), float(a[1]), float(a[2])))
-        if not terms:
+        sines = SumOfSines(self.terms)
+        if not sines.terms:
             raise ParameterError("terms must hold at least one (amplitude, omega, phase) term")
-        object.__setattr__(self, "terms", tuple(terms))
+        object.__setattr__(self, "terms", sines.terms)
+        object.__setattr__(self, "_sines", sines)
         g1 = as_vector("w1_gain", self.w1_gain, 2)
         g2 = as_vector("w2_gain", self.w2_gain, 2)
         object.__setattr__(self, "w1_gain", (float(g1[0]), float(g1[1])))
@@ -484,10 +470,7 @@ class MatchedDisturbance:
 
     def signal(self, t: float) -> float:
         """s(t) [Pa/s]."""
-        s = 0.0
-        for a, w, ph in self.terms:
-            s += a * math.sin(w * t + ph)
-        return s
+        return self._sines(t)
 
     def __call__(self, t: float):
         s = self.signal(t)
@@ -515,14 +498,17 @@ class HydraulicLeg(Plant):
         see the module docstring); None = none.
     joint_friction : friction law or (law, law), optional
         Joint friction tau_f(q_dot) [N m] (e.g. ``hyq_joint_friction()``); None = none.
-    foot_force : FootLoad, callable t -> (2,) or array (2,), optional
-        Force F_d acting on the foot [N], thesis plane (x, y). A :class:`FootLoad` is the
-        fastest (plain floats); other callables are converted each call.
+    foot_force : Onset, callable t -> (2,) or array (2,), optional
+        Force F_d acting on the foot [N], thesis plane (x, y). An
+        :class:`~hydrobs.timesignals.Onset` of two amplitudes is the fastest (plain floats;
+        chapter 3: ``Onset((10, -20), rate=1.0)``, chapter 4 case 1:
+        ``Onset((10, -10), t_on=5.0, t_off=15.0)``); other callables are converted each call.
     matched_disturbance : MatchedDisturbance or callable t -> (w1 (2,), w2 (2,)), optional
         Pressure-rate disturbances of the two chambers [Pa/s] per cylinder.
     leakage : (C_t1, C_t2), optional
         Leakage fault coefficient per cylinder [m^3/(s sqrt(Pa))]: None, a float, or a callable
-        t -> float (e.g. :class:`~hydrobs.actuators.LeakageFault`).
+        t -> float (e.g. the exponential onset of chapter 3,
+        ``Onset(1.5e-9, t_on=40.0, rate=0.5)``, :class:`~hydrobs.timesignals.Onset`).
     contact : SpringWall or a contact law, optional
         Contact environment at the foot (see the module docstring).
     end_stops : bool
@@ -546,6 +532,9 @@ class HydraulicLeg(Plant):
     input_labels = ("u_hfe", "u_kfe")
     #: keys and shapes of :meth:`truth` in order (the simulator's flat truth recording)
     truth_layout = TRUTH_LAYOUT
+    input_signals = LEG_INPUT_SIGNALS
+    measurement_signals = LEG_MEASUREMENT_SIGNALS
+    truth_signals = LEG_TRUTH_SIGNALS
 
     def __init__(self, robot, actuators: HydraulicActuators | None = None, *,
                  cylinder_friction=None, joint_friction=None,
@@ -592,7 +581,7 @@ class HydraulicLeg(Plant):
         if foot_force is not None:
             if callable(foot_force):
                 as_vector("foot_force(0)", foot_force(0.0), 2)
-                if isinstance(foot_force, FootLoad):
+                if isinstance(foot_force, Onset):     # plain floats already
                     self._Fd_fn = foot_force
                 else:   # user callables may return arrays: hand the kernel two floats
                     self._Fd_fn = _checked_signal("foot_force", foot_force, _two_floats)
@@ -793,11 +782,17 @@ class HydraulicLeg(Plant):
             if item is None:
                 out += [None, 0.0]
                 desc.append(None)
+            elif isinstance(item, Onset):
+                # finite by construction; its final value must be a plausible coefficient
+                if item.size is not None:
+                    raise ShapeError(f"{name} = {item!r} needs one scalar amplitude "
+                                     "[m^3/(s sqrt(Pa))]")
+                check_leakage_coefficient(f"{name}.amplitude", item.amplitude)
+                out += [item, 0.0]
+                desc.append(item.to_dict())
             elif callable(item):
                 check_leakage_coefficient(f"{name}(0)", item(0.0))
-                # a LeakageFault is finite by construction; a user's function is checked
-                out += [item if type(item) is LeakageFault else
-                        _checked_signal(name, item, float), 0.0]
+                out += [_checked_signal(name, item, float), 0.0]
                 desc.append(item.to_dict() if hasattr(item, "to_dict") else repr(item))
             else:
                 out += [None, check_leakage_coefficient(name, item)]
@@ -1007,20 +1002,31 @@ class HydraulicLeg(Plant):
                 "actuators": self.actuators.to_dict(), **self._desc}
 
     # ---------------------------------------------------------------------------- helpers
-    def static_state(self, q, t: float = 0.0, P2=None) -> np.ndarray:
+    def static_state(self, q, t: float = 0.0, P2=None, *, null_flow: bool = False) -> np.ndarray:
         """A state at rest at joint angles q [rad] whose hydraulic forces hold gravity and the
-        foot load at time t (u = 0, no friction at rest): J_a x3 = G(q) - J^T F_ext(t).
-        P2 [Pa] defaults to the mid pressure (P_s + P_r) / 2; P1 follows from x3."""
+        foot load at time t (u = 0, no friction at rest): J_a x3 = G(q) - J^T F_ext(t), with
+        x3 = A_1 P1 - A_2 P2 the load force [N].
+
+        The chamber pressures split x3 in one of two ways: ``null_flow=True`` puts them where a
+        centred valve passes no net flow, P1 + P2 = P_s + P_r (chapter 4's start state);
+        otherwise P2 [Pa] is given, or defaults to the mid pressure (P_s + P_r) / 2, and P1
+        follows from x3."""
         q = as_vector("q", q, 2)
         act = self.actuators
         G = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
         self._eval(t, [q[0], q[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (0.0, 0.0), True)
         x3 = (G - np.array(self._o.truth.tau_ext)) / np.array(self._o.J_a)
+        if null_flow:
+            if P2 is not None:
+                raise ParameterError("static_state: give P2 or null_flow=True, not both")
+            P1v = (x3 + act.A2 * (act.P_s + act.P_r)) / (act.A1 + act.A2)
+            P2v = act.P_s + act.P_r - P1v
+            return np.concatenate([q, np.zeros(2), P1v, P2v])
         P2v = (0.5 * (act.P_s + act.P_r) if P2 is None
                else np.broadcast_to(np.asarray(P2, dtype=float), (2,)))
         P1v = (x3 + act.A2 * P2v) / act.A1
         return np.concatenate([q, np.zeros(2), P1v, P2v])
 
 
-__all__ = ["HydraulicLeg", "FootLoad", "MatchedDisturbance", "LegParams", "LegOut",
+__all__ = ["HydraulicLeg", "MatchedDisturbance", "LegParams", "LegOut",
            "LegTruth", "LegRecord", "TRUTH_LAYOUT", "make_rhs", "rhs_kernel"]

@@ -46,6 +46,13 @@ Semantics (written down exactly, as Drake's ``ZeroOrderHold`` does)
   :func:`hydrobs.errors.simulation_error_for`). The checks of the arguments (rates, ``x0``,
   the plant's :meth:`~hydrobs.sim.Plant.check_initial_state`) run before any of this and raise
   their own errors (ParameterError, ShapeError) with nothing run.
+* Declared signals (:mod:`hydrobs.contracts.signals`): the plant's ``input_signals``,
+  ``measurement_signals``, ``truth_signals`` and the controller's ``log_signals`` are read
+  before the run (a malformed declaration raises ParameterError) and copied into
+  ``result.signals``; at the end of a completed run every declared key must have been recorded
+  with its declared shape, else a SimulationError (component "signal declarations", a
+  ShapeError) carrying the result; a recorded key a declared group does not list gives an
+  ``UndeclaredSignalWarning``. Undeclared groups are recorded as they come.
 * Ctrl-C (KeyboardInterrupt) during the loop: by default (``on_interrupt="raise"``) a
   :class:`SimulationInterrupted` (a KeyboardInterrupt subclass, so a command-line run still
   stops) is raised carrying ``partial_result`` (status "interrupted"); with
@@ -101,9 +108,10 @@ from ..errors import (ParameterError, ShapeError, SimulationDivergedError, Simul
                       simulation_error_for)
 from .integrators import (Clock, Integrator, _Diverged, _Failed, _StepsInterrupted,
                           resolve_integrator)
-from ..contracts import Controller, Plant
+from ..contracts import Controller, Plant, SignalSet
 from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
+from ..contracts.signals import GROUPS, signal_problems
 from .result import SimResult, jsonable, library_versions
 from .sensors import SensorSet, sensed_measure
 
@@ -296,6 +304,7 @@ class _Results:
                       "t_end": clock.t_end, "ratio": clock.ratio,
                       "integrator": jsonable(integ.describe()), "hold": "zero-order"},
             "x0": list(x0)}
+        self.signals = SignalSet.of(plant, controller)     # a bad declaration raises here
         self.meta = dict(jsonable(dict(meta or {})))
         if "robot" not in self.meta and p_params.get("robot") is not None:
             self.meta["robot"] = jsonable(p_params["robot"])
@@ -315,14 +324,20 @@ class _Results:
         clock = self.clock
         n_plant = self.stepper.stats()["steps"] if self.rec.XP is not None else None
         a = self.rec.arrays(n, n_plant)
-        return SimResult(
+        res = SimResult(
             t=np.arange(n) * clock.ratio / clock.rate, x=a["x"], u=a["u"], u_cmd=a["u_cmd"],
             y=a["y"], logs=a["logs"], truth=a["truth"], labels=self.labels, status=status,
             message=message, counters=self.counters(n_calls), params=self.params,
             versions=library_versions(), meta=self.meta, name=self.name, t_final=t_final,
             x_final=np.array(x_final, dtype=float),
             t_plant=np.arange(n_plant + 1) / clock.rate if n_plant is not None else None,
-            x_plant=a["x_plant"])
+            x_plant=a["x_plant"], signals=self.signals)
+        if n and status != "completed":
+            # a partial result: keys listed, not checked (the run has already failed)
+            _, und = signal_problems(self.signals, res.recorded_shapes())
+            res.signals = SignalSet(**{g: getattr(self.signals, g) for g in GROUPS},
+                                    undeclared=und)
+        return res
 
     def diverged(self, d: _Diverged, n: int, n_calls: int, x, t: float, tick: int
                  ) -> SimulationDivergedError:
@@ -530,4 +545,10 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     except Exception as exc:        # the progress callable's last call raised
         raise out.failed("progress", exc, t_final, clock.n_ticks, n_rec, n_calls, x,
                          t_final) from exc
-    return out.result("completed", "", n_rec, n_calls, t_final, x)
+    res = out.result("completed", "", n_rec, n_calls, t_final, x)
+    try:
+        res.check_signals()
+    except ShapeError as exc:       # a declaration and the recorded keys differ
+        raise out.failed("signal declarations", exc, t_final, clock.n_ticks, n_rec, n_calls,
+                         x, t_final) from exc
+    return res

@@ -28,8 +28,13 @@ scenario data a viewer or report needs, e.g. ``{"robot": "hyq_leg", "wall_x": 0.
 ``t_final`` / ``x_final`` (time and state at the end of the integration; for a diverged run the
 last finite state), when recorded at the plant rate, ``t_plant`` / ``x_plant``, and ``every``
 (1 for a run; m for a result loaded from a file saved with ``every=m``: the rows are every m-th
-sample), and ``source`` (the file a loaded result was read from, None for a run made in this
-process; not saved).
+sample), ``source`` (the file a loaded result was read from, None for a run made in this
+process; not saved), and ``signals``: the declarations of the run's plant and controller
+(:class:`~hydrobs.contracts.signals.SignalSet`: name, per-sample shape, unit, thesis symbol
+and role of every input, measurement, truth and log signal, and the recorded keys nothing
+declares), None for a result loaded from a file of format version 1 or 2 or built without
+them. :func:`hydrobs.sim.simulate` fills it and checks the recorded keys against it (the rule
+is in :mod:`hydrobs.contracts.signals`).
 
 File format
 -----------
@@ -37,7 +42,8 @@ File format
 deflate-compressed by default, ``compress=False`` for a plain zip): arrays under the keys
 ``t``, ``x``, ``u``, ``u_cmd``, ``x_final``, ``t_plant``, ``x_plant`` and ``y/<name>``,
 ``logs/<name>``, ``truth/<name>``; every non-array field as one UTF-8 JSON document stored as a
-uint8 array under ``__meta__`` (with ``format``, ``format_version`` and ``every``). With
+uint8 array under ``__meta__`` (with ``format``, ``format_version``, ``every`` and, from
+version 3, ``signals``: the declarations as JSON, or null). With
 ``every=m`` only every m-th sample is written (rows 0, m, 2m, ... of every sampled array, and
 of ``t_plant`` / ``x_plant``); ``x_final``, ``t_final``, counters and parameters are kept
 whole, and the loaded result has ``every == m`` (compute metrics at the full rate before
@@ -90,12 +96,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..contracts.signals import GROUPS, SignalSet, check_signals, signal_problems
 from ..errors import HydrobsError, ParameterError
 
 FORMAT = "hydrobs.SimResult"
-FORMAT_VERSION = 2
-#: Format versions :meth:`SimResult.load` reads (1 had no ``every``).
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+#: Format versions :meth:`SimResult.load` reads (1 had no ``every``, 1 and 2 no ``signals``:
+#: their results load with ``signals = None``).
+READABLE_VERSIONS = (1, 2, 3)
 #: Default bound [bytes] on the inflated size of a run file :meth:`SimResult.load` reads: 4 GiB,
 #: e.g. 100 s at 10 kHz with 500 float64 columns.
 DEFAULT_MAX_BYTES = 4 * 2**30
@@ -307,6 +315,18 @@ def _check_metadata(md, where: str) -> dict:
                              "file is damaged, write it again with SimResult.save")
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise ParameterError(f"{where} has every = {every!r}; it must be a whole number >= 1")
+    signals = None
+    if version >= 3:
+        if "signals" not in md:
+            raise ParameterError(f"{where} (format version {version}) has no 'signals' field; "
+                                 "the file is damaged, write it again with SimResult.save")
+        if md["signals"] is not None:
+            try:
+                signals = SignalSet.from_dict(md["signals"])
+            except (ParameterError, TypeError, ValueError) as e:
+                raise ParameterError(f"{where}: its signal declarations are malformed "
+                                     f"({_one_line(e)}); the file is damaged, write it again "
+                                     "with SimResult.save") from None
     kinds = {"name": str, "status": str, "message": str, "labels": dict, "counters": dict,
              "params": dict, "versions": dict, "meta": dict, "keys": dict}
     for key, kind in kinds.items():
@@ -330,7 +350,8 @@ def _check_metadata(md, where: str) -> dict:
         if not isinstance(labels, list) or not all(isinstance(v, str) for v in labels):
             raise ParameterError(f"{where}: labels[{g!r}] is not a list of strings; the file "
                                  "is damaged")
-    return {**md, "every": every, "keys": {g: md["keys"].get(g, []) for g in _GROUPS}}
+    return {**md, "every": every, "keys": {g: md["keys"].get(g, []) for g in _GROUPS},
+            "signals": signals}
 
 
 def _layout_keys(md: dict) -> list[str]:
@@ -405,6 +426,7 @@ class SimResult:
     x_plant: np.ndarray | None = None
     every: int = 1
     source: Path | None = field(default=None, compare=False)
+    signals: SignalSet | None = None
 
     # ------------------------------------------------------------------ access helpers
     def __len__(self) -> int:
@@ -464,6 +486,35 @@ class SimResult:
         except ValueError:
             raise KeyError(f"no {group} label {label!r}; labels are {labels}") from None
 
+    # ------------------------------------------------------------------ declarations
+    def recorded_shapes(self) -> dict[str, dict[str, tuple]]:
+        """Per declaration group (:data:`~hydrobs.contracts.signals.GROUPS`), the recorded
+        keys and their per-sample shapes (``inputs``: ``{"u": (nu,)}``)."""
+        out: dict[str, dict[str, tuple]] = {
+            "inputs": {"u": tuple(np.shape(self.u)[1:])}}
+        for g, attr in (("measurements", "y"), ("truth", "truth"), ("logs", "logs")):
+            out[g] = {k: tuple(np.shape(v)[1:]) for k, v in getattr(self, attr).items()}
+        return out
+
+    def check_signals(self) -> None:
+        """Check the recorded keys against :attr:`signals` (the rule of
+        :mod:`hydrobs.contracts.signals`): raise :class:`~hydrobs.errors.ShapeError` for a
+        declared signal missing or of another shape, warn for an undeclared key of a declared
+        group, and fill ``signals.undeclared``. Nothing to check without declarations or
+        samples."""
+        if self.signals is None or len(self) == 0:
+            return
+        self.signals = check_signals(self.signals, self.recorded_shapes(),
+                                     f"run {self.name or '(unnamed)'}")
+
+    def signal_unit(self, group: str, key: str) -> str:
+        """Declared unit of ``key`` in result group ``group`` ("u", "y", "logs", "truth");
+        ``"?"`` when undeclared."""
+        g = {v: k for k, v in GROUPS.items()}.get(group)
+        if g is None:
+            raise KeyError(f"unknown group {group!r}; use one of {list(GROUPS.values())}")
+        return "?" if self.signals is None else self.signals.unit(key, g)
+
     # ------------------------------------------------------------------ persistence
     def _metadata(self, every: int) -> dict[str, Any]:
         return {
@@ -474,6 +525,7 @@ class SimResult:
             "versions": jsonable(self.versions), "meta": jsonable(self.meta),
             "t_final": float(self.t_final),
             "keys": {g: list(getattr(self, g)) for g in _GROUPS},
+            "signals": None if self.signals is None else self.signals.as_dict(),
         }
 
     def save(self, path: str | os.PathLike, *, every: int = 1, compress: bool = True) -> Path:
@@ -633,26 +685,29 @@ class SimResult:
         _check_layout({k: (m.shape, m.dtype) for k, m in opened.items()}, md, where)
         arrays = {k: m.read() for k, m in opened.items()}
         groups = {g: {k: arrays[f"{g}/{k}"] for k in md["keys"][g]} for g in _GROUPS}
-        return cls(t=arrays["t"], x=arrays["x"], u=arrays["u"], u_cmd=arrays["u_cmd"],
+        out = cls(t=arrays["t"], x=arrays["x"], u=arrays["u"], u_cmd=arrays["u_cmd"],
                    **groups, labels=md["labels"], status=md["status"], message=md["message"],
                    counters=md["counters"], params=md["params"], versions=md["versions"],
                    meta=md["meta"], name=md["name"], t_final=float(md["t_final"]),
                    x_final=arrays.get("x_final"), t_plant=arrays.get("t_plant"),
                    x_plant=arrays.get("x_plant"), every=md["every"],
-                   source=path.resolve())
+                   source=path.resolve(), signals=md["signals"])
+        if out.signals is not None and len(out):
+            problems, _ = signal_problems(out.signals, out.recorded_shapes(), missing=False)
+            if problems:
+                raise ParameterError(f"{where}: its arrays differ from its signal declarations "
+                                     f"({'; '.join(problems)}); the file is damaged, write it "
+                                     "again with SimResult.save")
+        return out
 
     # ------------------------------------------------------------------ pandas
     def to_dataframe(self):
         """All sampled signals as one ``pandas.DataFrame`` indexed by ``t``. Columns: state
         labels as they are (``q1``, ``v1``, ...), ``u.<label>``, ``u_cmd.<label>``, and
         ``<group>.<name>`` / ``<group>.<name>.<j>`` (flattened components) for y, logs, truth.
-        Needs pandas (not a hydrobs dependency)."""
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("SimResult.to_dataframe() needs pandas, which hydrobs does not "
-                              "install; run `pip install pandas`, or use the arrays "
-                              "(result.t, result.x, result.y, ...) directly") from None
+        Needs pandas: ``pip install 'hydrobs[parquet]'``."""
+        from .._optional import require
+        pd = require("pandas", "parquet", "SimResult.to_dataframe()")
         n = len(self)
         cols: dict[str, np.ndarray] = {}
         for j, lab in enumerate(self.labels.get("x", [])):

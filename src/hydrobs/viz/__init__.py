@@ -20,66 +20,64 @@ Public API
 meshcat and Pinocchio are imported only when a scene is built: ``import hydrobs.viz`` is
 light, and ``import hydrobs`` never imports it.
 
-What is drawn, and from which keys
-----------------------------------
+What is drawn, and from which signals
+-------------------------------------
 The robot moves along the recorded joint angles (state labels ``q1``, ``q2``, ...), loaded from
 the ``robot=`` argument, else from ``meta["robot"]`` (else ``params["plant"]["robot"]``): a
 name the run holds loads only a registered robot, or a ``.urdf`` inside the folder of the file
 the run was loaded from (:func:`hydrobs.viz.scene.robot_from_run`). Strings from the run
 (name, labels) are escaped wherever the exported page uses them
 (:func:`hydrobs.viz.html.script_json`).
-Overlays are chosen from the run's data; a missing key means no overlay, a malformed one
-gives an ``OverlayWarning`` and is skipped. Thesis-plane quantities (x forward, y up) are
-drawn in the world x-z plane: (x, y) -> world (x, 0, y). Arrays have one row per sample of
-``result.t``.
+Overlays are chosen from the run's data. A sampled overlay (forces, references, band, fault
+flags, leakage) is found through the run's declared signals (``result.signals``, see
+:mod:`hydrobs.contracts.signals`) by its ``role``, never by guessing a key; a scene fact comes
+from ``meta``. A missing signal or key means no overlay; a malformed one gives an
+``OverlayWarning`` and is skipped. Thesis-plane quantities (x forward, y up) are drawn in the
+world x-z plane: (x, y) -> world (x, 0, y). Arrays have one row per sample of ``result.t``.
 
-=========================== =============================== =====================================
-key                         form (SI units)                 drawn as
-=========================== =============================== =====================================
-``meta["robot"]``           name, or URDF path in the run   the robot (``hydrobs.load_robot``)
-                            file's folder
-``truth["F_c"]``            (N, 2) [N] (more columns: the   green arrow at the task point (foot,
-                            first two are used); else       bucket tip): the true external force
-                            ``truth["F_ext"]`` (the leg's   on the robot, tail at the point
-                            total foot force)
-``logs["F_c_hat"]``         (N, 2) [N]                      orange arrow: the estimated force
-``meta["wall"]``            {"point": [x, y], "normal":     grey wall slab; the normal points to
-                            [nx, ny]} [m]                   the free side (where the robot is)
-``meta["wall_x"]`` /        x or y of a vertical / flat     the same; free side = where the task
-``meta["wall_y"]``          wall [m]                        point starts
-``meta["target_surface"]``  {"point": [x, y], "angle": rad} brown slab below the target line
-                            (or "x0", "y0"; "theta": rad;   (the soil)
-                            "slope_deg": deg)
-``logs["k_n"]``             (N,) [m]                        yellow band of half-width k_n(t)
-                                                            about the target surface
-``meta["k_n"]``             {"k_0": m, "k_inf": m,          the same band, k_n(t) =
-                            "l" or "rate": 1/s}             (k_0 - k_inf) exp(-l t) + k_inf
-                                                            (the log wins if both are given)
-``logs["p_d"]``             (N, 2) [m] (more columns: the   purple marker at the reference point
-                            first two)                      and the faint reference path
-``logs["q_d"]``             (N, nq) [rad]                   translucent "ghost" robot at the
-                                                            joint reference (only if the joints
-                                                            leave it by > 0.01 rad somewhere)
-``meta["faults"]``          [{"joint": index or name,       amber sphere on the joint from the
-                            "onset": s, "label": str}, ..]  onset on; the event in the legend
-``truth["C_t"]``            (N, n_joints) [m^3/(s Pa^0.5)]  without ``meta["faults"]``: a fault
-                                                            onset where the true leakage
-                                                            coefficient starts to rise
-``logs["fault_detected"]``  (N,) or (N, n_joints), 0/1      red halo from the first sample > 0.5
-                            (also ``logs["s"]``, eq. 3.33,
-                            when it is all 0/1)
-``meta["fault_detections"]`` [{"joint": .., "time": s}, ..] the same, given as times (wins)
-``meta["viz"]``             {"force_scale": m/N, "trace":   display options: arrow length per
-                            bool, "ghost": bool}            newton (default: longest arrow 0.3 x
-                                                            the scene size), task-point path and
-                                                            ghost on/off (default on)
-=========================== =============================== =====================================
+================================ =============================== ================================
+declared role, or meta key       form (SI units)                 drawn as
+================================ =============================== ================================
+``meta["robot"]``                name, or URDF path in the run   the robot (``hydrobs.load_robot``)
+                                 file's folder
+role ``contact_force``           (2,) or more [N] per sample:    green arrow at the task point
+                                 the first two are used          (foot, bucket tip): the true
+                                                                 external force on the robot
+role ``contact_force_estimate``  the same                        orange arrow: the estimate
+``meta["wall"]``                 {"point": [x, y], "normal":     grey wall slab; the normal points
+                                 [nx, ny]} [m]                   to the free side
+``meta["wall_x"]`` /             x or y of a vertical / flat     the same; free side = where the
+``meta["wall_y"]``               wall [m]                        task point starts
+``meta["target_surface"]``       {"point": [x, y], "angle": rad} brown slab below the target line
+                                 (or "x0", "y0"; "theta": rad;   (the soil)
+                                 "slope_deg": deg)
+role ``contour_bound``           scalar [m] per sample           yellow band of half-width k_n(t)
+                                                                 about the target surface
+``meta["k_n"]``                  {"k_0": m, "k_inf": m,          the same band, k_n(t) =
+                                 "l" or "rate": 1/s}             (k_0 - k_inf) exp(-l t) + k_inf
+                                                                 (the declared signal wins)
+role ``task_reference``          (2,) or more [m]                purple marker at the reference
+                                                                 point and the reference path
+role ``joint_reference``         (nq,) [rad]                     translucent "ghost" robot at the
+                                                                 joint reference (only if the
+                                                                 joints leave it by > 0.01 rad)
+``meta["faults"]``               [{"joint": index or name,       amber sphere on the joint from
+                                 "onset": s, "label": str}, ..]  the onset on; legend event
+role ``leakage``                 (n_joints,) [m^3/(s Pa^0.5)]    without ``meta["faults"]``: a
+                                                                 fault onset where the true
+                                                                 leakage coefficient rises
+role ``fault_detection``         scalar or (n_joints,), 0/1      red halo from the first sample
+                                                                 > 0.5
+``meta["fault_detections"]``     [{"joint": .., "time": s}, ..]  the same, given as times (wins)
+``meta["viz"]``                  {"force_scale": m/N, "trace":   display options: arrow length
+                                 bool, "ghost": bool}            per newton (default: longest
+                                                                 arrow 0.3 x the scene size),
+                                                                 task-point path and ghost on/off
+================================ =============================== ================================
 
 The task-point path (foot, bucket tip; blue) is traced as the animation runs for every robot
-with a task frame. Aliases read as well (chapter code may already use them): ``F_contact``,
-``F_env`` for the true force (truth, then logs); ``F_contact_hat``, ``F_hat``,
-``F_ext_hat``; ``q_ref``, ``qd``; ``r_d`` (chapter 5), ``x_d``, ``p_ref``; ``fault_flag(s)``,
-``alarm``.
+with a task frame. A run saved before signals were declared (format 1 or 2) has no sampled
+overlays; the robot still plays.
 """
 
 from __future__ import annotations

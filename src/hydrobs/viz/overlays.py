@@ -1,12 +1,34 @@
-"""Which overlays a run asks for: read the documented keys of a :class:`SimResult`.
+"""Which overlays a run asks for: read the declared signals and the meta of a :class:`SimResult`.
 
-Pure numpy (no meshcat, no Pinocchio): :func:`read_overlays` turns ``result.meta``,
-``result.logs`` and ``result.truth`` into plain data (:class:`OverlayData`) that
-:mod:`hydrobs.viz.scene` draws. The keys are listed in the :mod:`hydrobs.viz` docstring.
-A missing key means no overlay; a key that is present but malformed gives a
-:class:`OverlayWarning` naming it and the expected form, and that overlay is skipped (a
-cosmetic overlay never stops a playback). Thesis-plane coordinates (x forward, y up) are
-kept here; the scene maps them to world (x, 0, y).
+Pure numpy (no meshcat, no Pinocchio): :func:`read_overlays` turns ``result.meta`` and the
+signals of ``result.logs`` and ``result.truth`` into plain data (:class:`OverlayData`) that
+:mod:`hydrobs.viz.scene` draws. A sampled overlay is found through the run's declarations
+(``result.signals``, :mod:`hydrobs.contracts.signals`) by its role alone, whatever the key is
+called; a run without declarations (a file of format version 1 or 2, or parts that declare
+nothing) gets only the overlays given in ``meta``:
+
+======================== ============== =============================================
+role                     group          drawn as
+======================== ============== =============================================
+contact_force            truth, logs    green arrow: the true force on the task point
+                                        (first two entries, thesis plane) [N]
+contact_force_estimate   logs           orange arrow: the estimated force [N]
+contour_bound            logs, truth    yellow band of half-width k_n(t) about the
+                                        target surface [m] (wins over ``meta["k_n"]``)
+task_reference           logs           marker at the reference point (first two
+                                        entries) and the faint reference path [m]
+joint_reference          logs           "ghost" robot at the joint reference [rad]
+leakage                  truth          without ``meta["faults"]``: a fault onset where
+                                        the true leakage coefficient starts to rise
+fault_detection          logs           red halo from the first sample > 0.5 (0/1
+                                        flags, one for the system or one per joint)
+======================== ============== =============================================
+
+The meta keys (wall, target surface, ``k_n`` formula, faults and detections, display options)
+are listed in the :mod:`hydrobs.viz` docstring. A missing signal or key means no overlay; one
+that is present but malformed gives a :class:`OverlayWarning` naming it and the expected
+form, and that overlay is skipped (a cosmetic overlay never stops a playback). Thesis-plane
+coordinates (x forward, y up) are kept here; the scene maps them to world (x, 0, y).
 """
 
 from __future__ import annotations
@@ -18,17 +40,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-# Accepted names, first one documented; the others are aliases for what chapter code may log.
-TRUE_FORCE_KEYS = ("F_c", "F_ext", "F_contact", "F_env")
-EST_FORCE_KEYS = ("F_c_hat", "F_contact_hat", "F_hat", "F_ext_hat")
-JOINT_REF_KEYS = ("q_d", "q_ref", "qd")
-TASK_REF_KEYS = ("p_d", "r_d", "x_d", "p_ref")
-BAND_KEYS = ("k_n",)
-DETECTION_KEYS = ("fault_detected", "fault_flag", "fault_flags", "alarm", "s")
-# "s" is the switching signal s_i of eq. 3.33 (chapter 3); as a generic name it is only taken
-# when every entry is 0 or 1
-_BINARY_ONLY = ("s",)
-LEAKAGE_KEYS = ("C_t",)
+from ..contracts.signals import GROUPS
+
+#: the result dict of each declaration group
+_ATTR = {g: a for g, a in GROUPS.items() if g != "inputs"}
 
 
 class OverlayWarning(UserWarning):
@@ -112,42 +127,57 @@ def _line_from_angle(point: np.ndarray, angle: float) -> Line2:
     return Line2(point=point, direction=d, normal=np.array([-d[1], d[0]]))
 
 
-def _series(result: Any, n: int, groups: Sequence[str], keys: Sequence[str],
-            cols: int | None, min_cols: int | None = None) -> tuple[str, np.ndarray] | None:
-    """First of ``keys`` found in the given groups ("logs", "truth") as a float (N, cols)
-    array, or None. ``cols`` None: 1-D (N,). ``min_cols``: take the first ``cols`` of at
-    least ``min_cols`` columns."""
+def _declared(result: Any, role: str, groups: Sequence[str]) -> tuple[str, str] | None:
+    """``(result attribute, key)`` of the first signal declared with ``role`` in ``groups``
+    (declaration groups, e.g. "truth", "logs") that the run recorded, or None (also for a run
+    without declarations)."""
+    signals = getattr(result, "signals", None)
+    if signals is None:
+        return None
     for g in groups:
-        d = getattr(result, g, None) or {}
-        for k in keys:
-            if k not in d:
-                continue
-            name = f"{g}[{k!r}]"
-            try:
-                a = np.asarray(d[k], dtype=float)
-            except (TypeError, ValueError):
-                _warn(name, "a numeric array with one row per sample", type(d[k]).__name__)
-                return None
-            if a.shape[:1] != (n,):
-                _warn(name, f"one row per sample ({n} rows)", f"array of shape {a.shape}")
-                return None
-            if cols is None:
-                if a.ndim == 2 and a.shape[1] == 1:
-                    a = a[:, 0]
-                if a.ndim != 1:
-                    _warn(name, f"shape ({n},)", f"array of shape {a.shape}")
-                    return None
-            else:
-                if a.ndim == 1 and cols == 1:
-                    a = a[:, None]
-                lo = cols if min_cols is None else min_cols
-                if a.ndim != 2 or a.shape[1] < lo or (min_cols is None and a.shape[1] != cols):
-                    want = f"({n}, {cols})" if min_cols is None else f"({n}, >= {min_cols})"
-                    _warn(name, f"shape {want}", f"array of shape {a.shape}")
-                    return None
-                a = a[:, :cols]
-            return name, a
+        for s in signals.signals(g):
+            if s.role == role:
+                attr = _ATTR[g]
+                if s.name in (getattr(result, attr, None) or {}):
+                    return attr, s.name
     return None
+
+
+def _series(result: Any, n: int, groups: Sequence[str], role: str,
+            cols: int | None, min_cols: int | None = None) -> tuple[str, np.ndarray] | None:
+    """The signal declared with ``role`` in the given declaration groups ("logs", "truth")
+    as a float (N, cols) array, or None. ``cols`` None: 1-D (N,). ``min_cols``: take the
+    first ``cols`` of at least ``min_cols`` columns."""
+    found = _declared(result, role, groups)
+    if found is None:
+        return None
+    g, k = found
+    d = getattr(result, g)
+    name = f"{g}[{k!r}] (role {role})"
+    try:
+        a = np.asarray(d[k], dtype=float)
+    except (TypeError, ValueError):
+        _warn(name, "a numeric array with one row per sample", type(d[k]).__name__)
+        return None
+    if a.shape[:1] != (n,):
+        _warn(name, f"one row per sample ({n} rows)", f"array of shape {a.shape}")
+        return None
+    if cols is None:
+        if a.ndim == 2 and a.shape[1] == 1:
+            a = a[:, 0]
+        if a.ndim != 1:
+            _warn(name, f"shape ({n},)", f"array of shape {a.shape}")
+            return None
+    else:
+        if a.ndim == 1 and cols == 1:
+            a = a[:, None]
+        lo = cols if min_cols is None else min_cols
+        if a.ndim != 2 or a.shape[1] < lo or (min_cols is None and a.shape[1] != cols):
+            want = f"({n}, {cols})" if min_cols is None else f"({n}, >= {min_cols})"
+            _warn(name, f"shape {want}", f"array of shape {a.shape}")
+            return None
+        a = a[:, :cols]
+    return name, a
 
 
 def _joint_index(key: str, v: Any, joint_names: Sequence[str]) -> int | None:
@@ -165,6 +195,38 @@ def _joint_index(key: str, v: Any, joint_names: Sequence[str]) -> int | None:
 def _first_rising(t: np.ndarray, flag: np.ndarray) -> float | None:
     on = np.flatnonzero(np.asarray(flag) > 0.5)
     return float(t[on[0]]) if on.size else None
+
+
+def _detections(result: Any, t: np.ndarray, onsets: Mapping[int, Any], n_joints: int
+                ) -> dict[int, float]:
+    """Detection times per joint from the logged signal declared with role
+    ``fault_detection`` (0/1 flags, one for the system or one per joint); {} without one."""
+    found = _declared(result, "fault_detection", ("logs",))
+    if found is None:
+        return {}
+    g, key = found
+    n = t.shape[0]
+    a = np.asarray(getattr(result, g)[key], dtype=float)
+    name = f"{g}[{key!r}] (role fault_detection)"
+    if a.shape[:1] != (n,) or a.ndim > 2:
+        _warn(name, f"shape ({n},) or ({n}, n_joints)", f"shape {a.shape}")
+        return {}
+    if not np.all((a == 0) | (a == 1)):
+        _warn(name, "flags 0 or 1", f"values in [{np.nanmin(a):g}, {np.nanmax(a):g}]")
+        return {}
+    detected: dict[int, float] = {}
+    if a.ndim == 1:
+        # one flag for the whole system: attribute it to the faulty joints (or joint 0)
+        tdet = _first_rising(t, a)
+        if tdet is not None:
+            for j in (onsets or {0: None}):
+                detected[j] = tdet
+    else:
+        for j in range(min(a.shape[1], n_joints)):
+            tdet = _first_rising(t, a[:, j])
+            if tdet is not None:
+                detected[j] = tdet
+    return detected
 
 
 def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> OverlayData:
@@ -237,7 +299,7 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
                   "'theta'): rad (or 'slope_deg': deg)}", s)
 
     # contouring band: logged k_n(t) wins over the formula in meta
-    found = _series(result, n, ("logs", "truth"), BAND_KEYS, None)
+    found = _series(result, n, ("logs", "truth"), "contour_bound", None)
     if found is not None:
         out.band = np.abs(found[1])
     elif "k_n" in meta:
@@ -254,15 +316,15 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
         out.band = None
 
     # contact forces (chapter 4)
-    found = _series(result, n, ("truth", "logs"), TRUE_FORCE_KEYS, 2, min_cols=2)
+    found = _series(result, n, ("truth", "logs"), "contact_force", 2, min_cols=2)
     out.force_true = found[1] if found else None
-    found = _series(result, n, ("logs",), EST_FORCE_KEYS, 2, min_cols=2)
+    found = _series(result, n, ("logs",), "contact_force_estimate", 2, min_cols=2)
     out.force_est = found[1] if found else None
 
     # references
-    found = _series(result, n, ("logs",), JOINT_REF_KEYS, nq)
+    found = _series(result, n, ("logs",), "joint_reference", nq)
     out.q_ref = found[1] if found else None
-    found = _series(result, n, ("logs",), TASK_REF_KEYS, 2, min_cols=2)
+    found = _series(result, n, ("logs",), "task_reference", 2, min_cols=2)
     out.p_ref = found[1] if found else None
 
     # faults (chapter 3)
@@ -287,10 +349,9 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
             _warn("meta['faults']", "a list of {'joint': ..., 'onset': ...}", fl)
     if not onsets:
         # no fault list: onsets where the true leakage coefficient starts to rise
-        truth = getattr(result, "truth", None) or {}
-        key = next((k for k in LEAKAGE_KEYS if k in truth), None)
-        if key is not None:
-            c = np.asarray(truth[key], dtype=float)
+        found = _declared(result, "leakage", ("truth",))
+        if found is not None:
+            c = np.asarray(getattr(result, found[0])[found[1]], dtype=float)
             if c.ndim == 1:
                 c = c[:, None]
             if c.ndim == 2 and c.shape[0] == n and np.all(np.isfinite(c)):
@@ -315,28 +376,7 @@ def read_overlays(result: Any, *, nq: int, joint_names: Sequence[str]) -> Overla
         else:
             _warn("meta['fault_detections']", "a list of {'joint': ..., 'time': ...}", dl)
     else:
-        for g in ("logs",):
-            d = getattr(result, g, None) or {}
-            key = next((k for k in DETECTION_KEYS if k in d), None)
-            if key is None:
-                continue
-            a = np.asarray(d[key], dtype=float)
-            if key in _BINARY_ONLY and not np.all((a == 0) | (a == 1)):
-                break
-            if a.shape[:1] != (n,) or a.ndim > 2:
-                _warn(f"logs[{key!r}]", f"shape ({n},) or ({n}, n_joints)", f"shape {a.shape}")
-                break
-            if a.ndim == 1:
-                # one flag for the whole system: attribute it to the faulty joints (or joint 0)
-                tdet = _first_rising(t, a)
-                if tdet is not None:
-                    for j in (onsets or {0: None}):
-                        detected[j] = tdet
-            else:
-                for j in range(min(a.shape[1], len(joint_names))):
-                    tdet = _first_rising(t, a[:, j])
-                    if tdet is not None:
-                        detected[j] = tdet
+        detected = _detections(result, t, onsets, len(joint_names))
     for j in sorted(set(onsets) | set(detected)):
         on, label = onsets.get(j, (None, f"fault at {joint_names[j]}"))
         out.faults.append(FaultEvent(joint=j, onset=on, detected=detected.get(j), label=label))
