@@ -11,10 +11,10 @@ STAMP := $(VENV)/.hydrobs-installed
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e ".[test]"
+	$(PY) -m pip install -q --disable-pip-version-check -e ".[all,test]"
 	touch $(STAMP)
 
-# Only the environment (.venv with hydrobs and its test extras), nothing run.
+# Only the environment (.venv with hydrobs, every optional part and the test tools), nothing run.
 install: $(STAMP)
 
 demo: $(STAMP)

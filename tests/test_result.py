@@ -125,7 +125,7 @@ def test_to_dataframe(res, monkeypatch):
     try:
         import pandas  # noqa: F401
     except ImportError:
-        with pytest.raises(ImportError, match="pip install pandas"):
+        with pytest.raises(ImportError, match=r"hydrobs\[parquet\]"):
             res.to_dataframe()
     else:
         df = res.to_dataframe()

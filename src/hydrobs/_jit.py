@@ -9,7 +9,10 @@ compiled path and the reference run the same code.
 
 numba is optional (the ``[fast]`` extra): without it, or with ``HYDROBS_JIT=0`` in the
 environment, :func:`jitable` returns the function itself and :func:`kernel` a thin wrapper
-whose call *is* ``py_func``. ``import hydrobs`` never imports this module.
+whose call *is* ``py_func`` (the same numbers, slower). Without numba (and without
+``HYDROBS_JIT=0``, which says so on purpose) the first law defined warns once per process, in
+one line, that compiled speed needs ``pip install 'hydrobs[fast]'``. ``import hydrobs``
+never imports this module.
 
 Compiled kernels are cached on disk under ``HYDROBS_CACHE_DIR`` (default
 ``~/.cache/hydrobs/numba``) in a folder keyed by a hash of hydrobs's own sources: numba's
@@ -34,11 +37,24 @@ def _numba():
         return None
     try:
         import numba
-    except ImportError:
+    except ImportError as exc:
+        _warn_no_numba(exc)
         return None
     numba.config.CACHE_DIR = str(cache_dir())
     _prune_cache()
     return numba
+
+
+def _warn_no_numba(exc: ImportError) -> None:
+    """The one-line warning (once per process: :func:`_numba` is cached) that the laws run
+    uncompiled because numba cannot be imported."""
+    import warnings
+
+    from ._optional import missing_message
+    msg = missing_message("numba", "fast", "compiled speed", exc)
+    # warn_explicit with a file name that has no source line: the warning prints as one line
+    warnings.warn_explicit(f"hydrobs runs its laws uncompiled (same results, slower); {msg}",
+                           RuntimeWarning, filename="hydrobs", lineno=0, module="hydrobs._jit")
 
 
 #: how many source versions keep their compiled kernels on disk

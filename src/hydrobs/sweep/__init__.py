@@ -37,7 +37,7 @@ cli            ``hydrobs sweep``
 
 ``import hydrobs.sweep`` imports none of pinocchio, numba, matplotlib, dask, pandas or
 pyarrow; each is imported where it is used, and a missing optional one is a one-line error
-naming the extra (``pip install hydrobs[dask]``, ``hydrobs[sweep]``).
+naming the extra (``pip install 'hydrobs[dask]'``, ``'hydrobs[parquet]'``).
 """
 
 from __future__ import annotations

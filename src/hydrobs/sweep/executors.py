@@ -239,12 +239,8 @@ class ProcessExecutor:
 
 # ---------------------------------------------------------------------------- dask
 def _import_distributed():
-    try:
-        import distributed
-    except ImportError:
-        raise ImportError("the dask executor needs dask.distributed, which is not installed: "
-                          "pip install hydrobs[dask]") from None
-    return distributed
+    from .._optional import require
+    return require("distributed", "dask", "the dask executor of hydrobs.sweep")
 
 
 class DaskExecutor:

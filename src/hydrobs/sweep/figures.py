@@ -137,9 +137,10 @@ def plot_heatmap(rows: list[dict], x: str, y: str, metric: str, *, agg: str = "m
     ``max`` or ``min``) over the parameters ``x`` and ``y`` (each value a column or row, in
     increasing order). A cell with a diverged run is hatched and marked "D", one with a failed
     run "F" (no ok run: grey). Saves to ``path`` and returns it, else returns the figure."""
-    from matplotlib.colors import LogNorm
-    from matplotlib.patches import Rectangle
+    from .._optional import require
     from ..errors import ParameterError
+    LogNorm = require("matplotlib.colors", "plots", "hydrobs.sweep.figures").LogNorm
+    Rectangle = require("matplotlib.patches", "plots", "hydrobs.sweep.figures").Rectangle
     from ..report.figures import new_figure, save_figure
     fn = {"median": np.median, "mean": np.mean, "max": np.max, "min": np.min}.get(agg)
     if fn is None:

@@ -276,12 +276,9 @@ class Store:
 
     # ------------------------------------------------------------------ exports
     def to_dataframe(self, *, sweep: str | None = None, runs: Iterable[str] | None = None):
-        """All rows as a ``pandas.DataFrame`` (needs pandas: ``pip install hydrobs[sweep]``)."""
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("Store.to_dataframe() needs pandas: pip install hydrobs[sweep]"
-                              ) from None
+        """All rows as a ``pandas.DataFrame`` (needs pandas: ``pip install 'hydrobs[parquet]'``)."""
+        from .._optional import require
+        pd = require("pandas", "parquet", "Store.to_dataframe()")
         return pd.DataFrame(self.rows(sweep=sweep, runs=runs), columns=self.columns())
 
     def to_csv(self, path: str | Path, *, sweep: str | None = None,
@@ -305,13 +302,10 @@ class Store:
     def to_parquet(self, path: str | Path, *, sweep: str | None = None,
                    runs: Iterable[str] | None = None) -> Path:
         """Write the rows (``sweep``, ``runs``: see :meth:`rows`) to a Parquet file (needs
-        pyarrow: ``pip install hydrobs[sweep]``)."""
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise ImportError("Store.to_parquet() needs pyarrow: pip install hydrobs[sweep]"
-                              ) from None
+        pyarrow: ``pip install 'hydrobs[parquet]'``)."""
+        from .._optional import require
+        pa = require("pyarrow", "parquet", "Store.to_parquet()")
+        pq = require("pyarrow.parquet", "parquet", "Store.to_parquet()")
         from ..sim.result import atomic_write
         rows, cols = self.rows(sweep=sweep, runs=runs), self.columns()
         data = {}

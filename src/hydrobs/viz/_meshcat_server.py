@@ -65,15 +65,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr, flush=True)
         return 2
 
+    from .._optional import require
+    from .offline import import_meshcat
+    import_meshcat()                   # meshcat first: the one-line error names [viz]
+    for dep in ("tornado.httpserver", "tornado.ioloop", "tornado.netutil", "tornado.web", "zmq"):
+        require(dep, "viz", "hydrobs.viz")
     import tornado.httpserver
     import tornado.ioloop
     import tornado.netutil
     import tornado.web
     import zmq
     from zmq.eventloop.zmqstream import ZMQStream
-
-    from .offline import import_meshcat
-    import_meshcat()
     from meshcat.servers import zmqserver
     from meshcat.servers.tree import SceneTree
 

@@ -157,7 +157,8 @@ def notebook_view(result, *, height: int = 420, **kwargs):
     """An ``IPython.display.HTML`` that embeds the run's animation in a notebook cell
     (an iframe holding the exported page, so it needs no server and survives in the saved
     notebook). ``kwargs`` as for :func:`export_html`."""
-    from IPython.display import HTML
+    from .._optional import require
+    HTML = require("IPython.display", "notebooks", "hydrobs.viz.notebook_view").HTML
     page, _ = scene_html(result, **kwargs)
     src = page.replace("&", "&amp;").replace('"', "&quot;")
     return HTML(f'<div style="height:{int(height)}px;width:100%;resize:both;overflow:hidden">'

@@ -59,17 +59,19 @@ def import_meshcat():
     (``zmq.eventloop.ioloop is deprecated``, raised by meshcat's own server module, which
     ``meshcat.visualizer`` imports); returns the module."""
     import warnings
+
+    from .._optional import require
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated",
                                 category=DeprecationWarning)
-        import meshcat
-        import meshcat.visualizer  # noqa: F401
+        meshcat = require("meshcat", "viz", "hydrobs.viz")
+        require("meshcat.visualizer", "viz", "hydrobs.viz")
     return meshcat
 
 
 def _viewer_root() -> str:
     """meshcat's viewer assets (``meshcat/viewer/dist``), as its server finds them."""
-    import meshcat
+    meshcat = import_meshcat()
     return os.path.join(os.path.dirname(meshcat.__file__), "viewer", "dist")
 
 
@@ -115,6 +117,7 @@ class RecordingWindow:
     web_url = ""
 
     def __init__(self) -> None:
+        import_meshcat()
         from meshcat.servers.tree import SceneTree
         self.tree = SceneTree()
         self.n_commands = 0

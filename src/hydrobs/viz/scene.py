@@ -558,8 +558,10 @@ class RunScene:
         geometry data, node names, pinocchio data)."""
         from pathlib import Path
 
-        import meshcat.geometry as mg
         import pinocchio as pin
+
+        from .._optional import require
+        mg = require("meshcat.geometry", "viz", "hydrobs.viz")
         vm = self.robot.visual_model
         vd = pin.GeometryData(vm)
         material = mg.MeshLambertMaterial(color=COLORS["ghost"], opacity=0.25, transparent=True)
@@ -594,7 +596,8 @@ class RunScene:
         return np.unique(np.round(np.linspace(0, n - 1, m)).astype(int))
 
     def _camera(self, vis) -> None:
-        import meshcat.transformations as tf
+        from .._optional import require
+        tf = require("meshcat.transformations", "viz", "hydrobs.viz")
         E = self.extent
         # meshcat's orbit controls always look at the world origin: move the scene so that
         # its centre is there, instead of moving the camera target

@@ -83,6 +83,8 @@ class MeshcatServer:
                  zmq_port: int | None = None, timeout: float = DEFAULT_TIMEOUT_S,
                  python: str | None = None) -> None:
         from .._validation import check_positive
+        from .offline import import_meshcat
+        import_meshcat()          # MissingExtraError naming [viz] before a server is started
         self.timeout = check_positive("timeout", timeout, "s")
         try:
             self.host = loopback_host(host)
@@ -132,7 +134,7 @@ class MeshcatServer:
                 raise ViewerError(
                     f"the Meshcat viewer server exited with code {self._proc.returncode} "
                     f"before it was ready. Its last output:\n{tail}\nCheck that meshcat is "
-                    f"installed (pip install meshcat) and that the ports asked for on "
+                    f"installed (pip install 'hydrobs[viz]') and that the ports asked for on "
                     f"{self.host} are free (leave port= out for a free one). The simulation "
                     "results are untouched; export them with "
                     "hydrobs.viz.export_html(result, 'run.html') instead.")
