@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hydrobs.report.tables import validate_metrics
+from hydrobs.report.chapters import ch2 as ch2_report
 from hydrobs.scenarios import ch2, registry
 from hydrobs.sim import SimResult
 
@@ -45,7 +46,7 @@ def test_outputs_and_schema(out):
         for kind in ("velocity", "tau_d", "step_error", "step_only"):
             assert (d / "figures" / f"{name}_{kind}.png").stat().st_size > 1000
         res = SimResult.load(d / "runs" / f"{name}.npz")
-        assert f"{ch2.slug('ESO')}_tau_d_hat" in res.logs
+        assert f"{ch2.log_key('ESO')}_tau_d_hat" in res.logs
     text = (d / "tables.md").read_text()
     assert "no thesis values" in text and "ESMO (eq. 4.9)" in text
     assert "(quick mode)" in text.splitlines()[0]
@@ -83,11 +84,11 @@ def test_numbers_agree_with_theory(out):
 def test_first_contact(out):
     """Quick flag and banner, metrics.csv, keys, run health, numbered figure titles."""
     d, _ = out
-    doc = assert_first_contact(d, ch2.KEYS, ch2.figure_titles())
+    doc = assert_first_contact(d, ch2_report.KEYS, ch2_report.figure_titles())
     for name, body in doc["cases"].items():
         assert set(body["health"]) == {name, f"{name}_nostep"}
         assert all(h["status"] == "completed" for h in body["health"].values())
-    assert len(list((d / "figures").glob("*.png"))) == len(ch2.figure_titles())
+    assert len(list((d / "figures").glob("*.png"))) == len(ch2_report.figure_titles())
 
 
 def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(monkeypatch, tmp_path):
@@ -98,8 +99,8 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(monkeypatch
     from pathlib import Path
 
     import hydrobs.scenarios.ch2 as ch2
-    from hydrobs.report.tables import (health_entry, run_label, write_metrics_json,
-                                       write_tables_md)
+    from hydrobs.report.tables import run_label, write_metrics_json, write_tables_md
+    from hydrobs.sim.metrics import health_entry
     orig = ch2.reference
 
     def broken(case, t):
@@ -111,14 +112,14 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(monkeypatch
     assert res.status != "completed" and abs(res.t_final - 0.3) < 2e-3
     body = ch2.case_metrics(res, truth, case)
     assert body["controllers"]["ESO"]["velocity joint1"] == {}        # no window reached
-    assert set(ch2.summary_rows(body, 2)[0][1:]) == {"–"}
+    assert set(ch2_report.summary_rows(body, 2)[0][1:]) == {"–"}
     h = health_entry(res)
     assert run_label("hyq_leg", h) == f"hyq_leg ({res.status} at t = 0.3 s)"
     body["health"] = {"hyq_leg": h}
     write_metrics_json(Path(tmp_path) / "metrics.json", "ch2", {"hyq_leg": body}, quick=True)
     write_tables_md(Path(tmp_path) / "tables.md", "ch2",
                     {"hyq_leg": {"controllers": body["controllers"], "health": body["health"]}},
-                    title="t", quick=True, keys=ch2.KEYS)
+                    title="t", quick=True, keys=ch2_report.KEYS)
     text = (Path(tmp_path) / "tables.md").read_text()
     assert f"hyq_leg ({res.status} at t = 0.3 s)" in text and "completed" not in text.split(
         "Run health")[0]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 import hydrobs
+from hydrobs.report.chapters import ch3 as ch3_report
 from hydrobs.scenarios import ch3
 
 pytestmark = pytest.mark.slow
@@ -31,7 +32,7 @@ def test_detection_and_identification(table_run):
 
 def test_ranking_faulty_and_healthy_equalities(table_run):
     _, _, ours = table_run
-    checks = ch3.ranking_checks(ours)
+    checks = ch3_report.ranking_checks(ours)
     for key, v in checks.items():
         assert v["faulty_FTC_beats_BC2"], key
         assert v["faulty_FTC_matches_BCA"], key
@@ -43,7 +44,7 @@ def test_ranking_faulty_and_healthy_equalities(table_run):
                           "(see the closing note of hydrobs.scenarios.ch3)", strict=True)
 def test_ranking_healthy_ftc_beats_bca(table_run):
     _, _, ours = table_run
-    assert all(v["healthy_FTC_beats_BCA"] for v in ch3.ranking_checks(ours).values())
+    assert all(v["healthy_FTC_beats_BCA"] for v in ch3_report.ranking_checks(ours).values())
 
 
 def test_joint1_same_order_as_the_thesis(table_run):

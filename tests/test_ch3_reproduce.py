@@ -7,6 +7,7 @@ import json
 
 from hydrobs import cli
 from hydrobs.report.tables import validate_metrics
+from hydrobs.report.chapters import ch3 as ch3_report
 from hydrobs.scenarios import ch3
 from hydrobs.sim.result import SimResult
 
@@ -43,6 +44,6 @@ def test_reproduce_ch3_quick(tmp_path):
     assert r.status == "completed"
     # first contact: quick flag and banner, metrics.csv, keys, run health, figure titles
     titles = {k.replace("<case>", "quick"): v.replace("<case>", "quick")
-              for k, v in ch3.FIGURE_TITLES.items()}
-    doc = assert_first_contact(out, ch3.KEYS, titles)
+              for k, v in ch3_report.FIGURE_TITLES.items()}
+    doc = assert_first_contact(out, ch3_report.KEYS, titles)
     assert set(doc["cases"]["quick"]["health"]) == set(ch3.CONTROLLERS) | {"calibration"}

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import hydrobs
+from hydrobs.report.chapters import ch3 as ch3_report
 from hydrobs.scenarios import ch3
 
 
@@ -65,7 +66,7 @@ def test_tracks_within_0p05_deg_with_disturbances_and_faults_off(robot):
     res = ch3._simulate(plant, ctrl, 1.5)
     assert res.status == "completed"
     m = res.t >= 1.0
-    err = np.degrees(np.abs(res.logs["z_1"][m]))
+    err = np.degrees(np.abs(res.logs["z1"][m]))
     assert np.max(err) < 0.05, np.max(err, axis=0)
 
 
@@ -209,12 +210,12 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monk
         assert ours["FTC"][j]["healthy"] == ours["BC2"][j]["healthy"]
         assert set(runs["FTC"]["signed"][j]) == {"healthy"}
     # rankings / ratios needing FTC's faulty window: not computed; the healthy ones are
-    checks = ch3.ranking_checks(ours)
+    checks = ch3_report.ranking_checks(ours)
     for v in checks.values():
         assert v["faulty_FTC_beats_BC2"] is None and v["faulty_FTC_matches_BCA"] is None
         assert v["healthy_FTC_matches_BC2"] is True and isinstance(v["healthy_FTC_beats_BCA"],
                                                                   bool)
-    ratio = ch3.ratio_to_thesis(ours)
+    ratio = ch3_report.ratio_to_thesis(ours)
     assert ratio["FTC"]["joint1"]["faulty"]["rmse"] is None
     assert ratio["BC2"]["joint1"]["faulty"]["rmse"] == pytest.approx(
         ours["BC2"]["joint1"]["faulty"]["rmse"] / ch3.THESIS_TABLES["BC2"]["joint1"]["faulty"][
@@ -230,7 +231,7 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monk
     # the tables' text
     health = {m: r["health"] for m, r in runs.items()}
     label = f"Proposed control ({status} at t = 1.3 s)"
-    md = ch3._table_md(ours, "stops", "", health)
+    md = ch3_report._table_md(ours, "stops", "", health)
     rows = [ln for ln in md.splitlines() if ln.startswith("| ")]
     ftc_rows = [ln for ln in rows if ln.startswith(f"| {label} |")]
     assert len(ftc_rows) == 4, md                      # one per table (max, mean, std, rmse)
@@ -242,10 +243,10 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monk
                for c in ln.strip("|").split("|"))
     assert "did not reach" in md
     assert f"| FTC | {status} at t = 1.3 s |" in health_markdown(health)
-    rank = ch3.ranking_text("stops", checks)
+    rank = ch3_report.ranking_text("stops", checks)
     assert "Not checked" in rank and "faulty_FTC_beats_BC2" in rank.split("Not checked")[1]
     assert "faulty_FTC_beats_BC2" not in rank.split("Not checked")[0]
-    text = ch3.fault_text("stops", np.array([2e4, 2e4]), f)
+    text = ch3_report.fault_text("stops", np.array([2e4, 2e4]), f)
     assert "'not reached']" in text and "stopped at t = 1.3 s" in text and "–" in text, text
     # the whole report from the jobs' values (this case as the quick one): figures of runs of
     # different lengths, metrics.json valid, tables.md with the stopped run's label
@@ -256,7 +257,7 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monk
     monkeypatch.setattr(ch3, "_cases", lambda quick: {"quick": STOPS})
     results = {"calibration": {"rho": np.array([2e4, 2e4]), "info": {}, "health": None},
                **{f"quick-{m}": r for m, r in runs.items()}}
-    ch3.report(tmp_path, results, quick=True)
+    ch3_report.report(tmp_path, results, quick=True)
     validate_metrics(json.loads((tmp_path / "metrics.json").read_text()))
     doc = json.loads((tmp_path / "metrics.json").read_text())["cases"]["quick"]
     assert doc["health"]["FTC"]["status"] == status

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hydrobs.report.tables import load_metrics_json
+from hydrobs.report.chapters import ch4 as ch4_report
 from hydrobs.scenarios import ch4
 
 from test_first_contact import assert_first_contact
@@ -88,7 +89,7 @@ def test_first_contact(quick_out):
     """Quick flag and banner, metrics.csv, keys, run health (the flagged eta = 1 run is marked
     or shown diverged), numbered figure titles."""
     out, _ = quick_out
-    doc = assert_first_contact(out, ch4.KEYS, ch4.FIGURE_TITLES)
+    doc = assert_first_contact(out, ch4_report.KEYS, ch4_report.FIGURE_TITLES)
     md = (out / "tables.md").read_text()
     for cname in ("case1m", "case2"):
         h = doc["cases"][cname]["health"]
@@ -112,5 +113,5 @@ def test_full_horizon_against_the_thesis(tmp_path):
         mx, mu, sd = ch4.THESIS_TABLE_4_3["Proposed"][a]
         for o, t in ((ours["max"], mx), (ours["mean"], mu), (ours["std"], sd)):
             assert 0.5 < o / t < 2.0
-    sd = ch4.steady_deflection_check(case, res)
+    sd = ch4_report.steady_deflection_check(case, res)
     assert np.max(np.abs(sd["difference_mm"])) < 0.01

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hydrobs.cli import main as cli_main
+from hydrobs.report.chapters import ch5 as ch5_report
 from hydrobs.scenarios import ch5
 
 from test_first_contact import assert_first_contact
@@ -81,7 +82,7 @@ def test_metrics_regression_and_claims(quick_out):
 def test_first_contact(quick_out):
     """Quick flag and banner, metrics.csv, keys, run health, numbered figure titles."""
     d = _chapter_dir(quick_out)
-    doc = assert_first_contact(d, ch5.KEYS, ch5.figure_titles())
+    doc = assert_first_contact(d, ch5_report.KEYS, ch5_report.figure_titles())
     for case, body in doc["cases"].items():
         assert set(body["health"]) == set(ch5.CONTROLLERS)
-    assert len(list((d / "figures").glob("*.png"))) == len(ch5.figure_titles())
+    assert len(list((d / "figures").glob("*.png"))) == len(ch5_report.figure_titles())

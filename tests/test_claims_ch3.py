@@ -1,8 +1,8 @@
-"""The claims of chapter 3 (sec. 3.5.3) as predicates: :func:`hydrobs.scenarios.ch3.claims`
-on small synthetic ``cases`` dicts shaped like metrics.json's. Every predicate is checked
-both ways (a case where it holds, one where it fails), the not-checked path (a run that
-stopped before a window), the named variants, and that the report's document with its claims
-block validates. Fast: no simulation."""
+"""The claims of chapter 3 (sec. 3.5.3) as predicates: :func:`hydrobs.report.chapters.ch3.claims`
+on small synthetic ``cases`` dicts shaped like metrics.json's. Every predicate is checked both
+ways (a case where it holds, one where it fails), the not-checked path (a run that stopped
+before a window), the named variants, and that the report's document with its claims block
+validates. Fast: no simulation."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 
 from hydrobs.report import claims as claims_mod
 from hydrobs.report import tables
+from hydrobs.report.chapters import ch3 as ch3_report
 from hydrobs.scenarios import ch3
 
 IDS = ["tracking.follows", "healthy.ftc_bc2_beat_bca", "faulty.ftc_bca_beat_bc2",
@@ -73,7 +74,7 @@ def _by_id(items):
 
 
 def _one(cases, cid, quick=False):
-    return _by_id(ch3.claims(cases, quick=quick))[cid]
+    return _by_id(ch3_report.claims(cases, quick=quick))[cid]
 
 
 # ------------------------------------------------------------- each predicate, both ways
@@ -120,13 +121,13 @@ BREAK = {
 
 
 def test_the_chapter_lists_every_claim_once():
-    items = ch3.claims(_cases())
+    items = ch3_report.claims(_cases())
     assert [c["id"] for c in items] == IDS
     assert set(BREAK) == set(IDS)
 
 
 def test_every_claim_holds_on_the_good_case():
-    for c in ch3.claims(_cases()):
+    for c in ch3_report.claims(_cases()):
         assert c["holds"] is True, (c["id"], c["evidence"])
         assert c["verdict"] == "holds"
 
@@ -158,12 +159,12 @@ def test_a_claim_failing_everywhere_fails(cid):
 def test_tolerances_sit_where_documented():
     cases = _cases()
     rm = cases["tables"][CTRL]["FTC"]["joint1"]["faulty"]
-    rm["rmse"] *= 1.0 + 0.8 * ch3.CLAIM_TOL             # within the tolerance: still best
+    rm["rmse"] *= 1.0 + 0.8 * ch3_report.CLAIM_TOL             # within the tolerance: still best
     assert _one(cases, "rmse.ftc_best")["holds"] is True
     assert _one(cases, "faulty.ftc_equals_bca")["holds"] is True
-    rm["rmse"] *= 1.0 + 0.5 * ch3.CLAIM_TOL             # now 1.09 x BCA's
+    rm["rmse"] *= 1.0 + 0.5 * ch3_report.CLAIM_TOL             # now 1.09 x BCA's
     assert _one(cases, "rmse.ftc_best")["holds"] is False
-    lim = np.degrees(ch3.FOLLOW_SHARE * 0.5)
+    lim = np.degrees(ch3_report.FOLLOW_SHARE * 0.5)
     for v, ok in ((0.99 * lim, True), (1.01 * lim, False)):
         cases = _cases()
         cases["tables"][CTRL]["BC2"]["joint1"]["faulty"]["max"] = v
@@ -194,7 +195,7 @@ def _stopped(case, t_stop=50.0):
 
 def test_a_stopped_run_is_not_checked_not_failed():
     cases = {"tables": _stopped(_case()), "figures": _stopped(_case())}
-    by = _by_id(ch3.claims(cases))
+    by = _by_id(ch3_report.claims(cases))
     # the healthy window was reached: its claims are checked
     for cid in ("healthy.ftc_bc2_beat_bca", "healthy.ftc_equals_bc2"):
         assert by[cid]["holds"] is True, cid
@@ -215,7 +216,7 @@ def test_a_stopped_run_is_not_checked_not_failed():
 
 
 def test_a_missing_case_is_not_checked():
-    by = _by_id(ch3.claims({"tables": _case()}))
+    by = _by_id(ch3_report.claims({"tables": _case()}))
     for cid in FIGURE_ONLY:
         assert by[cid]["holds"] is None and by[cid]["verdict"] == "not checked"
     assert by["detection.fast"]["variants"] == {}
@@ -234,7 +235,7 @@ def test_a_claim_true_only_without_joint_friction_is_variant_only():
 
 
 def test_quick_mode_reads_the_quick_case_only():
-    items = ch3.claims({"quick": _case()}, quick=True)
+    items = ch3_report.claims({"quick": _case()}, quick=True)
     assert all(c["holds"] is True and c["variants"] == {} for c in items)
     assert all(c["figure"] is None or c["figure"].endswith("_quick.png") for c in items)
     cases = {"quick": _case()}
@@ -247,10 +248,10 @@ def test_quick_mode_reads_the_quick_case_only():
 # --------------------------------------------------------------- report-shaped documents
 def test_figures_named_are_figures_the_report_writes():
     for quick, tag in ((False, "figures"), (True, "quick")):
-        names = {k.replace("<case>", tag) for k in ch3.FIGURE_TITLES}
+        names = {k.replace("<case>", tag) for k in ch3_report.FIGURE_TITLES}
         assert tag in ch3.FIGURE_CASES
         cases = {"quick": _case()} if quick else _cases()
-        for c in ch3.claims(cases, quick=quick):
+        for c in ch3_report.claims(cases, quick=quick):
             assert c["figure"] is None or c["figure"] in names, c["figure"]
 
 
@@ -258,7 +259,7 @@ def test_the_document_with_its_claims_validates():
     cases = _cases(tables_no_joint_friction=_case())
     BREAK["healthy.ftc_bc2_beat_bca"](cases["tables"])
     cases["figures"] = _stopped(cases["figures"])
-    items = ch3.claims(cases)
+    items = ch3_report.claims(cases)
     doc = tables.metrics_document("ch3", cases, quick=False, claims=items)
     tables.validate_metrics(doc)
     claims_mod.validate_claims(doc["claims"])
@@ -277,7 +278,7 @@ def _run(t, u, z1, d, d_hat, f, x5_hat, P1, P2, status="completed"):
     x = np.zeros((len(t), 8))
     x[:, 4:6], x[:, 6:8] = P1, P2
     return SimResult(t=t, x=x, u=u, u_cmd=u, status=status,
-                     logs={"z_1": z1, "tau_d_hat": d_hat, "x5_hat": x5_hat},
+                     logs={"z1": z1, "tau_d_hat": d_hat, "x5_hat": x5_hat},
                      truth={"d": d, "f": f},
                      labels={"x": list(HydraulicLeg.state_labels),
                              "u": list(HydraulicLeg.input_labels)})
@@ -294,7 +295,7 @@ def test_figure_numbers_on_known_signals():
     d = 10.0 * one
     f = 100.0 * one
     r = _run(t, u, z1, d, d + 1.0, f, f - 5.0 - 15.0 * late, 50e5 * one, 80e5 * one - 2e5 * late)
-    out = ch3.figure_numbers({"FTC": r, "BC2": r}, case)
+    out = ch3_report.figure_numbers({"FTC": r, "BC2": r}, case)
     assert out["windows_s"]["single_fault"] == [1.0, 2.0]
     assert np.allclose(out["u_rms_V"]["BC2"]["healthy"], 2.0)
     assert np.allclose(out["u_rms_V"]["FTC"]["faulty"], 3.0)
@@ -308,7 +309,7 @@ def test_figure_numbers_on_known_signals():
     cut = t <= 2.5
     s = _run(t[cut], u[cut], z1[cut], d[cut], d[cut], f[cut], f[cut], 50e5 * one[cut],
              80e5 * one[cut], status="diverged")
-    out = ch3.figure_numbers({"FTC": s}, case)
+    out = ch3_report.figure_numbers({"FTC": s}, case)
     assert out["u_rms_V"]["FTC"]["faulty"] is None and out["x5_error_rel"]["faulty"] is None
     assert out["x5_error_rel"]["single_fault"] is not None
     json.dumps(out, allow_nan=False)                    # JSON-clean
@@ -316,8 +317,8 @@ def test_figure_numbers_on_known_signals():
 
 def test_the_claims_section_is_keyed_for_a_first_reader():
     from test_first_contact import key_entries_in, table_labels_in
-    text = claims_mod.claims_markdown(ch3.claims(_cases())) + "\n" + tables.keys_markdown(
-        ["Thesis claims", *ch3.CLAIM_VARIANTS], ch3.KEYS)
+    text = claims_mod.claims_markdown(ch3_report.claims(_cases())) + "\n" + tables.keys_markdown(
+        ["Thesis claims", *ch3_report.CLAIM_VARIANTS], ch3_report.KEYS)
     keyed = key_entries_in(text)
     assert "Thesis claims" in table_labels_in(text)
     for lab in table_labels_in(text):

@@ -1,6 +1,7 @@
-"""Chapter 4's claims table (hydrobs.scenarios.ch4.claims) on small synthetic ``cases`` dicts:
-every predicate both ways, the not-checked path (a diverged run), the named variants and the
-block's validity; plus the control-signal statistics the Fig. 4-5 claims read. No simulation."""
+"""Chapter 4's claims table (hydrobs.report.chapters.ch4.claims) on small synthetic ``cases``
+dicts: every predicate both ways, the not-checked path (a diverged run), the named variants and
+the block's validity; plus the control-signal statistics the Fig. 4-5 claims read. No
+simulation."""
 
 import copy
 from types import SimpleNamespace
@@ -10,6 +11,7 @@ import pytest
 
 from hydrobs.report.claims import claims_block, validate_claims
 from hydrobs.report.tables import metrics_document
+from hydrobs.report.chapters import ch4 as ch4_report
 from hydrobs.scenarios import ch4
 
 W1, W2, W2S = "1-25 s", "0-8 s", "0.5-8 s"
@@ -41,7 +43,7 @@ def _case1m():
     steady = {"Proposed": 0.2, "Proposed-eta5": 0.201, "ESOLCC": 0.2, "ESOC": 0.25}
     cs = {c: {v: {"peak_abs_V_after_5s": peak[c], "peak_abs_V_after_15s": peak[c],
                   "steady_mean_V": steady[c], "rms_diff_vs_ESOLCC_V": rdiff[c]}
-              for v in ch4.VALVES} for c in C1_CTRLS}
+              for v in ch4_report.VALVES} for c in C1_CTRLS}
     return {"controllers": ctrl, "thesis": {},
             "extra": {"status": {c: "completed" for c in C1_CTRLS}, "diverged_at_s": {},
                       "force_estimation": fe, "steady_deflection": sd, "control_signals": cs,
@@ -73,7 +75,7 @@ def base():
 
 
 def by_id(cases, quick=False):
-    return {c["id"]: c for c in ch4.claims(cases, quick=quick)}
+    return {c["id"]: c for c in ch4_report.claims(cases, quick=quick)}
 
 
 def diverge(cases, case, ctrl, at=7.4):
@@ -156,9 +158,9 @@ def test_esmo_fastest_needs_proposed_to_settle_but_not_the_others():
 
 def test_loadcell_good_threshold_is_inclusive_at_the_bound():
     cases = base()
-    _set(F1 + ("ESOLCC", "y", "t5_after_15s", ch4.T5_GOOD_S))(cases)
+    _set(F1 + ("ESOLCC", "y", "t5_after_15s", ch4_report.T5_GOOD_S))(cases)
     assert by_id(cases)["c1.force.loadcell_observers_good"]["holds"] is True
-    _set(F1 + ("ESOLCC", "y", "t5_after_15s", ch4.T5_GOOD_S * 1.01))(cases)
+    _set(F1 + ("ESOLCC", "y", "t5_after_15s", ch4_report.T5_GOOD_S * 1.01))(cases)
     assert by_id(cases)["c1.force.loadcell_observers_good"]["holds"] is False
 
 
@@ -232,7 +234,7 @@ def test_quick_runs_without_steady_windows_are_not_checked():
     cases = base()
     for c in C1_CTRLS:
         cases["case1m"]["extra"]["steady_deflection"][c] = None
-        for v in ch4.VALVES:
+        for v in ch4_report.VALVES:
             cases["case1m"]["extra"]["control_signals"][c][v]["steady_mean_V"] = None
     got = by_id(cases, quick=True)
     assert got["c1.admittance.steady_deflection"]["verdict"] == "not checked"
@@ -252,21 +254,21 @@ def test_old_metrics_without_control_signals_are_not_checked():
 
 def test_block_validates_and_entries_are_complete():
     for cases in (base(), diverge(base(), "case1m", "Proposed")):
-        items = ch4.claims(cases)
+        items = ch4_report.claims(cases)
         block = claims_block(items)
         validate_claims(block)
         doc = metrics_document("ch4", cases, quick=False, claims=items)
         assert doc["claims"]["count"]["total"] == len(BREAK)
         for c in items:
             assert c["source"].startswith("sec. 4.4.3.")
-            assert c["figure"] is None or c["figure"] in ch4.FIGURE_TITLES
+            assert c["figure"] is None or c["figure"] in ch4_report.FIGURE_TITLES
             assert c["evidence"]
 
 
 def test_claims_do_not_modify_the_cases():
     cases = base()
     before = copy.deepcopy(cases)
-    ch4.claims(cases)
+    ch4_report.claims(cases)
     assert cases == before
 
 
@@ -284,8 +286,9 @@ def test_control_signal_report_numbers():
     u[(t >= 5.0) & (t < 5.2), 1] = -3.0        # inside the transient window after 5 s
     u[(t >= 5.6) & (t < 5.7), 1] = 9.0         # after it: not counted
     u[(t >= 14.0) & (t < 15.0), 0] = 2.0       # the steady window (last second before 15 s)
-    rep = ch4.control_signal_report(case, {"ESOLCC": _run(t, u_ref), "Proposed": _run(t, u),
-                                           "ESOC": _run(t[:10], u[:10], "diverged")})
+    rep = ch4_report.control_signal_report(case, {"ESOLCC": _run(t, u_ref),
+                                                  "Proposed": _run(t, u),
+                                                  "ESOC": _run(t[:10], u[:10], "diverged")})
     assert set(rep) == {"ESOLCC", "Proposed"}
     knee = rep["Proposed"]["knee"]
     assert knee["peak_abs_V_after_5s"] == pytest.approx(3.0)
@@ -304,20 +307,21 @@ def test_control_signal_report_quick_and_no_steps():
     q = ch4.build_case("case1m", quick=True)      # 0.7 s of force: no steady window
     t = np.arange(0.0, q.t_end + 1e-9, 0.001)
     u = np.ones((t.size, 2))
-    rep = ch4.control_signal_report(q, {"ESOLCC": _run(t, u), "Proposed": _run(t[:-1], u[:-1])})
+    rep = ch4_report.control_signal_report(q, {"ESOLCC": _run(t, u),
+                                               "Proposed": _run(t[:-1], u[:-1])})
     assert rep["Proposed"]["hip"]["steady_mean_V"] is None
     assert rep["Proposed"]["hip"]["rms_diff_vs_ESOLCC_V"] is None     # different time axes
     assert rep["Proposed"]["hip"]["peak_abs_V_after_0.3s"] == pytest.approx(1.0)
-    assert ch4.control_signal_report(ch4.build_case("case2", quick=True), {}) == {}
+    assert ch4_report.control_signal_report(ch4.build_case("case2", quick=True), {}) == {}
 
 
 def test_the_claims_section_is_keyed_for_a_first_reader():
     from test_first_contact import key_entries_in, table_labels_in
     from hydrobs.report.claims import claims_markdown
     from hydrobs.report.tables import keys_markdown
-    text = claims_markdown(ch4.claims(base())) + "\n" + keys_markdown(
-        ["Thesis claims", *ch4.CLAIM_VARIANTS], ch4.KEYS)
+    text = claims_markdown(ch4_report.claims(base())) + "\n" + keys_markdown(
+        ["Thesis claims", *ch4_report.CLAIM_VARIANTS], ch4_report.KEYS)
     keyed = key_entries_in(text)
     assert "Thesis claims" in table_labels_in(text)
-    for lab in ["Thesis claims", *ch4.CLAIM_VARIANTS]:
+    for lab in ["Thesis claims", *ch4_report.CLAIM_VARIANTS]:
         assert keyed.get(lab, "(no description)") != "(no description)", lab

@@ -1,6 +1,6 @@
-"""Chapter 5's thesis claims (hydrobs.scenarios.ch5.claims) on small synthetic ``cases`` dicts:
-every predicate holds on a body built to satisfy it and fails when one number is moved across
-its threshold; missing data gives "not checked"; the block validates. No simulation."""
+"""Chapter 5's thesis claims (hydrobs.report.chapters.ch5.claims) on small synthetic ``cases``
+dicts: every predicate holds on a body built to satisfy it and fails when one number is moved
+across its threshold; missing data gives "not checked"; the block validates. No simulation."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hydrobs.report.claims import claims_block, claims_markdown
-from hydrobs.scenarios import ch5
+from hydrobs.report.chapters import ch5 as ch5_report
 
 P = "Proposed controller"
 V = "Proposed [omega_e = 400]"
@@ -62,7 +62,7 @@ def _body(variant=False):
     if variant:
         runs[V], eps[V] = RMSE[P], EPS[P]
     for lbl in runs:
-        ctrl, bound, cd, e = _run(lbl, runs[lbl], eps[lbl], violated=lbl in ch5.BASELINES,
+        ctrl, bound, cd, e = _run(lbl, runs[lbl], eps[lbl], violated=lbl in ch5_report.BASELINES,
                                   eso=lbl not in ("PD-CCC", "DCC"))
         body["controllers"][lbl], body["bound"][lbl] = ctrl, bound
         body["claim_data"][lbl], body["eso"][lbl] = cd, e
@@ -75,10 +75,10 @@ def _cases(variant=False):
 
 
 def _verdicts(cases, **kw):
-    return {c["id"]: c["verdict"] for c in ch5.claims(cases, **kw)}
+    return {c["id"]: c["verdict"] for c in ch5_report.claims(cases, **kw)}
 
 
-IDS = [spec[1] for spec in ch5._claim_specs()]
+IDS = [spec[1] for spec in ch5_report._claim_specs()]
 
 
 def test_all_hold_on_a_body_built_to_satisfy_them():
@@ -200,7 +200,7 @@ def test_a_violation_beats_missing_data():
 
 
 def test_no_cases_no_runs_all_not_checked_and_the_block_validates():
-    items = ch5.claims({})
+    items = ch5_report.claims({})
     assert [c["verdict"] for c in items] == ["not checked"] * len(IDS)
     claims_block(items)
     cases = _cases()
@@ -212,22 +212,22 @@ def test_no_cases_no_runs_all_not_checked_and_the_block_validates():
 
 def test_variants_replace_the_proposed_controller():
     cases = _cases(variant=True)
-    items = {c["id"]: c for c in ch5.claims(cases)}
+    items = {c["id"]: c for c in ch5_report.claims(cases)}
     assert items["case1.proposed_best_contouring"]["variants"] == {V: True}
     # the decoupling claim compares ESO-DCC with the thesis configuration only
     assert items["case1.esodcc_same_tangential_orientation"]["variants"] == {}
     _set_rmse(cases["case1"], P, "contouring error", 0.6)
-    c = {c["id"]: c for c in ch5.claims(cases)}["case1.proposed_best_contouring"]
+    c = {c["id"]: c for c in ch5_report.claims(cases)}["case1.proposed_best_contouring"]
     assert c["verdict"] == "variant only" and V in c["evidence"]
     _set_rmse(cases["case1"], V, "contouring error", 0.55)
     assert _verdicts(cases)["case1.proposed_best_contouring"] == "fails"
 
 
 def test_block_and_markdown():
-    items = ch5.claims(_cases(variant=True))
+    items = ch5_report.claims(_cases(variant=True))
     block = claims_block(items)
     assert block["count"]["holds"] == len(IDS)
-    figs = set(ch5.figure_titles())
+    figs = set(ch5_report.figure_titles())
     for c in items:
         assert c["figure"] is None or c["figure"].removeprefix("figures/") in figs
         assert re.match(r"sec\. 5\.5\.3\.[12], Figs?\. 5-", c["source"])
@@ -237,7 +237,7 @@ def test_block_and_markdown():
     # pure: the input is not changed
     cases = _cases()
     before = copy.deepcopy(cases)
-    ch5.claims(cases)
+    ch5_report.claims(cases)
     assert cases == before
 
 
@@ -263,7 +263,7 @@ def _fake_run(t_end=2.6, dt=1e-3):
 
 
 def test_claim_data_windows():
-    d = ch5.claim_data(_fake_run(), 2.5)
+    d = ch5_report.claim_data(_fake_run(), 2.5)
     assert d["peak_eps_n_overshoot_mm"] == pytest.approx(3.0)
     assert d["mean_abs_eps_n_before_mm"] == pytest.approx(1.0)
     assert d["mean_abs_eps_n_end_mm"] is None          # 5 s window not reached at 2.6 s
@@ -275,9 +275,9 @@ def test_claim_data_windows():
     assert d["eso_q_err_peak_deg"]["after"] == pytest.approx(0.1)
     assert d["eso_q_err_peak_deg"]["before"] == 0.0
     assert d["tau_f_hat_rms_before_Nm"] == pytest.approx([2.0] * 3)
-    full = ch5.claim_data(_fake_run(t_end=5.0), 2.5)
+    full = ch5_report.claim_data(_fake_run(t_end=5.0), 2.5)
     assert full["mean_abs_eps_n_end_mm"] == pytest.approx(1.0)
     assert full["boom_force_min_3_5s_N"] == pytest.approx(-500.0)
     no_eso = _fake_run()
     no_eso.params = {"controller": {"velocity": "filtered difference"}}
-    assert "eso_start_settle_s" not in ch5.claim_data(no_eso, 2.5)
+    assert "eso_start_settle_s" not in ch5_report.claim_data(no_eso, 2.5)

@@ -1,4 +1,4 @@
-"""Convergence of every chapter's tables in the plant step (hydrobs.scenarios.convergence).
+"""Convergence of every chapter's tables in the plant step (hydrobs.report.convergence).
 
 The slow tests run each chapter at its plant step and at half of it and require every table
 metric to move by less than 1 %. The default selection checks the comparison itself and the
@@ -11,7 +11,8 @@ import json
 import pytest
 
 from hydrobs.errors import ParameterError
-from hydrobs.scenarios import ch2, convergence
+from hydrobs.report import convergence
+from hydrobs.scenarios import ch2
 
 
 def _doc(x):

@@ -20,8 +20,13 @@ import pytest
 
 from hydrobs.errors import ParameterError, SimulationDivergedError
 from hydrobs.report import figures, tables
+from hydrobs.report.chapters import ch2 as ch2_report
+from hydrobs.report.chapters import ch3 as ch3_report
+from hydrobs.report.chapters import ch4 as ch4_report
+from hydrobs.report.chapters import ch5 as ch5_report
 from hydrobs.scenarios import ch2, ch3, ch4, ch5
 from hydrobs.sim import simulate
+from hydrobs.sim.metrics import health_entry
 
 from toy_loop import PD, Osc
 
@@ -170,11 +175,11 @@ def test_every_label_of_a_table_has_a_key_entry():
 
 
 @pytest.mark.parametrize("mod,labels", [
-    (ch2, list(ch2.CASES) + [f"{c}_nostep" for c in ch2.CASES] + list(ch2.OBSERVERS)),
-    (ch3, list(ch3.CASES) + ["quick", "calibration"] + list(ch3.CONTROLLERS)
+    (ch2_report, list(ch2.CASES) + [f"{c}_nostep" for c in ch2.CASES] + list(ch2.OBSERVERS)),
+    (ch3_report, list(ch3.CASES) + ["quick", "calibration"] + list(ch3.CONTROLLERS)
      + list(ch3.THESIS_NAMES.values())),
-    (ch4, ["case1", "case1m", "case2"] + list(ch4.CONTROLLERS) + list(ch4.VARIANTS)),
-    (ch5, list(ch5.CASES) + list(ch5.CONTROLLERS) + list(ch5.VARIANTS)),
+    (ch4_report, ["case1", "case1m", "case2"] + list(ch4.CONTROLLERS) + list(ch4.VARIANTS)),
+    (ch5_report, list(ch5.CASES) + list(ch5.CONTROLLERS) + list(ch5.VARIANTS)),
 ], ids=["ch2", "ch3", "ch4", "ch5"])
 def test_each_chapter_keys_all_its_labels(mod, labels):
     """Full mode has more labels than the quick runs the tests make: every declared one."""
@@ -208,14 +213,14 @@ def test_health_entry_of_a_real_diverged_run():
         simulate(Osc(), PD(kp=1e7), t_end=1.0, x0=np.array([0.0, 0.0]), dt_plant=1e-4,
                  dt_ctrl=1e-3)
     part = err.value.partial_result
-    h = tables.health_entry(part)
+    h = health_entry(part)
     assert h["status"] == "diverged" and h["flagged"] and "diverged" in h["reason"]
     assert 0.0 <= h["t_final_s"] < 1.0
     json.dumps(h)                                                  # small, plain JSON
     assert tables.run_label("PD", h) == f"PD (diverged at t = {h['t_final_s']:.4g} s)"
     ok = simulate(Osc(), PD(kp=4.0), t_end=0.05, x0=np.array([0.0, 0.0]), dt_plant=1e-4,
                   dt_ctrl=1e-3)
-    h = tables.health_entry(ok)
+    h = health_entry(ok)
     assert h["status"] == "completed" and not h["flagged"]
     assert h["t_final_s"] == pytest.approx(0.05)
     assert tables.run_label("PD", h) == "PD"
@@ -224,10 +229,10 @@ def test_health_entry_of_a_real_diverged_run():
 # ---------------------------------------------------------------------------- figure titles
 def _declared_titles() -> dict:
     out = {}
-    out.update({f"ch2/{k}": v for k, v in ch2.figure_titles().items()})
-    out.update({f"ch3/{k}": v for k, v in ch3.FIGURE_TITLES.items()})
-    out.update({f"ch4/{k}": v for k, v in ch4.FIGURE_TITLES.items()})
-    out.update({f"ch5/{k}": v for k, v in ch5.figure_titles().items()})
+    out.update({f"ch2/{k}": v for k, v in ch2_report.figure_titles().items()})
+    out.update({f"ch3/{k}": v for k, v in ch3_report.FIGURE_TITLES.items()})
+    out.update({f"ch4/{k}": v for k, v in ch4_report.FIGURE_TITLES.items()})
+    out.update({f"ch5/{k}": v for k, v in ch5_report.figure_titles().items()})
     return out
 
 
@@ -237,9 +242,9 @@ def test_every_declared_figure_title_has_a_figure_number():
     for name, title in titles.items():
         assert figures.FIG_TITLE.match(title), (name, title)
     # the thesis's own numbers where it has the figure
-    assert ch5.figure_titles()["case2_contour.png"].startswith("Fig. 5-12d:")
-    assert ch4.FIGURE_TITLES["case2_position.png"].startswith("Fig. 4-8:")
-    assert ch3.FIGURE_TITLES["fig3-8_detection_<case>.png"].startswith("Fig. 3-8:")
+    assert ch5_report.figure_titles()["case2_contour.png"].startswith("Fig. 5-12d:")
+    assert ch4_report.FIGURE_TITLES["case2_position.png"].startswith("Fig. 4-8:")
+    assert ch3_report.FIGURE_TITLES["fig3-8_detection_<case>.png"].startswith("Fig. 3-8:")
 
 
 def test_saved_png_carries_its_title(tmp_path):

@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 from hydrobs.errors import ParameterError
+from hydrobs.report.chapters.robustness import ch2 as study_report
+from hydrobs.report.chapters.robustness import write_study
 from hydrobs.runner import Job, reproduce
 from hydrobs.scenarios.registry import Chapter, with_robustness
 from hydrobs.scenarios.robustness import ch2 as study
-from hydrobs.scenarios.robustness import leg_sensors, write_study
+from hydrobs.scenarios.robustness import leg_sensors
 
 
 # ----------------------------------------------------------------- a toy chapter with a study
@@ -119,7 +121,7 @@ def test_rows_have_their_fields_and_every_estimator(coarse_and_fine):
 
 
 def test_coarse_encoders_want_a_lower_eso_bandwidth_than_fine_ones(coarse_and_fine):
-    coarse, fine = (study.best_bandwidths(r) for r in coarse_and_fine)
+    coarse, fine = (study_report.best_bandwidths(r) for r in coarse_and_fine)
     eso_c = next(b for b in coarse if b["estimator"] == "ESO")
     eso_f = next(b for b in fine if b["estimator"] == "ESO")
     assert eso_c["best_omega"] < 150.0 <= eso_f["best_omega"]
@@ -128,14 +130,14 @@ def test_coarse_encoders_want_a_lower_eso_bandwidth_than_fine_ones(coarse_and_fi
 
 
 def test_the_kalman_filter_beats_the_backward_difference_on_coarse_encoders(coarse_and_fine):
-    best = {b["estimator"]: b for b in study.best_bandwidths(coarse_and_fine[0])}
+    best = {b["estimator"]: b for b in study_report.best_bandwidths(coarse_and_fine[0])}
     assert best["Kalman"]["v_rmse"] < best["backward diff."]["v_rmse"]
 
 
 def test_report_writes_json_csv_readme_and_figure(tmp_path, coarse_and_fine):
     results = {"robustness-hyq_leg-12bit": coarse_and_fine[0],
                "robustness-hyq_leg-20bit": coarse_and_fine[1]}
-    doc = study.report(tmp_path, results, quick=True)
+    doc = study_report.report(tmp_path, results, quick=True)
     assert doc["headline"].startswith("12 bits: best omega")
     for f in ("ch2_robustness.json", "ch2_robustness.csv", "README.md", "ch2_hyq_leg_best.png"):
         assert (tmp_path / f).is_file(), f

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import hydrobs
+from hydrobs.report.chapters.robustness import ch3 as study_report
 from hydrobs.scenarios import ch3
 from hydrobs.scenarios.robustness import ch3 as study
 from hydrobs.sim import Sensor, SensorFault, SensorSet
@@ -113,9 +114,9 @@ def test_report_files_and_headline(tiny_rows, tmp_path):
     trk = [{"kind": "tracking", "sensors": s, "controller": c, "seed": study.SEED,
             **{k: 0.1 * (i + 1) for i, k in enumerate(study.TRACKING_FIELDS[4:])}}
            for s in ("perfect", "realistic") for c in ch3.CONTROLLERS]
-    doc = study.report(tmp_path, {"robustness-x": rows, "robustness-t": trk,
-                                  "robustness-calibration-perfect": {"rho": [1.0, 1.0]}},
-                       quick=True)
+    doc = study_report.report(tmp_path, {"robustness-x": rows, "robustness-t": trk,
+                                         "robustness-calibration-perfect": {"rho": [1.0, 1.0]}},
+                              quick=True)
     for f in ("ch3_robustness.json", "ch3_robustness.csv", "README.md",
               "ch3_robustness_detection.png", "ch3_robustness_tracking.png"):
         assert (tmp_path / f).exists(), f

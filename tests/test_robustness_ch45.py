@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from hydrobs.control.admittance import AdmittanceControllerParams
+from hydrobs.report.chapters.robustness import ch4 as r4
+from hydrobs.report.chapters.robustness import ch5 as r5
 from hydrobs.scenarios import ch4, ch5
 from hydrobs.scenarios.registry import get
 from hydrobs.scenarios.robustness import ch4 as s4
@@ -89,7 +91,7 @@ def test_ch4_readme_claim_which_controller_reads_the_load_cells():
 
 def test_ch4_report_and_headline(ch4_rows, tmp_path):
     results = {"robustness-a": ch4_rows[:2], "robustness-b": ch4_rows[2:]}
-    doc = s4.report(tmp_path, results, quick=True)
+    doc = r4.report(tmp_path, results, quick=True)
     text = (tmp_path / "README.md").read_text()
     assert "beyond the thesis" in text and "**Quick mode**" in text
     assert f"Headline: {doc['headline']}" in text
@@ -170,7 +172,7 @@ def test_ch5_sensor_set_that_never_acts_is_bit_identical():
 
 
 def test_ch5_report_and_headline(ch5_rows, tmp_path):
-    doc = s5.report(tmp_path, {"robustness-x": ch5_rows}, quick=True)
+    doc = r5.report(tmp_path, {"robustness-x": ch5_rows}, quick=True)
     text = (tmp_path / "README.md").read_text()
     assert "beyond the thesis" in text and "**Quick mode**" in text
     assert f"Headline: {doc['headline']}" in text
@@ -201,7 +203,7 @@ def test_ch5_headline_logic_on_synthetic_rows():
                 "n_samples_outside": 0 if m and m > 0 else 5, "min_margin_sensed_mm": m}
     rows = [row(20, 0, 2.0), row(20, 1, 1.0), row(20, 2, -3.0, 2.51), row(14, 0, 1.5),
             row(12, 0, -0.5, 2.52), row(12, 2, None, 1.1, "diverged")]
-    h = s5.headline(rows)
+    h = r5.headline(rows)
     assert h.startswith("case2: the proposed controller keeps the margin > 0 down to 14 bits "
                         "with 0 periods of delay and up to 1 periods of delay at 20 bits")
     assert "at 20 bits and 2 periods it violates the bound by 3 mm (first at t = 2.510 s)" in h

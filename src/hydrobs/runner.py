@@ -129,6 +129,7 @@ parent is gone and exit.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import importlib
 import json
 import math
 import multiprocessing
@@ -666,13 +667,16 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 1, display=None,
     return {k: outcomes[k] for k in by_key if k in outcomes}
 
 
-def run_serially(jobs: Sequence[Job], report: Callable[..., dict], out_dir: str | Path, *,
+def run_serially(jobs: Sequence[Job], report, out_dir: str | Path, *,
                  quick: bool = False, progress: bool = False,
                  runs_hz: float | None = RUNS_HZ) -> dict:
     """Run a chapter's ``jobs`` one after another in this process, then ``report(out_dir,
-    results, quick=quick)``; returns the report's value. ``out_dir`` is written directly
+    results, quick=quick)`` (a callable or a ``"module:function"`` hook,
+    :func:`resolve_hook`, resolved before any job runs); returns the report's value.
+    ``out_dir`` is written directly
     (``runs/`` and ``figures/`` created). The first failing job raises RuntimeError with its
     traceback."""
+    report = resolve_hook(report)
     out_dir = Path(out_dir)
     for sub in ("runs", "figures"):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
@@ -1348,10 +1352,39 @@ def previous_costs(out_root: Path, chapter_id: str, quick: bool) -> dict[str, fl
         return {}
 
 
-def _report_job(ctx: JobContext, report: Callable[..., dict], names: tuple) -> dict:
-    """The chapter's report as a job: ``report(out_dir, {job: value}, quick=...)``."""
+def resolve_hook(hook, what: str = "report") -> Callable[..., Any]:
+    """A chapter's hook as a callable: a callable as it is, or a ``"module:function"`` string
+    (``"hydrobs.report.chapters.ch3:report"``) imported here, at run time, so that a scenario
+    module names its report without importing it (``docs/ARCHITECTURE.md``, "Layers").
+    ParameterError naming the hook when the string is malformed, the module does not import or
+    the function is missing or not callable."""
+    if callable(hook):
+        return hook
+    if not isinstance(hook, str) or hook.count(":") != 1 or not all(hook.split(":")):
+        raise ParameterError(f"{what} hook {hook!r} must be a callable or a 'module:function' "
+                             "string such as 'hydrobs.report.chapters.ch3:report'")
+    modname, attr = hook.split(":")
+    try:
+        mod = importlib.import_module(modname)
+    except ImportError as exc:
+        raise ParameterError(f"{what} hook {hook!r}: module {modname!r} does not import "
+                             f"({type(exc).__name__}: {exc}); fix the module path") from exc
+    fn = mod
+    for part in attr.split("."):
+        fn = getattr(fn, part, None)
+        if fn is None:
+            break
+    if fn is None or not callable(fn):
+        raise ParameterError(f"{what} hook {hook!r}: {modname} has no callable {attr!r}; "
+                             "fix the function name")
+    return fn
+
+
+def _report_job(ctx: JobContext, report, names: tuple) -> dict:
+    """The chapter's report as a job: ``report(out_dir, {job: value}, quick=...)``; ``report``
+    a callable or a ``"module:function"`` hook (:func:`resolve_hook`)."""
     results = {n: ctx.deps[n] for n in names}
-    report(ctx.out_dir, results, quick=ctx.quick)
+    resolve_hook(report)(ctx.out_dir, results, quick=ctx.quick)
     if not (ctx.out_dir / "metrics.json").is_file():
         raise RuntimeError(f"the report finished without writing "
                            f"{ctx.out_dir / 'metrics.json'}")
@@ -1383,11 +1416,14 @@ def reproduce(chapters: Sequence, out_root: str | Path, *, quick: bool = False,
     from a library call). Returns one summary row per chapter: ``(id, "ok" | "FAILED", wall
     [s], info)``. A signal (Ctrl-C; SIGTERM, SIGHUP where handled) sets the unfinished
     chapters aside as ``<id>.interrupted`` and raises on (module docstring, "Interrupts")."""
+    from ._optional import require
     display = display or QuietDisplay()
     ov = _check_overrides(overrides)
     out_root = Path(out_root)
     chapters = list(chapters)
     check_output(out_root, [ch.id for ch in chapters])
+    # the reports draw figures: a missing [plots] extra fails here, before any simulation
+    require("matplotlib", "plots", "hydrobs reproduce (the chapters' figures)")
     run_info = {"command": None if command is None else [str(a) for a in command],
                 "options": {"quick": bool(quick), "workers": workers, "runs_hz": runs_hz,
                             "overrides": {m: dict(a) for m, a in dict(overrides or {}).items()},

@@ -98,8 +98,8 @@ def check(chapter_id: str, out_dir: str | Path, *, quick: bool = False,
     ``DT_PLANT``), and :func:`compare` their tables."""
     from .. import runner
     from ..errors import ParameterError
-    from ..report.tables import load_metrics_json
-    from . import registry
+    from .tables import load_metrics_json
+    from ..scenarios import registry
     chapter = registry.get(chapter_id)
     module = importlib.import_module(chapter.run.__module__)
     out_dir = Path(out_dir)

@@ -52,7 +52,9 @@ def _pyplot():
     processes); a Jupyter or IPython session keeps its own (inline figures)."""
     import os
     import sys
-    import matplotlib
+
+    from .._optional import require
+    matplotlib = require("matplotlib", "plots", "hydrobs.report.figures")
     if "MPLBACKEND" not in os.environ and "matplotlib.pyplot" not in sys.modules:
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -212,19 +212,6 @@ def quick_banner(contains: str = "") -> str:
                            else "") + "\n"
 
 
-def health_entry(res) -> dict:
-    """:func:`hydrobs.sim.metrics.run_health` of ``res`` with ``t_final_s``, the time [s] the
-    run reached (where it stopped, for a run that did not complete): one entry of a case's
-    ``health`` block. Small and picklable: a job computes it and returns it."""
-    from ..sim.metrics import run_health
-    h = run_health(res)
-    t = getattr(res, "t_final", None)
-    if t is None and len(getattr(res, "t", ())):
-        t = res.t[-1]
-    h["t_final_s"] = None if t is None or not math.isfinite(float(t)) else float(t)
-    return h
-
-
 def stopped_text(h: Mapping[str, Any] | None) -> str:
     """"diverged at t = X s" (or failed / interrupted) for a run that did not complete, ""
     otherwise."""
@@ -400,3 +387,22 @@ def write_metrics_csv(path: str | Path, chapter: str, cases: Mapping[str, Any]) 
         w.writerow({**r, "value": repr(float(r["value"]))})
     data = buf.getvalue().encode("utf-8")
     return atomic_write(Path(path), lambda f: f.write(data))
+
+
+def signals_markdown(signals) -> str:
+    """The declared signals of a run (:attr:`hydrobs.sim.SimResult.signals`, a
+    :class:`~hydrobs.contracts.signals.SignalSet`) as one Markdown table: group, name, shape,
+    unit, thesis symbol, role and meaning; the recorded keys nothing declares follow with unit
+    "?". ``None`` (a run file without declarations) gives a one-line note."""
+    if signals is None:
+        return "No signal declarations (a run file of format version 1 or 2).\n"
+    rows = []
+    for group in ("inputs", "measurements", "truth", "logs"):
+        for s in signals.signals(group):
+            shape = "(" + ", ".join(str(d) for d in s.shape) + ("," if len(s.shape) == 1
+                                                                 else "") + ")"
+            rows.append([group, f"`{s.name}`", shape, s.unit, f"`{s.symbol}`" if s.symbol
+                         else "", s.role or "", s.doc])
+        for k in signals.undeclared.get(group, ()):
+            rows.append([group, f"`{k}`", "", "?", "", "", "(not declared)"])
+    return markdown_table(["Group", "Name", "Shape", "Unit", "Symbol", "Role", "Meaning"], rows)

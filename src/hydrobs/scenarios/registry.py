@@ -1,6 +1,6 @@
 """Chapter registry: every module ``hydrobs.scenarios.ch<N>`` that defines a module-level
-``CHAPTER = Chapter(id=..., title=..., run=...)`` is found automatically; nobody edits a shared
-list.
+``CHAPTER = Chapter(id=..., title=..., jobs=..., report=...)`` (or ``run=...``) is found
+automatically; nobody edits a shared list.
 
 ``run(out_dir: Path, *, quick: bool, progress: bool) -> dict`` writes ``out_dir/metrics.json``,
 ``tables.md``, ``figures/*.png`` and ``runs/*.npz`` and returns the metrics dict (the schema of
@@ -12,7 +12,12 @@ results: dict, *, quick: bool) -> dict`` (metrics.json, tables.md and figures fr
 returned values, ``results`` keyed by job name in the order ``jobs`` gave them). ``hydrobs
 reproduce`` then runs the jobs of all requested chapters together on worker processes;
 ``run`` stays the same chapter run serially in the calling process
-(:func:`hydrobs.runner.run_serially`).
+(:func:`hydrobs.runner.run_serially`; the default when ``run`` is not given).
+
+The report is a declared hook, given by reference: a ``"module:function"`` string
+(``report="hydrobs.report.chapters.ch3:report"``) that the CLI layer resolves at run time
+(:func:`hydrobs.runner.resolve_hook`), so that no scenario module imports :mod:`hydrobs.report`
+(``docs/ARCHITECTURE.md``, "Layers"); a callable is accepted too.
 
 A chapter module that fails to import does not hide the others: :func:`chapters` skips it and
 :func:`import_errors` reports why (``hydrobs list`` prints it, ``hydrobs reproduce`` counts it as
@@ -44,36 +49,43 @@ class Chapter:
         Short id used on the command line ("ch3").
     title : str
         Human title ("Chapter 3: fault-tolerant backstepping control of the HyQ leg").
-    run : callable
-        ``run(out_dir: Path, *, quick: bool, progress: bool) -> dict``.
+    run : callable or None
+        ``run(out_dir: Path, *, quick: bool, progress: bool) -> dict``; when not given (a
+        chapter with ``jobs``), its jobs run serially, then its report
+        (:func:`hydrobs.runner.run_serially`).
     description : str
         One or two lines for ``hydrobs list``.
     jobs : callable or None
         ``jobs(quick: bool) -> list[hydrobs.runner.Job]`` (module docstring).
-    report : callable or None
-        ``report(out_dir: Path, results: dict, *, quick: bool) -> dict``; given with ``jobs``.
+    report : str, callable or None
+        ``report(out_dir: Path, results: dict, *, quick: bool) -> dict``; given with ``jobs``,
+        as a ``"module:function"`` hook (module docstring) or a callable.
     robustness_jobs, robustness_report : callable or None
         The chapter's robustness study under real sensors (``hydrobs reproduce <id>
         --robustness``, :func:`with_robustness`): jobs named ``robustness-*`` and a report
         ``robustness_report(robustness_dir: Path, results, *, quick) -> dict`` writing
-        ``<out>/<id>/robustness/`` (tables, figures). Given together, with ``jobs``.
+        ``<out>/<id>/robustness/`` (tables, figures). Given together, with ``jobs``;
+        ``robustness_report`` a hook like ``report``.
     """
 
     id: str
     title: str
-    run: Callable[..., dict]
+    run: Callable[..., dict] | None = None
     description: str = ""
     jobs: Callable[..., list] | None = None
-    report: Callable[..., dict] | None = None
+    report: str | Callable[..., dict] | None = None
     robustness_jobs: Callable[..., list] | None = None
-    robustness_report: Callable[..., dict] | None = None
+    robustness_report: str | Callable[..., dict] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not re.fullmatch(r"[A-Za-z0-9_\-]+", self.id):
             raise ParameterError(f"Chapter id {self.id!r} must be a short word like 'ch3'")
+        if self.run is None and self.jobs is not None and self.report is not None:
+            object.__setattr__(self, "run", _SerialRun(self.jobs, self.report))
         if not callable(self.run):
             raise ParameterError(f"Chapter {self.id!r}: run must be callable "
-                                 "run(out_dir, *, quick, progress) -> dict")
+                                 "run(out_dir, *, quick, progress) -> dict (or give jobs and "
+                                 "report and leave run out)")
         if (self.jobs is None) != (self.report is None):
             raise ParameterError(f"Chapter {self.id!r}: give both jobs(quick) -> list[Job] and "
                                  "report(out_dir, results, *, quick) -> dict, or neither")
@@ -81,9 +93,36 @@ class Chapter:
                 self.robustness_jobs is not None and self.jobs is None):
             raise ParameterError(f"Chapter {self.id!r}: give both robustness_jobs and "
                                  "robustness_report (with jobs and report), or neither")
-        for attr in ("jobs", "report", "robustness_jobs", "robustness_report"):
+        for attr in ("jobs", "robustness_jobs"):
             if getattr(self, attr) is not None and not callable(getattr(self, attr)):
                 raise ParameterError(f"Chapter {self.id!r}: {attr} must be callable")
+        for attr in ("report", "robustness_report"):
+            hook = getattr(self, attr)
+            if hook is not None and not callable(hook) and not _is_hook_string(hook):
+                raise ParameterError(f"Chapter {self.id!r}: {attr} must be callable or a "
+                                     "'module:function' string such as "
+                                     f"'hydrobs.report.chapters.ch3:report'; got {hook!r}")
+
+
+def _is_hook_string(hook) -> bool:
+    """A ``"module:function"`` reference (not imported here: :func:`hydrobs.runner.resolve_hook`
+    does, at run time)."""
+    return isinstance(hook, str) and bool(re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", hook))
+
+
+class _SerialRun:
+    """A chapter's default ``run``: its jobs one after another in this process, then its
+    report hook (:func:`hydrobs.runner.run_serially`)."""
+
+    def __init__(self, jobs: Callable[..., list], report):
+        self.jobs, self.report = jobs, report
+        # the chapter's module (hydrobs.scenarios.convergence finds DT_PLANT through it)
+        self.__module__ = getattr(jobs, "__module__", __name__)
+
+    def __call__(self, out_dir, *, quick: bool = False, progress: bool = False) -> dict:
+        from ..runner import run_serially
+        return run_serially(self.jobs(quick), self.report, out_dir, quick=quick,
+                            progress=progress)
 
 
 ROBUSTNESS_PREFIX = "robustness-"
@@ -91,18 +130,20 @@ ROBUSTNESS_PREFIX = "robustness-"
 
 class _WithRobustnessReport:
     """The chapter's report, then its robustness report into ``robustness/`` (picklable: it
-    runs as the report job in a worker process)."""
+    runs as the report job in a worker process; both hooks, callables or ``"module:function"``
+    strings, are resolved when it runs, :func:`hydrobs.runner.resolve_hook`)."""
 
-    def __init__(self, report: Callable[..., dict], robustness_report: Callable[..., dict]):
+    def __init__(self, report, robustness_report):
         self.report, self.robustness_report = report, robustness_report
 
     def __call__(self, out_dir, results: dict, *, quick: bool = False) -> dict:
+        from ..runner import resolve_hook
         own = {k: v for k, v in results.items() if not k.startswith(ROBUSTNESS_PREFIX)}
         rob = {k: v for k, v in results.items() if k.startswith(ROBUSTNESS_PREFIX)}
-        doc = self.report(out_dir, own, quick=quick)
+        doc = resolve_hook(self.report)(out_dir, own, quick=quick)
         d = Path(out_dir) / "robustness"
         d.mkdir(parents=True, exist_ok=True)
-        self.robustness_report(d, rob, quick=quick)
+        resolve_hook(self.robustness_report, "robustness_report")(d, rob, quick=quick)
         return doc
 
 
@@ -123,9 +164,9 @@ def with_robustness(chapter: Chapter) -> Chapter:
                                  f"{ROBUSTNESS_PREFIX}*; got {bad}")
         return list(base_jobs(quick)) + extra
 
+    report = _WithRobustnessReport(chapter.report, chapter.robustness_report)
     return dataclasses.replace(chapter, title=chapter.title + " + robustness study", jobs=jobs,
-                               report=_WithRobustnessReport(chapter.report,
-                                                            chapter.robustness_report))
+                               report=report)
 
 
 def slug(name: str) -> str:

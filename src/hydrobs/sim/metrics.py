@@ -302,3 +302,15 @@ def run_health(res, *, clamp_share_limit: float = CLAMP_SHARE_LIMIT,
             "clamped_per_step": clamp_share, "clamp_share_limit": clamp_lim,
             "saturation_share_limit": sat_lim, "flagged": bool(reasons),
             "reason": "; ".join(reasons)}
+
+
+def health_entry(res) -> dict:
+    """:func:`run_health` of ``res`` with ``t_final_s``, the time [s] the
+    run reached (where it stopped, for a run that did not complete): one entry of a case's
+    ``health`` block. Small and picklable: a job computes it and returns it."""
+    h = run_health(res)
+    t = getattr(res, "t_final", None)
+    if t is None and len(getattr(res, "t", ())):
+        t = res.t[-1]
+    h["t_final_s"] = None if t is None or not math.isfinite(float(t)) else float(t)
+    return h

@@ -416,8 +416,8 @@ def _ch3_thesis_signals() -> dict:
 def _ch3_plant(robot, case, p: Mapping[str, Any]):
     """The true chapter-3 plant with the point's parameters."""
     from ..actuators import presets
-    from ..actuators.leakage import LeakageFault
-    from ..plants.hydraulic_leg import FootLoad, HydraulicLeg, MatchedDisturbance
+    from ..plants.hydraulic_leg import HydraulicLeg, MatchedDisturbance
+    from ..timesignals import Onset
     sig = _ch3_thesis_signals()
     act = presets.hyq_actuators(3)
     act = replace(act, fluid=replace(act.fluid, beta_e=p["beta_e"]),
@@ -426,15 +426,15 @@ def _ch3_plant(robot, case, p: Mapping[str, Any]):
     jf = replace(presets.hyq_joint_friction(), d_c=p["joint_coulomb"], d_v=p["joint_viscous"])
     cf = replace(presets.hyq_cylinder_friction(3), d_c=p["cyl_coulomb"], d_v=p["cyl_viscous"])
     ff = sig["foot_force"]
-    foot = FootLoad((p["foot_load_x"], p["foot_load_y"]), rate=p["foot_load_rate"],
-                    t_on=ff["t_on"], t_off=float(ff["t_off"]))
+    foot = Onset((p["foot_load_x"], p["foot_load_y"]), rate=p["foot_load_rate"],
+                  t_on=ff["t_on"], t_off=float(ff["t_off"]))
     md = sig["matched_disturbance"]
     matched = None
     if p["matched_scale"] > 0.0:
         matched = MatchedDisturbance(tuple((a * p["matched_scale"], w, ph)
                                            for a, w, ph in md["terms"]),
                                      w1_gain=tuple(md["w1_gain"]), w2_gain=tuple(md["w2_gain"]))
-    leak = tuple(LeakageFault(on, C, case.rate) for on, C in zip(case.onsets, case.C_final))
+    leak = tuple(Onset(C, t_on=on, rate=case.rate) for on, C in zip(case.onsets, case.C_final))
     true_robot = robot
     if p["payload"] > 0.0:
         from ..scenarios.ch2 import with_payload
@@ -513,7 +513,8 @@ def _ch5_setup(p):
     """The case with the point's reference and horizon; the plant is rebuilt with the
     point's load and damping."""
     from ..actuators import presets
-    from ..plants.excavator import ForceDrivenExcavator, TipLoad
+    from ..plants.excavator import ForceDrivenExcavator
+    from ..timesignals import Onset
     from ..scenarios import ch5
     case = ch5.CASES[p["case"]]
     t_end = case.t_end if p["t_end"] is None else float(p["t_end"])
@@ -524,7 +525,7 @@ def _ch5_setup(p):
     damping = tuple(p["damping_scale"] * d for d in ch5.DAMPING)
     plant = ForceDrivenExcavator(setup.robot, setup.linkage, damping=damping,
                                  force_limits=presets.EXCAVATOR_FORCE_LIMITS,
-                                 load=TipLoad(F_d, onset) if p["load_scale"] > 0 else None)
+                                 load=Onset(F_d, t_on=onset) if p["load_scale"] > 0 else None)
     meta = dict(setup.meta, F_d=list(F_d), onset=onset, damping=list(damping))
     return replace(setup, plant=plant, meta=meta), t_end, onset
 
@@ -610,6 +611,8 @@ def _observer_tracking_class():
         def __init__(self, case, nominal, observer, dt: float, feedback: str) -> None:
             self.case, self.robot, self.observer, self.dt = case, nominal, observer, dt
             self.feedback = feedback
+            est = {s.name: s for s in observer.estimates}
+            self.log_signals = (est["v_hat"], est["tau_d_hat"])
 
         def reset(self, t0, y0):
             self.observer.reset(y0["q"])
@@ -622,7 +625,7 @@ def _observer_tracking_class():
             r = self.robot
             q, v = y["q"], y["v"]
             qd, vd, ad = ch2.reference(self.case, t)
-            est = self.observer.estimate
+            est = self.observer.current
             u = r.M(q) @ (ad + ch2.KP * (qd - q) + ch2.KD * (vd - v)) + r.nle(q, v)
             if self.feedback == "disturbance":
                 u = u - est.tau_d_hat

@@ -97,7 +97,7 @@ def ch3_metrics(res) -> dict:
     windows = {k: tuple(v) for k, v in c["windows"].items()}
     case = ch3.Ch3Case("sweep", float(c["t_end"]), tuple(c["onsets"]), tuple(c["C_final"]),
                        float(c["rate"]), windows=windows)
-    e = np.degrees(res.logs["z_1"]) if len(res) else None
+    e = np.degrees(res.logs["z1"]) if len(res) else None
     out: dict = {}
     for j in range(2):
         for w, win in windows.items():

@@ -2,10 +2,10 @@
 --robustness``, :func:`hydrobs.scenarios.registry.with_robustness`).
 
 Each study module gives ``jobs(quick) -> list[Job]`` (names ``robustness-*``; each job runs a
-slice of the study's grid and returns its rows) and ``report(robustness_dir, results, *,
-quick) -> dict`` (the chapter's ``CHAPTER`` names them as ``robustness_jobs`` and
-``robustness_report``). Shared here: the realistic sensor sets of the hydraulic leg and their
-sources, and :func:`write_study` (JSON, CSV, the "headline" line every study states).
+slice of the study's grid and returns its rows) and a report ``report(robustness_dir, results, *,
+quick) -> dict`` in :mod:`hydrobs.report.chapters.robustness` (the chapter's ``CHAPTER`` names
+them as ``robustness_jobs`` and, by reference, ``robustness_report``). Shared here: the
+realistic sensor sets of the hydraulic leg and their sources.
 
 Realistic sensors of the HyQ leg (what "a realistic sensor set" means in the studies):
 
@@ -24,9 +24,6 @@ F [N]        load cell +-5 kN, noise 0.02 % of capacity (1 N std), 16-bit ADC
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 from pathlib import Path
 
 BAR = 1e5
@@ -51,32 +48,14 @@ def leg_sensors(seed: int = 0, *, encoder_bits: int = ENCODER_BITS, pressure_noi
     return SensorSet({k: all_[k] for k in keys}, seed=seed)
 
 
-def fmt(v, spec: str = ".3g") -> str:
-    """A table cell: ``v`` formatted, "–" for a missing value."""
-    return "–" if v is None else format(v, spec)
-
-
 def study_in_process(jobs, rows_for, report, out_dir, *, quick: bool = False) -> dict:
     """A study without the runner (by hand, in this process): ``rows_for(**job.kwargs)`` for
-    each job, then ``report`` into ``out_dir/robustness``; returns the report's document."""
+    each job, then ``report`` (a callable or a ``"module:function"`` hook,
+    :func:`hydrobs.runner.resolve_hook`) into ``out_dir/robustness``; returns the report's
+    document."""
+    from ...runner import resolve_hook
+    report = resolve_hook(report, "robustness_report")
     results = {j.name: rows_for(**j.kwargs) for j in jobs}
     return report(Path(out_dir) / "robustness", results, quick=quick)
 
 
-def write_study(d, name: str, doc: dict, rows: list[dict]) -> dict:
-    """Write ``d/<name>.json`` (``doc`` with ``rows``) and ``d/<name>.csv`` (one line per row)
-    atomically; returns the document."""
-    from ...sim.result import atomic_write, jsonable
-    d = Path(d)
-    d.mkdir(parents=True, exist_ok=True)
-    doc = {**doc, "rows": rows}
-    text = json.dumps(jsonable(doc), indent=1) + "\n"
-    atomic_write(d / f"{name}.json", lambda f: f.write(text.encode("utf-8")))
-    if rows:
-        fields = list(dict.fromkeys(k for r in rows for k in r))
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=fields)
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write(d / f"{name}.csv", lambda f: f.write(buf.getvalue().encode("utf-8")))
-    return doc

@@ -1,0 +1,897 @@
+"""Chapter 4 report: the error tables beside Tables 4-3 and 4-4, the force-estimation,
+steady-deflection, control-signal and discrete-stability notes, the rankings, the thesis claims
+of sec. 4.4.3 and Figs. 4-3..4-8, from the runs the jobs of :mod:`hydrobs.scenarios.ch4`
+return (the cases, controllers and metrics are there)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ...control.admittance_filter import AdmittanceParams
+from ...scenarios import ch4 as sc
+from ...scenarios.registry import slug
+from ...units import MM
+from ..claims import num, versus
+from ..signals import signal, signal_unit
+
+
+def force_estimation_report(case: sc.Ch4Case, res) -> dict:
+    """Contact-force estimation error per axis: RMS, peak (whole window) and, for each force
+    step, the time after it until |error| stays within 5 % of the step height."""
+    from ...sim.metrics import time_to_band
+    t = res.t
+    Fh = np.asarray(signal(res, "contact_force_estimate", "logs"))
+    F = sc.true_contact_force(res)
+    err = Fh - F
+    m = (t >= case.window[0]) & (t <= case.window[1])
+    out = {}
+    for axis in case.axes:
+        j = "xy".index(axis)
+        ent = {"rms_N": float(np.sqrt(np.mean(err[m, j] ** 2))),
+               "peak_N": float(np.max(np.abs(err[m, j])))}
+        steps = [s for s in case.steps if s[2] == j]
+        times = [s[0] for s in steps] + [t[-1] + 1.0]
+        for i, (ts, height, _) in enumerate(steps):
+            sel = (t >= ts) & (t < times[i + 1])
+            if sel.sum() < 2:
+                continue
+            tt = time_to_band(t[sel], err[sel, j], ref_level=height, band=0.05, after=ts)
+            ent[f"t5_after_{ts:g}s"] = tt
+        out[axis] = ent
+    if case.wall is not None:
+        for wname, (a, b) in (("free_motion", (0.0, case.meta["reference_reaches_wall_at"])),
+                              ("contact", (case.meta["reference_reaches_wall_at"], t[-1]))):
+            s = (t >= a) & (t <= b)
+            if s.any():
+                out[f"y_{wname}"] = {"rms_N": float(np.sqrt(np.mean(err[s, 1] ** 2))),
+                                     "peak_N": float(np.max(np.abs(err[s, 1])))}
+    return out
+
+
+def steady_deflection_check(case: sc.Ch4Case, res, settle: float = 3.0) -> dict | None:
+    """Admittance behaviour: in steady contact the foot deflection p - p_d equals K_d^-1 F_c.
+    Averages over the last second before the force is released (case 1) or the end of the
+    run (case 2), at least ``settle`` s after the last change."""
+    t = res.t
+    K = AdmittanceParams.thesis().K_d
+    if case.foot_force is not None:
+        t1 = case.meta["t_off"]
+    else:
+        t1 = t[-1]
+    t0 = t1 - 1.0
+    if case.foot_force is not None and t0 < case.meta["t_on"] + min(settle, 0.5 * (
+            case.meta["t_off"] - case.meta["t_on"])):
+        return None
+    m = (t >= t0) & (t < t1)
+    if not m.any() or res.status != "completed":
+        return None
+    p = np.asarray(res.logs["p"])[m].mean(axis=0)
+    p_d = np.asarray(signal(res, "task_reference", "logs"))[m].mean(axis=0)
+    F = sc.true_contact_force(res)[m].mean(axis=0)
+    expected = np.linalg.solve(K, F)
+    dev = p - p_d
+    return {"window_s": [float(t0), float(t1)], "deflection_mm": (dev / MM).tolist(),
+            "K_d^-1 F_c_mm": (expected / MM).tolist(), "F_c_N": F.tolist(),
+            "difference_mm": ((dev - expected) / MM).tolist()}
+
+
+#: length of the transient window after each force step in which the control signals are
+#: compared (Fig. 4-5) [s]
+CONTROL_TRANSIENT_S = 0.5
+
+
+#: the valves, in the column order of ``res.u``
+VALVES = ("hip", "knee")
+
+
+def control_signal_report(case: sc.Ch4Case, runs: dict, reference: str = "ESOLCC") -> dict:
+    """The valve commands of Fig. 4-5, per completed run and valve [V]: ``peak_abs_V_after_<t>s``
+    = max |u| in the :data:`CONTROL_TRANSIENT_S` after each force step (cut at the next step);
+    ``steady_mean_V`` = mean u over the steady window of :func:`steady_deflection_check` (None
+    where that window overlaps the step's transient, e.g. in quick mode);
+    ``rms_diff_vs_<reference>_V`` = RMS of u - u_reference over the case window (None for the
+    reference itself, or when the two records do not share their time axis). Empty for a case
+    without foot force steps."""
+    if case.foot_force is None:
+        return {}
+    ok = {c: r for c, r in runs.items() if r.status == "completed"}
+    t_on, t_off = case.meta["t_on"], case.meta["t_off"]
+    t0_steady = t_off - 1.0
+    steady_ok = t0_steady >= t_on + min(3.0, 0.5 * (t_off - t_on))
+    ref = ok.get(reference)
+    out = {}
+    for c, r in ok.items():
+        t, u = np.asarray(r.t), np.asarray(r.u, dtype=float)
+        win = (t >= case.window[0]) & (t <= case.window[1])
+        same_axis = (ref is not None and c != reference and len(ref.t) == len(t)
+                     and np.allclose(np.asarray(ref.t), t))
+        ent = {}
+        for j, valve in enumerate(VALVES):
+            v = {}
+            for ts, t_next in ((t_on, t_off), (t_off, t[-1] + 1.0)):
+                m = (t >= ts) & (t < min(ts + CONTROL_TRANSIENT_S, t_next))
+                v[f"peak_abs_V_after_{ts:g}s"] = (float(np.max(np.abs(u[m, j])))
+                                                  if m.any() else None)
+            ms = (t >= t0_steady) & (t < t_off)
+            v["steady_mean_V"] = float(np.mean(u[ms, j])) if steady_ok and ms.any() else None
+            v[f"rms_diff_vs_{reference}_V"] = (
+                float(np.sqrt(np.mean((u[win, j] - np.asarray(ref.u, dtype=float)[win, j]) ** 2)))
+                if same_axis else None)
+            ent[valve] = v
+        out[c] = ent
+    return out
+
+
+def discrete_stability_report() -> dict:
+    """Spectral radii of the explicit-Euler error dynamics of the observers, per period, at
+    1 kHz (plain Euler) and at the case-2 setting (CASE2_DT_CTRL with CASE2_SUBSTEPS
+    sub-steps); the ESMO entries are its boundary-layer linearization (eta = 1, eps = 1e-3).
+    Closed-loop finding (simulation, not this linear analysis): at 1 kHz the loop with
+    1500 rad/s observers is unstable (ESOLCC diverges from the start for omega >= 1200; stable
+    at 900), which is why case 2 runs its controllers at 5 kHz."""
+    from ...estimation.discretization import spectral_radius, transition_matrix
+    from ...estimation.eso import eso_error_matrix
+    from ...estimation.esmo_force import esmo_linearized_matrix
+    from ...estimation.matched_disturbance import matched_error_matrix
+
+    def rho(A, dt, ns):
+        return spectral_radius(np.linalg.matrix_power(transition_matrix(A, dt / ns, "euler"),
+                                                      ns))
+    rep = {}
+    for w in (20.0, sc.CASE2_OMEGA):
+        A_eso = eso_error_matrix(w)
+        A_esmo = esmo_linearized_matrix(w, 1.0, 1e-3)
+        lam = np.linalg.eigvals(A_esmo)
+        rep[f"omega_{w:g}"] = {
+            "ESO_poles": [float(x) for x in np.linalg.eigvals(A_eso).real.round(3)],
+            "ESMO_boundary_layer_poles": [f"{z.real:.2f}{z.imag:+.2f}j" for z in lam],
+            "ESMO_max_stable_euler_step_s": float(np.min(-2.0 * lam.real / np.abs(lam) ** 2)),
+            "ESO_rho_euler_1sub": rho(A_eso, 1e-3, 1),
+            "ESMO_rho_euler_1sub": rho(A_esmo, 1e-3, 1),
+            "ESO_rho_case2_setting": rho(A_eso, sc.CASE2_DT_CTRL, sc.CASE2_SUBSTEPS),
+            "ESMO_rho_case2_setting": rho(A_esmo, sc.CASE2_DT_CTRL, sc.CASE2_SUBSTEPS),
+        }
+    rep["matched_omega_200_rho_euler_1kHz"] = spectral_radius(transition_matrix(
+        matched_error_matrix(200.0), 1e-3, "euler"))
+    rep["case2_setting"] = {"dt_ctrl_s": sc.CASE2_DT_CTRL, "substeps": sc.CASE2_SUBSTEPS,
+                            "observer_step_s": sc.CASE2_DT_CTRL / sc.CASE2_SUBSTEPS}
+    return rep
+
+
+def ranking(metrics: dict, signal_kind: str, axes, controllers=sc.CONTROLLERS,
+            window: str | None = None) -> dict:
+    """Per axis: the controllers ordered by max error, and whether the thesis's ranking
+    (the first of ``controllers``, the proposed one, smallest; ESOC largest) holds."""
+    out = {}
+    for axis in axes:
+        sig = sc._signal_name(axis, signal_kind)
+        vals = {}
+        for c in controllers:
+            body = metrics.get(c, {}).get(sig)
+            if body:
+                vals[c] = (body[window] if window else next(iter(body.values())))["max"]
+        order = sorted(vals, key=vals.get)
+        out[axis] = {"order_by_max": order, "max_mm": vals,
+                     "thesis_ranking_holds": bool(len(order) == 3 and order[0] == controllers[0]
+                                                  and order[-1] == "ESOC")}
+    return out
+
+
+def _rankings(case: sc.Ch4Case, metrics: dict) -> dict:
+    """"<error> | <controller set> | <window>" -> per-axis ranking by max."""
+    out = {}
+    for w in sc._windows(case):
+        wn = sc._win_name(w)
+        for kind, label in (("admittance", "p - p_ideal"), ("inner", "p - p_c")):
+            for sname, ctrls in (("thesis controllers", sc.CONTROLLERS),
+                                 ("Proposed-eta5 as the proposed",
+                                  ("Proposed-eta5", "ESOLCC", "ESOC"))):
+                out[f"{label} | {sname} | {wn}"] = ranking(metrics, kind, case.axes, ctrls, wn)
+    return out
+
+
+#: the named variants of the claims table: the controller that plays the proposed one and which
+#: window of case 2 (0: the whole run, 1: from :data:`~hydrobs.scenarios.ch4.CASE2_SETTLE` s on)
+CLAIM_VARIANTS = {"Proposed-eta5": {"proposed": "Proposed-eta5", "window": 0},
+                  "after start-up": {"proposed": "Proposed", "window": 1}}
+
+
+#: "high-quality" force estimation (case 1): the error settles into 5 % of each step within
+#: this time after it [s]
+T5_GOOD_S = 1.0
+
+
+#: steady admittance behaviour: |p - p_d - K_d^-1 F_c| within this share of |K_d^-1 F_c|
+STEADY_REL_TOL = 0.01
+
+
+#: "the control signals remain the same" in steady state: mean valve commands within [V]
+STEADY_U_TOL_V = 0.01
+
+
+#: "the force estimation error of ESOC exists" in free motion (case 2): its RMS is at least
+#: this many times that of every load-cell observer
+FREE_MOTION_RATIO = 10.0
+
+
+#: "all estimates track the contact force" (case 2): contact-phase RMS error below this share
+#: of the steady contact force
+CONTACT_TRACK_REL = 0.2
+
+
+_TABLE_STATS = ("max", "mean", "std")
+
+
+class _Cfg:
+    """One configuration of a case for the claims: its body in ``cases``, the controller in
+    the proposed one's role, and the statistics window."""
+
+    def __init__(self, body: Mapping, proposed: str, window: int) -> None:
+        self.body, self.proposed = body, proposed
+        self.ex = body.get("extra") or {}
+        self.ctrl = body.get("controllers") or {}
+        wins = []
+        for sigs in self.ctrl.values():
+            for w in sigs.values():
+                wins += [k for k in w if k not in wins]
+        main = self.ex.get("window_s")
+        if main is not None:
+            mn = sc._win_name(main)
+            wins = [mn] + [k for k in wins if k != mn]
+        self.window = wins[window] if window < len(wins) else None
+
+    def role(self, c: str) -> str:
+        return self.proposed if c == "Proposed" else c
+
+    def missing(self, ctrls) -> str | None:
+        """Why the claim cannot be checked on ``ctrls`` (roles) here, or None."""
+        if self.window is None:
+            return "no statistics window"
+        status = self.ex.get("status") or {}
+        div = self.ex.get("diverged_at_s") or {}
+        for c in ctrls:
+            name = self.role(c)
+            if name not in self.ctrl or status.get(name, "completed") != "completed":
+                at = f" at {div[name]:.3g} s" if name in div else ""
+                return f"{name} {status.get(name, 'not run')}{at}"
+        return None
+
+    def stat(self, c: str, signal: str, stat: str) -> float:
+        return self.ctrl[self.role(c)][signal][self.window][stat]
+
+    def fe(self, c: str) -> dict:
+        return (self.ex.get("force_estimation") or {}).get(self.role(c)) or {}
+
+
+def _check(cases: Mapping, case: str, variants, ctrls, fn, window_variants: bool = True):
+    """Run ``fn(cfg) -> (outcome, evidence)`` in the default configuration and in each named
+    variant that changes something for ``ctrls``; returns (holds, {variant: outcome},
+    evidence)."""
+    body = cases.get(case)
+    configs = {"default": {"proposed": "Proposed", "window": 0}}
+    for v in variants:
+        spec = CLAIM_VARIANTS[v]
+        if spec["window"] and (not window_variants or case != "case2"):
+            continue
+        if spec["proposed"] != "Proposed" and "Proposed" not in ctrls:
+            continue
+        configs[v] = spec
+    out, ev = {}, []
+    for name, spec in configs.items():
+        if not isinstance(body, Mapping):
+            res, text = None, f"{case} not in the runs"
+        else:
+            cfg = _Cfg(body, spec["proposed"], spec["window"])
+            why = cfg.missing(ctrls)
+            if why is None:
+                try:
+                    res, text = fn(cfg)
+                except (KeyError, TypeError, IndexError) as exc:
+                    res, text = None, f"numbers missing ({exc!r})"
+            else:
+                res, text = None, f"not checked ({why})"
+        out[name] = None if res is None else bool(res)
+        ev.append(f"{name}: {text}")
+    holds = out.pop("default")
+    return holds, out, "; ".join(ev)
+
+
+def _order_text(vals: Mapping[str, float], unit: str = "") -> str:
+    return " < ".join(f"{c} {num(v)}" for c, v in sorted(vals.items(), key=lambda kv: kv[1])) \
+        + (f" {unit}" if unit else "")
+
+
+def _t5_key(ts: float) -> str:
+    return f"t5_after_{ts:g}s"
+
+
+def _steps(cfg: _Cfg):
+    s = cfg.ex.get("setup") or {}
+    return (s["t_on"], s["t_off"])
+
+
+def _c1_loadcell_good(cfg):
+    parts, ok = [], True
+    for c in ("Proposed", "ESOLCC"):
+        for a in ("x", "y"):
+            ts5 = [cfg.fe(c)[a].get(_t5_key(ts)) for ts in _steps(cfg)]
+            ok &= all(v is not None and v <= T5_GOOD_S for v in ts5)
+            parts.append(f"{cfg.role(c)} {a} " + "/".join(
+                "never" if v is None else num(v) for v in ts5))
+    return ok, "t5 on/off [s] " + ", ".join(parts)
+
+
+def _c1_esmo_fastest(cfg):
+    parts, ok = [], True
+    for a in ("x", "y"):
+        for ts in _steps(cfg):
+            v = {c: cfg.fe(c)[a].get(_t5_key(ts)) for c in ("Proposed", "ESOLCC", "ESOC")}
+            inf = {c: math.inf if x is None else x for c, x in v.items()}
+            ok &= v["Proposed"] is not None and inf["Proposed"] < min(inf["ESOLCC"], inf["ESOC"])
+            parts.append(f"{a} at {ts:g} s: " + " / ".join(
+                f"{num(v[c])}" for c in ("Proposed", "ESOLCC", "ESOC")))
+    return ok, f"t5 [s] {cfg.proposed} / ESOLCC / ESOC: " + "; ".join(parts)
+
+
+def _c1_esoc_force_worst(cfg):
+    parts, ok = [], True
+    for a in ("x", "y"):
+        v = {cfg.role(c): cfg.fe(c)[a]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+        ok &= v["ESOC"] > max(x for c, x in v.items() if c != "ESOC")
+        parts.append(f"{a}: {_order_text(v, 'N')}")
+    return ok, "RMS force error " + "; ".join(parts)
+
+
+def _c1_esoc_steady(cfg):
+    t_on = _steps(cfg)[0]
+    v = {a: cfg.fe("ESOC")[a].get(_t5_key(t_on)) for a in ("x", "y")}
+    ok = all(x is not None for x in v.values())
+    return ok, ("ESOC error within 5 % of the step from " + ", ".join(
+        f"{a}: {'never' if x is None else num(x) + ' s'}" for a, x in v.items())
+        + f" after the step at {t_on:g} s, to the release")
+
+
+def _steady_ok(cfg, ctrls, axes):
+    parts, ok = [], True
+    for c in ctrls:
+        sd = (cfg.ex.get("steady_deflection") or {}).get(cfg.role(c))
+        if not sd:
+            return None, f"no steady window for {cfg.role(c)}"
+        for a in axes:
+            j = "xy".index(a)
+            exp, diff = sd["K_d^-1 F_c_mm"][j], sd["difference_mm"][j]
+            ok &= abs(diff) <= STEADY_REL_TOL * abs(exp) if exp else abs(diff) <= 1e-3
+            parts.append(f"{cfg.role(c)} {a} {num(diff)}")
+    return ok, "p - p_d - K_d^-1 F_c [mm]: " + ", ".join(parts)
+
+
+def _ranks_all(cfg, axes, who: str, largest: bool):
+    parts, ok = [], True
+    for a in axes:
+        sig = sc._signal_name(a, "admittance")
+        for s in _TABLE_STATS:
+            v = {cfg.role(c): cfg.stat(c, sig, s) for c in ("Proposed", "ESOLCC", "ESOC")}
+            name = cfg.role(who)
+            others = [x for c, x in v.items() if c != name]
+            ok &= v[name] > max(others) if largest else v[name] < min(others)
+            parts.append(f"{a} {s}: {_order_text(v)}")
+    return ok, f"p - p_ideal [mm], {cfg.window}: " + "; ".join(parts)
+
+
+def _order_holds(cfg, axis: str, stat: str, order):
+    sig = sc._signal_name(axis, "admittance")
+    v = {cfg.role(c): cfg.stat(c, sig, stat) for c in order}
+    vals = [v[cfg.role(c)] for c in order]
+    return all(a < b for a, b in zip(vals, vals[1:])), (
+        f"{stat} |p_{axis} - p_ideal|, {cfg.window}: {_order_text(v, 'mm')}")
+
+
+def _u(cfg, c):
+    return (cfg.ex.get("control_signals") or {}).get(cfg.role(c))
+
+
+def _c1_control_similar(cfg):
+    up, uc = _u(cfg, "Proposed"), _u(cfg, "ESOC")
+    if not up or not uc:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        a, b = up[valve]["rms_diff_vs_ESOLCC_V"], uc[valve]["rms_diff_vs_ESOLCC_V"]
+        if a is None or b is None:
+            return None, "no common time axis"
+        ok &= a < b
+        parts.append(f"{valve} {versus(a, b, 'V')}")
+    return ok, f"RMS of u - u_ESOLCC, {cfg.proposed} vs ESOC: " + ", ".join(parts)
+
+
+def _c1_control_transient(cfg):
+    up, ul = _u(cfg, "Proposed"), _u(cfg, "ESOLCC")
+    if not up or not ul:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        for ts in _steps(cfg):
+            k = f"peak_abs_V_after_{ts:g}s"
+            a, b = up[valve][k], ul[valve][k]
+            if a is None or b is None:
+                return None, f"no samples after {ts:g} s"
+            ok &= a > b
+            parts.append(f"{valve} at {ts:g} s {versus(a, b, 'V')}")
+    return ok, (f"max |u| in the {CONTROL_TRANSIENT_S:g} s after each step, {cfg.proposed} vs "
+                "ESOLCC: " + ", ".join(parts))
+
+
+def _c1_control_steady(cfg):
+    up, ul = _u(cfg, "Proposed"), _u(cfg, "ESOLCC")
+    if not up or not ul:
+        return None, "no control-signal statistics in the runs"
+    parts, ok = [], True
+    for valve in VALVES:
+        a, b = up[valve]["steady_mean_V"], ul[valve]["steady_mean_V"]
+        if a is None or b is None:
+            return None, "no steady window (horizon too short)"
+        ok &= abs(a - b) <= STEADY_U_TOL_V
+        parts.append(f"{valve} {versus(a, b, 'V', 5)}")
+    return ok, f"mean u before the release, {cfg.proposed} vs ESOLCC: " + ", ".join(parts)
+
+
+def _c2_esoc_free(cfg):
+    v = {cfg.role(c): cfg.fe(c)["y_free_motion"]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+    worst_lc = max(x for c, x in v.items() if c != "ESOC")
+    return (v["ESOC"] >= FREE_MOTION_RATIO * worst_lc,
+            f"RMS force error before contact: {_order_text(v, 'N')}")
+
+
+def _c2_all_track(cfg):
+    parts, ok = [], True
+    for c in ("Proposed", "ESOLCC", "ESOC"):
+        sd = (cfg.ex.get("steady_deflection") or {}).get(cfg.role(c))
+        if not sd:
+            return None, f"no steady contact force for {cfg.role(c)}"
+        F = abs(sd["F_c_N"][1])
+        e = cfg.fe(c)["y_contact"]["rms_N"]
+        ok &= F > 0 and e < CONTACT_TRACK_REL * F
+        parts.append(f"{cfg.role(c)} {num(e)} of {num(F)} N")
+    return ok, "RMS force error in contact, of the steady contact force: " + ", ".join(parts)
+
+
+def _c2_esmo_best(cfg):
+    v = {cfg.role(c): cfg.fe(c)["y_contact"]["rms_N"] for c in ("Proposed", "ESOLCC", "ESOC")}
+    return (v[cfg.proposed] < min(x for c, x in v.items() if c != cfg.proposed),
+            f"RMS force error in contact: {_order_text(v, 'N')}")
+
+
+def _c2_proposed_best(cfg):
+    parts, ok = [], True
+    sig = sc._signal_name("y", "admittance")
+    for s in ("max", "std"):
+        v = {cfg.role(c): cfg.stat(c, sig, s) for c in ("Proposed", "ESOLCC", "ESOC")}
+        ok &= v[cfg.proposed] < min(x for c, x in v.items() if c != cfg.proposed)
+        parts.append(f"{s} |p_y - p_ideal|, {cfg.window}: {_order_text(v, 'mm')}")
+    return ok, "; ".join(parts)
+
+
+def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
+    """The rankings and qualitative statements of sec. 4.4.3 (cases 1 and 2, Tables 4-3 and
+    4-4, Figs. 4-3..4-8) as checked predicates on ``cases`` (the "cases" part of
+    metrics.json, as :func:`report` builds it); entries of :func:`hydrobs.report.claims.claim`.
+
+    Default configuration: the thesis's controllers (the proposed one with eta = 1) and, for case 2,
+    the whole-run window. Named variants (:data:`CLAIM_VARIANTS`): "Proposed-eta5" (eta = 5 with the
+    observer sub-stepped, in the proposed controller's role) and, for case 2's error tables, "after
+    start-up" (eta = 1, the window from :data:`~hydrobs.scenarios.ch4.CASE2_SETTLE` s, after the
+    matched observer's start-up transient). Case 1 is the mirrored-force case "case1m" (the tables'
+    case 1). Errors are ``p - p_ideal`` (the signal the thesis's tables fit, see the module
+    docstring). A claim needing a run that did not complete is None (not checked) in that
+    configuration. ``quick``: the runs are the compressed quick ones (noted in the evidence;
+    predicates unchanged, so claims needing a steady window are not checked)."""
+    from ..claims import claim
+    V = tuple(CLAIM_VARIANTS)
+    three = ("Proposed", "ESOLCC", "ESOC")
+    tag = " [quick horizons]" if quick else ""
+    s1, s2 = "sec. 4.4.3.1", "sec. 4.4.3.2"
+    specs = [
+        ("c1.force.loadcell_observers_good", "case1m", ("Proposed", "ESOLCC"), _c1_loadcell_good,
+         "Both the ESMO and the ESO with load cells estimate the contact force well",
+         f"{s1}, Fig. 4-3",
+         f"the Proposed and ESOLCC force errors settle within 5 % of each force step (on and "
+         f"off, x and y) within {T5_GOOD_S:g} s", "case1_contact_force_steps.png"),
+        ("c1.force.esmo_fastest_at_steps", "case1m", three, _c1_esmo_fastest,
+         "The ESMO estimates best at the force steps (5 s, 15 s) thanks to its switching action",
+         f"{s1}, Fig. 4-3",
+         "after each step on each axis, the Proposed force error enters (and stays in) the 5 % "
+         "band sooner than those of ESOLCC and ESOC", "case1_contact_force_steps.png"),
+        ("c1.force.esoc_worst", "case1m", three, _c1_esoc_force_worst,
+         "The ESO without load cells (ESOC) estimates the contact force worst (cylinder friction)",
+         f"{s1}, Fig. 4-3",
+         "ESOC's RMS force-estimation error over the window is the largest of the three, on x "
+         "and on y", "case1_contact_force.png"),
+        ("c1.force.esoc_converges_in_steady_state", "case1m", ("ESOC",), _c1_esoc_steady,
+         "In steady state the ESOC estimate converges to the actual force (little friction at "
+         "low sliding velocity)", f"{s1}, Fig. 4-3",
+         "ESOC's force error settles within 5 % of the step (0.5 N) after the force is applied "
+         "and stays there until the release, on x and on y", "case1_contact_force.png"),
+        ("c1.admittance.steady_deflection", "case1m", three,
+         lambda cfg: _steady_ok(cfg, three, ("x", "y")),
+         "Under the contact force the controllers deviate from the reference and follow the "
+         "desired admittance behaviour", f"{s1}, Fig. 4-4",
+         f"in the last second before the release, p - p_d equals K_d^-1 F_c within "
+         f"{100 * STEADY_REL_TOL:g} % on x and y, for every controller", "case1_position.png"),
+        ("c1.tracking.proposed_best", "case1m", three,
+         lambda cfg: _ranks_all(cfg, ("x", "y"), "Proposed", largest=False),
+         "The proposed controller (ESMO) tracks the admittance behaviour best",
+         f"{s1}, Fig. 4-4, Table 4-3",
+         "Proposed has the smallest max, mean and std of |p - p_ideal| of the three, on x and "
+         "y (all six columns of Table 4-3)", "case1_position.png"),
+        ("c1.tracking.esoc_worst", "case1m", three,
+         lambda cfg: _ranks_all(cfg, ("x", "y"), "ESOC", largest=True),
+         "ESOC tracks the admittance behaviour worst (poor force estimate)",
+         f"{s1}, Fig. 4-4, Table 4-3",
+         "ESOC has the largest max, mean and std of |p - p_ideal| of the three, on x and y "
+         "(all six columns of Table 4-3)", "case1_position.png"),
+        ("c1.control.loadcell_signals_similar", "case1m", three, _c1_control_similar,
+         "The proposed controller and ESOLCC give similar valve signals, with small deviation",
+         f"{s1}, Fig. 4-5",
+         "on each valve, the RMS of u_Proposed - u_ESOLCC over the window is below that of "
+         "u_ESOC - u_ESOLCC", "case1_control.png"),
+        ("c1.control.proposed_larger_in_transient", "case1m", ("Proposed", "ESOLCC"),
+         _c1_control_transient,
+         "The proposed controller's valve signal is larger than ESOLCC's during the transient "
+         "(its ESMO sees the force sooner)", f"{s1}, Fig. 4-5",
+         f"on each valve, max |u| in the {CONTROL_TRANSIENT_S:g} s after each force step is "
+         "larger for Proposed than for ESOLCC", "case1_control.png"),
+        ("c1.control.same_in_steady_state", "case1m", ("Proposed", "ESOLCC"),
+         _c1_control_steady,
+         "In steady state the valve signals of the proposed controller and ESOLCC are the same",
+         f"{s1}, Fig. 4-5",
+         f"on each valve, the mean u over the last second before the release differs by at "
+         f"most {STEADY_U_TOL_V:g} V", "case1_control.png"),
+        ("c2.force.esoc_error_in_free_motion", "case2", three, _c2_esoc_free,
+         "Before contact only the ESOC force estimate has an error (friction without load "
+         "cells)", f"{s2}, Fig. 4-7",
+         f"before the reference reaches the wall, ESOC's RMS force error is at least "
+         f"{FREE_MOTION_RATIO:g}x that of each load-cell observer", "case2_contact_force.png"),
+        ("c2.force.all_track_contact", "case2", three, _c2_all_track,
+         "In contact all observers track the contact force", f"{s2}, Fig. 4-7",
+         f"each controller's RMS force error during contact is below "
+         f"{100 * CONTACT_TRACK_REL:g} % of its steady contact force",
+         "case2_contact_force.png"),
+        ("c2.force.esmo_best_in_contact", "case2", three, _c2_esmo_best,
+         "In contact the ESMO gives the best contact-force estimate", f"{s2}, Fig. 4-7",
+         "Proposed's RMS force error during contact is the smallest of the three",
+         "case2_contact_force.png"),
+        ("c2.tracking.proposed_best", "case2", three, _c2_proposed_best,
+         "The proposed controller has the best admittance accuracy, illustrated by Table 4-4",
+         f"{s2}, Fig. 4-8, Table 4-4",
+         "Proposed has the smallest max and std of |p_y - p_ideal| of the three (the columns "
+         "where Table 4-4 puts it first)", "case2_position.png"),
+        ("c2.table4_4.max_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "max", three),
+         "Table 4-4 by the maximum error: Proposed < ESOLCC < ESOC", f"{s2}, Table 4-4",
+         "max |p_y - p_ideal|: Proposed < ESOLCC < ESOC", "case2_position.png"),
+        ("c2.table4_4.mean_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "mean", ("ESOLCC", "Proposed", "ESOC")),
+         "Table 4-4 by the mean error: ESOLCC < Proposed < ESOC (as printed)", f"{s2}, Table 4-4",
+         "mean |p_y - p_ideal|: ESOLCC < Proposed < ESOC", "case2_position.png"),
+        ("c2.table4_4.std_order", "case2", three,
+         lambda cfg: _order_holds(cfg, "y", "std", three),
+         "Table 4-4 by the std of the error: Proposed < ESOLCC < ESOC", f"{s2}, Table 4-4",
+         "std |p_y - p_ideal|: Proposed < ESOLCC < ESOC", "case2_position.png"),
+    ]
+    out = []
+    for cid, case, ctrls, fn, text, source, pred, fig in specs:
+        # the window variant changes only the error statistics (case 2's tables)
+        window_variants = cid.split(".")[1] in ("tracking", "table4_4")
+        holds, var, ev = _check(cases, case, V, ctrls, fn, window_variants=window_variants)
+        out.append(claim(cid, text, source, pred + f" ({case})", holds, variants=var,
+                         evidence=ev + tag, figure=fig))
+    return out
+
+
+#: label -> meaning: the "Key" under every table of tables.md (cases, controllers, variant)
+KEYS = {
+    "case1m": "the tables' case 1 (Table 4-3) with the contact force mirrored, F_c = [-10, +10] "
+              "N from 5 s to 15 s (the printed force is infeasible on this leg)",
+    "case1": "case 1 as printed, F_c = [10, -10] N: infeasible on this leg (beyond its reach); "
+             "run 8 s, reported under extra only",
+    "case2": "case 2 (Table 4-4): the foot pushed into a 10 000 N/m spring wall (floor) below "
+             "it, omega_e1 = 1500 rad/s",
+    "Proposed": "the thesis's proposed controller: admittance control with the ESMO (eq. 4.9) "
+                "force observer and load cells, eta = 1",
+    "ESOLCC": "the thesis's ESOLCC: the same admittance control with an ESO force observer and "
+              "load cells",
+    "ESOC": "the thesis's ESOC (Table 4-3's 'ESO' row): an ESO on the chamber pressures, no "
+            "load cells",
+    "Proposed-eta5": "named variant, not a thesis controller: the proposed controller with "
+                     "eta = 5 instead of 1, observer sub-stepped 10x (with eta = 1 the ESMO "
+                     "loses sliding on the 10 N step)",
+    "Thesis claims": "the rankings and statements of sec. 4.4.3 checked on our runs "
+                     "(hydrobs.report.chapters.ch4.claims; errors p - p_ideal, case 1 = case1m); "
+                     "default = the thesis's controllers, eta = 1",
+    "after start-up": "claims variant for case 2's error tables: the proposed controller "
+                      "(eta = 1) with the statistics from 0.5 s on (after the matched "
+                      "observer's start-up transient)",
+}
+
+
+def quick_contains() -> str:
+    """What the quick horizons still contain (tables.md banner)."""
+    c1, c2 = sc.build_case("case1m", quick=True), sc.build_case("case2", quick=True)
+    return (f"case1m: the force step on at {c1.meta['t_on']:g} s and off at "
+            f"{c1.meta['t_off']:g} s (horizon {c1.t_end:g} s instead of {sc.CASE1_T_END:g} s); "
+            f"case2: the reference moving down from {c2.meta['reference_times'][1]:g} s, "
+            f"reaching the wall at {c2.meta['reference_reaches_wall_at']:.2g} s, then steady "
+            f"contact until {c2.t_end:g} s (instead of {sc.CASE2_T_END:g} s)")
+
+
+def report(out_dir, results: dict, *, quick: bool = False) -> dict:
+    """metrics.json, tables.md and figures from the jobs' runs (see
+    :func:`~hydrobs.scenarios.ch4.jobs`)."""
+    from .. import convergence
+    from ..claims import claims_markdown
+    from ...sim.metrics import health_entry
+    from ..tables import (keys_markdown, load_metrics_json, write_metrics_csv,
+                          write_metrics_json, write_tables_md)
+    out_dir = Path(out_dir)
+    cases_doc: dict = {}
+    notes: dict = {}
+    all_runs: dict = {}
+    for cname in sc._case_names(quick):
+        case = sc.build_case(cname, quick=quick)
+        runs = {ctrl: results[f"{cname}-{slug(ctrl)}"] for ctrl in sc._controller_names(cname)}
+        all_runs[cname] = (case, runs)
+        status = {c: r.status for c, r in runs.items()}
+        ok = {c: r for c, r in runs.items() if r.status == "completed"}
+        metrics = {c: sc.case_metrics(case, r) for c, r in ok.items()}
+        body = {
+            "controllers": metrics,
+            "thesis": {} if quick else sc.thesis_block(case),
+            "health": {c: health_entry(r) for c, r in runs.items()},
+            "extra": {
+                "status": status,
+                "diverged_at_s": {c: float(r.t[-1]) for c, r in runs.items()
+                                  if r.status != "completed"},
+                "force_estimation": {c: force_estimation_report(case, r) for c, r in ok.items()},
+                "steady_deflection": {c: steady_deflection_check(case, r) for c, r in ok.items()},
+                "control_signals": control_signal_report(case, runs),
+                "rankings": _rankings(case, metrics),
+                "saturated_entries": {c: r.counters.get("saturated_entries")
+                                      for c, r in runs.items()},
+                "setup": case.meta,
+                "horizon_s": case.t_end, "window_s": list(case.window),
+            },
+        }
+        if cname == "case2":
+            body["extra"]["discrete_stability"] = discrete_stability_report()
+        if cname == "case1":
+            # the literal case goes to "extra" only (it is infeasible on this leg)
+            body = {"controllers": {}, "health": body["health"],
+                    "extra": dict(body["extra"], metrics=metrics,
+                                  infeasible=_case1_reach_note())}
+        cases_doc[cname] = body
+        notes[cname] = _notes(cname, case, body)
+    _figures(out_dir / "figures", all_runs)
+    claim_list = claims(cases_doc, quick=quick)
+    write_metrics_json(out_dir / "metrics.json", "ch4", cases_doc, quick=quick,
+                       claims=claim_list)
+    write_metrics_csv(out_dir / "metrics.csv", "ch4", cases_doc)
+    write_tables_md(out_dir / "tables.md", "ch4",
+                    {k: {kk: v[kk] for kk in ("controllers", "thesis", "health") if kk in v}
+                     for k, v in cases_doc.items() if v.get("controllers") or v.get("health")},
+                    title="Chapter 4: force-sensorless admittance control of the HyQ leg"
+                    + (" (quick mode)" if quick else ""),
+                    notes=notes,
+                    preamble=convergence.statement("ch4", quick=quick) + "\n"
+                    + claims_markdown(claim_list) + "\n"
+                    + keys_markdown(["Thesis claims", *CLAIM_VARIANTS], KEYS), quick=quick,
+                    quick_contains=quick_contains(), keys=KEYS)
+    return load_metrics_json(out_dir / "metrics.json")
+
+
+def _case1_reach_note() -> dict:
+    K = np.array([100.0, 100.0])
+    p_c = np.array(sc.P_D) + np.array(sc.CASE1_FORCE) / K
+    return {"p_c_steady_m": p_c.tolist(), "norm_p_c_m": float(np.linalg.norm(p_c)),
+            "reach_m": 0.70, "reach_at_knee_limit_m": float(2 * 0.35 * math.cos(math.radians(10)))}
+
+
+def _notes(cname: str, case: sc.Ch4Case, body: dict) -> str:
+    ex = body["extra"]
+    lines = []
+    if cname == "case1":
+        inf = ex["infeasible"]
+        lines.append(f"Case 1 as printed (F_c = [10, -10] N) commands p_c = {inf['p_c_steady_m']}"
+                     f" m, |p_c| = {inf['norm_p_c_m']:.4f} m > reach 0.70 m: infeasible; run for "
+                     f"{case.t_end:g} s only, statuses {ex['status']}.")
+        return "\n".join(lines)
+    lines.append(f"Statuses: {ex['status']}" + (f"; diverged at {ex['diverged_at_s']} s"
+                                                if ex["diverged_at_s"] else ""))
+    lines.append("")
+    if case.meta.get("quick"):
+        lines.append("Quick mode: horizons compressed, the thesis's values are not shown.")
+    lines.append("Ranking by the maximum error (smallest first; the thesis: proposed smallest, "
+                 "ESOC largest):")
+    lines.append("")
+    for key, rk in ex["rankings"].items():
+        lines.append(f"- {key}: " + "; ".join(
+            f"{a}: {' < '.join(v['order_by_max'])} "
+            f"({'holds' if v['thesis_ranking_holds'] else 'does not hold'})"
+            for a, v in rk.items()))
+    lines.append("")
+    lines.append("Contact-force estimation error (RMS / peak [N], time to 5 % after each step [s]):")
+    lines.append("")
+    for c, rep in ex["force_estimation"].items():
+        parts = []
+        for a, v in rep.items():
+            if not isinstance(v, dict):
+                continue
+            s = f"{a}: {v['rms_N']:.3g} / {v['peak_N']:.3g}"
+            t5 = [f"{k[9:]}: {'never' if vv is None else f'{vv:.3g}'}" for k, vv in v.items()
+                  if k.startswith("t5_after_")]
+            if t5:
+                s += " (" + ", ".join(t5) + ")"
+            parts.append(s)
+        lines.append(f"- {c}: " + "; ".join(parts))
+    sd = {c: v for c, v in ex["steady_deflection"].items() if v}
+    if sd:
+        lines.append("")
+        lines.append("Steady contact, deflection p - p_d against K_d^-1 F_c [mm]:")
+        lines.append("")
+        for c, v in sd.items():
+            lines.append(f"- {c}: {np.round(v['deflection_mm'], 3).tolist()} vs "
+                         f"{np.round(v['K_d^-1 F_c_mm'], 3).tolist()} (difference "
+                         f"{np.round(v['difference_mm'], 3).tolist()})")
+    return "\n".join(lines)
+
+
+#: {PNG file name: title} of the chapter's figures, with the thesis's numbers (Figs. 4-3..4-8;
+#: "4-S<n>": ours, the thesis has no such figure)
+FIGURE_TITLES = {
+    "case1_contact_force.png": "Fig. 4-3: contact force estimation, case 1 (mirrored force)",
+    "case1_contact_force_steps.png": "Fig. 4-3 (zoom): contact force estimate at the force "
+                                     "steps, case 1 (mirrored force)",
+    "case1_position.png": "Fig. 4-4: position of the end-effector and its errors, case 1 "
+                          "(mirrored force)",
+    "case1_control.png": "Fig. 4-5: control signals of the servo valves, case 1 (mirrored force)",
+    "case2_reference.png": "Fig. 4-6: reference trajectory and environment (wall) position, "
+                           "case 2 (our levels and timing)",
+    "case2_contact_force.png": "Fig. 4-7: contact force estimation and its error (y axis), "
+                               "case 2",
+    "case2_position.png": "Fig. 4-8: admittance tracking and position errors (y axis), case 2",
+    "case2_control.png": "Fig. 4-S1: control signals of the servo valves, case 2 (ours; the "
+                         "thesis's Fig. 4-5 shows case 1 only)",
+    "case1_literal_contact_force.png": "Fig. 4-S2: contact force estimation, case 1 as printed "
+                                       "(infeasible on this leg; cf. Fig. 4-3)",
+    "case1_literal_contact_force_steps.png": "Fig. 4-S3: contact force estimate at the force "
+                                             "step, case 1 as printed (cf. Fig. 4-3)",
+    "case1_literal_position.png": "Fig. 4-S4: position of the end-effector, case 1 as printed "
+                                  "(driven into the stretched leg; cf. Fig. 4-4)",
+    "case1_literal_control.png": "Fig. 4-S5: control signals, case 1 as printed (cf. Fig. 4-5)",
+}
+
+
+def _figures(fig_dir, all_runs: dict) -> None:
+    from ..figures import (distinct_styles, legend_outside, new_figure, save_figure,
+                           zoom_inset)
+    fig_dir = Path(fig_dir)
+    sty = distinct_styles(sc.CONTROLLERS + tuple(sc.VARIANTS), on_top=("Proposed-eta5",))
+    for cname, (case, runs) in all_runs.items():
+        ok = {c: r for c, r in runs.items() if len(r.t) > 1}
+
+        def lab(c, r):
+            return c if r.status == "completed" else f"{c} ({r.status} at t = {r.t[-1]:.3g} s)"
+
+        tag = {"case1m": "case1", "case2": "case2", "case1": "case1_literal"}[cname]
+        axes_idx = [("xy".index(a), a) for a in case.axes]
+        # contact force (Figs. 4-3, 4-7)
+        fig, axs = new_figure(len(axes_idx) * (2 if cname == "case2" else 1), 1,
+                              title=FIGURE_TITLES[f"{tag}_contact_force.png"], size=(8.0, 4.6))
+        r0 = next(iter(ok.values()))
+        for i, (j, a) in enumerate(axes_idx):
+            ax = axs[i]
+            Ftrue = sc.true_contact_force(r0)[:, j]
+            ax.plot(r0.t, Ftrue, "k", lw=2.0, alpha=0.5, label="true", zorder=1)
+            for c, r in ok.items():
+                F_hat = np.asarray(signal(r, "contact_force_estimate", "logs"))
+                ax.plot(r.t, F_hat[:, j], label=lab(c, r), **sty[c])
+            ax.set_ylim(min(Ftrue.min(), 0.0) - 3.0, max(Ftrue.max(), 0.0) + 3.0)
+            f_unit = signal_unit(r0, "contact_force_estimate", "logs")
+            ax.set_ylabel(f"F_{a} [{f_unit}]")
+            if cname == "case2":
+                ax2 = axs[i + 1]
+                for c, r in ok.items():
+                    ax2.plot(r.t, np.asarray(signal(r, "contact_force_estimate", "logs"))[:, j]
+                             - sc.true_contact_force(r)[:, j], label=lab(c, r), **sty[c])
+                ax2.set_ylabel(f"error F_{a} [{f_unit}]")
+        legend_outside(axs[0], fontsize=7)
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_contact_force.png")
+        if case.foot_force is not None:
+            # zoom on the force steps (where the observers differ)
+            fig, axs = new_figure(len(axes_idx), 2,
+                                  title=FIGURE_TITLES[f"{tag}_contact_force_steps.png"],
+                                  sharex=False, size=(9.0, 4.8))
+            for i, (j, a) in enumerate(axes_idx):
+                for k, ts in enumerate((case.meta["t_on"], case.meta["t_off"])):
+                    ax = axs[2 * i + k]
+                    m = (r0.t >= ts - 0.1) & (r0.t <= ts + 1.2)
+                    ax.plot(r0.t[m], sc.true_contact_force(r0)[m, j], "k", lw=2.0, alpha=0.5,
+                            label="true", zorder=1)
+                    for c, r in ok.items():
+                        mm = (r.t >= ts - 0.1) & (r.t <= ts + 1.2)
+                        F_hat = np.asarray(signal(r, "contact_force_estimate", "logs"))
+                        ax.plot(r.t[mm], F_hat[mm, j], label=lab(c, r),
+                                **sty[c])
+                    ax.set_ylim(-13.0, 13.0)
+                    ax.set_ylabel(f"F_{a} [{signal_unit(r0, 'contact_force_estimate', 'logs')}]")
+                    ax.set_xlabel("t [s]")
+                    ax.set_title(f"step {'on' if k == 0 else 'off'} at {ts:g} s", fontsize=8)
+            legend_outside(axs[1], fontsize=7)
+            save_figure(fig, fig_dir / f"{tag}_contact_force_steps.png")
+        # positions (Figs. 4-4, 4-8): one legend entry per controller colour (solid: p, dotted:
+        # p_c), outside the axes
+        fig, axs = new_figure(2 * len(axes_idx), 1, title=FIGURE_TITLES[f"{tag}_position.png"],
+                              size=(8.6, 0.8 + 2.4 * 2 * len(axes_idx)))
+        for i, (j, a) in enumerate(axes_idx):
+            ax = axs[2 * i]
+            p_d = np.asarray(signal(r0, "task_reference", "logs"))
+            ax.plot(r0.t, p_d[:, j], "k--", lw=1, label="p_d (reference)")
+            ax.plot(r0.t, sc.error_signals(r0)["p_ideal"][:, j], "k", lw=2.0, alpha=0.4,
+                    label="p_ideal (ideal admittance response)")
+            for c, r in ok.items():
+                st = dict(sty[c])
+                ax.plot(r.t, np.asarray(r.logs["p"])[:, j], label=f"p {lab(c, r)}", **st)
+                st.update(ls=":", marker="", lw=0.8)
+                ax.plot(r.t, np.asarray(r.logs["p_c"])[:, j], label=f"p_c {c}", **st)
+            if case.wall is not None:
+                ax.axhline(sc.WALL_Y, color="0.5", lw=0.8, ls="-.",
+                           label=f"wall surface y = {sc.WALL_Y:g} m")
+            ax.set_ylabel(f"p_{a} [m]")
+            legend_outside(ax, fontsize=6)
+            ax = axs[2 * i + 1]
+            lim, small = 0.0, []
+            for c, r in ok.items():
+                e = sc.error_signals(r)
+                if r.status == "completed":
+                    small.append(float(np.max(np.abs(e["admittance"][:, j]))) / MM)
+                st = dict(sty[c])
+                ax.plot(r.t, e["admittance"][:, j] / MM, label=f"p - p_ideal {c}", **st)
+                st.update(ls=":", marker="", lw=0.8)
+                ax.plot(r.t, e["inner"][:, j] / MM, label=f"p - p_c {c}", **st)
+                if r.status == "completed":
+                    lim = max(lim, float(np.max(np.abs(e["admittance"][:, j]))) / MM)
+            if lim > 0.0:
+                ax.set_ylim(-1.2 * lim, 1.2 * lim)
+            if small and lim > 0.0 and min(small) < 0.1 * lim:
+                # errors of a millimetre or less against the worst controller's axis: zoom
+                z = 1.5 * sorted(small)[min(1, len(small) - 1)]
+                zoom_inset(ax, (float(r0.t[0]), float(r0.t[-1])), (-z, z),
+                           bounds=(0.55, 0.06, 0.4, 0.32), label=f"zoom +-{z:.2g} mm")
+            ax.set_ylabel(f"error {a} [mm]")
+            legend_outside(ax, fontsize=6)
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_position.png")
+        # control signals (Fig. 4-5)
+        fig, axs = new_figure(2, 1, title=FIGURE_TITLES[f"{tag}_control.png"], size=(8.0, 4.6))
+        for j, jn in enumerate(("hip f/e", "knee f/e")):
+            for c, r in ok.items():
+                axs[j].plot(r.t, np.asarray(r.u)[:, j], label=lab(c, r), **sty[c])
+            axs[j].set_ylabel(f"u {jn} [V]")
+        legend_outside(axs[0], fontsize=7)
+        axs[-1].set_xlabel("t [s]")
+        save_figure(fig, fig_dir / f"{tag}_control.png")
+        if case.wall is not None:
+            fig, axs = new_figure(1, 1, title=FIGURE_TITLES["case2_reference.png"],
+                                  size=(7.0, 3.0))
+            p_d = np.asarray(signal(r0, "task_reference", "logs"))
+            axs[0].plot(r0.t, p_d[:, 1], "k", label="p_d,y (reference)")
+            axs[0].axhline(sc.WALL_Y, color="0.5", ls="-.",
+                           label=f"wall surface y = {sc.WALL_Y:g} m")
+            axs[0].set_ylabel("y [m]")
+            axs[0].set_xlabel("t [s]")
+            legend_outside(axs[0], fontsize=7)
+            save_figure(fig, fig_dir / "case2_reference.png")
