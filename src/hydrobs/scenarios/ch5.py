@@ -196,9 +196,11 @@ def make_controller(setup: Ch5Setup, name: str, *, dt: float = 1e-3, omega_e: fl
 WINDOWS = {"whole run": (0.0, None), "t >= 1 s": (1.0, None), "t >= 2.5 s": (2.5, None)}
 
 #: Named variants of the proposed controller run beside the thesis configuration (full mode).
+#: The barrier clipped at 0.9 k_n is not one: in both thesis cases the error never comes near
+#: 0.9 k_n, so its runs equal the thesis configuration's sample for sample; it acts only in
+#: the stress study below, where it is kept.
 VARIANTS = {
     "Proposed [omega_e = 400]": {"omega_e": 400.0},
-    "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
 }
 
 #: Stress study (full mode only; NOT the thesis scenario): the load tripled, 3 s horizon, the
