@@ -143,7 +143,8 @@ def test_ch2_parameters_reach_the_observer_and_plant():
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
 def test_example_specs_check(path):
     spec = load_spec(path)
-    n = {"ch3_robustness": 300, "ch5_bound_margin": 24, "ch2_remark4": 48}[spec.name]
+    n = {"ch3_robustness": 300, "ch5_bound_margin": 24, "ch2_remark4": 48,
+         "ch3_matched_readings": 8}[spec.name]
     assert len(spec.tasks()) == n
 
 

@@ -13,6 +13,17 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   about 3.9e3 N/s: well inside the valve authority f_1 u_max (about 1e6 N/s at mid pressures,
   :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s it would be about
   15 times what the valve delivers at 12 V, so no controller could reject it.
+  Open reading: :data:`MATCHED_READINGS` holds the natural ones (``matched_reading`` of
+  :func:`build_plant` and of the ch3 sweep builder), and
+  ``examples/sweeps/ch3_matched_readings.toml`` runs BC2 and BCA on the table run under each
+  (results in ``docs/sweeps.md``). Evidence from the thesis's own statements (sec. 3.5.3):
+  before the faults BC2 tracks better than BCA "since the matched disturbance is the main
+  problem", and after them BCA better than BC2 because "the faulty conditions dominate the
+  matched lumped disturbance". As N/s no controller tracks (rejected); same sign (the default
+  here) fails the first statement on the knee; opposite signs fail the second on both joints;
+  chamber 1 only (f = A_1 w) is the one reading under which both hold on both joints. The
+  default stays the documented one until the chapter's regression references and convergence
+  record are regenerated under the new reading.
 - Leakage faults C_t1 = 1.5e-9 (1 - e^{-0.5 (t - t1)}), C_t2 = 0.7e-9 (1 - e^{-0.5 (t - t2)})
   [T]; figure case t1, t2 = 15, 25 s over 30 s; table case 40, 60 s over 100 s, metrics over
   10-40 s (healthy) and 70-100 s (faulty) [T].
@@ -25,7 +36,7 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   discrete equivalent is to run the controller at the plant step: plant RK4 at 1e-4 s and the
   controller (observers, Levant differentiators, identification, explicit Euler) at 1e-4 s
   (:data:`DT_CTRL`). At 1 kHz the sampled Levant velocity alone costs about 0.25 deg RMS on the
-  knee with every disturbance off (see the closing note / report); that is Remark 4's
+  knee with every disturbance off (a run at DT_CTRL = 1e-3 s shows it); that is Remark 4's
   sampling effect, not part of the thesis's results.
 - Levant differentiators (Remark 1) [A]: second order on q with L = 5000 rad/s^3 (velocity
   x2_bar), first order on x_3 with L = 1e7 N/s^2 (z = x3_bar).
@@ -203,29 +214,53 @@ QUICK_CONTAINS = (f"both fault onsets (t = {QUICK_CASE.onsets[0]:g} s and "
                   "table run)")
 
 
-def _matched_disturbance():
+#: the printed matched disturbance s(t) = 3.75e7 sin(2 pi t / 3) + 1.25e7 sin(4 pi t / 3) [T]
+MATCHED_TERMS = ((3.75e7, 2.0 * math.pi / 3.0, 0.0), (1.25e7, 4.0 * math.pi / 3.0, 0.0))
+#: the natural readings of where s(t) enters (MODEL_DATA.md sec. 1): chamber gains (w1, w2)
+#: per cylinder of the pressure-rate disturbances w = gain s [Pa/s] of eq. 3.6, so that
+#: x3_dot carries f = A_1 w_1 - A_2 w_2. "load_force_rate" reads s as f itself [N/s]
+#: (w_1 = s / A_1); its gains depend on the cylinder and are filled in by build_plant.
+MATCHED_READINGS = {
+    "same_sign": ((1.0, 1.0), (1.0, 1.0)),          # default [A]: f = (A_1 - A_2) s
+    "opposite_sign": ((1.0, 1.0), (-1.0, -1.0)),    # f = (A_1 + A_2) s
+    "chamber1": ((1.0, 1.0), (0.0, 0.0)),           # f = A_1 s
+    "load_force_rate": None,                        # f = s [N/s], as printed
+}
+
+
+def _matched_disturbance(reading: str = "same_sign", actuators=None):
+    from ..errors import ParameterError
     from ..plants.hydraulic_leg import MatchedDisturbance
-    return MatchedDisturbance(((3.75e7, 2.0 * math.pi / 3.0, 0.0),
-                               (1.25e7, 4.0 * math.pi / 3.0, 0.0)),
-                              w1_gain=(1.0, 1.0), w2_gain=(1.0, 1.0))
+    if reading not in MATCHED_READINGS:
+        raise ParameterError(f"matched_reading = {reading!r}; choose one of "
+                             f"{list(MATCHED_READINGS)}")
+    gains = MATCHED_READINGS[reading]
+    if gains is None:
+        A1 = tuple(float(a) for a in actuators.A1)
+        gains = ((1.0 / A1[0], 1.0 / A1[1]), (0.0, 0.0))
+    return MatchedDisturbance(MATCHED_TERMS, w1_gain=gains[0], w2_gain=gains[1])
 
 
 def build_plant(robot, case: Ch3Case | None, *, faults: bool = True, joint_friction: bool = True,
-                cylinder_friction: bool = True, foot_load: bool = True, matched: bool = True):
+                cylinder_friction: bool = True, foot_load: bool = True, matched: bool = True,
+                matched_reading: str = "same_sign"):
     """The chapter-3 plant; each disturbance can be switched off (for tests and the runs that
-    remove one modelling difference). ``case=None`` or ``faults=False``: no leakage fault."""
+    remove one modelling difference). ``case=None`` or ``faults=False``: no leakage fault.
+    ``matched_reading``: where the printed matched disturbance enters
+    (:data:`MATCHED_READINGS`; the default is the thesis reproduction's)."""
     from ..actuators.presets import hyq_actuators, hyq_cylinder_friction, hyq_joint_friction
     from ..plants.hydraulic_leg import HydraulicLeg
     from ..timesignals import Onset
     leak = None
     if faults and case is not None:
         leak = tuple(Onset(C, t_on=on, rate=case.rate) for on, C in zip(case.onsets, case.C_final))
+    act = hyq_actuators(3)
     return HydraulicLeg(
-        robot, hyq_actuators(3),
+        robot, act,
         cylinder_friction=hyq_cylinder_friction(3) if cylinder_friction else None,
         joint_friction=hyq_joint_friction() if joint_friction else None,
         foot_force=Onset((10.0, -20.0), rate=1.0) if foot_load else None,
-        matched_disturbance=_matched_disturbance() if matched else None,
+        matched_disturbance=_matched_disturbance(matched_reading, act) if matched else None,
         leakage=leak)
 
 

@@ -298,6 +298,9 @@ def _ch3_params() -> dict:
                                 1e-6, 1e6),
         "payload": Param(0.0, F, "kg", "unmodelled point mass at the foot", 0.0, 100.0),
         "matched_scale": Param(1.0, F, "", "factor on the matched disturbance", 0.0, 1e3),
+        "matched_reading": Param("same_sign", "str", doc="where the printed matched "
+                                 "disturbance enters (ch3.MATCHED_READINGS)",
+                                 choices=tuple(ch3.MATCHED_READINGS)),
         "k_1": Param(g.k_1, F, "1/s", "backstepping gain (3.35)", 1e-6, 1e6),
         "k_2": Param(g.k_2, F, "1/s", "backstepping gain (3.37)", 1e-6, 1e6),
         "k_3": Param(g.k_3, F, "1/s", "backstepping gain (3.39)", 1e-6, 1e6),
@@ -405,11 +408,13 @@ def _ch3_prepare(key: Mapping[str, Any]) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
-def _ch3_thesis_signals() -> dict:
-    """The foot load and matched disturbance of the thesis plant, read from the chapter's own
-    build (``HydraulicLeg.params()``), so that the sweep's plant starts from the same values."""
+def _ch3_thesis_signals(matched_reading: str = "same_sign") -> dict:
+    """The foot load and matched disturbance of the thesis plant (under ``matched_reading``),
+    read from the chapter's own build (``HydraulicLeg.params()``), so that the sweep's plant
+    starts from the same values."""
     from ..scenarios import ch3
-    d = ch3.build_plant(_robot("hyq_leg"), None, faults=False).params()
+    d = ch3.build_plant(_robot("hyq_leg"), None, faults=False,
+                        matched_reading=matched_reading).params()
     return {"foot_force": d["foot_force"], "matched_disturbance": d["matched_disturbance"]}
 
 
@@ -418,7 +423,7 @@ def _ch3_plant(robot, case, p: Mapping[str, Any]):
     from ..actuators import presets
     from ..plants.hydraulic_leg import HydraulicLeg, MatchedDisturbance
     from ..timesignals import Onset
-    sig = _ch3_thesis_signals()
+    sig = _ch3_thesis_signals(p["matched_reading"])
     act = presets.hyq_actuators(3)
     act = replace(act, fluid=replace(act.fluid, beta_e=p["beta_e"]),
                   valves=tuple(replace(v, P_s=p["P_s"], P_r=p["P_r"]) for v in act.valves),
