@@ -103,6 +103,7 @@ class Onset:
         a = self.amplitude
         object.__setattr__(self, "_zero", tuple(0.0 for _ in a) if isinstance(a, tuple) else 0.0)
         object.__setattr__(self, "_step", ramp == 0.0 and math.isinf(self.rate))
+        object.__setattr__(self, "_n", len(a) if isinstance(a, tuple) else 0)
 
     @property
     def size(self) -> int | None:
@@ -110,23 +111,30 @@ class Onset:
         return len(self.amplitude) if isinstance(self.amplitude, tuple) else None
 
     def gain(self, t: float) -> float:
-        """g(t - t_on) inside [t_on, t_off), 0 outside (dimensionless, in [0, 1])."""
-        if t < self.t_on or t >= self.t_off:
-            return 0.0
-        if self.ramp > 0.0:
-            return min((t - self.t_on) / self.ramp, 1.0)
-        if self.rate == math.inf:
-            return 1.0
-        return 1.0 - math.exp(-self.rate * (t - self.t_on))
+        """g(t - t_on) inside [t_on, t_off), 0 outside (dimensionless, in [0, 1]): the signal of
+        a unit amplitude."""
+        unit = self.__dict__.get("_unit")
+        if unit is None:                  # built on first use (the formula is __call__'s)
+            unit = self if self.amplitude == 1.0 else Onset(1.0, self.t_on, self.t_off,
+                                                            self.rate, self.ramp)
+            object.__setattr__(self, "_unit", unit)
+        return unit(t)
 
     def __call__(self, t: float):
-        if t < self.t_on or t >= self.t_off:
+        t_on = self.t_on
+        if t < t_on or t >= self.t_off:
             return self._zero
         if self._step:                    # the amplitude itself (= amplitude * 1.0)
             return self.amplitude
-        g = self.gain(t)
+        if self.ramp > 0.0:
+            g = min((t - t_on) / self.ramp, 1.0)
+        else:
+            g = 1.0 - math.exp(-self.rate * (t - t_on))
         a = self.amplitude
-        if isinstance(a, tuple):
+        n = self._n
+        if n == 2:                        # the planar forces of the hot paths
+            return (a[0] * g, a[1] * g)
+        if n:
             return tuple([v * g for v in a])
         return a * g
 

@@ -473,7 +473,7 @@ class MatchedDisturbance:
         return self._sines(t)
 
     def __call__(self, t: float):
-        s = self.signal(t)
+        s = self._sines(t)
         g1, g2 = self.w1_gain, self.w2_gain
         return (g1[0] * s, g1[1] * s), (g2[0] * s, g2[1] * s)
 
