@@ -275,10 +275,9 @@ class ForceDrivenExcavator(Plant):
         input ``u`` (a tuple of 3 floats); see the module docstring."""
         K = self._K
         self._k_aba(self._P, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], u[2], K)
-        load = self.load
-        if load is not None and load.gain(t) != 0.0:
+        F = self.load(t) if self.load is not None else None
+        if F is not None and (F[0] or F[1] or F[2]):     # the load acts (F_d != 0)
             J = pin.computeFrameJacobian(self._model, self._data, self._qb, self._fid, _LWA)
-            F = load(t)
             self._k_load(J, F[0], F[1], F[2], K)
         a = pin.aba(self._model, self._data, self._qb, self._vb, self._tb)
         return [x[3], x[4], x[5], *a.tolist()]

@@ -174,7 +174,7 @@ def _disturbance_term(case: RobotCase, step: bool):
 
         def torque(self, t, q, v, robot):
             tau = self.A * self._sine(t) - self.F_c * np.tanh(v / 0.01) - self.b * v
-            return tau + np.array(self._step(t)) if self._step.gain(t) else tau
+            return tau + self._step(t)       # zeros before T_STEP
 
         def params(self):
             return {"type": "Ch2Disturbance", "coulomb_Nm": self.F_c.tolist(),
