@@ -408,10 +408,12 @@ def _ch3_prepare(key: Mapping[str, Any]) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=None)
 def _ch3_thesis_signals(matched_reading: str = "same_sign") -> dict:
     """The foot load and matched disturbance of the thesis plant (under ``matched_reading``),
     read from the chapter's own build (``HydraulicLeg.params()``), so that the sweep's plant
-    starts from the same values."""
+    starts from the same values. Built once per reading and process (a plant each time);
+    callers only read it."""
     from ..scenarios import ch3
     d = ch3.build_plant(_robot("hyq_leg"), None, faults=False,
                         matched_reading=matched_reading).params()
