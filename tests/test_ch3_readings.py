@@ -38,11 +38,24 @@ def test_each_reading_puts_the_printed_signal_where_its_formula_says(robot, read
         np.testing.assert_allclose(f_w, f_of(act.A1, act.A2, _s(t)), rtol=1e-12)
 
 
-def test_the_default_reading_is_the_reproductions(robot):
+def test_the_default_reading_is_chamber1_in_the_plant_and_the_sweep(robot):
+    from hydrobs.sweep import BUILDERS
+    assert ch3.MATCHED_READING == "chamber1"
     a = ch3.build_plant(robot, None, faults=False)
-    b = ch3.build_plant(robot, None, faults=False, matched_reading="same_sign")
+    b = ch3.build_plant(robot, None, faults=False, matched_reading="chamber1")
     assert a.params()["matched_disturbance"] == b.params()["matched_disturbance"]
-    assert a.params()["matched_disturbance"]["w2_gain"] == [1.0, 1.0]
+    assert a.params()["matched_disturbance"]["w2_gain"] == [0.0, 0.0]
+    assert BUILDERS["ch3"].params()["matched_reading"].default == "chamber1"
+
+
+@pytest.mark.parametrize("reading", ["same_sign", "opposite_sign", "chamber1"])
+def test_control_authority_follows_the_reading(robot, reading):
+    a = ch3.control_authority(robot, reading)
+    act = ch3.build_plant(robot, None, faults=False, matched_reading=reading).actuators
+    g = {"same_sign": act.A1 - act.A2, "opposite_sign": act.A1 + act.A2,
+         "chamber1": act.A1}[reading]
+    np.testing.assert_allclose(a["f_peak_N_per_s"], np.abs(g) * a["w_peak_Pa_per_s"],
+                               rtol=1e-12)
 
 
 def test_an_unknown_reading_is_refused_with_the_choices(robot):

@@ -7,23 +7,27 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   parameters [T], HyQ mounting geometry [S, MODEL_DATA], joint friction 10 N m s/rad + 1 N m
   tanh(q_dot), cylinder friction 50 N s/m + 5 N tanh(c_dot) [T], foot load
   F_d = [10, -20](1 - e^-t) N [T].
-- Matched disturbance: the printed f_i = 3.75e7 sin(2 pi t/3) + 1.25e7 sin(4 pi t/3) is read as
-  the pressure-rate modelling error w [Pa/s] of eq. 3.6, the same in both chambers of each
-  cylinder (w_1 = w_2) [A, MODEL_DATA.md], so that f = A_1 w_1 - A_2 w_2 = (A_1 - A_2) w, at most
-  about 3.9e3 N/s: well inside the valve authority f_1 u_max (about 1e6 N/s at mid pressures,
-  :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s it would be about
-  15 times what the valve delivers at 12 V, so no controller could reject it.
-  Open reading: :data:`MATCHED_READINGS` holds the natural ones (``matched_reading`` of
-  :func:`build_plant` and of the ch3 sweep builder), and
-  ``examples/sweeps/ch3_matched_readings.toml`` runs BC2 and BCA on the table run under each
-  (results in ``docs/sweeps.md``). Evidence from the thesis's own statements (sec. 3.5.3):
-  before the faults BC2 tracks better than BCA "since the matched disturbance is the main
-  problem", and after them BCA better than BC2 because "the faulty conditions dominate the
-  matched lumped disturbance". As N/s no controller tracks (rejected); same sign (the default
-  here) fails the first statement on the knee; opposite signs fail the second on both joints;
-  chamber 1 only (f = A_1 w) is the one reading under which both hold on both joints. The
-  default stays the documented one until the chapter's regression references and convergence
-  record are regenerated under the new reading.
+- Matched disturbance [A, settled by the thesis's statements]: the printed f_i =
+  3.75e7 sin(2 pi t/3) + 1.25e7 sin(4 pi t/3) is read as the pressure-rate modelling error
+  w_1 [Pa/s] of eq. 3.6 in chamber 1 of each cylinder (w_2 = 0), so that f = A_1 w_1 - A_2 w_2
+  = A_1 w, at most about 1.0e4 N/s: about 1 % of the valve authority f_1 u_max (about 1e6 N/s
+  at mid pressures, :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s
+  it would be about 15 times what the valve delivers at 12 V, so no controller could reject it.
+  The natural readings are named configurations (:data:`MATCHED_READINGS`, ``matched_reading``
+  of :func:`build_plant` and of the ch3 sweep builder); ``examples/sweeps/ch3_matched_readings
+  .toml`` runs BC2 and BCA on the table run under each (results in ``docs/sweeps.md``). The
+  evidence is what sec. 3.5.3 says of its own runs: before the faults BC2 tracks better than
+  BCA "since the matched disturbance/uncertainty is the main problem", and after them BCA
+  better than BC2 because "the effects of the faulty conditions dominate the matched lumped
+  disturbance". Read as N/s (the literal units of f_i) no controller tracks, against Fig. 3-6
+  ("both controllers guarantee that the angular displacement at each joint follows its
+  reference"): rejected. The same w in both chambers (f = (A_1 - A_2) w, the reading of earlier
+  versions) makes the matched term too small to be "the main problem": BCA beats BC2 on the
+  knee before the faults. Opposite signs (f = (A_1 + A_2) w) make it larger than the faults'
+  effect: BCA stays worse than BC2 after them on both joints. Chamber 1 only is the one reading
+  under which both statements hold on both joints (BCA / BC2 RMSE ratios 1.84, 1.10 healthy;
+  0.74, 0.81 faulty; the thesis's Table 3-6: 1.16, 1.33 and 0.71, 0.42), so it is the default;
+  ``same_sign`` stays available by name.
 - Leakage faults C_t1 = 1.5e-9 (1 - e^{-0.5 (t - t1)}), C_t2 = 0.7e-9 (1 - e^{-0.5 (t - t2)})
   [T]; figure case t1, t2 = 15, 25 s over 30 s; table case 40, 60 s over 100 s, metrics over
   10-40 s (healthy) and 70-100 s (faulty) [T].
@@ -104,7 +108,7 @@ from .registry import Chapter
 __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES", "QUICK_CASE",
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
            "case_metrics", "fault_report", "stopped_at", "window_reached", "thesis_stats",
-           "control_authority", "run_chapter", "jobs",
+           "control_authority", "run_chapter", "jobs", "MATCHED_READINGS", "MATCHED_READING",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
 #: plant RK4 step and controller period [s] (module docstring, "Sampling")
@@ -221,14 +225,16 @@ MATCHED_TERMS = ((3.75e7, 2.0 * math.pi / 3.0, 0.0), (1.25e7, 4.0 * math.pi / 3.
 #: x3_dot carries f = A_1 w_1 - A_2 w_2. "load_force_rate" reads s as f itself [N/s]
 #: (w_1 = s / A_1); its gains depend on the cylinder and are filled in by build_plant.
 MATCHED_READINGS = {
-    "same_sign": ((1.0, 1.0), (1.0, 1.0)),          # default [A]: f = (A_1 - A_2) s
+    "chamber1": ((1.0, 1.0), (0.0, 0.0)),           # default [A]: f = A_1 s
+    "same_sign": ((1.0, 1.0), (1.0, 1.0)),          # f = (A_1 - A_2) s
     "opposite_sign": ((1.0, 1.0), (-1.0, -1.0)),    # f = (A_1 + A_2) s
-    "chamber1": ((1.0, 1.0), (0.0, 0.0)),           # f = A_1 s
     "load_force_rate": None,                        # f = s [N/s], as printed
 }
+#: the default reading of the matched disturbance (the module docstring gives the evidence)
+MATCHED_READING = "chamber1"
 
 
-def _matched_disturbance(reading: str = "same_sign", actuators=None):
+def _matched_disturbance(reading: str = MATCHED_READING, actuators=None):
     from ..errors import ParameterError
     from ..plants.hydraulic_leg import MatchedDisturbance
     if reading not in MATCHED_READINGS:
@@ -243,7 +249,7 @@ def _matched_disturbance(reading: str = "same_sign", actuators=None):
 
 def build_plant(robot, case: Ch3Case | None, *, faults: bool = True, joint_friction: bool = True,
                 cylinder_friction: bool = True, foot_load: bool = True, matched: bool = True,
-                matched_reading: str = "same_sign"):
+                matched_reading: str = MATCHED_READING):
     """The chapter-3 plant; each disturbance can be switched off (for tests and the runs that
     remove one modelling difference). ``case=None`` or ``faults=False``: no leakage fault.
     ``matched_reading``: where the printed matched disturbance enters
@@ -398,24 +404,27 @@ def fault_report(res, case: Ch3Case) -> dict:
     return out
 
 
-def control_authority(robot) -> dict:
-    """The matched disturbance against the valve's authority at the reference's start:
-    peak |f| = (A_1 - A_2) max|w| [N/s] and f_1 u_max [N/s] per cylinder."""
+def control_authority(robot, matched_reading: str = MATCHED_READING) -> dict:
+    """The matched disturbance under ``matched_reading`` (:data:`MATCHED_READINGS`) against
+    the valve's authority at the reference's start: peak |f| = |A_1 g_1 - A_2 g_2| max|s|
+    [N/s] (g: the reading's chamber gains, s: the printed signal) and f_1 u_max [N/s] per
+    cylinder; ``f_as_N_per_s_ratio`` reads s itself as f."""
     from ..actuators.presets import hyq_actuators
     act = hyq_actuators(3)
     plant = build_plant(robot, None, faults=False)
     x0 = plant.static_state(SinusoidalReference()(0.0)[0])
     q, P1, P2 = x0[:2], x0[4:6], x0[6:8]
-    md = _matched_disturbance()
+    md = _matched_disturbance(matched_reading, act)
     ts = np.linspace(0.0, 3.0, 3001)
     w_peak = max(abs(md.signal(t)) for t in ts)
-    f_peak = np.abs(act.A1 - act.A2) * w_peak
+    g1, g2 = (np.asarray(g, dtype=float) for g in (md.w1_gain, md.w2_gain))
+    f_peak = np.abs(act.A1 * g1 - act.A2 * g2) * w_peak
     f1_pos = act.control_terms(q, np.zeros(2), P1, P2, np.ones(2))[0]
     f1_neg = act.control_terms(q, np.zeros(2), P1, P2, -np.ones(2))[0]
     auth = np.minimum(f1_pos, f1_neg) * act.u_max
-    return {"w_peak_Pa_per_s": w_peak, "f_peak_N_per_s": f_peak.tolist(),
-            "f1_umax_N_per_s": auth.tolist(), "ratio": (f_peak / auth).tolist(),
-            "f_as_N_per_s_ratio": (w_peak / auth).tolist()}
+    return {"matched_reading": matched_reading, "w_peak_Pa_per_s": w_peak,
+            "f_peak_N_per_s": f_peak.tolist(), "f1_umax_N_per_s": auth.tolist(),
+            "ratio": (f_peak / auth).tolist(), "f_as_N_per_s_ratio": (w_peak / auth).tolist()}
 
 
 def run_case(robot, case: Ch3Case, rho, *, modes=CONTROLLERS, progress: bool = False,

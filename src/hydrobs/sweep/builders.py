@@ -298,7 +298,7 @@ def _ch3_params() -> dict:
                                 1e-6, 1e6),
         "payload": Param(0.0, F, "kg", "unmodelled point mass at the foot", 0.0, 100.0),
         "matched_scale": Param(1.0, F, "", "factor on the matched disturbance", 0.0, 1e3),
-        "matched_reading": Param("same_sign", "str", doc="where the printed matched "
+        "matched_reading": Param(ch3.MATCHED_READING, "str", doc="where the printed matched "
                                  "disturbance enters (ch3.MATCHED_READINGS)",
                                  choices=tuple(ch3.MATCHED_READINGS)),
         "k_1": Param(g.k_1, F, "1/s", "backstepping gain (3.35)", 1e-6, 1e6),
@@ -408,15 +408,14 @@ def _ch3_prepare(key: Mapping[str, Any]) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
-@functools.lru_cache(maxsize=None)
-def _ch3_thesis_signals(matched_reading: str = "same_sign") -> dict:
+def _ch3_thesis_signals(matched_reading: str | None = None) -> dict:
     """The foot load and matched disturbance of the thesis plant (under ``matched_reading``),
     read from the chapter's own build (``HydraulicLeg.params()``), so that the sweep's plant
     starts from the same values. Built once per reading and process (a plant each time);
     callers only read it."""
     from ..scenarios import ch3
     d = ch3.build_plant(_robot("hyq_leg"), None, faults=False,
-                        matched_reading=matched_reading).params()
+                        matched_reading=matched_reading or ch3.MATCHED_READING).params()
     return {"foot_force": d["foot_force"], "matched_disturbance": d["matched_disturbance"]}
 
 
