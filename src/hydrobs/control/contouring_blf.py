@@ -75,7 +75,8 @@ from .._jit import entry_point, jitable, kernel
 from .._validation import as_vector, check_positive, check_range
 from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_diagonal
 from ..errors import ParameterError
-from ..estimation.discretization import chain_matrices, chain_observer_update
+from ..estimation.discretization import (METHODS, chain_matrices, chain_observer_update,
+                                         check_method, check_stable_bandwidth)
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
 from ..contracts import Controller, Signal
 from ..contracts.controller import RowState, assign_state
@@ -493,6 +494,11 @@ class TaskFrameContouringController(Rebound, Controller):
         Feed forward ``tau_f_hat`` of the ESO (False: DCC, no disturbance compensation).
     omega_e : float
         ESO bandwidth [rad/s] (Table 5-3: 200).
+    discretization : {"euler", "rk4", "zoh"}
+        How the ESO (5.11) is run at the period ``dt``
+        (:mod:`hydrobs.estimation.discretization`): explicit Euler (the default, a sampled
+        controller's literal form, stable for ``omega_e dt < 2``) or the exact zero-order-hold
+        transition ``"zoh"`` (stable at every bandwidth).
     velocity_filter : float
         Bandwidth [rad/s] of the filtered difference (``velocity="difference"``), or ``inf``
         for a plain backward difference.
@@ -510,7 +516,8 @@ class TaskFrameContouringController(Rebound, Controller):
     def __init__(self, robot, linkage, reference, theta: float, gains: ContouringGains | None = None,
                  *, dt: float = 1e-3, velocity: str = "eso", compensate: bool = True,
                  omega_e: float = 200.0, velocity_filter: float = 500.0,
-                 force_limits=THESIS_FORCE_LIMITS, bound: PrescribedBound | None = None) -> None:
+                 force_limits=THESIS_FORCE_LIMITS, bound: PrescribedBound | None = None,
+                 discretization: str = "euler") -> None:
         self.robot = robot
         self.bound = bound if bound is not None else PrescribedBound()
         self.linkage = linkage
@@ -526,9 +533,11 @@ class TaskFrameContouringController(Rebound, Controller):
         self.velocity = velocity
         self.compensate = bool(compensate)
         self.omega_e = check_positive("omega_e", omega_e, "rad/s")
-        if velocity == "eso" and self.omega_e * self.dt >= 2.0:
-            raise ParameterError(f"omega_e * dt = {self.omega_e * self.dt:g} >= 2: the Euler ESO "
-                                 f"is unstable; use omega_e < {2.0 / self.dt:g} rad/s")
+        self.discretization = check_method(discretization, METHODS, "ESO")
+        if velocity == "eso":
+            from ..estimation.eso import eso_error_matrix
+            check_stable_bandwidth(self.omega_e, self.dt, self.discretization, eso_error_matrix,
+                                   "ESO", " (omega_e of the contouring controller)")
         self.velocity_filter = float(velocity_filter)
         if not self.velocity_filter > 0:
             raise ParameterError(f"velocity_filter = {velocity_filter!r} rad/s must be > 0 "
@@ -542,7 +551,8 @@ class TaskFrameContouringController(Rebound, Controller):
         self._terms = TaskTerms(robot)
         self._X = np.zeros(15)
         self._a_filter = filtered_difference_gain(self.velocity_filter, self.dt)
-        self._Phi, self._g_a, self._g_y = chain_matrices(3, self.omega_e, self.dt, "euler")
+        self._Phi, self._g_a, self._g_y = chain_matrices(3, self.omega_e, self.dt,
+                                                         self.discretization)
         self._LP = np.array(tuple(ExcavatorLinkageParams.from_linkage(linkage)))
         self._ref_law = isinstance(reference, SurfaceFlatteningReference)
         self._R_law = np.array(reference.law_constants() if self._ref_law else (0.0,) * 11)
@@ -684,6 +694,7 @@ class TaskFrameContouringController(Rebound, Controller):
         return {"name": self.name, "theta": self.frame.theta, "gains": asdict(self.gains),
                 "dt": self.dt, "velocity": self.velocity, "compensate": self.compensate,
                 "omega_e": self.omega_e if self.velocity == "eso" else None,
+                "discretization": self.discretization if self.velocity == "eso" else None,
                 "velocity_filter": self.velocity_filter if self.velocity == "difference" else None,
                 "force_limits": self.force_limits.tolist(), "bound": asdict(self.bound)}
 
@@ -714,9 +725,10 @@ class BLFContouringController(TaskFrameContouringController):
     def __init__(self, robot, linkage, reference, theta: float, gains: ContouringGains | None = None,
                  *, bound: PrescribedBound | None = None, beta: float = 0.1,
                  barrier: BarrierTerm | None = None, dt: float = 1e-3, omega_e: float = 200.0,
-                 force_limits=THESIS_FORCE_LIMITS) -> None:
+                 force_limits=THESIS_FORCE_LIMITS, discretization: str = "euler") -> None:
         super().__init__(robot, linkage, reference, theta, gains, dt=dt, velocity="eso",
-                         compensate=True, omega_e=omega_e, force_limits=force_limits, bound=bound)
+                         compensate=True, omega_e=omega_e, force_limits=force_limits, bound=bound,
+                         discretization=discretization)
         self.beta = check_positive("beta", beta, "1/s^2")
         self.barrier = barrier if barrier is not None else BarrierTerm()
 

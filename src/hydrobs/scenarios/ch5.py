@@ -172,15 +172,17 @@ def build_case(name: str, *, eps_n0: float = EPS_N0, arm_speed: float = ARM_SPEE
 
 
 def make_controller(setup: Ch5Setup, name: str, *, dt: float = 1e-3, omega_e: float = 200.0,
-                    barrier=None):
-    """One of the four controllers of the comparison, with the Table 5-3 gains."""
+                    barrier=None, discretization: str = "euler"):
+    """One of the four controllers of the comparison, with the Table 5-3 gains;
+    ``omega_e``, ``barrier`` and ``discretization`` (of the ESO) configure the proposed
+    controller."""
     from ..control.contouring_blf import BLFContouringController
     from ..control.dcc import DCCController, ESODCCController
     from ..control.pd_ccc import PDCCCController
     args = (setup.robot.copy(), setup.linkage, setup.reference, setup.case.theta)
     if name == "Proposed controller":
         return BLFContouringController(*args, bound=setup.bound, dt=dt, omega_e=omega_e,
-                                       barrier=barrier)
+                                       barrier=barrier, discretization=discretization)
     if name == "ESO-DCC":
         return ESODCCController(*args, dt=dt, omega_e=omega_e, bound=setup.bound)
     if name == "DCC":
@@ -199,9 +201,30 @@ WINDOWS = {"whole run": (0.0, None), "t >= 1 s": (1.0, None), "t >= 2.5 s": (2.5
 #: The barrier clipped at 0.9 k_n is not one: in both thesis cases the error never comes near
 #: 0.9 k_n, so its runs equal the thesis configuration's sample for sample; it acts only in
 #: the stress study below, where it is kept.
+#:
+#: "Proposed [10 kHz, omega_e = 2000]" is the named improvement (beyond the thesis; same
+#: cases, loads, force limits and ideal sensors). Its design step: the thesis configuration's
+#: smallest margin sits just after the load step (2.51 s) and is set by the ESO's lag (an
+#: ideal third-order ESO integrates an error of 3 x step / omega_e after a disturbance step,
+#: ``eso_report``), so the bandwidth is the lever. At the thesis's 1 ms period it is capped by
+#: the sampled loop, not by the observer: omega_e = 400 (omega_e dt = 0.4) lifts the margins to
+#: 60 % / 70 % of k_n, 800 drives the loop into the force limits (every margin below -1000 %),
+#: and the exact zero-order-hold ESO (``discretization="zoh"``) does worse than Euler at 400
+#: (case 1: -575 %). So the controller and its ESO are sampled at the plant's step,
+#: :data:`IMPROVED_DT` = 1e-4 s (the thesis's simulation "sampling time 1e-4 s"), and the
+#: bandwidth keeps the thesis's ratio omega_e dt = 200 rad/s x 1 ms = 0.2: omega_e = 2000
+#: rad/s. Every other gain is Table 5-3's. Measured: 90.0 % / 90.0 % of k_n in cases 1 / 2,
+#: 76.6 % / 82.8 % under the 3x tip load (``tables.md``, "Named improvements").
+IMPROVED_DT = 1e-4
+IMPROVED_LABEL = "Proposed [10 kHz, omega_e = 2000]"
 VARIANTS = {
     "Proposed [omega_e = 400]": {"omega_e": 400.0},
+    IMPROVED_LABEL: {"dt_ctrl": IMPROVED_DT, "omega_e": 0.2 / IMPROVED_DT},
 }
+#: targets of the named improvement: the smallest margin k_n - |eps_n| at least this share of
+#: k_n at every sample of both thesis cases [%], and inside the bound (margin > 0) at every
+#: sample of both cases of the stress study
+IMPROVEMENT_MARGIN_PCT = 50.0
 
 #: Stress study (full mode only; NOT the thesis scenario): the load tripled, 3 s horizon, the
 #: thesis configuration against the two variants combined. It shows how the sampled BLF loop
@@ -214,11 +237,12 @@ STRESS_CONFIGS = {
     "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
     "Proposed [omega_e = 400, barrier clipped at 0.9 k_n]":
         {"omega_e": 400.0, "barrier": {"guard": "clip", "rho": 0.9}},
+    IMPROVED_LABEL: VARIANTS[IMPROVED_LABEL],
 }
 
 def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bool = False,
             omega_e: float = 200.0, barrier=None, dt_ctrl: float = 1e-3, label: str | None = None,
-            sensors=None):
+            sensors=None, discretization: str = "euler"):
     """Simulate one controller on one case; a diverged run returns its partial result.
     ``sensors``: a :class:`hydrobs.sim.SensorSet` between the plant's measured joint angles
     ("q") and the controller (None: ideal sensors)."""
@@ -227,7 +251,8 @@ def run_one(setup: Ch5Setup, controller_name: str, *, t_end: float, progress: bo
     from ..sim import loop
     if isinstance(barrier, dict):
         barrier = BarrierTerm(**barrier)
-    ctrl = make_controller(setup, controller_name, dt=dt_ctrl, omega_e=omega_e, barrier=barrier)
+    ctrl = make_controller(setup, controller_name, dt=dt_ctrl, omega_e=omega_e, barrier=barrier,
+                           discretization=discretization)
     meta = dict(setup.meta, controller=label or controller_name)
     name = f"{setup.case.name}-{label or controller_name}"
     try:
@@ -274,6 +299,16 @@ def case_metrics(res) -> dict:
 #: order and time estimate)
 COST_PER_SIM_S = 0.6
 COMPILE_COST_S = 25.0
+#: cost of a run at a 0.1 ms controller period against 1 ms (measured: 27 s against 4.5 s for
+#: a 5 s case)
+COST_FACTOR_10KHZ = 6.0
+
+
+def _cost(kwargs: dict) -> float:
+    """Estimated wall time per simulated second of a run with these ``run_one`` arguments."""
+    return COST_PER_SIM_S * (COST_FACTOR_10KHZ if kwargs.get("dt_ctrl", 1e-3) < 1e-3 else 1.0)
+
+
 #: name of the job that compiles the chapter's kernels before its runs start
 COMPILE_JOB = "compile"
 QUICK_T_END = 2.6
@@ -341,12 +376,12 @@ def jobs(quick: bool = False) -> list:
             out.append(Job(f"{cname}-{slug(lbl)}", _run_job,
                            kwargs=dict(case_name=cname, controller=ctrl, t_end=t_end,
                                        kwargs=kw),
-                           deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * t_end, t_end=t_end))
+                           deps=(COMPILE_JOB,), cost=_cost(kw) * t_end, t_end=t_end))
         if not quick:
             for lbl, kw in STRESS_CONFIGS.items():
                 out.append(Job(f"{cname}-stress-{slug(lbl)}", _stress_job,
                                kwargs=dict(case_name=cname, label=lbl, kwargs=kw),
-                               deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * STRESS_T_END,
+                               deps=(COMPILE_JOB,), cost=_cost(kw) * STRESS_T_END,
                                t_end=STRESS_T_END))
     return out
 

@@ -197,6 +197,10 @@ KEYS = {
                "disturbance compensation, no barrier term",
     "Proposed [omega_e = 400]": "named variant, not a thesis controller: the proposed "
                                 "controller with the ESO bandwidth doubled to 400 rad/s",
+    sc.IMPROVED_LABEL: "named improvement, not a thesis controller: the proposed controller "
+                       "and its ESO sampled at 0.1 ms instead of 1 ms, omega_e = 2000 rad/s "
+                       "(the thesis's omega_e dt = 0.2), Table 5-3 gains (design step: "
+                       "`hydrobs.scenarios.ch5.VARIANTS`)",
     "Proposed [barrier clipped at 0.9 k_n]": "named variant, not a thesis controller: the "
                                              "proposed controller with the barrier term "
                                              "clipped at 0.9 k_n",
@@ -226,7 +230,8 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                 "health": {lbl: health_entry(r) for lbl, r in runs.items()},
                 "bound": {lbl: sc.bound_report(r, onset) for lbl, r in runs.items()},
                 "eso": {lbl: eso_report(r, onset) for lbl, r in runs.items()},
-                "barrier": {lbl: barrier_gain(r, 1e-3) for lbl, r in runs.items()},
+                "barrier": {lbl: barrier_gain(r, r.params["controller"]["dt"])
+                            for lbl, r in runs.items()},
                 "claim_data": {lbl: claim_data(r, onset) for lbl, r in runs.items()},
                 "saturation": {lbl: {k: r.counters.get(k) for k in
                                      ("saturated_ticks", "saturated_entries")}
@@ -241,6 +246,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         cases_doc[cname] = body
         notes[cname] = _notes(cname, body)
         _figures(out_dir / "figures", setup, runs)
+    verdicts = improvement_verdicts(jsonable(cases_doc)) if not quick else []
     items = claims(jsonable(cases_doc), quick=quick)
     write_metrics_json(out_dir / "metrics.json", "ch5", cases_doc, quick=quick, claims=items)
     write_metrics_csv(out_dir / "metrics.csv", "ch5", cases_doc)
@@ -253,9 +259,58 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                            quick_contains=QUICK_CONTAINS, keys=KEYS)
     variants = sorted({v for c in items for v in c["variants"]})
     text = (text.rstrip("\n") + "\n\n" + claims_markdown(items) + "\n"
+            + (improvements_markdown(verdicts) + "\n" if verdicts else "")
             + keys_markdown(["Thesis claims", *variants], KEYS))
     atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
     return load_metrics_json(out_dir / "metrics.json")
+
+
+# ============================================================================ improvements
+def improvement_verdicts(cases: Mapping) -> list[dict]:
+    """Each configuration of the proposed controller (the thesis's and every named variant of
+    :data:`~hydrobs.scenarios.ch5.VARIANTS`) against the improvement targets: the smallest
+    margin k_n - |eps_n| at least :data:`~hydrobs.scenarios.ch5.IMPROVEMENT_MARGIN_PCT` % of
+    k_n at every sample of every thesis case, and inside the bound at every sample of every
+    case of the stress study (3x tip load). ``meets`` is None where a run is missing (no
+    stress study, or a configuration it does not run). Pure: reads ``cases`` (the ``"cases"``
+    block of metrics.json)."""
+    out = []
+    for lbl in (_PROPOSED, *sc.VARIANTS):
+        stress_lbl = "Proposed (thesis configuration)" if lbl == _PROPOSED else lbl
+        nominal, stress = {}, {}
+        for cname, body in cases.items():
+            b = (body.get("bound") or {}).get(lbl)
+            nominal[cname] = None if b is None else b["min_margin_over_bound_pct"]
+            st = ((body.get("stress") or {}).get("runs") or {}).get(stress_lbl)
+            stress[cname] = None if st is None else st["min_margin_over_bound_pct"]
+        if not any(v is not None for v in nominal.values()):
+            continue
+        known = [v for v in (*nominal.values(), *stress.values()) if v is not None]
+        complete = len(known) == 2 * len(cases)
+        meets = (all(v >= sc.IMPROVEMENT_MARGIN_PCT for v in nominal.values())
+                 and all(v > 0.0 for v in stress.values())) if complete else None
+        out.append({"configuration": lbl, "min_margin_pct": nominal,
+                    "stress_min_margin_pct": stress, "meets": meets})
+    return out
+
+
+def improvements_markdown(verdicts: list[dict]) -> str:
+    """The table of :func:`improvement_verdicts` with its targets."""
+    from ..tables import markdown_table
+    cases = list(verdicts[0]["min_margin_pct"]) if verdicts else []
+    fmt = lambda v: "-" if v is None else f"{v:.1f} %"  # noqa: E731
+    rows = [(v["configuration"], *(fmt(v["min_margin_pct"][c]) for c in cases),
+             *(fmt(v["stress_min_margin_pct"][c]) for c in cases),
+             {True: "yes", False: "no", None: "not checked"}[v["meets"]]) for v in verdicts]
+    head = ("Configuration", *(f"min margin / k_n, {c}" for c in cases),
+            *(f"x{sc.STRESS_LOAD_FACTOR:g} load, {c}" for c in cases), "meets the targets")
+    return "\n".join([
+        "## Named improvements", "",
+        f"Targets (beyond the thesis, same cases): the smallest margin k_n - |eps_n| at least "
+        f"{sc.IMPROVEMENT_MARGIN_PCT:g} % of k_n at every sample of both cases, and inside the "
+        f"bound at every sample under the x{sc.STRESS_LOAD_FACTOR:g} tip load of the stress "
+        f"study. The design step of `{sc.IMPROVED_LABEL}` is in the docstring of "
+        "`hydrobs.scenarios.ch5.VARIANTS`.", "", markdown_table(head, rows), ""])
 
 
 # ============================================================================ claims
