@@ -44,6 +44,16 @@ the ESMO cannot stay on its sliding surface through a 10 N step: the knee's acce
 suffice; 5 leaves a margin, and its boundary layer (eta/eps = 5000 1/s) needs a sub-step
 below 2/5000 s.
 
+Named improvement (beyond the thesis; same cases, forces, leakage, friction, ideal sensors):
+"Proposed-bound" (:data:`IMPROVED`), the proposed controller with its observer gains from two
+stated rules (:func:`improved_observer`): each observer twice as fast as the loop it feeds
+(force observer: 2 x the admittance filter's fastest pole, 34.1 rad/s in case 1; matched
+observer: 2 x k3 = 400 rad/s), and eta twice what the sliding condition needs for the largest
+jump of x4 at the force steps (:func:`acceleration_jumps`, 110.3 rad/s^2: eta = 3.23 in case 1;
+1, the thesis's, in case 2, which has no steps). It keeps its sliding mode and is below the
+thesis's proposed controller in every cell of Tables 4-3 and 4-4 (``tables.md``, "Named
+improvement").
+
 Discretization [A, the thesis gives no sample times for chapter 4]: plant RK4 at 1e-4 s; case 1
 controllers at 1 kHz, plain explicit Euler for every observer. Case 2's 1500 rad/s observers: with
 explicit Euler at 1 kHz the ESO's error dynamics (triple eigenvalue -1500) give ``|1 - omega dt| =
@@ -119,9 +129,16 @@ CASE2_DT_CTRL = 2e-4
 CASE1_DT_CTRL = 1e-3
 #: plant RK4 step [s] (the controller period is the case's ``dt_ctrl``)
 DT_PLANT = 1e-4
-#: thesis controllers and the named variant
+#: thesis controllers and the named variants. "Proposed-bound" is the named improvement
+#: (:func:`improved_observer`: its gains follow from two stated rules, not from a search)
 CONTROLLERS = ("Proposed", "ESOLCC", "ESOC")
-VARIANTS = {"Proposed-eta5": {"base": "Proposed", "eta": 5.0, "substeps_min": 10}}
+IMPROVED = "Proposed-bound"
+VARIANTS = {"Proposed-eta5": {"base": "Proposed", "eta": 5.0, "substeps_min": 10},
+            IMPROVED: {"base": "Proposed", "rule": "improved_observer", "substeps_min": 10}}
+#: the improvement's rules: every observer this many times faster than the loop it feeds, and
+#: the switching gain this many times what the sliding condition needs
+SEPARATION = 2.0
+SLIDING_MARGIN = 2.0
 
 #: Tables 4-3 and 4-4 [mm], transcribed from the thesis text (Table 4-3's "ESO" row is ESOC)
 THESIS_TABLE_4_3 = {
@@ -220,14 +237,65 @@ def initial_state(plant, p0) -> np.ndarray:
     return plant.static_state(plant.robot.inverse_kinematics(p0, Q_BRANCH), null_flow=True)
 
 
+def acceleration_jumps(case: Ch4Case, robot=None) -> np.ndarray:
+    """|x4| jump [rad/s^2] per joint at each of ``case.steps`` (all axes stepping at once):
+    ``M(q)^-1 J(q)^T dF`` at the case's start pose, the jump the ESMO's switching must absorb
+    (module docstring); (0, n) for a case without force steps."""
+    import hydrobs
+    robot = robot if robot is not None else hydrobs.load_robot("hyq_leg")
+    q = robot.inverse_kinematics(np.asarray(case.reference(0.0)[0], dtype=float), Q_BRANCH)
+    by_time: dict = {}
+    for t, dF, axis in case.steps:
+        by_time.setdefault(t, np.zeros(2))[axis] += dF
+    M, J = robot.M(q), robot.task_jacobian(q)
+    return np.array([np.abs(np.linalg.solve(M, J.T @ dF)) for dF in by_time.values()]
+                    ).reshape(-1, robot.nv)
+
+
+def improved_observer(case: Ch4Case, robot=None) -> dict:
+    """The observer gains of the named improvement :data:`IMPROVED` on ``case``, from two
+    rules (beyond the thesis; everything else is the thesis's proposed controller):
+
+    * separation: each observer :data:`SEPARATION` times faster than the loop it feeds. The
+      force observer feeds the admittance filter, whose fastest pole is |s| = 17.1 1/s
+      (M_d s^2 + C_d s + K_d with Table 4-2's 2 kg, 40 N s/m, 100 N/m): omega_e1 =
+      max(the case's, 2 x 17.1) (case 1: 34.1 instead of 20; case 2 keeps 1500). The matched
+      observer feeds the force loop of gain k3 = 200 1/s: omega_e2 = 400 instead of 200. (The
+      thesis's own ratios are 20 / 17.1 = 1.2 and 200 / 200 = 1.)
+    * sliding: the ESMO keeps its sliding mode through a force step when 2 omega_e1 eta
+      exceeds the jump of x4 = M^-1 J^T F_c (eq. 2.14); with the stated bound, the largest
+      jump of :func:`acceleration_jumps` (110.3 rad/s^2 on the knee for case 1's 10 N steps),
+      eta = :data:`SLIDING_MARGIN` x jump / (2 omega_e1), never below the thesis's 1 (case 1:
+      3.23; case 2, without steps: 1).
+
+    Returns the gains with the numbers they come from."""
+    adm = AdmittanceParams.thesis()
+    poles = np.roots([adm.M_d[0, 0], adm.C_d[0, 0], adm.K_d[0, 0]])
+    fastest = float(np.max(np.abs(poles)))
+    base = AdmittanceControllerParams.proposed()
+    omega_e1 = max(case.omega_e1, SEPARATION * fastest)
+    omega_e2 = SEPARATION * base.gains.k3
+    jumps = acceleration_jumps(case, robot)
+    jump = float(jumps.max()) if jumps.size else 0.0
+    eta = max(base.eta, SLIDING_MARGIN * jump / (2.0 * omega_e1))
+    return {"omega_e1": omega_e1, "omega_e2": omega_e2, "eta": eta,
+            "admittance_fastest_pole_per_s": fastest, "k3_per_s": base.gains.k3,
+            "x4_jump_rad_per_s2": jump, "separation": SEPARATION,
+            "sliding_margin": SLIDING_MARGIN}
+
+
 def controller_params(case: Ch4Case, cname: str) -> AdmittanceControllerParams:
     """Thesis parameters of ``cname`` for ``case`` (or the named variant)."""
     if cname in VARIANTS:
         v = VARIANTS[cname]
+        gains = {"omega_e1": case.omega_e1, "eta": v.get("eta")}
+        if v.get("rule") == "improved_observer":
+            g = improved_observer(case)
+            gains = {k: g[k] for k in ("omega_e1", "omega_e2", "eta")}
+        kw = dict(case.controller_overrides, **gains)
         return AdmittanceControllerParams.by_name(
-            v["base"], name=cname, omega_e1=case.omega_e1, eta=v["eta"], dt=case.dt_ctrl,
-            observer_substeps=max(case.substeps, v["substeps_min"]),
-            **case.controller_overrides)
+            v["base"], name=cname, dt=case.dt_ctrl,
+            observer_substeps=max(case.substeps, v["substeps_min"]), **kw)
     return AdmittanceControllerParams.by_name(cname, omega_e1=case.omega_e1, dt=case.dt_ctrl,
                                               observer_substeps=case.substeps,
                                               **case.controller_overrides)

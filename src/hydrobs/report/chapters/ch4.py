@@ -188,8 +188,8 @@ def _rankings(case: sc.Ch4Case, metrics: dict) -> dict:
         wn = sc._win_name(w)
         for kind, label in (("admittance", "p - p_ideal"), ("inner", "p - p_c")):
             for sname, ctrls in (("thesis controllers", sc.CONTROLLERS),
-                                 ("Proposed-eta5 as the proposed",
-                                  ("Proposed-eta5", "ESOLCC", "ESOC"))):
+                                 *((f"{v} as the proposed", (v, "ESOLCC", "ESOC"))
+                                   for v in sc.VARIANTS)):
                 out[f"{label} | {sname} | {wn}"] = ranking(metrics, kind, case.axes, ctrls, wn)
     return out
 
@@ -197,6 +197,7 @@ def _rankings(case: sc.Ch4Case, metrics: dict) -> dict:
 #: the named variants of the claims table: the controller that plays the proposed one and which
 #: window of case 2 (0: the whole run, 1: from :data:`~hydrobs.scenarios.ch4.CASE2_SETTLE` s on)
 CLAIM_VARIANTS = {"Proposed-eta5": {"proposed": "Proposed-eta5", "window": 0},
+                  sc.IMPROVED: {"proposed": sc.IMPROVED, "window": 0},
                   "after start-up": {"proposed": "Proposed", "window": 1}}
 
 
@@ -279,6 +280,10 @@ def _check(cases: Mapping, case: str, variants, ctrls, fn, window_variants: bool
             continue
         if spec["proposed"] != "Proposed" and "Proposed" not in ctrls:
             continue
+        if isinstance(body, Mapping) and spec["proposed"] != "Proposed" and not (
+                spec["proposed"] in (body.get("controllers") or {})
+                or spec["proposed"] in ((body.get("extra") or {}).get("status") or {})):
+            continue            # a variant these runs do not hold (e.g. older metrics)
         configs[v] = spec
     out, ev = {}, []
     for name, spec in configs.items():
@@ -609,6 +614,11 @@ KEYS = {
     "Proposed-eta5": "named variant, not a thesis controller: the proposed controller with "
                      "eta = 5 instead of 1, observer sub-stepped 10x (with eta = 1 the ESMO "
                      "loses sliding on the 10 N step)",
+    sc.IMPROVED: "named improvement, not a thesis controller: the proposed controller with "
+                 "its observer gains from two stated rules (each observer 2x faster than the "
+                 "loop it feeds; eta = 2x what the sliding condition needs for the force "
+                 "steps): case 1 omega_e1 = 34.1, omega_e2 = 400, eta = 3.23; case 2 "
+                 "omega_e2 = 400 (hydrobs.scenarios.ch4.improved_observer)",
     "Thesis claims": "the rankings and statements of sec. 4.4.3 checked on our runs "
                      "(hydrobs.report.chapters.ch4.claims; errors p - p_ideal, case 1 = case1m); "
                      "default = the thesis's controllers, eta = 1",
@@ -665,6 +675,11 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                 "horizon_s": case.t_end, "window_s": list(case.window),
             },
         }
+        if cname != "case1":
+            body["extra"]["improved_observer"] = sc.improved_observer(case)
+            body["extra"]["sliding"] = {c: sliding_report(case, r, controller_eta(case, c))
+                                        for c, r in runs.items()
+                                        if controller_eta(case, c) is not None}
         if cname == "case2":
             body["extra"]["discrete_stability"] = discrete_stability_report()
         if cname == "case1":
@@ -687,9 +702,79 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
                     notes=notes,
                     preamble=convergence.statement("ch4", quick=quick) + "\n"
                     + claims_markdown(claim_list) + "\n"
+                    + ("" if quick else improvement_markdown(improvement_rows(cases_doc))
+                       + "\n")
                     + keys_markdown(["Thesis claims", *CLAIM_VARIANTS], KEYS), quick=quick,
                     quick_contains=quick_contains(), keys=KEYS)
     return load_metrics_json(out_dir / "metrics.json")
+
+
+def controller_eta(case: sc.Ch4Case, cname: str) -> float | None:
+    """The switching gain eta of ``cname`` on ``case`` (None: not an ESMO)."""
+    p = sc.controller_params(case, cname)
+    return p.eta if p.observer == "esmo" else None
+
+
+def sliding_report(case: sc.Ch4Case, res, eta: float) -> dict:
+    """Whether the ESMO kept its sliding mode: the sliding condition of eq. 2.14 needs the
+    velocity-estimation error |x2_tilde| = |v_hat - v| below eta; its largest value over the
+    recorded run and in the 0.5 s after each force step [rad/s], against eta."""
+    v_err = np.abs(np.asarray(res.logs["v_hat"]) - np.asarray(res.x)[:, 2:4]).max(axis=1)
+    t = res.t
+    after = {}
+    for t_s in sorted({s[0] for s in case.steps}):
+        m = (t >= t_s) & (t < t_s + 0.5)
+        if m.any():
+            after[f"{t_s:g}"] = float(v_err[m].max())
+    peak = float(v_err.max()) if v_err.size else None
+    return {"eta_rad_per_s": eta, "max_x2_tilde_rad_per_s": peak,
+            "max_x2_tilde_after_steps_rad_per_s": after, "status": res.status,
+            "kept": bool(res.status == "completed" and peak is not None and peak < eta)}
+
+
+def improvement_rows(cases: Mapping) -> list[dict]:
+    """The named improvement (:data:`~hydrobs.scenarios.ch4.IMPROVED`) against the thesis's
+    proposed controller in Tables 4-3 (case1m) and 4-4 (case2): per case and axis, our max,
+    mean and std of |p - p_ideal| over the table window beside the thesis's, and ``beats``:
+    every one of the three below the thesis's, with the run completed and its sliding mode
+    kept (:func:`sliding_report`). None where the run or numbers are missing. Pure: reads
+    ``cases`` (the ``"cases"`` block :func:`report` builds)."""
+    out = []
+    for cname, table in (("case1m", sc.THESIS_TABLE_4_3), ("case2", sc.THESIS_TABLE_4_4)):
+        body = cases.get(cname) or {}
+        ex = body.get("extra") or {}
+        win = ex.get("window_s")
+        ours = ((body.get("controllers") or {}).get(sc.IMPROVED) or {})
+        slide = (ex.get("sliding") or {}).get(sc.IMPROVED) or {}
+        for axis, thesis in table["Proposed"].items():
+            leaf = (ours.get(f"p_{axis} - p_ideal") or {}).get(
+                sc._win_name(win) if win else None)
+            vals = None if leaf is None else tuple(leaf[k] for k in ("max", "mean", "std"))
+            beats = None
+            if vals is not None and slide:
+                beats = bool(slide.get("kept")) and all(a < b for a, b in zip(vals, thesis))
+            out.append({"case": cname, "axis": axis, "ours": vals, "thesis": tuple(thesis),
+                        "sliding_kept": slide.get("kept"), "beats": beats})
+    return out
+
+
+def improvement_markdown(rows: list[dict]) -> str:
+    """The table of :func:`improvement_rows` with its rule."""
+    from ..tables import markdown_table
+    f = lambda v: "-" if v is None else " / ".join(f"{x:.4g}" for x in v)  # noqa: E731
+    yes = {True: "yes", False: "no", None: "not checked"}
+    body = [(r["case"], r["axis"], f(r["ours"]), f(r["thesis"]), yes[r["sliding_kept"]],
+             yes[r["beats"]]) for r in rows]
+    return "\n".join([
+        "## Named improvement", "",
+        f"`{sc.IMPROVED}` (beyond the thesis, same cases, forces, leakage, friction and ideal "
+        "sensors): the proposed controller with its observer gains from two stated rules "
+        "(`hydrobs.scenarios.ch4.improved_observer`). Its |p - p_ideal| [mm] over the table "
+        "window against the thesis's proposed controller (Tables 4-3 and 4-4), and whether "
+        "the ESMO kept its sliding mode (|x2_tilde| < eta at every sample):", "",
+        markdown_table(("case", "axis", "max / mean / std (ours)",
+                        "max / mean / std (thesis)", "sliding mode kept",
+                        "below the thesis in all three"), body), ""])
 
 
 def _case1_reach_note() -> dict:
