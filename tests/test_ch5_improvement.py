@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import pytest
 
 from hydrobs.errors import ParameterError
@@ -86,6 +87,28 @@ def test_contouring_eso_discretization_option():
     runs = {m: ch5.run_one(setup, P, t_end=0.01, discretization=m) for m in ("euler", "zoh")}
     assert runs["euler"].status == runs["zoh"].status == "completed"
     assert not (runs["euler"].logs["x3_hat"][-1] == runs["zoh"].logs["x3_hat"][-1]).all()
+
+
+def test_pdccc_force_reading_diverges_and_the_torque_reading_tracks():
+    """The settled reading of (5.40) (ch5 docstring): as cylinder forces the loop leaves the
+    workspace within 0.5 s in case 1 (diverged at 0.23 s), as joint torques it tracks."""
+    from hydrobs.errors import SimulationDivergedError
+    from hydrobs.sim import loop
+    setup = ch5.build_case("case1", t_end=0.5)
+    out = {}
+    for form in ch5.PDCCC_READINGS:
+        ctrl = ch5.make_controller(setup, "PD-CCC", pdccc_form=form)
+        assert ctrl.params()["form"] == form
+        try:
+            out[form] = loop.simulate(setup.plant, ctrl, t_end=0.5, x0=setup.x0,
+                                      dt_plant=1e-4, dt_ctrl=1e-3)
+        except SimulationDivergedError as err:
+            out[form] = err.partial_result
+    assert out["torque"].status == "completed"
+    assert np.abs(out["torque"].logs["eps"][:, 0]).max() <= 0.0201
+    assert out["force"].status == "diverged" and out["force"].t[-1] < 0.3
+    with pytest.raises(ParameterError, match="torque"):
+        ch5.make_controller(setup, "PD-CCC", pdccc_form="torques")
 
 
 @pytest.mark.slow

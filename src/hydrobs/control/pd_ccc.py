@@ -191,6 +191,12 @@ def pd_ccc_tick(t, q, J6, p, acc6, X, R, G, T, LP, R_law, task_map, phi0, S, out
     out[8, 2] = 0.0
 
 
+#: the readings of (5.40)'s output u: joint torques mapped into cylinder forces (the default,
+#: module docstring) or the cylinder forces themselves
+PDCCC_FORMS = {"torque": "tau (5.40), u = J_a^-T tau", "force": "u = tau (5.40) as cylinder "
+               "forces [N]"}
+
+
 class PDCCCController(Controller):
     """PD-CCC of (5.40) (see module docstring)."""
 
@@ -198,7 +204,12 @@ class PDCCCController(Controller):
 
     def __init__(self, robot, linkage, reference, theta: float, gains: PDCCCGains | None = None,
                  *, dt: float = 1e-3, velocity_filter: float = 500.0,
-                 force_limits=THESIS_FORCE_LIMITS, bound: PrescribedBound | None = None) -> None:
+                 force_limits=THESIS_FORCE_LIMITS, bound: PrescribedBound | None = None,
+                 form: str = "torque") -> None:
+        if form not in PDCCC_FORMS:
+            raise ParameterError(f"form = {form!r}; choose one of {list(PDCCC_FORMS)} (how "
+                                 "the output of (5.40) reaches the cylinders)")
+        self.form = form
         self.robot = robot
         self.linkage = linkage
         self.reference = reference
@@ -298,11 +309,12 @@ class PDCCCController(Controller):
         logs = dict(zip(_VEC_KEYS, out))
         logs["p_d"] = out[5, :2]
         logs["k_n"], logs["margin"] = out[8, :2].tolist()
-        return out[7], logs
+        return (out[7] if self.form == "torque" else out[3]), logs
 
     def params(self):
         return {"name": self.name, "theta": self.frame.theta,
                 "gains": {"K_p": list(self.gains.K_p), "K_D": list(self.gains.K_D),
                           "K_cc": list(self.gains.K_cc)},
                 "dt": self.dt, "velocity_filter": self.velocity_filter,
-                "eps_q": "J^-1 T^-1 [eps_n, 0, 0]", "law": "tau (5.40), u = J_a^-T tau"}
+                "eps_q": "J^-1 T^-1 [eps_n, 0, 0]", "form": self.form,
+                "law": PDCCC_FORMS[self.form]}

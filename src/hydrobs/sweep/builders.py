@@ -506,6 +506,9 @@ def _ch5_params() -> dict:
         "arm_speed": Param(ch5.ARM_SPEED, F, "rad/s", "arm joystick speed after 1 s", 0.0, 2.0),
         "t_end": Param(None, F, "s", "horizon (derived: the case's 5 s)", 1e-3, 1e3),
         "omega_e": Param(200.0, F, "rad/s", "ESO bandwidth (Proposed, ESO-DCC)", 1e-3, 1e5),
+        "pdccc_form": Param("torque", "str", doc="PD-CCC's output (5.40) as joint torques or "
+                            "as cylinder forces (ch5.PDCCC_READINGS)",
+                            choices=ch5.PDCCC_READINGS),
         "dt_ctrl": Param(1e-3, F, "s", "controller period (a multiple of the 1e-4 s plant "
                          "step)", 1e-4, 0.1),
         "eps_n0": Param(ch5.EPS_N0, F, "m", "initial normal offset of the tip", -0.5, 0.5),
@@ -543,7 +546,8 @@ def _ch5_check(p) -> None:
 def _ch5_make(p: dict, seed: int, context) -> RunSetup:
     from ..scenarios import ch5
     setup, t_end, onset = _ch5_setup(p)
-    ctrl = ch5.make_controller(setup, p["controller"], dt=p["dt_ctrl"], omega_e=p["omega_e"])
+    ctrl = ch5.make_controller(setup, p["controller"], dt=p["dt_ctrl"], omega_e=p["omega_e"],
+                               pdccc_form=p["pdccc_form"])
     meta = dict(setup.meta, controller=p["controller"])
     opts = {"t_end": t_end, "dt_plant": 1e-4, "dt_ctrl": p["dt_ctrl"],
             "name": f"sweep-ch5-{p['case']}-{p['controller']}", "meta": meta,
