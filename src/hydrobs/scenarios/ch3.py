@@ -53,6 +53,25 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   (f_3 C_t reaches about 1e5 N/s). Detection is latched (Remark 3: the matched observer is
   switched off after a detection; see :mod:`hydrobs.estimation.fault_detection`).
 
+Beyond the thesis: a partial improvement, and why the faulty window resists it
+-------------------------------------------------------------------------------
+:data:`IMPROVED_GAINS` (a named configuration, not the thesis's): the mismatched observer
+(3.19) at omega_e1 = 2000 rad/s instead of 150, every other gain the thesis's. Design step:
+Theorem 1 bounds the observer's error by the disturbance rate over its bandwidth, and the knee's
+error follows 1/omega_e1 (healthy BC2, 4-10 s: 1.14, 0.269, 0.141 deg at 150, 600, 1200 rad/s);
+the bandwidth is set by the sampling, with the ratio omega_e dt = 0.2 the thesis uses where it
+gives a rate (chapter 5: 200 rad/s at 1 ms), i.e. 2000 rad/s at DT_CTRL = 1e-4 s. On the table
+run (FTC, thresholds recalibrated with these gains: 13394 / 12913 N/s): healthy RMSE 0.0183 /
+0.0958 deg on joints 1 / 2, below Table 3-6's 0.149 / 0.219 (the joint friction on); both faults
+detected (0.117 s, 0.184 s), no false alarm, identification within 2.5 % / 4.7 %. The faulty
+window is NOT improved enough: 0.298 / 1.061 deg against 0.182 / 0.307. The cause: after a
+detection the FTC runs as BCA, with the matched observer switched off (Remark 3), so the matched
+disturbance acts uncompensated; BCA's healthy-window RMSE (no matched observer, no fault) is
+0.310 / 1.256 deg at the thesis gains, the same floor as FTC's faulty 0.316 / 1.270: the
+leakage, identified within 5 %, is not what is left. Beating the faulty column needs the matched
+disturbance compensated after the switch, which the thesis's scheme excludes (the matched
+observer would absorb the fault the identification estimates); not attempted here.
+
 Statistics (Tables 3-3 to 3-6): max |e|, mean |e|, std and RMSE of each joint's tracking error
 in degrees. The thesis's sigma is the standard deviation of |e|: every row of its tables
 satisfies RMSE^2 = mu^2 + sigma^2 to the printed digits (``tests/test_ch3_scenario.py``), which
@@ -109,6 +128,7 @@ __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES"
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
            "case_metrics", "fault_report", "stopped_at", "window_reached", "thesis_stats",
            "control_authority", "run_chapter", "jobs", "MATCHED_READINGS", "MATCHED_READING",
+           "IMPROVED_GAINS",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
 #: plant RK4 step and controller period [s] (module docstring, "Sampling")
@@ -217,6 +237,10 @@ QUICK_CONTAINS = (f"both fault onsets (t = {QUICK_CASE.onsets[0]:g} s and "
                   "the leakages reach about 60 % of their final values, against 99 % in the "
                   "table run)")
 
+
+#: named configuration beyond the thesis (module docstring, "Beyond the thesis"): the
+#: mismatched observer at omega_e1 dt = 0.2
+IMPROVED_GAINS = BacksteppingFTCGains(omega_e1=2000.0)       # = 0.2 / DT_CTRL
 
 #: the printed matched disturbance s(t) = 3.75e7 sin(2 pi t / 3) + 1.25e7 sin(4 pi t / 3) [T]
 MATCHED_TERMS = ((3.75e7, 2.0 * math.pi / 3.0, 0.0), (1.25e7, 4.0 * math.pi / 3.0, 0.0))
