@@ -29,7 +29,7 @@ def _cases(nominal: dict, stress: dict) -> dict:
 
 
 GOOD = _cases({P: {"case1": 38.1, "case2": 52.1}, IMP: {"case1": 90.0, "case2": 51.0}},
-              {"Proposed (thesis configuration)": {"case1": -280.0, "case2": -190.0},
+              {ch5.STRESS_THESIS: {"case1": -280.0, "case2": -190.0},
                IMP: {"case1": 76.6, "case2": 0.5}})
 
 

@@ -258,7 +258,7 @@ def improved_observer(case: Ch4Case, robot=None) -> dict:
 
     * separation: each observer :data:`SEPARATION` times faster than the loop it feeds. The
       force observer feeds the admittance filter, whose fastest pole is |s| = 17.1 1/s
-      (M_d s^2 + C_d s + K_d with Table 4-2's 2 kg, 40 N s/m, 100 N/m): omega_e1 =
+      (M_d s^2 + C_d s + K_d per axis, section 4.4's 2 kg, 40 N s/m, 100 N/m): omega_e1 =
       max(the case's, 2 x 17.1) (case 1: 34.1 instead of 20; case 2 keeps 1500). The matched
       observer feeds the force loop of gain k3 = 200 1/s: omega_e2 = 400 instead of 200. (The
       thesis's own ratios are 20 / 17.1 = 1.2 and 200 / 200 = 1.)
@@ -270,8 +270,8 @@ def improved_observer(case: Ch4Case, robot=None) -> dict:
 
     Returns the gains with the numbers they come from."""
     adm = AdmittanceParams.thesis()
-    poles = np.roots([adm.M_d[0, 0], adm.C_d[0, 0], adm.K_d[0, 0]])
-    fastest = float(np.max(np.abs(poles)))
+    fastest = max(float(np.max(np.abs(np.roots([adm.M_d[i, i], adm.C_d[i, i], adm.K_d[i, i]]))))
+                  for i in range(adm.M_d.shape[0]))
     base = AdmittanceControllerParams.proposed()
     omega_e1 = max(case.omega_e1, SEPARATION * fastest)
     omega_e2 = SEPARATION * base.gains.k3

@@ -241,8 +241,10 @@ IMPROVEMENT_MARGIN_PCT = 50.0
 #: fails once the ESO lag is large enough, and what the guard changes.
 STRESS_LOAD_FACTOR = 3.0
 STRESS_T_END = 3.0
+#: the stress study's label of the thesis configuration
+STRESS_THESIS = "Proposed (thesis configuration)"
 STRESS_CONFIGS = {
-    "Proposed (thesis configuration)": {},
+    STRESS_THESIS: {},
     "Proposed [omega_e = 400]": {"omega_e": 400.0},
     "Proposed [barrier clipped at 0.9 k_n]": {"barrier": {"guard": "clip", "rho": 0.9}},
     "Proposed [omega_e = 400, barrier clipped at 0.9 k_n]":

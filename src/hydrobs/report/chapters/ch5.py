@@ -276,7 +276,7 @@ def improvement_verdicts(cases: Mapping) -> list[dict]:
     block of metrics.json)."""
     out = []
     for lbl in (_PROPOSED, *sc.VARIANTS):
-        stress_lbl = "Proposed (thesis configuration)" if lbl == _PROPOSED else lbl
+        stress_lbl = sc.STRESS_THESIS if lbl == _PROPOSED else lbl
         nominal, stress = {}, {}
         for cname, body in cases.items():
             b = (body.get("bound") or {}).get(lbl)
