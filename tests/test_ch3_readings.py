@@ -38,14 +38,14 @@ def test_each_reading_puts_the_printed_signal_where_its_formula_says(robot, read
         np.testing.assert_allclose(f_w, f_of(act.A1, act.A2, _s(t)), rtol=1e-12)
 
 
-def test_the_default_reading_is_chamber1_in_the_plant_and_the_sweep(robot):
+def test_the_default_reading_is_same_sign_in_the_plant_and_the_sweep(robot):
     from hydrobs.sweep import BUILDERS
-    assert ch3.MATCHED_READING == "chamber1"
+    assert ch3.MATCHED_READING == "same_sign"
     a = ch3.build_plant(robot, None, faults=False)
-    b = ch3.build_plant(robot, None, faults=False, matched_reading="chamber1")
+    b = ch3.build_plant(robot, None, faults=False, matched_reading="same_sign")
     assert a.params()["matched_disturbance"] == b.params()["matched_disturbance"]
-    assert a.params()["matched_disturbance"]["w2_gain"] == [0.0, 0.0]
-    assert BUILDERS["ch3"].params()["matched_reading"].default == "chamber1"
+    assert a.params()["matched_disturbance"]["w2_gain"] == [1.0, 1.0]
+    assert BUILDERS["ch3"].params()["matched_reading"].default == "same_sign"
 
 
 @pytest.mark.parametrize("reading", ["same_sign", "opposite_sign", "chamber1"])

@@ -87,14 +87,9 @@ def test_detection_and_identification_on_a_short_faulty_run(short_faulty):
     rho, res = short_faulty
     rep = ch3.fault_report(res, SHORT)
     assert rep["false_alarm"] == [False, False], rep
-    # both faults detected, quickly. Fault 1 (a step of f_3 C_t ~ 1e5 N/s against rho ~ 1.3e4
-    # N/s) within 0.1 s. Fault 2 is smaller (its term builds up to ~2e4 N/s over 0.3 s as
-    # the chamber pressures respond), and at its onset the matched disturbance (~ -8e3 N/s on
-    # the knee, chamber-1 reading) pushes x5 the other way: it crosses rho after ~0.3 s, still
-    # inside the 0.5 s of the chapter's "very short time" claim
-    d1, d2 = rep["detection_delay_s"]
-    assert d1 is not None and 0.0 <= d1 < 0.1, rep["detection_delay_s"]
-    assert d2 is not None and 0.0 <= d2 < 0.5, rep["detection_delay_s"]
+    # both faults detected, quickly (a step of f_3 C_t ~ 1e5 N/s against rho ~ 5e3 N/s)
+    for d in rep["detection_delay_s"]:
+        assert d is not None and 0.0 <= d < 0.1, rep["detection_delay_s"]
     # identified coefficients within 20 % of the truth in the last 0.5 s
     assert max(rep["identification"]["max_rel_error"]) < 0.2, rep["identification"]
     # before detection the identification is off: C_hat stays exactly 0
@@ -104,19 +99,16 @@ def test_detection_and_identification_on_a_short_faulty_run(short_faulty):
 
 
 # Regression of the short faulty run. Provenance: values printed by this test (`pytest -s
-# tests/test_ch3_scenario.py -k regression`) at the commit that made the chamber-1 reading of
-# the matched disturbance the default (ch3.MATCHED_READING; the values before it, under the
-# same-sign reading, were joint 1 healthy max / RMSE 0.3047 / 0.2107 deg, joint 2 2.117 / 1.514
-# deg, C_hat 1.440e-9 / 6.917e-10), on the project venv (numpy 2, pin 4.1), 2026-12-17.
-# Tolerance rtol 1e-3: the run is deterministic, the tolerance only absorbs platform
-# round-off. Checked (earlier reading): k_3 = 70.7 instead of 70 (+1 %) moves every error
-# statistic by 0.66-0.89 %, i.e. 7-9 times the tolerance.
+# tests/test_ch3_scenario.py -k regression`) at commit 230c6bf (law, scenario) on the project
+# venv (numpy 2, pin 4.1), 2026-12-12. Tolerance rtol 1e-3: the run is deterministic, the
+# tolerance only absorbs platform round-off. Checked: k_3 = 70.7 instead of 70 (+1 %) moves
+# every error statistic by 0.66-0.89 %, i.e. 7-9 times the tolerance.
 REGRESSION = {
-    "joint1.healthy.max": 0.29574552467715254, "joint1.healthy.rmse": 0.20320601575634525,
-    "joint1.faulty.max": 0.9907136679751104, "joint1.faulty.rmse": 0.6646305650755118,
-    "joint2.healthy.max": 2.0794311906157246, "joint2.healthy.rmse": 1.4801780903950006,
-    "joint2.faulty.max": 3.5804019138793883, "joint2.faulty.rmse": 2.7582834193794072,
-    "C_hat1_end": 1.4532522237668321e-09, "C_hat2_end": 6.997987013692913e-10,
+    "joint1.healthy.max": 0.3047355535484904, "joint1.healthy.rmse": 0.21073315913172733,
+    "joint1.faulty.max": 0.8630816054449867, "joint1.faulty.rmse": 0.6495721742834984,
+    "joint2.healthy.max": 2.1173157038290564, "joint2.healthy.rmse": 1.5140385004081154,
+    "joint2.faulty.max": 3.686705908587076, "joint2.faulty.rmse": 2.8109540760588625,
+    "C_hat1_end": 1.439671974884039e-09, "C_hat2_end": 6.917331754606002e-10,
 }
 
 

@@ -72,7 +72,7 @@ def tiny_rows(robot):
     """A bias and a noise setting with both threshold kinds on the tiny case."""
     rho_p = ch3.calibrate_thresholds(robot, t_end=TINY_CAL_T)[0]
     rows = []
-    for n, b in ((0.0, 2.0), (0.3, 0.0)):
+    for n, b in ((0.0, 1.0), (0.3, 0.0)):
         rows += study.setting_rows(robot, TINY, TINY_CAL_T, n, b, rho_p)
     return rho_p, rows
 
@@ -87,11 +87,11 @@ def test_rows_have_the_declared_fields(tiny_rows):
 
 
 def test_bias_claims(tiny_rows):
-    """README: with a +2 bar pressure offset the perfect-sensor thresholds raise false alarms
+    """README: with a +1 bar pressure offset the perfect-sensor thresholds raise false alarms
     and the thresholds recalibrated on the biased sensors do not (and still detect)."""
     rho_p, rows = tiny_rows
     by = {(r["noise_bar"], r["bias_bar"], r["thresholds"]): r for r in rows}
-    re, pf = by[(0.0, 2.0, "recalibrated")], by[(0.0, 2.0, "perfect-sensor")]
+    re, pf = by[(0.0, 1.0, "recalibrated")], by[(0.0, 1.0, "perfect-sensor")]
     assert pf["false_alarm_1"] or pf["false_alarm_2"]
     assert not (re["false_alarm_1"] or re["false_alarm_2"])
     assert re["rho_1"] > rho_p[0] and re["rho_2"] > rho_p[1]
@@ -123,25 +123,22 @@ def test_report_files_and_headline(tiny_rows, tmp_path):
     text = (tmp_path / "README.md").read_text()
     assert text.count("Quick mode") == 1 and doc["headline"] in text
     assert "beyond the thesis" in text
-    assert doc["summary"]["perfect_threshold_false_alarms"] == ["bias +2 bar"]
+    assert doc["summary"]["perfect_threshold_false_alarms"] == ["bias +1 bar"]
     saved = json.loads((tmp_path / "ch3_robustness.json").read_text())
     assert saved["headline"] == doc["headline"] and len(saved["rows"]) == 10
 
 
 def test_which_settings_fool_the_perfect_sensor_thresholds(robot, tiny_rows):
-    """README: the perfect-sensor thresholds raise false alarms with a -2 bar offset and with
-    5 bar noise, and not with +1 bar or with 1 and 3 bar of noise (on the tiny case the knee's
-    healthy peak over rho is 1.89, 1.39, 0.79, 0.70 and 0.80). The healthy BC2 run on the test
-    run's noise (seed SEED) is the FTC run before its first detection, so a false alarm before
-    t_end is exactly a healthy peak of |x5_hat| above the threshold."""
+    """README: the perfect-sensor thresholds raise false alarms with a -1 bar offset and with
+    3 bar noise, and not with 1 bar noise. The healthy BC2 run on the test run's noise (seed
+    SEED) is the FTC run before its first detection, so a false alarm before t_end is exactly
+    a healthy peak of |x5_hat| above the threshold."""
     rho_p, _ = tiny_rows
     peak = {}
-    settings = ((0.0, -2.0), (5.0, 0.0), (0.0, 1.0), (1.0, 0.0), (3.0, 0.0))
-    for n, b in settings:
+    for n, b in ((0.0, -1.0), (3.0, 0.0), (1.0, 0.0)):
         _, info = ch3.calibrate_thresholds(robot, t_end=TINY_CAL_T,
                                            sensors=study.pressure_sensors(n, b, study.SEED))
         peak[(n, b)] = np.asarray(info["peak_N_per_s"])
-    assert np.any(peak[(0.0, -2.0)] > rho_p)
-    assert np.any(peak[(5.0, 0.0)] > rho_p)
-    for s in settings[2:]:
-        assert np.all(peak[s] < rho_p), s
+    assert np.any(peak[(0.0, -1.0)] > rho_p)
+    assert np.any(peak[(3.0, 0.0)] > rho_p)
+    assert np.all(peak[(1.0, 0.0)] < rho_p)

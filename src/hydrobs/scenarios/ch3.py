@@ -7,27 +7,28 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   parameters [T], HyQ mounting geometry [S, MODEL_DATA], joint friction 10 N m s/rad + 1 N m
   tanh(q_dot), cylinder friction 50 N s/m + 5 N tanh(c_dot) [T], foot load
   F_d = [10, -20](1 - e^-t) N [T].
-- Matched disturbance [A, settled by the thesis's statements]: the printed f_i =
-  3.75e7 sin(2 pi t/3) + 1.25e7 sin(4 pi t/3) is read as the pressure-rate modelling error
-  w_1 [Pa/s] of eq. 3.6 in chamber 1 of each cylinder (w_2 = 0), so that f = A_1 w_1 - A_2 w_2
-  = A_1 w, at most about 1.0e4 N/s: about 1 % of the valve authority f_1 u_max (about 1e6 N/s
-  at mid pressures, :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s
-  it would be about 15 times what the valve delivers at 12 V, so no controller could reject it.
-  The natural readings are named configurations (:data:`MATCHED_READINGS`, ``matched_reading``
-  of :func:`build_plant` and of the ch3 sweep builder); ``examples/sweeps/ch3_matched_readings
-  .toml`` runs BC2 and BCA on the table run under each (results in ``docs/sweeps.md``). The
-  evidence is what sec. 3.5.3 says of its own runs: before the faults BC2 tracks better than
-  BCA "since the matched disturbance/uncertainty is the main problem", and after them BCA
-  better than BC2 because "the effects of the faulty conditions dominate the matched lumped
-  disturbance". Read as N/s (the literal units of f_i) no controller tracks, against Fig. 3-6
-  ("both controllers guarantee that the angular displacement at each joint follows its
-  reference"): rejected. The same w in both chambers (f = (A_1 - A_2) w, the reading of earlier
-  versions) makes the matched term too small to be "the main problem": BCA beats BC2 on the
-  knee before the faults. Opposite signs (f = (A_1 + A_2) w) make it larger than the faults'
-  effect: BCA stays worse than BC2 after them on both joints. Chamber 1 only is the one reading
-  under which both statements hold on both joints (BCA / BC2 RMSE ratios 1.84, 1.10 healthy;
-  0.74, 0.81 faulty; the thesis's Table 3-6: 1.16, 1.33 and 0.71, 0.42), so it is the default;
-  ``same_sign`` stays available by name.
+- Matched disturbance [A, MODEL_DATA.md sec. 1]: the printed f_i = 3.75e7 sin(2 pi t/3) +
+  1.25e7 sin(4 pi t/3) is read as the pressure-rate modelling error w [Pa/s] of eq. 3.6 in
+  each chamber of each cylinder (w_1 = w_2 = w), so that f = A_1 w_1 - A_2 w_2 = (A_1 - A_2) w,
+  at most about 3.9e3 N/s: well inside the valve authority f_1 u_max (about 1e6 N/s at mid
+  pressures, :func:`control_authority` and ``tests/test_ch3_scenario.py``). Read as N/s (the
+  literal units of f_i) it would be about 15 times what the valve delivers at 12 V.
+  Open reading, studied and not settled: the natural readings are named configurations
+  (:data:`MATCHED_READINGS`, ``matched_reading`` of :func:`build_plant` and of the ch3 sweep
+  builder; ``examples/sweeps/ch3_matched_readings.toml``, results in ``docs/sweeps.md``). As
+  N/s no controller tracks (against Fig. 3-6): rejected. Of the others, sec. 3.5.3's two
+  statements (BC2 beats BCA before the faults "since the matched disturbance is the main
+  problem", BCA beats BC2 after them) hold on both joints, by RMSE, under ``chamber1``
+  (f = A_1 w) alone on the thesis plant; ``same_sign`` fails the first on the knee,
+  ``opposite_sign`` the second on both joints. But the knee carries our known 5x gap (the
+  joint friction, see the named run without it), and the other evidence points the other way:
+  without the joint friction ``chamber1`` fails the second statement on both joints (FTC
+  0.292 / 1.00 deg against BC2's 0.213 / 0.329) where ``same_sign`` fails it on the knee only
+  (0.495 against 0.303; its healthy ranking then holds in every cell); and on the hip, the
+  joint our runs match best, ``same_sign`` gives the thesis's magnitudes (BCA 0.182 / 0.210
+  deg against Table 3-6's 0.173 / 0.182) where ``chamber1`` gives 1.8 times them (0.310 /
+  0.316). The evidence does not decide, so the default stays the documented reading of
+  MODEL_DATA.md ("w in each chamber": ``same_sign``); ``chamber1`` is kept by name.
 - Leakage faults C_t1 = 1.5e-9 (1 - e^{-0.5 (t - t1)}), C_t2 = 0.7e-9 (1 - e^{-0.5 (t - t2)})
   [T]; figure case t1, t2 = 15, 25 s over 30 s; table case 40, 60 s over 100 s, metrics over
   10-40 s (healthy) and 70-100 s (faulty) [T].
@@ -53,22 +54,23 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   (f_3 C_t reaches about 1e5 N/s). Detection is latched (Remark 3: the matched observer is
   switched off after a detection; see :mod:`hydrobs.estimation.fault_detection`).
 
-Beyond the thesis: a partial improvement, and why the faulty window resists it
--------------------------------------------------------------------------------
+Beyond the thesis: a partial improvement, and the cell it misses
+----------------------------------------------------------------
 :data:`IMPROVED_GAINS` (a named configuration, not the thesis's): the mismatched observer
 (3.19) at omega_e1 = 2000 rad/s instead of 150, every other gain the thesis's. Design step:
 Theorem 1 bounds the observer's error by the disturbance rate over its bandwidth, and the knee's
-error follows 1/omega_e1 (healthy BC2, 4-10 s: 1.14, 0.269, 0.141 deg at 150, 600, 1200 rad/s);
-the bandwidth is set by the sampling, with the ratio omega_e dt = 0.2 the thesis uses where it
-gives a rate (chapter 5: 200 rad/s at 1 ms), i.e. 2000 rad/s at DT_CTRL = 1e-4 s. On the table
-run (FTC, thresholds recalibrated with these gains: 13394 / 12913 N/s): healthy RMSE 0.0183 /
-0.0958 deg on joints 1 / 2, below Table 3-6's 0.149 / 0.219 (the joint friction on); both faults
-detected (0.117 s, 0.184 s), no false alarm, identification within 2.5 % / 4.7 %. The faulty
-window is NOT improved enough: 0.298 / 1.061 deg against 0.182 / 0.307. The cause: after a
-detection the FTC runs as BCA, with the matched observer switched off (Remark 3), so the matched
-disturbance acts uncompensated; BCA's healthy-window RMSE (no matched observer, no fault) is
-0.310 / 1.256 deg at the thesis gains, the same floor as FTC's faulty 0.316 / 1.270: the
-leakage, identified within 5 %, is not what is left. Beating the faulty column needs the matched
+error follows 1/omega_e1 (healthy BC2, 4-10 s, under the chamber-1 reading: 1.14, 0.269, 0.141
+deg at 150, 600, 1200 rad/s); the bandwidth is set by the sampling, with the ratio omega_e dt =
+0.2 the thesis uses where it gives a rate (chapter 5: 200 rad/s at 1 ms), i.e. 2000 rad/s at
+DT_CTRL = 1e-4 s. On the table run (FTC, thresholds recalibrated with these gains: 5368 / 4885
+N/s), against Table 3-6's FTC RMSE with the joint friction on: joint 1 0.0113 / 0.127 deg
+(healthy / faulty) against 0.149 / 0.182, joint 2 0.0806 healthy against 0.219: better in three
+of the four cells; both faults detected (0.055 s, 0.097 s), no false alarm, identification
+within 0.93 % / 2.0 %. The knee's faulty cell is missed: 0.482 deg against 0.307. After a
+detection the FTC runs as BCA, with the matched observer switched off (Remark 3): the matched
+disturbance then acts uncompensated. Evidence: BCA with these gains and no fault at all (a
+healthy 16 s run, 10-16 s) tracks at 0.113 / 0.392 deg against BC2's 0.0113 / 0.0806: the
+matched term alone costs the knee about 0.39 deg, most of FTC's 0.482 in the faulty window. Beating that cell needs the matched
 disturbance compensated after the switch, which the thesis's scheme excludes (the matched
 observer would absorb the fault the identification estimates); not attempted here.
 
@@ -249,13 +251,13 @@ MATCHED_TERMS = ((3.75e7, 2.0 * math.pi / 3.0, 0.0), (1.25e7, 4.0 * math.pi / 3.
 #: x3_dot carries f = A_1 w_1 - A_2 w_2. "load_force_rate" reads s as f itself [N/s]
 #: (w_1 = s / A_1); its gains depend on the cylinder and are filled in by build_plant.
 MATCHED_READINGS = {
-    "chamber1": ((1.0, 1.0), (0.0, 0.0)),           # default [A]: f = A_1 s
-    "same_sign": ((1.0, 1.0), (1.0, 1.0)),          # f = (A_1 - A_2) s
+    "same_sign": ((1.0, 1.0), (1.0, 1.0)),          # default [A]: f = (A_1 - A_2) s
     "opposite_sign": ((1.0, 1.0), (-1.0, -1.0)),    # f = (A_1 + A_2) s
+    "chamber1": ((1.0, 1.0), (0.0, 0.0)),           # f = A_1 s
     "load_force_rate": None,                        # f = s [N/s], as printed
 }
 #: the default reading of the matched disturbance (the module docstring gives the evidence)
-MATCHED_READING = "chamber1"
+MATCHED_READING = "same_sign"
 
 
 def _matched_disturbance(reading: str = MATCHED_READING, actuators=None):

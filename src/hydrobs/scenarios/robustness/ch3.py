@@ -50,11 +50,11 @@ CASE = ch3.Ch3Case("robustness", 7.0, (3.5, 5.0), windows={"healthy": (1.0, 3.5)
 CALIBRATION_T = 6.0
 #: pressure noise std [bar] and bias [bar] of the detection grid (full mode): every noise level
 #: without bias and every bias without noise
-NOISE_BAR = (0.0, 0.1, 0.3, 1.0, 3.0, 5.0)
-BIAS_BAR = (0.0, 1.0, -1.0, 2.0, -2.0)
+NOISE_BAR = (0.0, 0.1, 0.3, 1.0, 3.0)
+BIAS_BAR = (0.0, 1.0, -1.0)
 SETTINGS = tuple([(n, 0.0) for n in NOISE_BAR] + [(0.0, b) for b in BIAS_BAR[1:]])
 QUICK = {"case": ch3.QUICK_CASE, "calibration_t": ch3.QUICK_CALIBRATION_T,
-         "settings": ((0.0, 0.0), (0.3, 0.0), (0.0, 2.0))}
+         "settings": ((0.0, 0.0), (0.3, 0.0), (0.0, 1.0))}
 #: seeds of the test runs and of the calibration runs (independent noise)
 SEED = 2026
 CAL_SEED = 2027
