@@ -70,9 +70,10 @@ within 0.93 % / 2.0 %. The knee's faulty cell is missed: 0.482 deg against 0.307
 detection the FTC runs as BCA, with the matched observer switched off (Remark 3): the matched
 disturbance then acts uncompensated. Evidence: BCA with these gains and no fault at all (a
 healthy 16 s run, 10-16 s) tracks at 0.113 / 0.392 deg against BC2's 0.0113 / 0.0806: the
-matched term alone costs the knee about 0.39 deg, most of FTC's 0.482 in the faulty window. Beating that cell needs the matched
-disturbance compensated after the switch, which the thesis's scheme excludes (the matched
-observer would absorb the fault the identification estimates); not attempted here.
+matched term alone costs the knee about 0.39 deg, most of FTC's 0.482 in the faulty window.
+Beating that cell needs the matched disturbance compensated after the switch, which the
+thesis's scheme excludes (the matched observer would absorb the fault the identification
+estimates); not attempted here.
 
 Statistics (Tables 3-3 to 3-6): max |e|, mean |e|, std and RMSE of each joint's tracking error
 in degrees. The thesis's sigma is the standard deviation of |e|: every row of its tables
