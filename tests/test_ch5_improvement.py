@@ -9,6 +9,7 @@ import copy
 import numpy as np
 import pytest
 
+from hydrobs.control.pd_ccc import PDCCC_FORMS
 from hydrobs.errors import ParameterError
 from hydrobs.report.chapters import ch5 as ch5_report
 from hydrobs.scenarios import ch5
@@ -96,7 +97,7 @@ def test_pdccc_force_reading_diverges_and_the_torque_reading_tracks():
     from hydrobs.sim import loop
     setup = ch5.build_case("case1", t_end=0.5)
     out = {}
-    for form in ch5.PDCCC_READINGS:
+    for form in PDCCC_FORMS:
         ctrl = ch5.make_controller(setup, "PD-CCC", pdccc_form=form)
         assert ctrl.params()["form"] == form
         try:

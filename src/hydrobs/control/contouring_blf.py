@@ -77,6 +77,7 @@ from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_
 from ..errors import ParameterError
 from ..estimation.discretization import (METHODS, chain_matrices, chain_observer_update,
                                          check_method, check_stable_bandwidth)
+from ..estimation.eso import eso_error_matrix
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
 from ..contracts import Controller, Signal
 from ..contracts.controller import RowState, assign_state
@@ -535,7 +536,6 @@ class TaskFrameContouringController(Rebound, Controller):
         self.omega_e = check_positive("omega_e", omega_e, "rad/s")
         self.discretization = check_method(discretization, METHODS, "ESO")
         if velocity == "eso":
-            from ..estimation.eso import eso_error_matrix
             check_stable_bandwidth(self.omega_e, self.dt, self.discretization, eso_error_matrix,
                                    "ESO", " (omega_e of the contouring controller)")
         self.velocity_filter = float(velocity_filter)

@@ -133,6 +133,11 @@ def validate_claims(block: Any, where: str = "claims") -> None:
                              f"({count(items)})")
 
 
+def yes_no(v: bool | None) -> str:
+    """A check's outcome as a table word: "yes", "no" or "not checked" (None)."""
+    return "not checked" if v is None else ("yes" if v else "no")
+
+
 def _cell(v: bool | None) -> str:
     return "–" if v is None else ("yes" if v else "no")
 

@@ -27,7 +27,7 @@ Choices where the thesis is silent [A] (reported in ``meta`` and the tables):
 * PD-CCC: joint-torque PD mapped to cylinder forces through J_a^-T, eps_q = J^-1 T^-1
   [eps_n, 0, 0] (see :mod:`hydrobs.control.pd_ccc`). Open reading, settled: (5.40) writes
   u = ... without saying whether u is a joint torque or a cylinder force
-  (:data:`PDCCC_READINGS`, ``pdccc_form`` of :func:`make_controller` and of the ch5 sweep
+  (:data:`hydrobs.control.pd_ccc.PDCCC_FORMS`, ``pdccc_form`` of :func:`make_controller` and of the ch5 sweep
   builder). Read as cylinder forces, with the Table 5-3 gains, the loop diverges in both cases
   (case 1 at 0.23 s, case 2 at 0.34 s, the force limits saturated from the start: J_a22 =
   dc2/dq2 < 0 turns the arm's PD into positive feedback), against the thesis's Fig. 5-8/5-12,
@@ -89,9 +89,6 @@ CASES = {
     "case2": Ch5Case("case2", "Case 2: slope motion (45 deg through (2, 0.5) m, phi = 105 deg)",
                      45.0 * DEG, 2.0, 0.5, 105.0 * DEG, (-150.0, -100.0, -300.0)),
 }
-
-#: the readings of PD-CCC's output (5.40) (module docstring: the torque form is settled)
-PDCCC_READINGS = ("torque", "force")
 
 #: plant RK4 step [s] (the thesis: "a sampling time 1e-4 s and automatic solver")
 DT_PLANT = 1e-4
@@ -185,7 +182,8 @@ def make_controller(setup: Ch5Setup, name: str, *, dt: float = 1e-3, omega_e: fl
                     barrier=None, discretization: str = "euler", pdccc_form: str = "torque"):
     """One of the four controllers of the comparison, with the Table 5-3 gains;
     ``omega_e``, ``barrier`` and ``discretization`` (of the ESO) configure the proposed
-    controller, ``pdccc_form`` the reading of PD-CCC's output (:data:`PDCCC_READINGS`)."""
+    controller, ``pdccc_form`` the reading of PD-CCC's output
+    (:data:`hydrobs.control.pd_ccc.PDCCC_FORMS`)."""
     from ..control.contouring_blf import BLFContouringController
     from ..control.dcc import DCCController, ESODCCController
     from ..control.pd_ccc import PDCCCController

@@ -408,14 +408,14 @@ def _ch3_prepare(key: Mapping[str, Any]) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
-def _ch3_thesis_signals(matched_reading: str | None = None) -> dict:
+def _ch3_thesis_signals(matched_reading: str) -> dict:
     """The foot load and matched disturbance of the thesis plant (under ``matched_reading``),
     read from the chapter's own build (``HydraulicLeg.params()``), so that the sweep's plant
     starts from the same values. Built once per reading and process (a plant each time);
     callers only read it."""
     from ..scenarios import ch3
     d = ch3.build_plant(_robot("hyq_leg"), None, faults=False,
-                        matched_reading=matched_reading or ch3.MATCHED_READING).params()
+                        matched_reading=matched_reading).params()
     return {"foot_force": d["foot_force"], "matched_disturbance": d["matched_disturbance"]}
 
 
@@ -453,7 +453,7 @@ def _ch3_make(p: dict, seed: int, context: dict | None) -> RunSetup:
     from ..control.backstepping_ftc import DifferentiatorSettings
     from ..scenarios import ch3
     p = dict(p)
-    ff = _ch3_thesis_signals()["foot_force"]
+    ff = _ch3_thesis_signals(p["matched_reading"])["foot_force"]
     for k, v in (("foot_load_x", ff["amplitude"][0]), ("foot_load_y", ff["amplitude"][1]),
                  ("foot_load_rate", ff["rate"])):
         if p[k] is None:
@@ -495,6 +495,7 @@ CH3 = RunBuilder("ch3", _ch3_make, params=_ch3_params, metrics=("ch3", "basic"),
 # ============================================================================ chapter 5
 @functools.lru_cache(maxsize=None)
 def _ch5_params() -> dict:
+    from ..control.pd_ccc import PDCCC_FORMS
     from ..scenarios import ch5
     F = "float"
     return {
@@ -507,8 +508,8 @@ def _ch5_params() -> dict:
         "t_end": Param(None, F, "s", "horizon (derived: the case's 5 s)", 1e-3, 1e3),
         "omega_e": Param(200.0, F, "rad/s", "ESO bandwidth (Proposed, ESO-DCC)", 1e-3, 1e5),
         "pdccc_form": Param("torque", "str", doc="PD-CCC's output (5.40) as joint torques or "
-                            "as cylinder forces (ch5.PDCCC_READINGS)",
-                            choices=ch5.PDCCC_READINGS),
+                            "as cylinder forces (pd_ccc.PDCCC_FORMS)",
+                            choices=tuple(PDCCC_FORMS)),
         "dt_ctrl": Param(1e-3, F, "s", "controller period (a multiple of the 1e-4 s plant "
                          "step)", 1e-4, 0.1),
         "eps_n0": Param(ch5.EPS_N0, F, "m", "initial normal offset of the tip", -0.5, 0.5),

@@ -677,9 +677,9 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
         }
         if cname != "case1":
             body["extra"]["improved_observer"] = sc.improved_observer(case)
-            body["extra"]["sliding"] = {c: sliding_report(case, r, controller_eta(case, c))
-                                        for c, r in runs.items()
-                                        if controller_eta(case, c) is not None}
+            etas = {c: controller_eta(case, c) for c in runs}
+            body["extra"]["sliding"] = {c: sliding_report(case, r, etas[c])
+                                        for c, r in runs.items() if etas[c] is not None}
         if cname == "case2":
             body["extra"]["discrete_stability"] = discrete_stability_report()
         if cname == "case1":
@@ -760,11 +760,11 @@ def improvement_rows(cases: Mapping) -> list[dict]:
 
 def improvement_markdown(rows: list[dict]) -> str:
     """The table of :func:`improvement_rows` with its rule."""
+    from ..claims import yes_no
     from ..tables import markdown_table
     f = lambda v: "-" if v is None else " / ".join(f"{x:.4g}" for x in v)  # noqa: E731
-    yes = {True: "yes", False: "no", None: "not checked"}
-    body = [(r["case"], r["axis"], f(r["ours"]), f(r["thesis"]), yes[r["sliding_kept"]],
-             yes[r["beats"]]) for r in rows]
+    body = [(r["case"], r["axis"], f(r["ours"]), f(r["thesis"]), yes_no(r["sliding_kept"]),
+             yes_no(r["beats"])) for r in rows]
     return "\n".join([
         "## Named improvement", "",
         f"`{sc.IMPROVED}` (beyond the thesis, same cases, forces, leakage, friction and ideal "

@@ -296,12 +296,13 @@ def improvement_verdicts(cases: Mapping) -> list[dict]:
 
 def improvements_markdown(verdicts: list[dict]) -> str:
     """The table of :func:`improvement_verdicts` with its targets."""
+    from ..claims import yes_no
     from ..tables import markdown_table
     cases = list(verdicts[0]["min_margin_pct"]) if verdicts else []
     fmt = lambda v: "-" if v is None else f"{v:.1f} %"  # noqa: E731
     rows = [(v["configuration"], *(fmt(v["min_margin_pct"][c]) for c in cases),
              *(fmt(v["stress_min_margin_pct"][c]) for c in cases),
-             {True: "yes", False: "no", None: "not checked"}[v["meets"]]) for v in verdicts]
+             yes_no(v["meets"])) for v in verdicts]
     head = ("Configuration", *(f"min margin / k_n, {c}" for c in cases),
             *(f"x{sc.STRESS_LOAD_FACTOR:g} load, {c}" for c in cases), "meets the targets")
     return "\n".join([
