@@ -69,7 +69,7 @@ def test_count_block_and_round_trip(tmp_path):
     back = load_metrics_json(tmp_path / "metrics.json")
     assert back["claims"]["count"] == n and back["claims"]["items"][1]["variants"] == {"v": True}
     assert C.count_line(back) == ("claims: 1 hold, 1 fail, 1 only in a variant, 1 not checked "
-                                  "(of 4)")
+                                  "(of 4); 0 of 3 not holding explained by a study")
     assert C.count_line(metrics_document("ch3", CASES)) is None
     assert "claims" not in metrics_document("ch3", CASES)
 
@@ -133,3 +133,57 @@ def test_reproduce_prints_the_claims_count(tmp_path):
     assert _claims_line(tmp_path / "nowhere") is None
     (tmp_path / "metrics.json").write_text("{not json")
     assert _claims_line(tmp_path) is None
+
+
+# ----------------------------------------------------------------------------- studies
+def _studies():
+    return {"b": lambda k: C.study(f"cause of b ({k})", "3 vs 4 deg", "figures/b.png"),
+            "c": lambda k: None,                       # its runs are not there
+            "a": lambda k: pytest.fail("a holds: its study must not run")}
+
+
+def test_explain_attaches_a_study_to_each_claim_that_does_not_hold():
+    items = C.explain(_items(), _studies(), "k")
+    by = {c["id"]: c for c in items}
+    assert by["a"]["study"] is None                    # holds
+    assert by["b"]["study"] == {"cause": "cause of b (k)", "evidence": "3 vs 4 deg",
+                                "figure": "figures/b.png"}
+    assert by["c"]["study"] is None and by["d"]["study"] is None     # none given / no fn
+    assert all(c["study"] is None for c in _items())   # explain copies, never mutates
+    block = C.claims_block(items)
+    assert C.count_line({"claims": block}).endswith("; 1 of 3 not holding explained by a study")
+    md = C.claims_markdown(items)
+    sec = md.split("### Why the claims that do not hold fail", 1)[1]
+    assert ("3 claims do not hold in the default configuration; a study shows the cause of 1 "
+            "of them (2 without one") in sec
+    assert ("- **B beats C** (variant only; `b`): cause of b (k). Evidence: 3 vs 4 deg. "
+            "Figure: `figures/b.png`.") in sec
+    assert "- **C is bounded** (fails; `c`): no study in this run." in sec
+    assert "A beats B" not in sec
+    only_holding = [_items()[0]]
+    assert "Why the claims" not in C.claims_markdown(only_holding)
+    assert C.count_line({"claims": C.claims_block(only_holding)}).endswith("(of 1)")
+
+
+def test_studies_are_checked():
+    with pytest.raises(ParameterError, match="cause"):
+        C.study(" ")
+    with pytest.raises(ParameterError, match="evidence"):
+        C.study("a cause", evidence=3)
+    with pytest.raises(ParameterError, match="figure"):
+        C.study("a cause", figure="")
+    with pytest.raises(ParameterError, match="not a study"):
+        C.explain(_items(), {"b": lambda: "a bare string"})
+    block = C.claims_block(C.explain(_items(), _studies(), "k"))
+    bad = json.loads(json.dumps(block))
+    bad["items"][0]["study"] = {"cause": "x", "evidence": "", "figure": None}
+    with pytest.raises(ParameterError, match="holds, so it has no study"):
+        C.validate_claims(bad)
+    bad = json.loads(json.dumps(block))
+    bad["items"][1]["study"] = {"cause": "", "evidence": "", "figure": None}
+    with pytest.raises(ParameterError, match="non-empty cause"):
+        C.validate_claims(bad)
+    bad = json.loads(json.dumps(block))
+    del bad["items"][1]["study"]
+    with pytest.raises(ParameterError, match="exactly the keys"):
+        C.validate_claims(bad)

@@ -268,7 +268,7 @@ def test_the_document_with_its_claims_validates():
     assert n["variant only"] == 1 and n["holds"] == len(IDS) - len(FIGURE_ONLY) - 1
     md = claims_mod.claims_markdown(items)
     assert md.startswith("## Thesis claims") and "tables_no_joint_friction" in md
-    assert claims_mod.count_line(doc).endswith(f"(of {len(IDS)})")
+    assert f"(of {len(IDS)})" in claims_mod.count_line(doc)
 
 
 # ---------------------------------------------------------------------- figure_numbers

@@ -14,6 +14,11 @@ whether it holds in each of them. The verdict is
 * ``"not checked"``: no run gave the numbers it needs (for example a run that stopped before
   the window the claim is about).
 
+A claim that does not hold in the default configuration carries a *study* (:func:`study`,
+attached by :func:`explain`): the cause its chapter's evidence shows, the numbers behind it
+and the figure. The chapter keeps one study function per claim id; a claim that holds has
+``"study": None``.
+
 The claims of a chapter go into ``metrics.json`` as a top-level ``"claims"`` block (see
 :func:`claims_block`, checked by :func:`validate_claims`), into ``tables.md`` as a table
 (:func:`claims_markdown`), and ``hydrobs reproduce`` prints their count per chapter
@@ -33,7 +38,9 @@ from ..errors import ParameterError
 VERDICTS = ("holds", "fails", "variant only", "not checked")
 #: the keys of one claim entry (:func:`claim`)
 CLAIM_KEYS = ("id", "claim", "source", "predicate", "holds", "variants", "verdict",
-              "evidence", "figure")
+              "evidence", "figure", "study")
+#: the keys of one study (:func:`study`)
+STUDY_KEYS = ("cause", "evidence", "figure")
 
 
 def _outcome(name: str, v: Any) -> bool | None:
@@ -60,6 +67,42 @@ def verdict(holds: bool | None, variants: Mapping[str, bool | None] | None = Non
     return "fails"
 
 
+def _figure(where: str, figure: Any) -> str | None:
+    if figure is not None and (not isinstance(figure, str) or not figure):
+        raise ParameterError(f"{where}: figure = {figure!r} must be a file name or None")
+    return figure
+
+
+def study(cause: str, evidence: str = "", figure: str | None = None) -> dict:
+    """Why a claim fails: ``cause``, the explanation in a sentence or two (what the runs show,
+    not a guess); ``evidence``, the numbers of the runs or of the model behind it; ``figure``,
+    the file (relative to the chapter's folder) that shows it."""
+    if not isinstance(cause, str) or not cause.strip():
+        raise ParameterError(f"study cause = {cause!r} must be a non-empty string")
+    if not isinstance(evidence, str):
+        raise ParameterError(f"study evidence = {evidence!r} must be a string")
+    return {"cause": cause, "evidence": evidence, "figure": _figure("study", figure)}
+
+
+def explain(items: Iterable[Mapping[str, Any]], studies: Mapping[str, Any], *args) -> list[dict]:
+    """``items`` with the study of each claim that does not hold attached:
+    ``studies[claim id](*args)`` returns a :func:`study` entry, or None when the runs it needs
+    are not there (for example in a quick run). A claim that holds, or whose id has no study,
+    keeps ``"study": None``."""
+    out = []
+    for c in items:
+        c = dict(c)
+        fn = studies.get(c["id"])
+        if c["verdict"] != "holds" and fn is not None:
+            s = fn(*args)
+            if s is not None and (not isinstance(s, Mapping) or set(s) != set(STUDY_KEYS)):
+                raise ParameterError(f"the study of claim {c['id']!r} returned {s!r}, not a "
+                                     "study() entry or None")
+            c["study"] = None if s is None else dict(s)
+        out.append(c)
+    return out
+
+
 def claim(id: str, claim: str, source: str, predicate: str, holds: bool | None, *,
           variants: Mapping[str, bool | None] | None = None, evidence: str = "",
           figure: str | None = None) -> dict:
@@ -70,21 +113,21 @@ def claim(id: str, claim: str, source: str, predicate: str, holds: bool | None, 
     ``predicate``: what is checked on our runs, in words; ``holds``: its outcome in the
     default configuration (True / False / None = not checked); ``variants``: ``{variant name:
     outcome}``; ``evidence``: the numbers behind the outcome (``"RMSE 1.14 vs 1.07 deg"``);
-    ``figure``: the figure file (relative to the chapter's folder) that shows it."""
+    ``figure``: the figure file (relative to the chapter's folder) that shows it. The entry's
+    ``"study"`` is None; :func:`explain` fills it in for a claim that does not hold."""
     for name, v in (("id", id), ("claim", claim), ("source", source),
                     ("predicate", predicate)):
         if not isinstance(v, str) or not v.strip():
             raise ParameterError(f"claim {name} = {v!r} must be a non-empty string")
     if not isinstance(evidence, str):
         raise ParameterError(f"claim {id!r}: evidence = {evidence!r} must be a string")
-    if figure is not None and (not isinstance(figure, str) or not figure):
-        raise ParameterError(f"claim {id!r}: figure = {figure!r} must be a file name or None")
+    _figure(f"claim {id!r}", figure)
     var = {str(k): _outcome(f"claim {id!r} variants[{k!r}]", v)
            for k, v in dict(variants or {}).items()}
     h = _outcome(f"claim {id!r} holds", holds)
     return {"id": id, "claim": claim, "source": source, "predicate": predicate, "holds": h,
             "variants": var, "verdict": verdict(h, var), "evidence": evidence,
-            "figure": figure}
+            "figure": figure, "study": None}
 
 
 def count(claims: Iterable[Mapping[str, Any]]) -> dict:
@@ -127,6 +170,13 @@ def validate_claims(block: Any, where: str = "claims") -> None:
         if c["verdict"] != verdict(c["holds"], c["variants"]):
             raise ParameterError(f"{w} ({c['id']!r}): verdict {c['verdict']!r} does not follow "
                                  f"from holds = {c['holds']!r} and variants = {c['variants']!r}")
+        s = c["study"]
+        if s is not None and (not isinstance(s, Mapping) or set(s) != set(STUDY_KEYS)
+                              or not isinstance(s["cause"], str) or not s["cause"].strip()):
+            raise ParameterError(f"{w}['study'] ({c['id']!r}) must be None or a dict with the "
+                                 f"keys {list(STUDY_KEYS)} and a non-empty cause, got {s!r}")
+        if s is not None and c["verdict"] == "holds":
+            raise ParameterError(f"{w} ({c['id']!r}) holds, so it has no study; got {s!r}")
     n = block["count"]
     if not isinstance(n, Mapping) or dict(n) != count(items):
         raise ParameterError(f"{where}['count'] = {n!r} does not count the items "
@@ -163,8 +213,39 @@ def claims_markdown(claims: Iterable[Mapping[str, Any]], *, title: str = "Thesis
             + [_cell(c["variants"].get(v)) for v in names]
             + [c["evidence"] or "", f"`{c['figure']}`" if c["figure"] else ""]
             for c in items]
-    return head + markdown_table(["verdict", "thesis claim", "checked on our runs", "default",
-                                  *names, "evidence", "figure"], rows) + "\n"
+    return (head + markdown_table(["verdict", "thesis claim", "checked on our runs", "default",
+                                   *names, "evidence", "figure"], rows) + "\n"
+            + studies_markdown(items))
+
+
+def _unexplained(items: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [c for c in items if c["verdict"] != "holds" and not c.get("study")]
+
+
+def studies_markdown(items: Iterable[Mapping[str, Any]]) -> str:
+    """The section under the claims table: for every claim that does not hold in the default
+    configuration, its verdict, the cause its study shows, the numbers and the figure (or that
+    it has no study)."""
+    items = [c for c in items if c["verdict"] != "holds"]
+    if not items:
+        return ""
+    n_open = len(_unexplained(items))
+    lines = [f"### Why the claims that do not hold fail\n\n{len(items)} claims do not hold in the "
+             f"default configuration; a study shows the cause of {len(items) - n_open} of them"
+             + (f" ({n_open} without one: the runs it needs are not in this run)" if n_open
+                else "") + ".\n"]
+    for c in items:
+        s = c.get("study")
+        if not s:
+            lines.append(f"- **{c['claim']}** ({c['verdict']}; `{c['id']}`): no study in this "
+                         "run.")
+            continue
+        ev = f" Evidence: {s['evidence']}." if s["evidence"] else ""
+        fig = f" Figure: `{s['figure']}`." if s["figure"] else ""
+        cause = s["cause"].rstrip()
+        cause += "" if cause.endswith(".") else "."
+        lines.append(f"- **{c['claim']}** ({c['verdict']}; `{c['id']}`): {cause}{ev}{fig}")
+    return "\n".join(lines) + "\n"
 
 
 def count_line(doc: Mapping[str, Any]) -> str | None:
@@ -175,8 +256,12 @@ def count_line(doc: Mapping[str, Any]) -> str | None:
     if not block:
         return None
     n = block["count"]
+    not_holding = n["total"] - n["holds"]
+    open_ = len(_unexplained(block["items"]))
     return (f"claims: {n['holds']} hold, {n['fails']} fail, {n['variant only']} only in a "
-            f"variant, {n['not checked']} not checked (of {n['total']})")
+            f"variant, {n['not checked']} not checked (of {n['total']})"
+            + (f"; {not_holding - open_} of {not_holding} not holding explained by a study"
+               if not_holding else ""))
 
 
 def num(x: float | None, digits: int = 3) -> str:
