@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from hydrobs.errors import ParameterError
 from hydrobs.report.claims import claims_block, validate_claims
 from hydrobs.report.tables import metrics_document
 from hydrobs.report.chapters import ch4 as ch4_report
@@ -325,3 +326,287 @@ def test_the_claims_section_is_keyed_for_a_first_reader():
     assert "Thesis claims" in table_labels_in(text)
     for lab in ["Thesis claims", *ch4_report.CLAIM_VARIANTS]:
         assert keyed.get(lab, "(no description)") != "(no description)", lab
+
+
+# ------------------------------------------------ the studies of the claims that fail
+STEP_KEYS = ("5", "15")
+
+
+def _split_entry(f_tr, f_rest, share, a_max_tr, a_max_rest, a_rms_tr, a_share, mean_rest,
+                 t_half=0.1, inner=10.0):
+    ax = {"force_rms_N": {"transient": f_tr, "rest": f_rest},
+          "force_sumsq_share_transient": share,
+          "admittance_max_mm": {"transient": a_max_tr, "rest": a_max_rest},
+          "admittance_rms_mm": {"transient": a_rms_tr, "rest": 1.0},
+          "admittance_mean_part_mm": {"transient": 1.0, "rest": mean_rest},
+          "admittance_sumsq_share_transient": a_share}
+    return {"transient_s": 1.0, "steps_s": [5.0, 15.0], "x": dict(ax), "y": dict(ax),
+            "after_steps": {k: {"t_half_s": {"x": t_half, "y": t_half},
+                                "max_inner_mm": {"x": inner, "y": inner}} for k in STEP_KEYS}}
+
+
+def failing():
+    """Synthetic cases where every claim that fails in the full run fails the same way: the
+    thesis's Proposed diverged on case1m, ESOC not the worst on x, the valve peaks of the
+    variant below ESOLCC's, ESOC's contact-phase error large, case 2's whole-run max set at
+    start-up, the mean order as in our runs; with the blocks the studies read."""
+    cases = diverge(base(), "case1m", "Proposed", at=7.39)
+    e1, e2 = cases["case1m"]["extra"], cases["case2"]["extra"]
+    e1["sliding_condition"] = {"x4_jump_rad_per_s2": 110.26, "controllers": {
+        "Proposed": {"omega_e1": 20.0, "eta": 1.0, "capacity_rad_per_s2": 40.0,
+                     "satisfied": False},
+        "Proposed-eta5": {"omega_e1": 20.0, "eta": 5.0, "capacity_rad_per_s2": 200.0,
+                          "satisfied": True}}}
+    e1["sliding"] = {"Proposed": {"max_x2_tilde_after_steps_rad_per_s": {"5": 9.65},
+                                  "kept": False},
+                     "Proposed-eta5": {"max_x2_tilde_rad_per_s": 2.1, "kept": True}}
+    # ESOC's force RMS on x below ESOLCC's; its transient smaller, its rest 3x larger
+    _set(F1 + ("ESOC", "x", "rms_N", 0.7))(cases)
+    e1["step_split"] = {
+        "ESOC": _split_entry(3.39, 0.0738, 0.995, 25.1, 9.07, 14.6, 0.901, 0.868,
+                             t_half=0.15, inner=17.4),
+        "ESOLCC": _split_entry(3.45, 0.0245, 0.999, 25.9, 10.8, 15.3, 0.941, 0.249,
+                               t_half=0.16, inner=17.7),
+        "Proposed-eta5": _split_entry(2.67, 0.0134, 0.999, 17.9, 6.3, 11.2, 0.96, 0.152,
+                                      t_half=0.09, inner=8.55)}
+    # ESOC's x max and std below ESOLCC's (its mean above)
+    for s, v in (("max", 18.0), ("std", 3.9)):
+        _set(C1 + ("ESOC", "p_x - p_ideal", W1, s, v))(cases)
+    # the valve peaks of the variant below ESOLCC's
+    for v in ch4_report.VALVES:
+        for k in STEP_KEYS:
+            _set(U1 + ("Proposed-eta5", v, f"peak_abs_V_after_{k}s", 3.5))(cases)
+    # case 2: ESOC's contact-phase error = the friction at the foot; contact at 6.44 s
+    _set(F2 + ("ESOC", "y_contact", "rms_N", 1.92))(cases)
+    e2["contact_friction"] = {c: {"reference_reaches_wall_s": 4.0, "first_contact_s": 4.0,
+                                  "force_rms_contact_phase_N": 0.04,
+                                  "force_rms_after_first_contact_N": 0.04,
+                                  "mean_estimate_before_touch_N": None,
+                                  "friction_at_foot_rms_N": 1.4,
+                                  "error_minus_friction_rms_N": 1.4}
+                              for c in ("Proposed", "ESOLCC", "Proposed-eta5")}
+    e2["contact_friction"]["ESOC"] = {
+        "reference_reaches_wall_s": 4.0, "first_contact_s": 6.44,
+        "force_rms_contact_phase_N": 1.92, "force_rms_after_first_contact_N": 0.288,
+        "mean_estimate_before_touch_N": 2.42, "friction_at_foot_rms_N": 1.92,
+        "error_minus_friction_rms_N": 0.0094}
+    # case 2: Proposed's whole-run max (at start-up) above ESOLCC's; below from 0.5 s on
+    for c in ("Proposed", "Proposed-eta5"):
+        _set(C2 + (c, "p_y - p_ideal", W2, "max", 0.25))(cases)
+        _set(C2 + (c, "p_y - p_ideal", W2S, "max", 0.08))(cases)
+    _set(C2 + ("ESOLCC", "p_y - p_ideal", W2, "max", 0.248))(cases)
+    _set(C2 + ("ESOLCC", "p_y - p_ideal", W2S, "max", 0.108))(cases)
+    e2["peak_time_s"] = {c: {"y": 0.02} for c in ("Proposed", "ESOLCC", "Proposed-eta5")}
+    e2["peak_time_s"]["ESOC"] = {"y": 5.0}
+    for c, m in (("Proposed", 0.00855), ("Proposed-eta5", 0.0114), ("ESOLCC", 0.014)):
+        for w in (W2, W2S):
+            _set(C2 + (c, "p_y - p_ideal", w, "mean", m))(cases)
+    return cases
+
+
+def _study(cases, cid):
+    return ch4_report.STUDIES[cid](cases)
+
+
+def test_every_study_id_is_a_claim_id():
+    assert set(ch4_report.STUDIES) <= set(BREAK)
+
+
+def test_every_non_holding_claim_gets_a_study_and_holding_ones_none():
+    got = by_id(failing())
+    not_holding = {cid for cid, c in got.items() if c["verdict"] != "holds"}
+    assert not_holding == set(ch4_report.STUDIES)        # the 13 of the full run
+    for cid, c in got.items():
+        if c["verdict"] == "holds":
+            assert c["study"] is None, cid
+        else:
+            assert c["study"] and c["study"]["cause"].strip(), cid
+    validate_claims(claims_block(list(got.values())))
+    assert all(c["study"] is None for c in by_id(base()).values())
+
+
+def test_sliding_study_names_the_bound_and_the_claims_own_numbers():
+    cases = failing()
+    s = _study(cases, "c1.tracking.proposed_best")
+    assert "diverges at 7.39 s" in s["cause"] and "= 40 rad/s^2" in s["cause"]
+    assert "110 rad/s^2" in s["cause"] and "holds in Proposed-eta5" in s["cause"]
+    assert "9.65 rad/s" in s["evidence"] and "2.1 vs eta 5" in s["evidence"]
+    assert "x max: Proposed-eta5 15" in s["evidence"]              # the claim's own numbers
+    s2 = _study(cases, "c1.control.same_in_steady_state")
+    assert "mean u before the release" in s2["evidence"]
+    assert "x max" not in s2["evidence"]
+    # the cause absent: the thesis's Proposed completed
+    cases["case1m"]["extra"]["status"]["Proposed"] = "completed"
+    assert _study(cases, "c1.tracking.proposed_best") is None
+
+
+def test_esoc_force_study_splits_transients_and_rest():
+    cases = failing()
+    s = _study(cases, "c1.force.esoc_worst")
+    assert "on x" in s["cause"] and "99.5 %" in s["cause"] and "3.39 vs 3.45 N" in s["cause"]
+    assert "3x ESOLCC's" in s["cause"] and "0.0738 vs 0.0245 N" in s["cause"]
+    assert "on y" not in s["cause"]                   # y holds: ESOC's RMS is the largest there
+    # the cause absent: ESOC's transient larger than ESOLCC's
+    cases["case1m"]["extra"]["step_split"]["ESOC"]["x"]["force_rms_N"]["transient"] = 4.0
+    assert "does not explain" in _study(cases, "c1.force.esoc_worst")["cause"]
+    assert _study(base(), "c1.force.esoc_worst") is None          # no split in the runs
+
+
+def test_esoc_tracking_study_names_the_failing_columns():
+    cases = failing()
+    s = _study(cases, "c1.tracking.esoc_worst")
+    assert "on x the max and std" in s["cause"] and "3.5x ESOLCC's" in s["cause"]
+    assert "90.1 % / 94.1 %" in s["cause"]
+    assert "max 25.1 vs 25.9 mm" in s["evidence"]
+    cases["case1m"]["extra"]["step_split"]["ESOC"]["x"]["admittance_mean_part_mm"]["rest"] = 0.1
+    assert "does not explain" in _study(cases, "c1.tracking.esoc_worst")["cause"]
+
+
+def test_valve_study_links_the_sooner_estimate_to_the_smaller_error():
+    cases = failing()
+    s = _study(cases, "c1.control.proposed_larger_in_transient")
+    assert "smaller, not larger" in s["cause"]
+    assert "0.09 vs 0.16 s" in s["evidence"] and "8.55 vs 17.7 mm" in s["evidence"]
+    assert "3.5 vs 4 V" in s["evidence"]
+    # the cause absent: the variant's estimate is not sooner
+    split = cases["case1m"]["extra"]["step_split"]["Proposed-eta5"]
+    split["after_steps"]["5"]["t_half_s"]["x"] = 0.3
+    assert _study(cases, "c1.control.proposed_larger_in_transient")["cause"].startswith(
+        "Not established")
+
+
+def test_contact_study_shows_the_friction_and_the_late_contact():
+    cases = failing()
+    s = _study(cases, "c2.force.all_track_contact")
+    assert "0.0094 of 1.92 N" in s["cause"] and "6.44 s, 2.44 s after" in s["cause"]
+    assert "0.288 N, within the 20 %" in s["cause"]
+    assert "Proposed" not in s["cause"]                    # only the controller that fails
+    cases["case2"]["extra"]["contact_friction"]["ESOC"]["error_minus_friction_rms_N"] = 1.5
+    assert "do not explain" in _study(cases, "c2.force.all_track_contact")["cause"]
+    assert _study(base(), "c2.force.all_track_contact") is None
+
+
+def test_case2_max_study_finds_the_start_up_transient():
+    cases = failing()
+    for cid in ("c2.tracking.proposed_best", "c2.table4_4.max_order"):
+        s = _study(cases, cid)
+        assert "start-up transient" in s["cause"] and "0.25 vs 0.248 mm" in s["cause"]
+        assert "0.08 vs 0.108 mm" in s["cause"]
+    cases["case2"]["extra"]["peak_time_s"]["Proposed"]["y"] = 3.0     # max after start-up
+    assert _study(cases, "c2.table4_4.max_order")["cause"].startswith("Not established")
+    _set(C2 + ("Proposed", "p_y - p_ideal", W2, "max", 0.2))(cases)    # the order holds
+    assert _study(cases, "c2.table4_4.max_order") is None
+
+
+def test_mean_order_study_reads_the_printed_table_against_itself():
+    s = _study(failing(), "c2.table4_4.mean_order")
+    assert "0.0281 vs 0.0316 mm" in s["cause"] and "0.0157 vs 0.0138 mm" in s["cause"]
+    assert "0.014 vs 0.0138 mm printed" in s["cause"]
+    assert "Proposed 0.00855 vs 0.014 mm ESOLCC" in s["evidence"]
+    assert "possible by itself" in s["cause"]
+    consistent = {"Proposed": {"y": (0.174, 0.0120, 0.0233)},
+                  "ESOLCC": {"y": (0.1953, 0.0138, 0.0284)}, "ESOC": {"y": (8.4, 1.7, 2.7)}}
+    assert ch4_report._study_mean_order(failing(), consistent) is None
+
+
+# ---------------------------------------------- the new raw-run numbers on known signals
+def _fake_run(t, p, p_c, F_hat, F_a=None, x=None):
+    n = t.size
+    zeros = np.zeros((n, 2))
+    return SimpleNamespace(t=t, status="completed",
+                           logs={"p": p, "p_c": p_c, "p_d": zeros.copy(), "F_c_hat": F_hat},
+                           truth={"F_ext": zeros.copy(),
+                                  "F_a": zeros.copy() if F_a is None else F_a},
+                           x=np.zeros((n, 8)) if x is None else x)
+
+
+@pytest.fixture
+def plain_signals(monkeypatch):
+    names = {"contact_force_estimate": "F_c_hat", "task_reference": "p_d"}
+    monkeypatch.setattr(ch4_report, "signal", lambda res, role, group=None: res.logs[names[role]])
+
+
+def test_step_split_report_numbers(plain_signals):
+    case = ch4.build_case("case1m")             # steps at 5 s and 15 s, window 1-25 s
+    t = np.arange(0.0, 25.0 + 1e-9, 0.01)
+    F_hat = np.zeros((t.size, 2))
+    F_hat[(t >= 5.045) & (t < 15.095), 0] = 10.0               # the estimate 0.05 s late on,
+    F_hat[(t >= 5.0) & (t < 5.045), 0] = 4.0                  # 0.1 s late off (step 10 N)
+    F_hat[(t >= 20.0), 1] = 1.0                              # a 1 N error in the rest on y
+    p = np.zeros((t.size, 2))
+    p[(t >= 5.0) & (t < 5.5), 0] = 0.004                    # 4 mm in the transient
+    p[(t >= 10.0) & (t < 11.0), 0] = 0.001                   # 1 mm in the rest
+    p_c = p.copy()
+    p_c[(t >= 5.0) & (t < 5.3), 1] = 0.002                   # |p - p_c| = 2 mm after 5 s
+    rep = ch4_report.step_split_report(case, _fake_run(t, p, p_c, F_hat))
+    win = (t >= 1.0) & (t <= 25.0)
+    tr = win & (((t >= 5.0) & (t < 6.0)) | ((t >= 15.0) & (t < 16.0)))
+    x, y = rep["x"], rep["y"]
+    assert x["admittance_max_mm"] == {"transient": pytest.approx(4.0),
+                                      "rest": pytest.approx(1.0)}
+    assert x["admittance_mean_part_mm"]["transient"] + x["admittance_mean_part_mm"]["rest"] \
+        == pytest.approx(np.mean(np.abs(p[win, 0])) / 1e-3)
+    assert x["admittance_rms_mm"]["transient"] == pytest.approx(
+        np.sqrt(np.mean(p[tr, 0] ** 2)) / 1e-3)
+    assert x["force_rms_N"]["transient"] == pytest.approx(np.sqrt(np.mean(F_hat[tr, 0] ** 2)))
+    assert y["force_rms_N"]["transient"] == pytest.approx(0.0)
+    assert y["force_rms_N"]["rest"] == pytest.approx(np.sqrt(np.mean(F_hat[win & ~tr, 1] ** 2)))
+    assert y["force_sumsq_share_transient"] == pytest.approx(0.0)
+    after = rep["after_steps"]
+    assert after["5"]["t_half_s"]["x"] == pytest.approx(0.05)
+    assert after["15"]["t_half_s"]["x"] == pytest.approx(0.1)
+    assert after["5"]["t_half_s"]["y"] is None                # the estimate never moves on y
+    assert after["5"]["max_inner_mm"]["y"] == pytest.approx(2.0)
+    assert after["15"]["max_inner_mm"]["y"] == pytest.approx(0.0)
+    assert ch4_report.step_split_report(ch4.build_case("case2"), _fake_run(t, p, p_c, F_hat)) \
+        is None
+    with pytest.raises(ParameterError, match="transient"):
+        ch4_report.step_split_report(case, _fake_run(t, p, p_c, F_hat), transient=0.0)
+
+
+def test_contact_friction_report_numbers(plain_signals):
+    case = ch4.build_case("case2")                # the reference reaches the wall at 4 s
+    t = np.arange(0.0, 8.0 + 1e-9, 0.01)
+    run = _fake_run(t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros((t.size, 2)))
+    F = np.zeros((t.size, 2))
+    F[t >= 6.0, 1] = 2.0                         # the foot touches at 6 s
+    run.truth["F_ext"] = F
+    F_a = np.zeros((t.size, 2))
+    F_a[t < 6.0, 1] = -3.0                        # friction while moving, none in contact
+    run.truth["F_a"] = F_a
+    # the estimate = F - J^-T J_a^T F_a with J = I, J_a = 0.5: 1.5 N before contact
+    run.logs["F_c_hat"] = F - 0.5 * F_a
+    robot = SimpleNamespace(nv=2, task_jacobian=lambda q: np.eye(2))
+    act = SimpleNamespace(jacobian=lambda q: np.array([0.5, 0.5]))
+    rep = ch4_report.contact_friction_report(case, run, robot, act)
+    phase = t >= 4.0
+    assert rep["reference_reaches_wall_s"] == pytest.approx(4.0)
+    assert rep["first_contact_s"] == pytest.approx(6.0)
+    assert rep["mean_estimate_before_touch_N"] == pytest.approx(1.5)
+    assert rep["force_rms_after_first_contact_N"] == pytest.approx(0.0)
+    assert rep["force_rms_contact_phase_N"] == pytest.approx(
+        np.sqrt(np.mean(np.where(t[phase] < 6.0, 1.5, 0.0) ** 2)))
+    assert rep["friction_at_foot_rms_N"] == pytest.approx(rep["force_rms_contact_phase_N"])
+    assert rep["error_minus_friction_rms_N"] == pytest.approx(0.0)
+    assert ch4_report.contact_friction_report(ch4.build_case("case1m"), run, robot, act) is None
+
+
+def test_peak_time_and_sliding_condition():
+    case = ch4.build_case("case1m")
+    t = np.arange(0.0, 25.0 + 1e-9, 0.01)
+    p = np.zeros((t.size, 2))
+    p[np.argmin(np.abs(t - 0.5)), 0] = 0.1          # before the window (1-25 s): not counted
+    p[np.argmin(np.abs(t - 7.0)), 0] = 0.01
+    p[np.argmin(np.abs(t - 16.0)), 1] = -0.01
+    z = np.zeros((t.size, 2))
+    got = ch4_report.peak_time_report(case, _fake_run(t, p, z, z))
+    assert got == {"x": pytest.approx(7.0), "y": pytest.approx(16.0)}
+    cond = ch4_report.sliding_condition(case, ch4._controller_names("case1m"))
+    jump = float(ch4.acceleration_jumps(case).max())
+    assert cond["x4_jump_rad_per_s2"] == pytest.approx(jump)
+    assert set(cond["controllers"]) == {"Proposed", "Proposed-eta5", ch4.IMPROVED}
+    prop = cond["controllers"]["Proposed"]
+    assert prop["capacity_rad_per_s2"] == pytest.approx(2.0 * 20.0 * 1.0)
+    assert prop["satisfied"] is False and cond["controllers"]["Proposed-eta5"]["satisfied"]
+    assert ch4_report.sliding_condition(ch4.build_case("case2"), ("Proposed",))[
+        "x4_jump_rad_per_s2"] == 0.0

@@ -126,6 +126,151 @@ def control_signal_report(case: sc.Ch4Case, runs: dict, reference: str = "ESOLCC
     return out
 
 
+#: length of the window after each force step that the step split of the errors counts as the
+#: step's transient (:func:`step_split_report`) [s]
+STEP_TRANSIENT_S = 1.0
+
+
+def _rms(x) -> float | None:
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else None
+
+
+def _max_abs(x) -> float | None:
+    x = np.asarray(x, dtype=float)
+    return float(np.max(np.abs(x))) if x.size else None
+
+
+def step_split_report(case: sc.Ch4Case, res, transient: float = STEP_TRANSIENT_S
+                      ) -> dict | None:
+    """The errors of a case with force steps split into the steps' transients and the rest of
+    the case window, per axis: the force-estimation error F_c_hat - F_c [N] and the admittance
+    error p - p_ideal [mm], over ``"transient"`` (the union of [t_s, t_s + ``transient``) for
+    every step t_s, inside the window) and ``"rest"`` (the rest of the window):
+    ``force_rms_N``, ``admittance_max_mm``, ``admittance_rms_mm``, ``admittance_mean_part_mm``
+    (sum of |e| over the part / the window's sample count: the two parts add up to the
+    window's mean |e|) and each error's ``*_sumsq_share_transient`` (the transient's share of
+    the window's sum of squares, 0..1). Per step (``"after_steps"``, keyed by t_s in s):
+    ``t_half_s``, per axis the time after t_s until the estimate has moved from its value at
+    t_s by half the step [s] (None: not before the next step), and ``max_inner_mm``, per axis
+    max |p - p_c| in the :data:`CONTROL_TRANSIENT_S` after t_s. None for a case without force
+    steps or a run that did not complete."""
+    from ...errors import ParameterError
+    if not (isinstance(transient, (int, float)) and math.isfinite(transient)
+            and transient > 0.0):
+        raise ParameterError(f"step_split_report: transient = {transient!r} s must be a "
+                             "finite number > 0 (the default is STEP_TRANSIENT_S = 1 s)")
+    if case.foot_force is None or not case.steps or res.status != "completed":
+        return None
+    t = np.asarray(res.t)
+    F_hat = np.asarray(signal(res, "contact_force_estimate", "logs"), dtype=float)
+    f_err = F_hat - sc.true_contact_force(res)
+    errs = sc.error_signals(res)
+    adm, inner = errs["admittance"] / MM, errs["inner"] / MM
+    win = (t >= case.window[0]) & (t <= case.window[1])
+    starts = sorted({s[0] for s in case.steps})
+    tr = np.zeros_like(win)
+    for ts in starts:
+        tr |= (t >= ts) & (t < ts + transient)
+    tr &= win
+    rest = win & ~tr
+    n_win = int(win.sum())
+    out: dict = {"transient_s": float(transient), "steps_s": [float(s) for s in starts]}
+    for axis in case.axes:
+        j = "xy".index(axis)
+        fe, e = f_err[:, j], np.abs(adm[:, j])
+        ss_f, ss_e = float(np.sum(fe[win] ** 2)), float(np.sum(e[win] ** 2))
+        out[axis] = {
+            "force_rms_N": {"transient": _rms(fe[tr]), "rest": _rms(fe[rest])},
+            "force_sumsq_share_transient": float(np.sum(fe[tr] ** 2)) / ss_f if ss_f else None,
+            "admittance_max_mm": {"transient": _max_abs(e[tr]), "rest": _max_abs(e[rest])},
+            "admittance_rms_mm": {"transient": _rms(e[tr]), "rest": _rms(e[rest])},
+            "admittance_mean_part_mm": {"transient": float(e[tr].sum()) / n_win,
+                                        "rest": float(e[rest].sum()) / n_win},
+            "admittance_sumsq_share_transient": (float(np.sum(e[tr] ** 2)) / ss_e
+                                                 if ss_e else None),
+        }
+    after = {}
+    for i, ts in enumerate(starts):
+        t_next = starts[i + 1] if i + 1 < len(starts) else t[-1] + 1.0
+        seg = (t >= ts) & (t < t_next)
+        if not seg.any():
+            continue
+        k0 = int(np.argmax(seg))
+        ent = {"t_half_s": {}, "max_inner_mm": {}}
+        for axis in case.axes:
+            j = "xy".index(axis)
+            height = sum(s[1] for s in case.steps if s[0] == ts and s[2] == j)
+            moved = np.abs(F_hat[seg, j] - F_hat[k0, j]) >= 0.5 * abs(height)
+            ent["t_half_s"][axis] = (float(t[seg][np.argmax(moved)] - ts)
+                                     if height and moved.any() else None)
+            m = seg & (t < ts + CONTROL_TRANSIENT_S)
+            ent["max_inner_mm"][axis] = _max_abs(inner[m, j])
+        after[f"{ts:g}"] = ent
+    out["after_steps"] = after
+    return out
+
+
+#: the true normal wall force above which the foot is in contact (case 2) [N]
+CONTACT_ON_N = 0.01
+
+
+def contact_friction_report(case: sc.Ch4Case, res, robot=None, actuators=None) -> dict | None:
+    """Case 2 (the wall): the force-estimation error on y against the cylinder friction mapped
+    to the foot. An observer without load cells (ESOC) drives its model with x3 instead of the
+    load-cell force F = x3 - F_a, so its estimate is F_c - J^-T J_a^T F_a
+    (:mod:`hydrobs.estimation.esmo_force`). Returns ``reference_reaches_wall_s`` (where the
+    claims' contact phase starts) and ``first_contact_s`` (the first sample with the true
+    normal force above :data:`CONTACT_ON_N`; None: no contact) [s];
+    ``force_rms_contact_phase_N`` and ``force_rms_after_first_contact_N``: RMS of
+    F_c_hat_y - F_c,y over the contact phase and from the first contact on;
+    ``mean_estimate_before_touch_N``: mean F_c_hat_y between the two times (None when the
+    foot touches first); ``friction_at_foot_rms_N``: RMS of (J^-T J_a^T F_a)_y and
+    ``error_minus_friction_rms_N``: RMS of (F_c_hat - F_c + J^-T J_a^T F_a)_y over the contact
+    phase (near 0 when the error is the friction) [N], these two on at most 4000 evenly
+    spaced samples. None for a case without a wall or a run that did not complete."""
+    if case.wall is None or res.status != "completed":
+        return None
+    import hydrobs
+    from ...actuators.presets import hyq_actuators
+    robot = robot if robot is not None else hydrobs.load_robot("hyq_leg")
+    actuators = actuators if actuators is not None else hyq_actuators(4)
+    t = np.asarray(res.t)
+    F = sc.true_contact_force(res)
+    F_hat = np.asarray(signal(res, "contact_force_estimate", "logs"), dtype=float)
+    err = F_hat[:, 1] - F[:, 1]
+    t_ref = float(case.meta["reference_reaches_wall_at"])
+    on = F[:, 1] > CONTACT_ON_N
+    t_first = float(t[np.argmax(on)]) if on.any() else None
+    phase = t >= t_ref
+    before = (t >= t_ref) & (t < t_first) if t_first is not None else phase
+    idx = np.flatnonzero(phase)
+    idx = idx[::max(1, int(math.ceil(idx.size / 4000)))]
+    q = np.asarray(res.x)[idx, :robot.nv]
+    F_a = np.asarray(res.truth["F_a"], dtype=float)[idx]
+    f_foot = np.array([np.linalg.solve(robot.task_jacobian(qq).T, actuators.jacobian(qq) * fa)
+                       for qq, fa in zip(q, F_a)]).reshape(-1, 2)
+    return {"reference_reaches_wall_s": t_ref, "first_contact_s": t_first,
+            "force_rms_contact_phase_N": _rms(err[phase]),
+            "force_rms_after_first_contact_N": (_rms(err[t >= t_first])
+                                                if t_first is not None else None),
+            "mean_estimate_before_touch_N": (float(np.mean(F_hat[before, 1]))
+                                             if before.any() else None),
+            "friction_at_foot_rms_N": _rms(f_foot[:, 1]),
+            "error_minus_friction_rms_N": _rms(err[idx] + f_foot[:, 1])}
+
+
+def peak_time_report(case: sc.Ch4Case, res) -> dict | None:
+    """Per axis: the time of max |p - p_ideal| over the case window [s] (where a table's
+    maximum sits, e.g. in case 2's start-up transient). None for a run that did not complete."""
+    if res.status != "completed":
+        return None
+    t = np.asarray(res.t)
+    e = np.abs(sc.error_signals(res)["admittance"])
+    win = (t >= case.window[0]) & (t <= case.window[1])
+    return {axis: float(t[win][np.argmax(e[win, "xy".index(axis)])]) for axis in case.axes}
+
+
 def discrete_stability_report() -> dict:
     """Spectral radii of the explicit-Euler error dynamics of the observers, per period, at
     1 kHz (plain Euler) and at the case-2 setting (CASE2_DT_CTRL with CASE2_SUBSTEPS
@@ -494,12 +639,25 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
     docstring). A claim needing a run that did not complete is None (not checked) in that
     configuration. ``quick``: the runs are the compressed quick ones (noted in the evidence;
     predicates unchanged, so claims needing a steady window are not checked)."""
-    from ..claims import claim
+    from ..claims import claim, explain
     V = tuple(CLAIM_VARIANTS)
-    three = ("Proposed", "ESOLCC", "ESOC")
     tag = " [quick horizons]" if quick else ""
+    out = []
+    for cid, case, ctrls, fn, text, source, pred, fig in _claim_specs():
+        # the window variant changes only the error statistics (case 2's tables)
+        window_variants = cid.split(".")[1] in ("tracking", "table4_4")
+        holds, var, ev = _check(cases, case, V, ctrls, fn, window_variants=window_variants)
+        out.append(claim(cid, text, source, pred + f" ({case})", holds, variants=var,
+                         evidence=ev + tag, figure=fig))
+    return explain(out, STUDIES, cases)
+
+
+def _claim_specs() -> list[tuple]:
+    """(id, case, controllers, predicate, statement, source, what is checked, figure) of every
+    claim of :func:`claims`; ``predicate(cfg) -> (outcome, evidence)`` on a :class:`_Cfg`."""
+    three = ("Proposed", "ESOLCC", "ESOC")
     s1, s2 = "sec. 4.4.3.1", "sec. 4.4.3.2"
-    specs = [
+    return [
         ("c1.force.loadcell_observers_good", "case1m", ("Proposed", "ESOLCC"), _c1_loadcell_good,
          "Both the ESMO and the ESO with load cells estimate the contact force well",
          f"{s1}, Fig. 4-3",
@@ -587,14 +745,365 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
          "Table 4-4 by the std of the error: Proposed < ESOLCC < ESOC", f"{s2}, Table 4-4",
          "std |p_y - p_ideal|: Proposed < ESOLCC < ESOC", "case2_position.png"),
     ]
+
+
+# ------------------------------------------------------- studies of the claims that fail
+def _extra(cases: Mapping, case: str) -> dict:
+    body = cases.get(case)
+    return (body.get("extra") or {}) if isinstance(body, Mapping) else {}
+
+
+def _in_variants(cases: Mapping, cid: str) -> list[tuple[str, bool | None, str]]:
+    """(variant, outcome, evidence) of claim ``cid``'s predicate in each named variant that
+    plays the proposed controller and whose runs ``cases`` hold."""
+    spec = {s[0]: s for s in _claim_specs()}[cid]
+    _, case, ctrls, fn = spec[:4]
+    body = cases.get(case)
+    if not isinstance(body, Mapping):
+        return []
     out = []
-    for cid, case, ctrls, fn, text, source, pred, fig in specs:
-        # the window variant changes only the error statistics (case 2's tables)
-        window_variants = cid.split(".")[1] in ("tracking", "table4_4")
-        holds, var, ev = _check(cases, case, V, ctrls, fn, window_variants=window_variants)
-        out.append(claim(cid, text, source, pred + f" ({case})", holds, variants=var,
-                         evidence=ev + tag, figure=fig))
+    for v, vs in CLAIM_VARIANTS.items():
+        if vs["window"] or vs["proposed"] not in (body.get("controllers") or {}):
+            continue
+        cfg = _Cfg(body, vs["proposed"], 0)
+        why = cfg.missing(ctrls)
+        if why is not None:
+            out.append((v, None, f"not checked ({why})"))
+            continue
+        try:
+            res, text = fn(cfg)
+        except (KeyError, TypeError, IndexError) as exc:
+            res, text = None, f"numbers missing ({exc!r})"
+        out.append((v, None if res is None else bool(res), text))
     return out
+
+
+def _sliding_study(cid: str):
+    """The study of a case-1 claim that the thesis's Proposed cannot check because it
+    diverged: the ESMO's sliding condition at the force step (:func:`sliding_condition`,
+    :func:`sliding_report`) and the claim's own numbers in the variants that satisfy it."""
+    def fn(cases: Mapping) -> dict | None:
+        from ..claims import study
+        ex = _extra(cases, "case1m")
+        if (ex.get("status") or {}).get("Proposed", "completed") == "completed":
+            return None                 # the cause (the lost sliding mode) is absent
+        cond, sl = ex.get("sliding_condition") or {}, ex.get("sliding") or {}
+        per = cond.get("controllers") or {}
+        if "Proposed" not in per or "x4_jump_rad_per_s2" not in cond:
+            return None
+        jump, p = cond["x4_jump_rad_per_s2"], per["Proposed"]
+        at = (ex.get("diverged_at_s") or {}).get("Proposed")
+        t_on = (ex.get("setup") or {}).get("t_on")
+        after = ((sl.get("Proposed") or {}).get("max_x2_tilde_after_steps_rad_per_s") or {})
+        x2 = after.get(f"{t_on:g}") if t_on is not None else None
+        var = _in_variants(cases, cid)
+        held = [v for v, ok, _ in var if ok]
+        cause = (f"The thesis's Proposed (eta = {num(p['eta'])}) diverges at {num(at)} s, so "
+                 "the claim cannot be checked in the default: at the force step at "
+                 f"{num(t_on)} s its ESMO loses the sliding mode. The switching absorbs a jump "
+                 f"of the lumped disturbance x4 of at most 2 omega_e1 eta = "
+                 f"{num(p['capacity_rad_per_s2'])} rad/s^2, and the step makes x4 = "
+                 f"M^-1 J^T F_c jump by {num(jump)} rad/s^2; the variants whose switching "
+                 "exceeds the jump keep the sliding mode, and the claim "
+                 + (f"holds in {' and '.join(held)}" if held else "holds in none of them"))
+        parts = [f"Proposed max |x2_tilde| {num(x2)} rad/s after the step against eta = "
+                 f"{num(p['eta'])} (eq. 2.14 needs it below eta)"]
+        for v, ent in per.items():
+            if v == "Proposed":
+                continue
+            kept = (sl.get(v) or {}).get("kept")
+            parts.append(f"{v}: 2 omega_e1 eta = {num(ent['capacity_rad_per_s2'])} rad/s^2, "
+                         f"max |x2_tilde| {num((sl.get(v) or {}).get('max_x2_tilde_rad_per_s'))}"
+                         f" vs eta {num(ent['eta'])} rad/s (sliding mode "
+                         f"{'kept' if kept else 'lost'})")
+        parts += [f"the claim in {v} ({'holds' if ok else 'does not hold'}): {text}"
+                  for v, ok, text in var]
+        return study(cause, "; ".join(parts), "case1_contact_force_steps.png")
+    return fn
+
+
+def _split(cases: Mapping, c: str) -> dict:
+    return (_extra(cases, "case1m").get("step_split") or {}).get(c) or {}
+
+
+def _study_esoc_force_worst(cases: Mapping) -> dict | None:
+    """c1.force.esoc_worst: the force error's RMS split into the steps' transients and the
+    rest (:func:`step_split_report`), ESOC against ESOLCC on each axis where ESOC's is not
+    the larger."""
+    from ..claims import study
+    fe = _extra(cases, "case1m").get("force_estimation") or {}
+    so, sl = _split(cases, "ESOC"), _split(cases, "ESOLCC")
+    if not so or not sl or "ESOC" not in fe or "ESOLCC" not in fe:
+        return None
+    axes = [a for a in ("x", "y") if a in so and fe["ESOC"][a]["rms_N"] <= fe["ESOLCC"][a]["rms_N"]]
+    if not axes:
+        return None
+    T = so["transient_s"]
+    causes, ev = [], []
+    for a in axes:
+        o, l_ = so[a], sl[a]
+        tr = (o["force_rms_N"]["transient"], l_["force_rms_N"]["transient"])
+        re = (o["force_rms_N"]["rest"], l_["force_rms_N"]["rest"])
+        sh = o["force_sumsq_share_transient"]
+        ev.append(f"{a}: RMS ESOC vs ESOLCC over the window "
+                  f"{versus(fe['ESOC'][a]['rms_N'], fe['ESOLCC'][a]['rms_N'], 'N')}, in the "
+                  f"{num(T)} s after the steps {versus(*tr, 'N')}, in the rest "
+                  f"{versus(*re, 'N')}; the transients hold {num(100 * sh)} % of ESOC's sum of "
+                  "squares")
+        if tr[0] <= tr[1] and re[0] > re[1] and sh >= 0.9:
+            causes.append(f"on {a} the RMS over the window is set by the force-step "
+                          f"transients ({num(100 * sh)} % of ESOC's sum of squares in the "
+                          f"{num(T)} s after the steps), where the two ESOs (the same observer, "
+                          "the same bandwidth) lag the step alike and ESOC's error is not "
+                          f"larger ({versus(*tr, 'N')}); ESOC's friction error shows only in "
+                          f"the rest of the window ({num(re[0] / re[1], 2)}x ESOLCC's, "
+                          f"{versus(*re, 'N')}), too small to move the RMS")
+        else:
+            causes.append(f"on {a} the split into transients and rest does not explain it "
+                          "(checked: the transient and the rest RMS, see the evidence)")
+    return study("ESOC's RMS force error is not the largest: " + "; ".join(causes),
+                 "; ".join(ev), "case1_contact_force_steps.png")
+
+
+def _study_esoc_tracking_worst(cases: Mapping) -> dict | None:
+    """c1.tracking.esoc_worst: the admittance error split into the steps' transients and the
+    rest, ESOC against ESOLCC, for each column of Table 4-3 where ESOC is not the largest."""
+    from ..claims import study
+    body = cases.get("case1m")
+    so, sl = _split(cases, "ESOC"), _split(cases, "ESOLCC")
+    if not isinstance(body, Mapping) or not so or not sl:
+        return None
+    cfg = _Cfg(body, "Proposed", 0)
+    if cfg.window is None or "ESOC" not in cfg.ctrl or "ESOLCC" not in cfg.ctrl:
+        return None
+    failing = [(a, s) for a in ("x", "y") for s in _TABLE_STATS
+               if cfg.stat("ESOC", sc._signal_name(a, "admittance"), s)
+               <= cfg.stat("ESOLCC", sc._signal_name(a, "admittance"), s)]
+    if not failing:
+        return None
+    T = so["transient_s"]
+    causes, ev = [], []
+    for a in sorted({a for a, _ in failing}):
+        o, l_ = so[a], sl[a]
+        stats = [s for aa, s in failing if aa == a]
+        win = {s: versus(cfg.stat("ESOC", sc._signal_name(a, "admittance"), s),
+                         cfg.stat("ESOLCC", sc._signal_name(a, "admittance"), s), "mm")
+               for s in _TABLE_STATS}
+        mx = (o["admittance_max_mm"]["transient"], l_["admittance_max_mm"]["transient"])
+        rms_t = (o["admittance_rms_mm"]["transient"], l_["admittance_rms_mm"]["transient"])
+        sh = (o["admittance_sumsq_share_transient"], l_["admittance_sumsq_share_transient"])
+        mean_r = (o["admittance_mean_part_mm"]["rest"], l_["admittance_mean_part_mm"]["rest"])
+        ev.append(f"{a}, ESOC vs ESOLCC: " + ", ".join(f"{s} {win[s]}" for s in _TABLE_STATS)
+                  + f"; in the {num(T)} s after the steps max {versus(*mx, 'mm')}, RMS "
+                  f"{versus(*rms_t, 'mm')}, share of the sum of squares {num(100 * sh[0])} vs "
+                  f"{num(100 * sh[1])} %; part of the window's mean from the rest "
+                  f"{versus(*mean_r, 'mm')}")
+        in_tr = mx[0] >= o["admittance_max_mm"]["rest"] and mx[1] >= l_["admittance_max_mm"]["rest"]
+        if in_tr and min(sh) >= 0.8 and mx[0] <= mx[1] and mean_r[0] > mean_r[1]:
+            causes.append(
+                f"on {a} the {' and '.join(stats)} of |p - p_ideal| are set by the force-step "
+                f"transients (both maxima sit in the {num(T)} s after a step; "
+                f"{num(100 * sh[0])} % / {num(100 * sh[1])} % of the sums of squares), where "
+                "the two ESOs lag the force alike and ESOC's error is not larger; ESOC's "
+                "friction error shows in the rest of the window (its part of the mean there is "
+                f"{num(mean_r[0] / mean_r[1], 2)}x ESOLCC's), which makes its mean the largest "
+                f"but not its {' and '.join(stats)}")
+        else:
+            causes.append(f"on {a} the split into transients and rest does not explain the "
+                          f"{' and '.join(stats)} (checked, see the evidence)")
+    return study("ESOC is not the worst in every column of Table 4-3: " + "; ".join(causes),
+                 "; ".join(ev), "case1_position.png")
+
+
+def _study_valve_transient(cases: Mapping) -> dict | None:
+    """c1.control.proposed_larger_in_transient: per proposed role that completed, the time
+    its estimate takes to move by half the step, the inner-loop error max |p - p_c| and the
+    valve peak after each step, against ESOLCC."""
+    from ..claims import study
+    ex = _extra(cases, "case1m")
+    u = ex.get("control_signals") or {}
+    roles = [v["proposed"] for v in CLAIM_VARIANTS.values() if not v["window"]]
+    roles = [r for r in ["Proposed", *roles] if r in u and _split(cases, r)]
+    if "ESOLCC" not in u or not _split(cases, "ESOLCC") or not roles:
+        return None
+    ref = _split(cases, "ESOLCC")["after_steps"]
+    ev, consistent = [], True
+    for r in roles:
+        own = _split(cases, r)["after_steps"]
+        for ts, ent in own.items():
+            th = [(ent["t_half_s"][a], ref[ts]["t_half_s"][a]) for a in ("x", "y")]
+            zi = [(ent["max_inner_mm"][a], ref[ts]["max_inner_mm"][a]) for a in ("x", "y")]
+            k = f"peak_abs_V_after_{ts}s"
+            up = [(u[r][v][k], u["ESOLCC"][v][k]) for v in VALVES]
+            if any(x is None or y is None for x, y in th + zi + up):
+                consistent = False
+                continue
+            consistent &= all(x < y for x, y in th) and all(x < y for x, y in zi) and all(
+                x < y for x, y in up)
+            ev.append(f"{r} vs ESOLCC after {ts} s: estimate at half the step after "
+                      + " / ".join(versus(*x, 's') for x in th) + " (x / y), max |p - p_c| "
+                      + " / ".join(versus(*x, 'mm') for x in zi) + ", max |u| "
+                      + " / ".join(versus(*x, 'V') for x in up) + " (hip / knee)")
+    if not ev:
+        return None
+    if consistent:
+        cause = ("The ESMO does see the force sooner, but that makes its valve signal smaller, "
+                 "not larger: its sooner estimate moves the admittance reference p_c with the "
+                 "foot sooner, so the inner-loop position error |p - p_c| that drives the "
+                 "backstepping loops (z1, z2, z3 of eq. 4.15) down to u stays smaller; in "
+                 f"every variant that completes ({', '.join(roles)}) the estimate is sooner, "
+                 "|p - p_c| smaller and max |u| smaller than ESOLCC's after both steps on both "
+                 "valves (the thesis's Proposed diverges, see the sliding condition)")
+    else:
+        cause = ("Not established: a sooner estimate, a smaller inner-loop error and a smaller "
+                 "valve peak do not go together after every step (checked, see the evidence)")
+    return study(cause, "; ".join(ev), "case1_control.png")
+
+
+def _study_contact_tracking(cases: Mapping) -> dict | None:
+    """c2.force.all_track_contact: each controller's contact-phase error against the
+    cylinder friction mapped to the foot and its own first contact
+    (:func:`contact_friction_report`)."""
+    from ..claims import study
+    ex = _extra(cases, "case2")
+    cf, fe, sd = (ex.get("contact_friction") or {}, ex.get("force_estimation") or {},
+                  ex.get("steady_deflection") or {})
+    bad = []
+    for c in ("Proposed", "ESOLCC", "ESOC"):
+        if not (cf.get(c) and fe.get(c) and sd.get(c)):
+            return None
+        if fe[c]["y_contact"]["rms_N"] >= CONTACT_TRACK_REL * abs(sd[c]["F_c_N"][1]):
+            bad.append(c)
+    if not bad:
+        return None
+    causes, ev = [], []
+    for c in bad:
+        r, F = cf[c], abs(sd[c]["F_c_N"][1])
+        e, rest = r["force_rms_contact_phase_N"], r["error_minus_friction_rms_N"]
+        t1, t0 = r["first_contact_s"], r["reference_reaches_wall_s"]
+        after = r["force_rms_after_first_contact_N"]
+        share = 100 * after / F if after is not None and F else None
+        ev.append(f"{c}: RMS error in the contact phase (from {num(t0)} s) {num(e)} N of "
+                  f"{num(F)} N; the friction at the foot, RMS of (J^-T J_a^T F_a)_y, "
+                  f"{num(r['friction_at_foot_rms_N'])} N; the error with it added back "
+                  f"{num(rest)} N; first contact at {num(t1)} s; mean estimate before it "
+                  f"{num(r['mean_estimate_before_touch_N'])} N; RMS error from the first "
+                  f"contact on {num(after)} N ({num(share)} % of the steady force)")
+        if rest < 0.1 * e and t1 is not None and t1 > t0:
+            causes.append(
+                f"{c}'s error in the contact phase is the cylinder friction mapped to the foot "
+                f"(F_c_hat - F_c + J^-T J_a^T F_a leaves {num(rest)} of {num(e)} N RMS): "
+                "without load cells the friction of the downward motion reads as an upward "
+                f"contact force ({num(r['mean_estimate_before_touch_N'])} N on average before "
+                "touching), the admittance lifts the commanded position by it, and the foot "
+                f"touches the wall at {num(t1)} s, {num(t1 - t0)} s after the reference does "
+                f"(where the claim's contact phase starts). From its own first contact on its "
+                f"RMS error is {num(after)} N, "
+                + ("within" if after is not None and after < CONTACT_TRACK_REL * F else "above")
+                + f" the {num(100 * CONTACT_TRACK_REL)} % of its steady force the claim allows")
+        else:
+            causes.append(f"{c}: the friction mapped to the foot and the contact timing do not "
+                          "explain its error (checked, see the evidence)")
+    return study("; ".join(causes), "; ".join(ev), "case2_contact_force.png")
+
+
+def _study_case2_max(cases: Mapping) -> dict | None:
+    """c2.tracking.proposed_best and c2.table4_4.max_order: where the whole-run maximum of
+    |p_y - p_ideal| sits (:func:`peak_time_report`) and the maxima from
+    :data:`~hydrobs.scenarios.ch4.CASE2_SETTLE` s on."""
+    from ..claims import study
+    body = cases.get("case2")
+    if not isinstance(body, Mapping):
+        return None
+    c0, c1 = _Cfg(body, "Proposed", 0), _Cfg(body, "Proposed", 1)
+    pt = (body.get("extra") or {}).get("peak_time_s") or {}
+    if (c0.missing(("Proposed", "ESOLCC")) or c1.window is None or c1.window == c0.window
+            or not pt.get("Proposed") or not pt.get("ESOLCC")):
+        return None
+    sig = sc._signal_name("y", "admittance")
+    m0 = {c: c0.stat(c, sig, "max") for c in ("Proposed", "ESOLCC")}
+    m1 = {c: c1.stat(c, sig, "max") for c in ("Proposed", "ESOLCC")}
+    if m0["Proposed"] < m0["ESOLCC"]:
+        return None                  # the max order holds: not this cause
+    tp = {c: pt[c]["y"] for c in m0}
+    ev = (f"max |p_y - p_ideal| over {c0.window}: Proposed {versus(m0['Proposed'], m0['ESOLCC'])}"
+          f" mm ESOLCC, at t = {num(tp['Proposed'])} / {num(tp['ESOLCC'])} s; over "
+          f"{c1.window}: {versus(m1['Proposed'], m1['ESOLCC'], 'mm')}")
+    if all(t < sc.CASE2_SETTLE for t in tp.values()) and m1["Proposed"] < m1["ESOLCC"]:
+        cause = (f"The whole-run maximum of both load-cell controllers sits in the start-up "
+                 f"transient (at {num(tp['Proposed'])} and {num(tp['ESOLCC'])} s, before "
+                 f"{sc.CASE2_SETTLE:g} s: the matched observer, the same in both, starts with "
+                 "x5_hat = 0 while the leakage acts from t = 0), where the two differ by "
+                 f"{num(100 * (m0['Proposed'] / m0['ESOLCC'] - 1), 2)} % "
+                 f"({versus(m0['Proposed'], m0['ESOLCC'], 'mm')}); after it Proposed's maximum "
+                 f"is the smaller ({versus(m1['Proposed'], m1['ESOLCC'], 'mm')})")
+    else:
+        cause = ("Not established: the whole-run maximum is not (only) the start-up transient "
+                 "(checked: where the maxima sit and the maxima after it, see the evidence)")
+    return study(cause, ev, "case2_position.png")
+
+
+def _study_mean_order(cases: Mapping, table: Mapping | None = None) -> dict | None:
+    """c2.table4_4.mean_order: the printed Table 4-4 (``table``, default
+    :data:`~hydrobs.scenarios.ch4.THESIS_TABLE_4_4`) against the thesis's text and its own
+    other columns, and our means."""
+    from ..claims import study
+    table = sc.THESIS_TABLE_4_4 if table is None else table
+    P, L = table["Proposed"]["y"], table["ESOLCC"]["y"]
+    rms = {c: math.hypot(v["y"][1], v["y"][2]) for c, v in table.items()}
+    others_first = P[0] < L[0] and P[2] < L[2] and rms["Proposed"] < rms["ESOLCC"]
+    if not (L[1] < P[1] and others_first):
+        return None                  # the printed table does not contradict itself this way
+    # each printed row by itself is possible: std^2 <= mean (max - mean) for |e| in [0, max]
+    possible = all(v["y"][2] ** 2 <= v["y"][1] * (v["y"][0] - v["y"][1]) for v in table.values())
+    body = cases.get("case2")
+    ours, our_l = [], "–"
+    if isinstance(body, Mapping):
+        sig = sc._signal_name("y", "admittance")
+        for name, prop, w in (("default", "Proposed", 0),
+                              *((v, s["proposed"], s["window"]) for v, s in
+                                CLAIM_VARIANTS.items())):
+            cfg = _Cfg(body, prop, w)
+            if cfg.missing(("Proposed", "ESOLCC")) is None:
+                if name == "default":
+                    our_l = f"{versus(cfg.stat('ESOLCC', sig, 'mean'), L[1], 'mm')} printed"
+                pair = (cfg.stat("Proposed", sig, "mean"), cfg.stat("ESOLCC", sig, "mean"))
+                ours.append(f"{name} ({cfg.window}): {prop} {versus(*pair)} mm ESOLCC")
+    cause = ("The printed mean column contradicts the thesis's own text and its other columns: "
+             "the text (sec. 4.4.3.2) says the proposed controller has the best admittance "
+             "accuracy, \"also illustrated by performance indices in Table 4-4\"; the printed "
+             "max "
+             f"({versus(P[0], L[0])} mm) and std ({versus(P[2], L[2])} mm) put Proposed first, "
+             "and so does the RMS they imply, sqrt(mean^2 + std^2) = "
+             f"{versus(rms['Proposed'], rms['ESOLCC'], 'mm')}; only the printed mean "
+             f"({versus(P[1], L[1])} mm) puts ESOLCC first. Our runs follow the text: our "
+             f"ESOLCC mean is near the printed one ({our_l}), our Proposed mean is below "
+             "ESOLCC's in every configuration. Which printed number is off cannot be told from "
+             "the table: "
+             + ("each printed row is possible by itself (std^2 <= mean (max - mean) holds)"
+                if possible else "a printed row is impossible by itself (std^2 > mean (max - "
+                "mean))"))
+    ev = (f"printed Proposed / ESOLCC max {versus(P[0], L[0])}, mean {versus(P[1], L[1])}, std "
+          f"{versus(P[2], L[2])}, implied RMS {versus(rms['Proposed'], rms['ESOLCC'])} mm; ours, "
+          "mean |p_y - p_ideal|: " + "; ".join(ours))
+    return study(cause, ev, "case2_position.png")
+
+
+#: claim id -> its study (:func:`hydrobs.report.claims.explain`): for every claim that does not
+#: hold in the default configuration of the full run
+STUDIES = {
+    **{cid: _sliding_study(cid) for cid in (
+        "c1.force.loadcell_observers_good", "c1.force.esmo_fastest_at_steps",
+        "c1.admittance.steady_deflection", "c1.tracking.proposed_best",
+        "c1.control.loadcell_signals_similar", "c1.control.same_in_steady_state")},
+    "c1.force.esoc_worst": _study_esoc_force_worst,
+    "c1.tracking.esoc_worst": _study_esoc_tracking_worst,
+    "c1.control.proposed_larger_in_transient": _study_valve_transient,
+    "c2.force.all_track_contact": _study_contact_tracking,
+    "c2.tracking.proposed_best": _study_case2_max,
+    "c2.table4_4.max_order": _study_case2_max,
+    "c2.table4_4.mean_order": _study_mean_order,
+}
 
 
 #: label -> meaning: the "Key" under every table of tables.md (cases, controllers, variant)
@@ -680,8 +1189,14 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
             etas = {c: controller_eta(case, c) for c in runs}
             body["extra"]["sliding"] = {c: sliding_report(case, r, etas[c])
                                         for c, r in runs.items() if etas[c] is not None}
+            body["extra"]["sliding_condition"] = sliding_condition(case, runs)
+            body["extra"]["peak_time_s"] = {c: peak_time_report(case, r) for c, r in ok.items()}
+        if case.foot_force is not None and cname != "case1":
+            body["extra"]["step_split"] = {c: step_split_report(case, r) for c, r in ok.items()}
         if cname == "case2":
             body["extra"]["discrete_stability"] = discrete_stability_report()
+            body["extra"]["contact_friction"] = {c: contact_friction_report(case, r)
+                                                 for c, r in ok.items()}
         if cname == "case1":
             # the literal case goes to "extra" only (it is infeasible on this leg)
             body = {"controllers": {}, "health": body["health"],
@@ -713,6 +1228,25 @@ def controller_eta(case: sc.Ch4Case, cname: str) -> float | None:
     """The switching gain eta of ``cname`` on ``case`` (None: not an ESMO)."""
     p = sc.controller_params(case, cname)
     return p.eta if p.observer == "esmo" else None
+
+
+def sliding_condition(case: sc.Ch4Case, controllers) -> dict:
+    """The ESMO's sliding condition at the force steps as a model quantity: the largest jump of
+    x4 = M^-1 J^T F_c at the steps (:func:`~hydrobs.scenarios.ch4.acceleration_jumps`, 0 for a
+    case without steps) against what each ESMO's switching absorbs in the x2 channel,
+    2 omega_e1 eta (eq. 4.8, |v| <= eta) [rad/s^2]; ``satisfied``: the capacity exceeds the
+    jump. ``controllers``: names (or a dict keyed by them); the non-ESMO ones are left out."""
+    jumps = sc.acceleration_jumps(case)
+    jump = float(jumps.max()) if jumps.size else 0.0
+    per = {}
+    for c in controllers:
+        p = sc.controller_params(case, c)
+        if p.observer != "esmo":
+            continue
+        cap = 2.0 * float(p.omega_e1) * float(p.eta)
+        per[c] = {"omega_e1": float(p.omega_e1), "eta": float(p.eta),
+                  "capacity_rad_per_s2": cap, "satisfied": bool(cap > jump)}
+    return {"x4_jump_rad_per_s2": jump, "controllers": per}
 
 
 def sliding_report(case: sc.Ch4Case, res, eta: float) -> dict:
