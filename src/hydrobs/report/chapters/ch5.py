@@ -1,6 +1,9 @@
 """Chapter 5 report: the contouring tables, the ESO, barrier and stress notes, the thesis
-claims of sec. 5.5 and Figs. 5-6..5-9, from the runs the jobs of :mod:`hydrobs.scenarios.ch5`
-return (the cases, controllers and metrics are there)."""
+claims of sec. 5.5 and Figs. 5-6..5-9 with a study of each claim that does not hold
+(:data:`STUDIES`: the quasi-static error model of DCC and PD-CCC, the ESO's lag against the
+normal channel's stiffness, the ESO's own settling time, the boom cylinder's static balance),
+from the runs the jobs of :mod:`hydrobs.scenarios.ch5` return (the cases, controllers and
+metrics are there)."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import numpy as np
 
 from ...scenarios import ch5 as sc
 from ...scenarios.registry import slug
-from ..claims import num, versus
+from ..claims import num, study, versus
 from ..signals import signal, signal_unit
 
 
@@ -106,7 +109,13 @@ def claim_data(res, onset: float) -> dict:
       ``eso_v_err_peak_deg_s``: ``{"before": peak over [t_s - 0.5 s, t_s), "after": peak
       over [t_s, t_s + 0.1 s]}`` of max over joints |q - q_hat| [deg] / |v - v_hat| [deg/s];
       ``tau_f_rms_before_Nm`` / ``tau_f_hat_rms_before_Nm``: per joint RMS of the true /
-      estimated lumped disturbance over [1 s, t_s) [N m]."""
+      estimated lumped disturbance over [1 s, t_s) [N m];
+    * the numbers of the studies (:data:`STUDIES`), from the run and the model (robot,
+      linkage and gains of the run's parameters; absent when they are not there):
+      ``settled_error_model`` (DCC and PD-CCC runs): :func:`settled_error_model` over
+      ``before`` = [t_s - 0.5 s, t_s), ``overshoot_end`` = the last 10 ms of the overshoot
+      window and ``end`` = [t_s + 2.0 s, t_s + 2.5 s]; ``eso_lag`` (ESO runs):
+      :func:`eso_lag_data`; ``boom_force_model``: :func:`boom_force_model` over [3 s, 5 s]."""
     t = res.t
     eps_n = np.abs(res.logs["eps"][:, 0]) * 1e3
     u = res.u
@@ -167,7 +176,208 @@ def claim_data(res, onset: float) -> dict:
                np.sqrt(np.mean(x[m1] ** 2, axis=0)).tolist())
         out["tau_f_rms_before_Nm"] = rms(res.truth["tau_f"])
         out["tau_f_hat_rms_before_Nm"] = rms(res.logs["tau_f_hat"])
+    sm = {"before": settled_error_model(res, win(onset - SETTLED_BEFORE, onset, False)),
+          "overshoot_end": settled_error_model(res, win(onset + OVERSHOOT_WINDOW - 0.01,
+                                                        onset + OVERSHOOT_WINDOW)),
+          "end": settled_error_model(res, win(onset + SETTLED_END[0], onset + SETTLED_END[1]))}
+    if any(v is not None for v in sm.values()):
+        out["settled_error_model"] = sm
+    lag = eso_lag_data(res, onset)
+    if lag is not None:
+        out["eso_lag"] = lag
+    bf = boom_force_model(res, mw)
+    if bf is not None:
+        out["boom_force_model"] = bf
     return out
+
+
+# ============================================================================ study data
+#: the terms of the quasi-static error model (:func:`settled_error_model`)
+PARTS = ("gravity", "damping", "load")
+
+
+#: the window of the boom force's static balance of Fig. 5-14 is :data:`BOOM_SIGN_WINDOW`;
+#: the tolerance of :func:`eso_step_settle_time`: the error within this share of the step
+ESO_SETTLE_TOL = 0.1
+
+
+def eso_step_settle_time(omega: float, dt: float, method: str = "euler",
+                         horizon: float = 0.5) -> float:
+    """Time [s] after which the lumped-disturbance error ``|x3_hat - x_e3|`` of the ESO
+    (eq. 2.4, gains 3 omega, 3 omega^2, omega^3, run at the period ``dt`` [s] with
+    ``method``) stays within :data:`ESO_SETTLE_TOL` of a unit step of x_e3 at t = 0, the ESO
+    starting at the true state: the settling time set by the observer's own error dynamics
+    (for dt -> 0 the error is ``exp(-omega t) (1 + omega t + (omega t)^2 / 2)``, which falls
+    below 10 % at omega t = 5.32). ``omega`` [rad/s] must make the discrete ESO stable."""
+    from ...estimation.discretization import chain_matrices, check_stable_bandwidth
+    from ...estimation.eso import eso_error_matrix
+    from ..._validation import check_positive
+    check_positive("omega", omega, "rad/s")
+    check_positive("dt", dt, "s")
+    check_stable_bandwidth(float(omega), float(dt), method, eso_error_matrix, "ESO")
+    Phi, g_a, g_y = chain_matrices(3, float(omega), float(dt), method)
+    n = int(math.ceil(horizon / dt))
+    x = np.zeros(3)
+    last = -1
+    for k in range(n):
+        if abs(x[2] - 1.0) > ESO_SETTLE_TOL:
+            last = k
+        y = 0.5 * (k * dt) ** 2            # x1 of qdd = 1 (the step of x_e3) from rest
+        x = Phi @ x + g_a * 0.0 + g_y * y
+    return (last + 1) * dt
+
+
+def _model(res):
+    """(robot, linkage, T) of a run from its parameters, or None when they are not there."""
+    p = getattr(res, "params", None) or {}
+    plant, ctrl = p.get("plant") or {}, p.get("controller") or {}
+    if "robot" not in plant or "linkage" not in plant or "theta" not in ctrl:
+        return None
+    return _model_cached(plant["robot"], tuple(sorted(
+        (k, tuple(v) if isinstance(v, list) else v) for k, v in plant["linkage"].items())),
+        float(ctrl["theta"]))
+
+
+_MODELS: dict = {}
+
+
+def _model_cached(robot_name, linkage_items, theta):
+    key = (robot_name, linkage_items, theta)
+    if key not in _MODELS:
+        import hydrobs
+        from ...actuators.excavator_laws import ExcavatorLinkage
+        from ...control.task_frame import task_transform
+        _MODELS[key] = (hydrobs.load_robot(robot_name), ExcavatorLinkage(**dict(linkage_items)),
+                        task_transform(theta))
+    return _MODELS[key]
+
+
+def _error_map(res, robot, T, q):
+    """The matrix A with settled eps = A tau (tau a joint torque the loop must hold [N m]) of
+    the run's controller at q, or None for a controller with disturbance compensation:
+    DCC (5.41, gravity compensated, no tau_f_hat): ``eps = diag(1/(1 + k1 k2), 1/k_pt,
+    1/k_pphi) T J M^-1 tau``; PD-CCC (5.40, torque reading): ``eps = T J K^-1 tau`` with the
+    joint stiffness ``K = K_p + K_cc J^-1 T^-1 P T J`` (P = diag(1, 0, 0): eps_q of the
+    normal error)."""
+    c = res.params["controller"]
+    g = c.get("gains") or {}
+    J = robot.task_jacobian(q)
+    if c.get("name") == "PD-CCC" and "K_p" in g:
+        P = np.diag([1.0, 0.0, 0.0])
+        K = np.diag(g["K_p"]) + np.diag(g["K_cc"]) @ np.linalg.solve(J, T.T @ P @ T @ J)
+        return T @ J @ np.linalg.inv(K)
+    if c.get("compensate") is False and "k1" in g:
+        k = np.array([1.0 + g["k1"] * g["k2"], g["k_pt"], g["k_pphi"]])
+        return (T @ J @ np.linalg.inv(robot.M(q))) / k[:, None]
+    return None
+
+
+_TASK_SCALE = np.array([1e3, 1e3, 180.0 / math.pi])       # (m, m, rad) -> (mm, mm, deg)
+
+
+def settled_error_model(res, m) -> dict | None:
+    """Quasi-static (settled) task-frame error of a run without disturbance compensation (DCC,
+    PD-CCC; else None), over the samples ``m``: the torque the loop must hold, split into
+    ``gravity`` (``G(q) + C(q, v) v``, by RNEA; zero for DCC, which compensates it), the
+    cylinder ``damping`` (``tau_f - J^T F_d``) and the tip ``load`` (``J^T F_d``), each through
+    the controller's error map (:func:`_error_map`, gains of ``res.params``); the mean over
+    the window of each part and of the ``predicted`` sum against the ``measured`` mean of
+    eps [mm, mm, deg] (normal, tangential, orientation)."""
+    mod = _model(res)
+    if m is None or mod is None or "tau_f" not in res.truth or "F_d" not in res.truth:
+        return None
+    robot, _, T = mod
+    idx = np.flatnonzero(m)
+    if _error_map(res, robot, T, res.x[idx[0], :3]) is None:
+        return None
+    comp = res.params["controller"].get("compensate") is False
+    parts = {k: np.zeros(3) for k in PARTS}
+    for i in idx:
+        q, v = res.x[i, :3], res.x[i, 3:6]
+        A = _error_map(res, robot, T, q)
+        load = robot.task_jacobian(q).T @ res.truth["F_d"][i]
+        tau = {"gravity": np.zeros(3) if comp else robot.rnea(q, v, np.zeros(3)),
+               "damping": res.truth["tau_f"][i] - load, "load": load}
+        for k in PARTS:
+            parts[k] += A @ tau[k]
+    parts = {k: (v / len(idx) * _TASK_SCALE).tolist() for k, v in parts.items()}
+    pred = np.sum([parts[k] for k in PARTS], axis=0)
+    meas = res.logs["eps"][idx].mean(axis=0) * _TASK_SCALE
+    return {"measured": meas.tolist(), "predicted": pred.tolist(), "parts": parts}
+
+
+def eso_lag_data(res, onset: float) -> dict | None:
+    """The load step through an ESO run's normal channel (None without an ESO or a model):
+    ``d_n_peak_m_s2``, the uncompensated normal disturbance ``[T J M^-1 (tau_f -
+    tau_f_hat)]_n`` of largest size over [t_s, t_s + 0.1 s] [m/s^2] (signed; the load reaches
+    the loop before the ESO does); ``stiffness_per_s2``, the normal channel's secant stiffness
+    at the sample of peak |eps_n| in that window [1/s^2] (backstepping 5.41: ``1 + k1 k2``;
+    BLF 5.19: ``k2 (k1 + lambda_n) + lambda_n_dot + w/(k_n^2 - eps_n^2)``);
+    ``quasi_static_peak_mm`` = |d_n_peak| / stiffness [mm]; ``model_settle_s``, the ESO's own
+    10 % settling time for a disturbance step at its bandwidth and period
+    (:func:`eso_step_settle_time`) [s]."""
+    c = (getattr(res, "params", None) or {}).get("controller") or {}
+    mod = _model(res)
+    if c.get("velocity") != "eso" or mod is None or "tau_f_hat" not in res.logs:
+        return None
+    robot, _, T = mod
+    t = res.t
+    out = {"d_n_peak_m_s2": None, "stiffness_per_s2": None, "quasi_static_peak_mm": None,
+           "model_settle_s": eso_step_settle_time(float(c["omega_e"]), float(c["dt"]),
+                                                  c.get("discretization") or "euler")}
+    idx = np.flatnonzero((t >= onset) & (t <= onset + OVERSHOOT_WINDOW))
+    if not idx.size or not _reached(t, onset + OVERSHOOT_WINDOW):
+        return out
+    dn = np.array([(T @ robot.task_jacobian(res.x[i, :3]) @ np.linalg.solve(
+        robot.M(res.x[i, :3]), res.truth["tau_f"][i] - res.logs["tau_f_hat"][i]))[0]
+        for i in idx])
+    g = c["gains"]
+    ip = idx[int(np.argmax(np.abs(res.logs["eps"][idx, 0])))]
+    e = float(res.logs["eps"][ip, 0])
+    bar = c.get("barrier")
+    if bar:
+        from ...control.contouring_blf import prescribed_bound
+        b = c["bound"]
+        k, kd, kdd = prescribed_bound(float(t[ip]), b["k_0"], b["k_inf"], b["rate"])
+        rk, rkd = kd / k, (kdd * k - kd * kd) / (k * k)
+        lam = math.sqrt(rk * rk + g.get("beta", 0.1))
+        stiff = g["k2"] * (g["k1"] + lam) + rk * rkd / lam + bar["weight"] / (k * k - e * e)
+    else:
+        stiff = 1.0 + g["k1"] * g["k2"]
+    d = float(dn[int(np.argmax(np.abs(dn)))])
+    out.update(d_n_peak_m_s2=d, stiffness_per_s2=float(stiff),
+               quasi_static_peak_mm=abs(d) / stiff * 1e3)
+    return out
+
+
+def boom_force_model(res, m) -> dict | None:
+    """The static balance of the boom cylinder over the samples ``m`` (None without a model):
+    at the sample of smallest boom force, the force ``total_N`` split into the tip ``load``
+    part ``(J^T F_d)_1 / J_a11`` (also per load component F_x, F_y, M_z:
+    ``load_components_N``), the ``damping`` part ``(tau_f - J^T F_d)_1 / J_a11`` and the
+    remainder ``rigid_N`` (gravity, inertia, Coriolis) [N]; ``load_scale_to_flip``: the
+    smallest factor s over the window with ``total - load + s load = 0`` (the load scaled by s,
+    the rest as recorded), None where the load never pulls a positive rest down."""
+    mod = _model(res)
+    if m is None or mod is None or "tau_f" not in res.truth or "F_d" not in res.truth:
+        return None
+    robot, linkage, _ = mod
+    idx = np.flatnonzero(m)
+    rows = []
+    for i in idx:
+        q = res.x[i, :3]
+        J = robot.task_jacobian(q)
+        ja = float(linkage.jacobian(q)[0, 0])
+        comp = J[:, 0] * res.truth["F_d"][i] / ja                # (J^T F_d)_1 by component
+        load = float(comp.sum())
+        damp = float(res.truth["tau_f"][i, 0]) / ja - load
+        rows.append((float(res.u[i, 0]), load, damp, comp))
+    k = int(np.argmin([r[0] for r in rows]))
+    tot, load, damp, comp = rows[k]
+    s = [(r[0] - r[1]) / -r[1] for r in rows if r[1] < 0.0 and r[0] - r[1] > 0.0]
+    return {"t_s": float(res.t[idx[k]]), "total_N": tot, "load_N": load, "damping_N": damp,
+            "rigid_N": tot - load - damp, "load_components_N": comp.tolist(),
+            "load_scale_to_flip": min(s) if s else None}
 
 
 #: what the quick horizon still contains (tables.md banner)
@@ -628,7 +838,7 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
     in a case's runs replaces the proposed controller in the same check. A claim whose case or
     window is missing (quick horizon 2.6 s, a run that stopped early) is None (not checked).
     Tolerances: :data:`CLAIM_TOL`. Pure: reads ``cases`` only."""
-    from ..claims import claim
+    from ..claims import claim, explain
     out = []
     for cname, cid, text, source, pred, check, fig, *opt in _claim_specs():
         with_variants = opt[0] if opt else True
@@ -652,7 +862,266 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
         out.append(claim(cid, text, source, pred, holds, variants=variants,
                          evidence="; ".join([ev] + vev),
                          figure=f"figures/{cname}_{fig}.png" if fig else None))
-    return out
+    return explain(out, STUDIES, cases)
+
+
+# ============================================================================ studies
+def _sem(body, lbl, window):
+    """One window of a run's :func:`settled_error_model` (None if absent)."""
+    return (_cd(body, lbl, "settled_error_model") or {}).get(window)
+
+
+def _reversed_load(w) -> list:
+    """The predicted error of a :func:`settled_error_model` window with the load part's sign
+    reversed (F_d read as the force on the tip instead of a load on the left of (5.4))."""
+    p = w["parts"]
+    return [g + d - l for g, d, l in zip(p["gravity"], p["damping"], p["load"])]
+
+
+def _f(x, unit="", signed=False):
+    s = "-" if x is None else (f"{x:+.3g}" if signed else f"{x:.3g}")
+    return s + (f" {unit}" if unit and x is not None else "")
+
+
+def _s_overshoot(cases):
+    """case1.pdccc_largest_overshoot: PD-CCC's window peak against the model's error before
+    and at the end of the window; ESO-DCC's and the proposed controller's ESO lag against
+    their normal stiffness; DCC's quasi-static error; the reversed load."""
+    b = cases.get("case1") or {}
+    peaks = {lbl: _cd(b, lbl, "peak_eps_n_overshoot_mm") for lbl in (_PROPOSED, *BASELINES)}
+    pb, po = _sem(b, "PD-CCC", "before"), _sem(b, "PD-CCC", "overshoot_end")
+    do = _sem(b, "DCC", "overshoot_end")
+    le, lp = _cd(b, "ESO-DCC", "eso_lag") or {}, _cd(b, _PROPOSED, "eso_lag") or {}
+    if (any(v is None for v in peaks.values()) or None in (pb, po, do)
+            or le.get("stiffness_per_s2") is None or lp.get("stiffness_per_s2") is None):
+        return None
+    worst = max(peaks, key=peaks.get)
+    g, ld = po["parts"]["gravity"][0], po["parts"]["load"][0]
+    rev = abs(_reversed_load(po)[0])
+    ev = (f"peak |eps_n| over [2.5, {2.5 + OVERSHOOT_WINDOW:g}] s: {_listing(peaks, 'mm')}; "
+          f"PD-CCC mean eps_n before the step / at {2.5 + OVERSHOOT_WINDOW:g} s measured "
+          f"{_f(pb['measured'][0], signed=True)} / {_f(po['measured'][0], 'mm', True)}, "
+          f"quasi-static from its gains, RNEA and the lumped disturbance "
+          f"{_f(pb['predicted'][0], signed=True)} / {_f(po['predicted'][0], 'mm', True)} "
+          f"(gravity {_f(g, signed=True)}, load {_f(ld, 'mm', True)}); uncompensated normal "
+          f"disturbance at the step ESO-DCC / proposed {_f(le['d_n_peak_m_s2'])} / "
+          f"{_f(lp['d_n_peak_m_s2'], 'm/s^2')}, normal stiffness at the peak "
+          f"{le['stiffness_per_s2']:.0f} / {lp['stiffness_per_s2']:.0f} 1/s^2 (quasi-static "
+          f"{_f(le['quasi_static_peak_mm'])} / {_f(lp['quasi_static_peak_mm'], 'mm')}); DCC "
+          f"quasi-static |eps_n| at {2.5 + OVERSHOOT_WINDOW:g} s {_f(abs(do['predicted'][0]))}"
+          f" mm (measured {_f(abs(do['measured'][0]), 'mm')}); load reversed: PD-CCC "
+          f"quasi-static |eps_n| at {2.5 + OVERSHOOT_WINDOW:g} s {_f(rev, 'mm')}")
+    fig = "figures/case1_errors.png"
+    if g * ld < 0.0 and peaks["PD-CCC"] <= 1.1 * abs(pb["measured"][0]):
+        cause = (f"PD-CCC does not overshoot: the load pushes the tip against its gravity sag, "
+                 f"so its error swings through zero and its peak in the window is the sag it "
+                 f"had before the step. The largest peak is {worst}'s"
+                 + (": it meets the load step before the ESO does, as the proposed controller "
+                    "does, but with the backstepping stiffness 1 + k1 k2 only, where the barrier "
+                    "stiffens the proposed controller's normal channel" if worst == "ESO-DCC"
+                    else "") +
+                 f". With the load's sign reversed, PD-CCC's quasi-static error at "
+                 f"{2.5 + OVERSHOOT_WINDOW:g} s would "
+                 + ("exceed every other peak" if rev > max(v for k, v in peaks.items()
+                                                          if k != "PD-CCC")
+                    else "still not exceed the other peaks"))
+    else:
+        cause = ("PD-CCC's error does overshoot (its load part does not oppose its gravity sag, "
+                 f"or its peak exceeds its error before the step), yet {worst}'s peak is "
+                 "larger; the quasi-static model does not single out a cause")
+    return study(cause, ev, fig)
+
+
+def _s_after_load(cases):
+    """case1.pdccc_largest_error_after_load: the settled errors over [4.5, 5] s against the
+    quasi-static model, by term; the reversed load."""
+    b = cases.get("case1") or {}
+    de, pe = _sem(b, "DCC", "end"), _sem(b, "PD-CCC", "end")
+    if de is None or pe is None:
+        return None
+    err = max(abs(w["predicted"][0] - w["measured"][0]) / max(abs(w["measured"][0]), 1e-12)
+              for w in (de, pe))
+    pp, dp = pe["parts"], de["parts"]
+    rev_p, rev_d = abs(_reversed_load(pe)[0]), abs(_reversed_load(de)[0])
+    ev = (f"mean eps_n over [{2.5 + SETTLED_END[0]:g}, {2.5 + SETTLED_END[1]:g}] s measured / "
+          f"quasi-static: DCC {_f(de['measured'][0], signed=True)} / "
+          f"{_f(de['predicted'][0], 'mm', True)} (damping {_f(dp['damping'][0], signed=True)},"
+          f" load {_f(dp['load'][0], 'mm', True)}: d_n / (1 + k1 k2)), PD-CCC "
+          f"{_f(pe['measured'][0], signed=True)} / "
+          f"{_f(pe['predicted'][0], 'mm', True)} (gravity {_f(pp['gravity'][0], signed=True)}"
+          f", damping {_f(pp['damping'][0], signed=True)}, load "
+          f"{_f(pp['load'][0], 'mm', True)}); model within {100 * err:.1f} % of the measured "
+          f"means; load reversed: DCC {_f(rev_d)}, PD-CCC {_f(rev_p, 'mm')}")
+    if err > 0.1:
+        return study("the quasi-static model misses the settled errors by more than 10 %: "
+                     "they are not settled, or not set by the gains and the load; no cause "
+                     "established", ev, "figures/case1_errors.png")
+    cause = ("The settled errors follow from the gains and the lumped disturbance: DCC, "
+             "without disturbance compensation, settles at the load's d_n/(1 + k1 k2)")
+    if pp["gravity"][0] * pp["load"][0] < 0.0:
+        cause += (", while PD-CCC's gravity sag and the load's push have opposite signs and "
+                  "partly cancel")
+    cause += (". With the load's sign reversed (F_d read as the force on the tip), PD-CCC's "
+              "predicted error would " + ("be the largest" if rev_p > rev_d
+                                          else "still not be the largest"))
+    return study(cause, ev, "figures/case1_errors.png")
+
+
+def _s_tangential_rank(cases):
+    """case1.same_ranking_tangential_orientation: the worst tangential / orientation RMSE
+    and the settled tangential / orientation errors of DCC and PD-CCC by term."""
+    b = cases.get("case1") or {}
+    sigs = (("tangential error", "mm", 1), ("orientation error", "deg", 2))
+    rm = {s: {lbl: _rmse(b, lbl, s) for lbl in (_PROPOSED, *BASELINES)} for s, _, _ in sigs}
+    if any(v is None for r in rm.values() for v in r.values()):
+        return None
+    worst = {s: max(r, key=r.get) for s, r in rm.items()}
+    de, pe = _sem(b, "DCC", "end"), _sem(b, "PD-CCC", "end")
+    if de is None or pe is None:
+        return None
+    ev = "; ".join(f"{s} RMSE (t >= 1 s): {_listing(rm[s], u)}" for s, u, _ in sigs)
+    if set(worst.values()) != {"DCC"}:
+        return study("the worst tangential / orientation tracking is "
+                     f"{', '.join(sorted(set(worst.values())))}; the quasi-static model of "
+                     "DCC and PD-CCC does not explain it", ev, "figures/case1_errors.png")
+    ev += "".join(
+        f"; settled {s} over [{2.5 + SETTLED_END[0]:g}, {2.5 + SETTLED_END[1]:g}] s measured /"
+        f" quasi-static: DCC {_f(de['measured'][j], signed=True)} / "
+        f"{_f(de['predicted'][j], u, True)} (load {_f(de['parts']['load'][j], u, True)}), "
+        f"PD-CCC {_f(pe['measured'][j], signed=True)} / {_f(pe['predicted'][j], u, True)} "
+        f"(gravity {_f(pe['parts']['gravity'][j], signed=True)}, load "
+        f"{_f(pe['parts']['load'][j], u, True)})" for s, u, j in sigs)
+    from ...control.contouring_blf import ContouringGains
+    g = ContouringGains()
+    return study("DCC, not PD-CCC, tracks worst: without disturbance compensation its "
+                 "tangential and orientation errors settle at the load's d_t/k_pt and "
+                 f"d_phi/k_pphi (Table 5-3: k_pt = {g.k_pt:g}, k_pphi = {g.k_pphi:g} 1/s^2), "
+                 "while PD-CCC's stiff joint PD lets the same load move its errors far less; "
+                 "the load's sign does not "
+                 "change the sizes", ev, "figures/case1_errors.png")
+
+
+def _s_eso_fast(cases):
+    """case1.eso_converges_in_ms: the ESO's own step settling time at each configuration's
+    bandwidth and period against the measured start settling."""
+    b = cases.get("case1") or {}
+    rows = []
+    for lbl in (_PROPOSED, *sc.VARIANTS):
+        lag, s = _cd(b, lbl, "eso_lag") or {}, _cd(b, lbl, "eso_start_settle_s")
+        if lag.get("model_settle_s") is not None and s is not None:
+            rows.append((lbl, lag["model_settle_s"], s))
+    if not rows or rows[0][0] != _PROPOSED:
+        return None
+    lim = CLAIM_TOL["few_ms_s"]
+    ev = ("10 % settling of the lumped-disturbance error, the ESO's own step response / "
+          "measured start transient: " + "; ".join(
+              f"{'thesis configuration' if lbl == _PROPOSED else lbl} "
+              f"{1e3 * m:.3g} / {1e3 * s:.3g} ms" for lbl, m, s in rows)
+          + f" (limit {1e3 * lim:g} ms)")
+    m0, s0 = rows[0][1], rows[0][2]
+    ok = [lbl for lbl, _, s in rows[1:] if s <= lim]
+    if m0 > lim:
+        cause = (f"At the thesis's bandwidth the ESO itself cannot settle in a few "
+                 f"milliseconds: its error dynamics (a triple pole at -omega_e, run at the "
+                 f"controller period) take {1e3 * m0:.3g} ms to bring a disturbance step within "
+                 f"10 %, above the {1e3 * lim:g} ms limit; the start transient, no clean "
+                 f"step, takes {s0 / m0:.2g} x that")
+    else:
+        cause = (f"The ESO's own step response settles in {1e3 * m0:.3g} ms, within the limit; "
+                 f"the measured {1e3 * s0:.3g} ms are the start transient of the loop, which "
+                 "this model does not contain")
+    if ok:
+        cause += "; the settling scales with 1/omega_e, and " + ", ".join(ok) + " meets it"
+    return study(cause, ev, "figures/case1_eso.png")
+
+
+def _s_only_proposed_bound(cases):
+    """case2.only_proposed_keeps_bound: the margins of the baselines that keep the bound and
+    why (ESO-DCC's ESO lag against its stiffness; PD-CCC's quasi-static errors)."""
+    b = cases.get("case2") or {}
+    bd = b.get("bound") or {}
+    if any(lbl not in bd for lbl in BASELINES):
+        return None
+    k_inf = 1e3 * float(((b.get("setup") or {}).get("k_n") or {}).get("k_inf", 0.005))
+    keep = [lbl for lbl in BASELINES if _leaves_bound(b, lbl) is False]
+    ev = ["smallest margin k_n - |eps_n| (share of k_n): " + ", ".join(
+        f"{lbl} {_f(bd[lbl]['min_margin_mm'], 'mm')} ({bd[lbl]['min_margin_over_bound_pct']:.1f}"
+        f" %)" for lbl in BASELINES) + f"; k_n = {k_inf:g} mm after 1 s"]
+    lag = _cd(b, "ESO-DCC", "eso_lag") or {}
+    if lag.get("quasi_static_peak_mm") is not None:
+        ev.append(f"ESO-DCC: uncompensated normal disturbance at the step "
+                  f"{_f(lag['d_n_peak_m_s2'], 'm/s^2')} over the stiffness "
+                  f"{lag['stiffness_per_s2']:.0f} 1/s^2 = {_f(lag['quasi_static_peak_mm'], 'mm')}"
+                  f" (peak {_f(bd['ESO-DCC']['peak_eps_n_after_onset_mm'], 'mm')})")
+    for lbl in ("PD-CCC", "DCC"):
+        w0, w1 = _sem(b, lbl, "before"), _sem(b, lbl, "end")
+        if w0 and w1:
+            ev.append(f"{lbl} settled eps_n before / after the load measured "
+                      f"{_f(w0['measured'][0], signed=True)} / {_f(w1['measured'][0], 'mm', True)}"
+                      f", quasi-static {_f(w0['predicted'][0], signed=True)} / "
+                      f"{_f(w1['predicted'][0], 'mm', True)}")
+    w1 = _sem(cases.get("case1") or {}, "PD-CCC", "before")
+    if w1:
+        ev.append(f"case 1 PD-CCC before the load {_f(w1['measured'][0], 'mm', True)}")
+    why = []
+    if "ESO-DCC" in keep:
+        why.append("ESO-DCC shares the proposed controller's ESO, so the load reaches its "
+                   "normal channel only until the ESO catches up, and that lag's quasi-static "
+                   "error stays below k_n (a thin margin: "
+                   f"{bd['ESO-DCC']['min_margin_over_bound_pct']:.1f} % of k_n)")
+    if "PD-CCC" in keep:
+        why.append("PD-CCC's settled errors, its gravity sag and the load's push partly "
+                   "cancelling, stay below k_n on the 45 deg slope")
+    if not why:
+        return study("every baseline leaves the bound in this run; the claim fails on the "
+                     "proposed controller's side", "; ".join(ev), "figures/case2_errors.png")
+    return study("; ".join(why) + " (only DCC, without disturbance compensation, settles "
+                 "outside)" * ("DCC" not in keep), "; ".join(ev), "figures/case2_errors.png")
+
+
+def _s_boom_sign(cases):
+    """case2.boom_force_changes_sign: the boom cylinder's static balance over [3, 5] s by
+    term and the load scale that would flip its sign (case 1 beside it)."""
+    b = cases.get("case2") or {}
+    bf = _cd(b, _PROPOSED, "boom_force_model")
+    if bf is None:
+        return None
+    c1 = _cd(cases.get("case1") or {}, _PROPOSED, "boom_force_model") or {}
+    F = (b.get("setup") or {}).get("F_d")
+    comp = ", ".join(f"{n} {x:+.0f}" for n, x in zip(("F_x", "F_y", "M_z"),
+                                                      bf["load_components_N"]))
+    s = bf["load_scale_to_flip"]
+    ev = (f"boom force at its minimum over [{BOOM_SIGN_WINDOW[0]:g}, {BOOM_SIGN_WINDOW[1]:g}] s "
+          f"(t = {bf['t_s']:.3g} s): {bf['total_N']:.0f} N = rigid body (gravity, inertia) "
+          f"{bf['rigid_N']:+.0f} + damping {bf['damping_N']:+.0f} + tip load "
+          f"{bf['load_N']:+.0f} N ({comp} N); F_d = {F} would have to be scaled by "
+          f"{'-' if s is None else f'{s:.2f}'} for the force to reach zero"
+          + (f"; case 1 (its load, F_x twice case 2's): scale {c1['load_scale_to_flip']:.2f}"
+             if c1.get("load_scale_to_flip") is not None else ""))
+    if s is None:
+        return study("the tip load does not pull the boom force down in this run (its part is "
+                     "positive), so no load of this direction changes the sign", ev,
+                     "figures/case2_forces.png")
+    if s <= 1.0:
+        return study("the load does outweigh the boom's weight at some sample by the static "
+                     "balance, but the recorded force stays positive: the balance does not "
+                     "explain it", ev, "figures/case2_forces.png")
+    return study("The case-2 tip load is too small to outweigh the boom's weight: by the boom "
+                 f"cylinder's static balance it would have to be {s:.2g} x the thesis's F_d "
+                 "(sec. 5.5.3.2, the same F_d as ours) for the force to reach zero; reversing "
+                 "its sign would raise the force instead", ev, "figures/case2_forces.png")
+
+
+#: claim id -> its study (:func:`hydrobs.report.claims.explain`): every claim that does not
+#: hold in the default configuration
+STUDIES = {
+    "case1.pdccc_largest_overshoot": _s_overshoot,
+    "case1.pdccc_largest_error_after_load": _s_after_load,
+    "case1.same_ranking_tangential_orientation": _s_tangential_rank,
+    "case1.eso_converges_in_ms": _s_eso_fast,
+    "case2.only_proposed_keeps_bound": _s_only_proposed_bound,
+    "case2.boom_force_changes_sign": _s_boom_sign,
+}
 
 
 def _notes(cname: str, body: dict) -> str:
@@ -696,8 +1165,9 @@ def _notes(cname: str, body: dict) -> str:
                                   "samples outside", "saturated entries", "run health"), rows)]
     m = body["setup"]
     lines += [f"Setup [A]: arm speed {m['arm_speed']['speed']} rad/s from "
-              f"{m['arm_speed']['t_start']} s, q2 from {math.degrees(m['arm_speed']['q2_start']):.1f} "
-              f"deg; start eps_n(0) = {m['eps_n0'] * 1e3:.0f} mm; D = {m['damping']} N s/m."]
+              f"{m['arm_speed']['t_start']} s, q2 from "
+              f"{math.degrees(m['arm_speed']['q2_start']):.1f} deg; start eps_n(0) = "
+              f"{m['eps_n0'] * 1e3:.0f} mm; D = {m['damping']} N s/m."]
     return "\n".join(lines)
 
 
