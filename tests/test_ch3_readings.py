@@ -1,6 +1,8 @@
 """The readings of chapter 3's printed matched disturbance (ch3.MATCHED_READINGS): each puts
 f = A_1 w_1 - A_2 w_2 where its formula says, the default is the reproduction's, a typo is
-refused with the choices, and the sweep's ``matched_reading`` reaches the plant."""
+refused with the choices, and the sweep's ``matched_reading`` reaches the plant; (slow) the
+controller-rate reading: at chapter 5's 1 kHz the sampling alone exceeds the thesis's knee
+error."""
 
 from __future__ import annotations
 
@@ -74,3 +76,22 @@ def test_the_sweep_reading_reaches_the_plant():
     from hydrobs.sweep.params import check_value
     with pytest.raises(SpecError, match="opposite_sign"):
         check_value("matched_reading", b.params()["matched_reading"], "sideways")
+
+
+@pytest.mark.slow
+def test_at_1_khz_the_sampling_alone_exceeds_the_thesis_knee_error(robot):
+    """The controller-rate reading (module docstring, "Sampling"): with every disturbance,
+    friction and fault off, BC2 at chapter 5's 1 kHz tracks the knee worse than Table 3-6's
+    whole healthy RMSE with every disturbance on; at the default 10 kHz it tracks 100x
+    better."""
+    rmse = {}
+    for dt in (ch3.DT_CTRL, 1e-3):
+        plant = ch3.build_plant(robot, None, faults=False, joint_friction=False,
+                                cylinder_friction=False, foot_load=False, matched=False)
+        res = ch3._simulate(plant, ch3.build_controller(robot, "BC2", dt=dt), 10.0)
+        e = np.degrees(res.logs["z1"][res.t >= 4.0])
+        rmse[dt] = np.sqrt(np.mean(e ** 2, axis=0))
+    np.testing.assert_allclose(rmse[1e-3], [0.07321, 0.32486], rtol=1e-3)
+    thesis_knee = ch3.THESIS_TABLES["FTC"]["joint2"]["healthy"]["rmse"]       # 0.219 deg
+    assert rmse[1e-3][1] > thesis_knee
+    assert rmse[ch3.DT_CTRL][1] < 0.01 * thesis_knee

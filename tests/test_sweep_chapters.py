@@ -144,7 +144,7 @@ def test_ch2_parameters_reach_the_observer_and_plant():
 def test_example_specs_check(path):
     spec = load_spec(path)
     n = {"ch3_robustness": 300, "ch5_bound_margin": 24, "ch2_remark4": 48,
-         "ch3_matched_readings": 8}[spec.name]
+         "ch3_matched_readings": 8, "ch3_controller_rate": 6}[spec.name]
     assert len(spec.tasks()) == n
 
 

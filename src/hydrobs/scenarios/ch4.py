@@ -55,7 +55,13 @@ thesis's proposed controller in every cell of Tables 4-3 and 4-4 (``tables.md``,
 improvement").
 
 Discretization [A, the thesis gives no sample times for chapter 4]: plant RK4 at 1e-4 s; case 1
-controllers at 1 kHz, plain explicit Euler for every observer. Case 2's 1500 rad/s observers: with
+controllers at 1 kHz, plain explicit Euler for every observer. The rate is the one the thesis
+states in chapter 5 ("the sampling time of controllers and observers is set as 10^-3 s"); the
+other natural reading, a continuous-time design run at the plant step, was run too (case1m,
+controllers at 1, 2, 5 and 10 kHz): the thesis's Proposed (eta = 1) diverges at 7.389, 7.380,
+7.373 and 7.371 s, so its divergence is the lost sliding mode, not the sampling; ESOLCC's
+Table 4-3 maxima move by 0.45 % at most (x 25.89 mm at 1 kHz, 25.77 at 5 kHz). The outcome does
+not depend on the reading, so the stated rate stays (``tests/test_ch4_rates.py``, slow). Case 2's 1500 rad/s observers: with
 explicit Euler at 1 kHz the ESO's error dynamics (triple eigenvalue -1500) give ``|1 - omega dt| =
 0.5`` (stable), but the smoothed ESMO's boundary-layer linearization (gains eta/eps (1, 2w, w^2))
 has poles -793, -103 +- 1681j and ``|1 + s dt| = 1.9`` (unstable; Euler needs a step below 7.3e-5
