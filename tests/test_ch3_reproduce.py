@@ -34,12 +34,17 @@ def test_reproduce_ch3_quick(tmp_path):
     assert "wall" not in json.dumps(doc)
     man = json.loads((out / "manifest.json").read_text())
     assert set(man["jobs"]) == {"compile", "calibration", "quick-FTC", "quick-BC2", "quick-BCA",
-                                "report"}
+                                "calibration-improved", "quick-FTC-improved", "report"}
+    # the named improvement runs beside the thesis's controllers, with its own thresholds
+    imp = doc["cases"]["improved"]
+    assert set(imp["controllers"]) == {"FTC"} and imp["thesis"] == {}
+    assert imp["extra"]["gains"]["k_3"] == 140.0 and imp["extra"]["checks"]["all"] is None
+    assert "## Named improvement" in text and ch3.IMPROVED_LABEL in text
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     for n in range(6, 15):
         assert any(f.startswith(f"fig3-{n}_") for f in figs), (n, figs)
     runs = sorted((out / "runs").glob("*.npz"))
-    assert len(runs) == 4
+    assert len(runs) == 6                  # calibration x 2, three controllers, the improvement
     r = SimResult.load(runs[0])
     assert r.status == "completed"
     # first contact: quick flag and banner, metrics.csv, keys, run health, figure titles

@@ -40,9 +40,19 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   is not considered": the design and the Simulink model are continuous-time. The closest
   discrete equivalent is to run the controller at the plant step: plant RK4 at 1e-4 s and the
   controller (observers, Levant differentiators, identification, explicit Euler) at 1e-4 s
-  (:data:`DT_CTRL`). At 1 kHz the sampled Levant velocity alone costs about 0.25 deg RMS on the
-  knee with every disturbance off (a run at DT_CTRL = 1e-3 s shows it); that is Remark 4's
-  sampling effect, not part of the thesis's results.
+  (:data:`DT_CTRL`). The other natural reading is chapter 5's stated rate, controllers and
+  observers at 1e-3 s. The thesis's magnitudes rule it out for these gains: with every
+  disturbance, friction and fault off, BC2 at 1 kHz tracks at 0.073 / 0.325 deg RMS (hip /
+  knee, 4-10 s; at 1e-4 s: 0.0002 / 0.0020), so the sampling alone would cost the knee more
+  than Table 3-6's whole healthy RMSE with every disturbance on (0.219 deg). That is Remark 4's
+  sampling effect (``tests/test_ch3_readings.py``, slow). Run at both rates anyway
+  (``examples/sweeps/ch3_controller_rate.toml``, table run, RMSE healthy / faulty [deg]):
+  at 1 kHz FTC 0.172 / 0.191 hip, 1.148 / 1.311 knee, BCA's healthy knee 1.281 above BC2's
+  1.148 (at 1e-4 s it is below: 1.068 against 1.142), detection 0.120 / 0.180 s, thresholds
+  9674 / 8091 N/s; at 2 kHz in between (BCA 1.146 against BC2 1.145). The slower rate gets
+  the thesis's healthy ranking on the knee through the sampling error it adds to BCA's, not
+  by a smaller modelling gap (the knee stays 5x Table 3-6), so it stays a sweep, not the
+  default.
 - Levant differentiators (Remark 1) [A]: second order on q with L = 5000 rad/s^3 (velocity
   x2_bar), first order on x_3 with L = 1e7 N/s^2 (z = x3_bar).
 - Detection thresholds rho_i (eq. 3.33, not given) [A]: from a dedicated healthy calibration run
@@ -54,26 +64,30 @@ Setup [T = thesis, A = our documented assumption, MODEL_DATA.md sec. 1]
   (f_3 C_t reaches about 1e5 N/s). Detection is latched (Remark 3: the matched observer is
   switched off after a detection; see :mod:`hydrobs.estimation.fault_detection`).
 
-Beyond the thesis: a partial improvement, and the cell it misses
-----------------------------------------------------------------
-:data:`IMPROVED_GAINS` (a named configuration, not the thesis's): the mismatched observer
-(3.19) at omega_e1 = 2000 rad/s instead of 150, every other gain the thesis's. Design step:
-Theorem 1 bounds the observer's error by the disturbance rate over its bandwidth, and the knee's
-error follows 1/omega_e1 (healthy BC2, 4-10 s, under the chamber-1 reading: 1.14, 0.269, 0.141
-deg at 150, 600, 1200 rad/s); the bandwidth is set by the sampling, with the ratio omega_e dt =
-0.2 the thesis uses where it gives a rate (chapter 5: 200 rad/s at 1 ms), i.e. 2000 rad/s at
-DT_CTRL = 1e-4 s. On the table run (FTC, thresholds recalibrated with these gains: 5368 / 4885
-N/s), against Table 3-6's FTC RMSE with the joint friction on: joint 1 0.0113 / 0.127 deg
-(healthy / faulty) against 0.149 / 0.182, joint 2 0.0806 healthy against 0.219: better in three
-of the four cells; both faults detected (0.055 s, 0.097 s), no false alarm, identification
-within 0.93 % / 2.0 %. The knee's faulty cell is missed: 0.482 deg against 0.307. After a
-detection the FTC runs as BCA, with the matched observer switched off (Remark 3): the matched
-disturbance then acts uncompensated. Evidence: BCA with these gains and no fault at all (a
-healthy 16 s run, 10-16 s) tracks at 0.113 / 0.392 deg against BC2's 0.0113 / 0.0806: the
-matched term alone costs the knee about 0.39 deg, most of FTC's 0.482 in the faulty window.
-Beating that cell needs the matched disturbance compensated after the switch, which the
-thesis's scheme excludes (the matched observer would absorb the fault the identification
-estimates); not attempted here.
+Beyond the thesis: a named improvement
+--------------------------------------
+:data:`IMPROVED_GAINS` (:data:`IMPROVED_LABEL`, a named configuration, not the thesis's): every
+gain the thesis's except two, each from a stated rule.
+
+1. The mismatched observer (3.19) at omega_e1 = 2000 rad/s instead of 150. Theorem 1 bounds the
+   observer's error by the disturbance rate over its bandwidth, and the knee's error follows
+   1/omega_e1 (healthy BC2, 4-10 s, under the chamber-1 reading: 1.14, 0.269, 0.141 deg at 150,
+   600, 1200 rad/s); the bandwidth is set by the sampling, with the ratio omega_e dt = 0.2 the
+   thesis uses where it gives a rate (chapter 5: 200 rad/s at 1 ms), i.e. 2000 rad/s at
+   DT_CTRL = 1e-4 s.
+2. The pressure loop (3.39) twice as fast as the loop it feeds: k_3 = :data:`SEPARATION` x k_2
+   = 140 (the separation factor of chapter 4's named improvement). After a detection the FTC
+   runs as BCA with the matched observer switched off (Remark 3), so only this loop's feedback
+   rejects the matched disturbance, and its residual falls as 1/k_3: with rule 1 alone BCA
+   tracks the knee at 0.392 deg RMS with no fault at all (a healthy 16 s run, 10-16 s; BC2
+   0.0806), and the FTC misses Table 3-6's faulty knee cell (0.482 deg against 0.307); with
+   k_3 = 140 BCA's knee floor is 0.193 deg.
+
+On the table run (thresholds recalibrated with these gains: 5368 / 4886 N/s), against Table
+3-6's FTC RMSE with the joint friction on: joint 1 0.00721 / 0.0620 deg (healthy / faulty)
+against 0.149 / 0.182, joint 2 0.0531 / 0.231 against 0.219 / 0.307: below the thesis in all
+four cells; both faults detected (0.055 s, 0.097 s), no false alarm, identification within
+0.93 % / 1.99 %. The chapter's job runs it (``tables.md``, "Named improvement").
 
 Statistics (Tables 3-3 to 3-6): max |e|, mean |e|, std and RMSE of each joint's tracking error
 in degrees. The thesis's sigma is the standard deviation of |e|: every row of its tables
@@ -131,7 +145,7 @@ __all__ = ["CHAPTER", "THESIS_TABLES", "SinusoidalReference", "Ch3Case", "CASES"
            "build_plant", "build_controller", "calibrate_thresholds", "run_case",
            "case_metrics", "fault_report", "stopped_at", "window_reached", "thesis_stats",
            "control_authority", "run_chapter", "jobs", "MATCHED_READINGS", "MATCHED_READING",
-           "IMPROVED_GAINS",
+           "IMPROVED_GAINS", "IMPROVED_LABEL", "improved_job",
            "DT_PLANT", "DT_CTRL", "T_ARM", "RHO_MARGIN", "CALIBRATION_T", "CONTROLLERS"]
 
 #: plant RK4 step and controller period [s] (module docstring, "Sampling")
@@ -243,7 +257,14 @@ QUICK_CONTAINS = (f"both fault onsets (t = {QUICK_CASE.onsets[0]:g} s and "
 
 #: named configuration beyond the thesis (module docstring, "Beyond the thesis"): the
 #: mismatched observer at omega_e1 dt = 0.2
-IMPROVED_GAINS = BacksteppingFTCGains(omega_e1=2000.0)       # = 0.2 / DT_CTRL
+IMPROVED_GAINS = BacksteppingFTCGains(omega_e1=2000.0,        # = 0.2 / DT_CTRL
+                                      k_3=140.0)               # = SEPARATION * k_2
+#: the separation rule of :data:`IMPROVED_GAINS`: the pressure loop (3.39) this many times
+#: faster than the loop it feeds (3.37), the factor chapter 4's named improvement uses
+SEPARATION = 2.0
+#: the improvement's name in tables.md and metrics.json (case ``"improved"``), and its jobs'
+IMPROVED_LABEL = "FTC [omega_e1 = 2000, k_3 = 140]"
+IMPROVED_CALIBRATION = "calibration-improved"
 
 #: the printed matched disturbance s(t) = 3.75e7 sin(2 pi t / 3) + 1.25e7 sin(4 pi t / 3) [T]
 MATCHED_TERMS = ((3.75e7, 2.0 * math.pi / 3.0, 0.0), (1.25e7, 4.0 * math.pi / 3.0, 0.0))
@@ -531,27 +552,30 @@ def _compile_job(ctx, *, quick: bool) -> dict:
     return {"configurations": n}
 
 
-def _calibration_job(ctx, *, t_end: float, plant_options: dict, run_file: str) -> dict:
-    """Job: the healthy calibration run; returns rho and the thresholds' record."""
+def _calibration_job(ctx, *, t_end: float, plant_options: dict, run_file: str,
+                     gains: BacksteppingFTCGains | None = None) -> dict:
+    """Job: the healthy calibration run (the thesis's gains, or ``gains``); returns rho and
+    the thresholds' record."""
     import hydrobs
     robot = hydrobs.load_robot("hyq_leg")
     rho, cal = calibrate_thresholds(robot, t_end=t_end, progress=ctx.progress,
-                                    plant_options=plant_options)
+                                    plant_options=plant_options, gains=gains)
     run = cal.pop("run")
     ctx.save_run(run, run_file)
     return {"rho": rho, "info": cal, "health": health_entry(run)}
 
 
 def _case_job(ctx, *, case: Ch3Case, mode: str, calibration: str | None, run_file: str,
-              figures: bool) -> dict:
-    """Job: one controller on one case; the metrics from every sample here, the run saved
-    decimated; returns the metrics (and, for a figure case, the run at :data:`FIGURE_HZ`)."""
+              figures: bool, gains: BacksteppingFTCGains | None = None) -> dict:
+    """Job: one controller on one case (the thesis's gains, or ``gains``); the metrics from
+    every sample here, the run saved decimated; returns the metrics (and, for a figure case,
+    the run at :data:`FIGURE_HZ`)."""
     from ..runner import decimate, every_for
     import hydrobs
     robot = hydrobs.load_robot("hyq_leg")
     rho = ctx.deps[calibration]["rho"] if calibration else None
     res = run_case(robot, case, rho, modes=(mode,), progress=ctx.progress,
-                   plant_options=case.plant_options, keep_partial=True)[mode]
+                   plant_options=case.plant_options, keep_partial=True, gains=gains)[mode]
     ours, signed = case_metrics({mode: res}, case)
     counters = {k: v for k, v in res.counters.items() if k != "wall_time_s"}
     out = {"ours": ours[mode], "signed": signed[mode], "counters": counters,
@@ -589,7 +613,25 @@ def jobs(quick: bool = False) -> list:
                                        run_file=f"ch3_{cname}_{mode}.npz",
                                        figures=cname in FIGURE_CASES),
                            deps=(dep,), cost=COST_PER_SIM_S * case.t_end, t_end=case.t_end))
+    # the named improvement (module docstring, "Beyond the thesis"): its own thresholds, FTC on
+    # the table run (the quick case in quick mode)
+    main = QUICK_CASE if quick else CASES["tables"]
+    out.append(Job(IMPROVED_CALIBRATION, _calibration_job,
+                   kwargs=dict(t_end=t_cal, plant_options={}, gains=IMPROVED_GAINS,
+                               run_file="ch3_calibration_improved.npz"),
+                   deps=(COMPILE_JOB,), cost=COST_PER_SIM_S * t_cal, t_end=t_cal))
+    out.append(Job(improved_job(quick), _case_job,
+                   kwargs=dict(case=main, mode="FTC", calibration=IMPROVED_CALIBRATION,
+                               run_file=f"ch3_{main.name}_FTC_improved.npz", figures=False,
+                               gains=IMPROVED_GAINS),
+                   deps=(IMPROVED_CALIBRATION,), cost=COST_PER_SIM_S * main.t_end,
+                   t_end=main.t_end))
     return out
+
+
+def improved_job(quick: bool = False) -> str:
+    """The name of the job that runs :data:`IMPROVED_GAINS` (FTC on the table run)."""
+    return f"{'quick' if quick else 'tables'}-FTC-improved"
 
 
 def run_chapter(out_dir: Path, *, quick: bool = False, progress: bool = False) -> dict:

@@ -1,6 +1,7 @@
 """Chapter 3 report: Tables 3-3..3-6 (ours beside the thesis's), the ranking and fault texts,
-Figs. 3-6..3-14 and the thesis claims of sec. 3.5.3, from the values the jobs of
-:mod:`hydrobs.scenarios.ch3` return (the setup, cases and runs are there)."""
+Figs. 3-6..3-14 and the thesis claims of sec. 3.5.3 with the studies of those that do not
+hold (:data:`STUDIES`), from the values the jobs of :mod:`hydrobs.scenarios.ch3` return (the
+setup, cases and runs are there)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,13 @@ KEYS = {
     "quick": "the quick run (`--quick`): 3.5 s, faults at 1.5 s and 1.8 s, windows healthy "
              "1-1.5 s and faulty 3-3.5 s",
     "authority": "the matched disturbance against the valve's authority (no run)",
+    "improved": "named improvement (beyond the thesis; same plant, disturbances and faults): "
+                "FTC with the gains of hydrobs.scenarios.ch3.IMPROVED_GAINS (two stated "
+                "rules: omega_e1 dt = 0.2, k_3 = 2 k_2), its own thresholds, on the table run "
+                "(the quick run in quick mode)",
+    "Named improvement": "the named improvement's FTC beside the thesis's proposed "
+                         "controller (Table 3-6's RMSE; the other three statistics in "
+                         "metrics.json), and the detection and identification it keeps",
     "FTC": "the proposed active fault-tolerant backstepping control (the thesis's 'Proposed "
            "control'): ESO + matched observer, fault detection (3.33), leakage identification "
            "(3.25) switched in after a detection",
@@ -289,7 +297,9 @@ def fault_text(case_name: str, rho, faults: dict) -> str:
 #: constant 1/rate = 2 s); identification error at most IDENT_MAX_REL relative; "well
 #: estimated" = RMS estimation error at most ESTIMATE_MAX_REL of the RMS of the true signal;
 #: "not affected" = an RMS at most UNAFFECTED_MAX_RATIO times the healthy one; "the pressures
-#: change" = a mean chamber pressure that moves by at least PRESSURE_SHIFT_BAR.
+#: change" = a chamber pressure whose mean over a whole common period (:func:`common_period_s`)
+#: moves by at least PRESSURE_SHIFT_BAR (a mean over part of a period carries the phase of the
+#: pressures' swing: 2 bar on the knee's chamber 2 over the figure run's 5-15 s).
 CLAIM_TOL = 0.05
 
 
@@ -339,11 +349,13 @@ def figure_numbers(results: dict, case: sc.Ch3Case) -> dict:
     ``u_rms_V[controller]`` (RMS control signal per joint [V]); for FTC,
     ``tracking_rmse_deg`` (per joint), ``tau_d_error_rel`` and ``x5_error_rel`` (RMS of the
     mismatched / matched estimation error over the RMS of the true term, per joint [-]) and
-    ``pressure_mean_bar`` ({"P1": per cylinder, "P2": per cylinder} [bar])."""
+    ``pressure_mean_bar`` ({"P1": per cylinder, "P2": per cylinder} [bar]); ``by_period``:
+    the numbers per whole common period of the run (:func:`by_period`, for the studies)."""
     wins = {"healthy": tuple(case.windows["healthy"]),
             "single_fault": (float(case.onsets[0]), float(case.onsets[1])),
             "faulty": tuple(case.windows["faulty"])}
-    out: dict = {"windows_s": {k: list(v) for k, v in wins.items()}, "u_rms_V": {}}
+    out: dict = {"windows_s": {k: list(v) for k, v in wins.items()}, "u_rms_V": {},
+                 "by_period": by_period(results, case)}
     for m, r in results.items():
         out["u_rms_V"][m] = {w: _rms_in(r.t, r.u, win) if sc.window_reached(r, win) else None
                              for w, win in wins.items()}
@@ -366,6 +378,63 @@ def figure_numbers(results: dict, case: sc.Ch3Case) -> dict:
         out["pressure_mean_bar"][w] = {
             p: [float(np.mean(r.state(f"{p}_{a}")[m]) / 1e5) for a in ("hfe", "kfe")]
             for p in ("P1", "P2")}
+    return out
+
+
+def common_period_s() -> float:
+    """The common period [s] of the reference (2 pi / omega = 1.5 s) and the matched
+    disturbance's sines (3 s and 1.5 s): 3 s. A mean over whole multiples of it, starting at
+    a multiple of it, has the same phase of every periodic signal of the run, so two such
+    means differ only by what is not periodic (the faults, the foot load's settling)."""
+    omegas = [sc.SinusoidalReference().omega] + [w for _, w, _ in sc.MATCHED_TERMS]
+    base = min(omegas)
+    for w in omegas:
+        if abs(w / base - round(w / base)) > 1e-9:
+            from ...errors import ParameterError
+            raise ParameterError(f"omega = {w} rad/s is not a whole multiple of {base} rad/s: "
+                                 "the run has no common period; give the reference and the "
+                                 "matched disturbance commensurate frequencies")
+    return 2.0 * math.pi / base
+
+
+def by_period(results: dict, case: sc.Ch3Case) -> dict:
+    """Numbers per whole common period (:func:`common_period_s`, 3 s) of the figure runs
+    ``{controller: SimResult}`` of ``case``, the k-th period being [k T, (k + 1) T]
+    (None where a run stopped before its end): ``tracking_rmse_deg[controller]`` (per
+    period, per joint [deg]); for FTC ``pressure_mean_bar`` ({"P1", "P2"}: per period, per
+    cylinder [bar]), ``load_force_mean_N`` (A_1 P_1 - A_2 P_2 per cylinder [N]) and
+    ``leak_flow_mean_cm3_per_s`` (the fault leakage C_t sgn(P_1 - P_2) sqrt|P_1 - P_2| of
+    eq. 3.7 from chamber 1 to chamber 2, per cylinder [cm^3/s]; negative: from 2 to 1)."""
+    from ...actuators.presets import hyq_actuators
+    T = common_period_s()
+    n = int(math.floor(case.t_end / T + 1e-9))
+    wins = [(k * T, (k + 1) * T) for k in range(n)]
+    out: dict = {"period_s": T, "t0_s": [w[0] for w in wins], "tracking_rmse_deg": {}}
+    for mode, r in results.items():
+        e = np.degrees(r.logs["z1"])
+        out["tracking_rmse_deg"][mode] = [_rms_in(r.t, e, w) if sc.window_reached(r, w)
+                                          else None for w in wins]
+    keys = ("pressure_mean_bar", "load_force_mean_N", "leak_flow_mean_cm3_per_s")
+    for k in keys:
+        out[k] = None
+    r = results.get("FTC")
+    if r is None:
+        return out
+    act = hyq_actuators(3)
+    A1, A2 = (np.asarray(a, float) for a in (act.A1, act.A2))
+    P1 = np.column_stack([r.state(f"P1_{a}") for a in ("hfe", "kfe")])
+    P2 = np.column_stack([r.state(f"P2_{a}") for a in ("hfe", "kfe")])
+    dP = P1 - P2
+    series = {"P1": P1 / 1e5, "P2": P2 / 1e5, "force": A1 * P1 - A2 * P2,
+              "leak": np.asarray(r.truth["C_t"], float) * np.sign(dP) * np.sqrt(np.abs(dP))
+              * 1e6}
+
+    def means(v):
+        return [np.mean(v[(r.t >= w[0]) & (r.t <= w[1])], axis=0).tolist()
+                if sc.window_reached(r, w) else None for w in wins]
+    out["pressure_mean_bar"] = {p: means(series[p]) for p in ("P1", "P2")}
+    out["load_force_mean_N"] = means(series["force"])
+    out["leak_flow_mean_cm3_per_s"] = means(series["leak"])
     return out
 
 
@@ -533,14 +602,39 @@ def _p_mismatched_unaffected(case):
         + f" (limit {UNAFFECTED_MAX_RATIO:g})")
 
 
+def _whole_periods(case):
+    """(healthy k, faulty k, by_period) for the pressure claim: the last whole common period
+    before the first onset and the last one inside the faulty window; None where the run has
+    none (the quick horizon is shorter than a period before its onset)."""
+    bp, wins = _fig(case, "by_period"), _fig(case, "windows_s")
+    if not bp or not wins or not _g(bp, "pressure_mean_bar"):
+        return None
+    on = wins["single_fault"]                          # [first onset, second onset]
+    kh = _period_index(bp, wins["healthy"][0], on[0])
+    kf = _period_index(bp, on[-1], wins["faulty"][1])
+    if kh is None or kf is None or bp["pressure_mean_bar"]["P1"][kf] is None:
+        return None
+    return kh, kf, bp
+
+
 def _p_pressures_change(case):
-    h, f = _fig(case, "pressure_mean_bar", "healthy"), _fig(case, "pressure_mean_bar", "faulty")
-    if h is None or f is None:
-        return None, "no figure run over both windows"
-    shift = {f"{p} cyl {i + 1}": abs(f[p][i] - h[p][i]) for p in ("P1", "P2") for i in range(2)}
-    return min(shift.values()) >= PRESSURE_SHIFT_BAR, (
-        "mean shift " + ", ".join(f"{k} {v:.3g}" for k, v in shift.items())
-        + f" bar (at least {PRESSURE_SHIFT_BAR:g})")
+    per = _whole_periods(case)
+    if per is None:
+        return None, "no whole common period before the first onset and in the faulty window"
+    kh, kf, bp = per
+    P, T = bp["pressure_mean_bar"], bp["period_s"]
+    shift = {f"{p} cyl {i + 1}": abs(P[p][kf][i] - P[p][kh][i]) for p in ("P1", "P2")
+             for i in range(2)}
+    ev = (f"mean shift over one whole {T:g} s period each ({bp['t0_s'][kh]:g}-"
+          f"{bp['t0_s'][kh] + T:g} s and {bp['t0_s'][kf]:g}-{bp['t0_s'][kf] + T:g} s) "
+          + ", ".join(f"{k} {v:.3g}" for k, v in shift.items())
+          + f" bar (at least {PRESSURE_SHIFT_BAR:g})")
+    h, f = (_fig(case, "pressure_mean_bar", w) for w in ("healthy", "faulty"))
+    if h is not None and f is not None:
+        ev += ("; over the metric windows, which are not whole periods: " + ", ".join(
+            f"{p} cyl {i + 1} {abs(f[p][i] - h[p][i]):.3g}" for p in ("P1", "P2")
+            for i in range(2)) + " bar")
+    return min(shift.values()) >= PRESSURE_SHIFT_BAR, ev
 
 
 def _p_other_unaffected(case):
@@ -569,7 +663,9 @@ def _p_controls_rise(case):
 def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
     """The thesis's ranking and qualitative statements of sec. 3.5.3 (Tables 3-3..3-6,
     Figs. 3-6..3-14) as checked predicates on ``cases`` (the "cases" of metrics.json, as
-    :func:`report` builds them); entries of :func:`hydrobs.report.claims.claim`.
+    :func:`report` builds them); entries of :func:`hydrobs.report.claims.claim`, each claim
+    that does not hold with its study (:data:`STUDIES`; None where the runs it needs are not
+    in ``cases``, e.g. in quick mode).
 
     Default configuration: the table run ``"tables"`` for the statements of the tables and of
     Figs. 3-6..3-9 (the table run is the thesis's steady-state version of the figure run:
@@ -581,7 +677,7 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
     response" is read as: the faulty window, which starts after the transients. A predicate
     that needs a window or a number a run did not give is None (not checked). Tolerances:
     :data:`CLAIM_TOL` and the constants beside it."""
-    from ..claims import claim
+    from ..claims import claim, explain
 
     def run(pred, default, variants):
         body = cases.get(default)
@@ -664,8 +760,10 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
          f"fig3-11_matched_{tag}.png"),
         ("pressures.change_after_fault", "After a leakage fault the pressures of both "
          "chambers of its cylinder change.", "sec. 3.5.3, Figs. 3-12 and 3-13",
-         f"mean P1 and P2 of each cylinder, faulty vs healthy window, differ by at least "
-         f"{PRESSURE_SHIFT_BAR:g} bar (FTC, figure run)", _p_pressures_change, fig_case, (),
+         "mean P1 and P2 of each cylinder over one whole common period (3 s: the reference's "
+         "and the matched disturbance's) before the first onset and one at the end differ by "
+         f"at least {PRESSURE_SHIFT_BAR:g} bar (FTC, figure run)", _p_pressures_change,
+         fig_case, (),
          f"fig3-12_pressures1_{tag}.png"),
         ("pressures.other_actuator_unaffected", "A fault in one actuator does not affect "
          "the performance of the other.", "sec. 3.5.3, Figs. 3-12 and 3-13",
@@ -683,7 +781,414 @@ def claims(cases: Mapping, *, quick: bool = False) -> list[dict]:
         ok, vv, ev = run(pred, default, var)
         out.append(claim(cid, text, source, pred_text, ok, variants=vv, evidence=ev,
                          figure=figure))
+    return explain(out, STUDIES, cases, quick)
+
+
+# ------------------------------------------------------------------------------ studies
+# Why the claims that do not hold in the default configuration fail (:data:`STUDIES`,
+# attached by :func:`hydrobs.report.claims.explain`). Each study reads the same ``cases`` as
+# the claims and returns a :func:`hydrobs.report.claims.study` or None when the runs it
+# needs are not there (quick mode, a missing case, a figure run without ``by_period``).
+
+#: the run without the joint friction of Table 3-1 (the variant the studies compare with)
+NO_FRICTION = "tables_no_joint_friction"
+
+
+def _cells_over(ours: Mapping, lim: float) -> list:
+    """(controller, joint, window, max |e|) of every cell whose max |e| exceeds ``lim``."""
+    return [(c, j, w, _stat(ours, c, j, w, "max")) for c in sc.CONTROLLERS for j in _JOINTS
+            for w in ("healthy", "faulty")
+            if _stat(ours, c, j, w, "max") is not None and _stat(ours, c, j, w, "max") > lim]
+
+
+def _worst_max(ours: Mapping):
+    """(value, controller, joint, window) of the largest max |e|, or None."""
+    vals = [(_stat(ours, c, j, w, "max"), c, j, w) for c in sc.CONTROLLERS for j in _JOINTS
+            for w in ("healthy", "faulty") if _stat(ours, c, j, w, "max") is not None]
+    return max(vals) if vals else None
+
+
+def _study_follows(cases: Mapping, quick: bool = False):
+    """tracking.follows: which cells exceed the limit, the same cells without the joint
+    friction, and the figure run's worst cell against the same cell of the table run."""
+    from ..claims import study
+    tab = None if quick else cases.get("tables")
+    if tab is None:
+        return None
+    lim = math.degrees(FOLLOW_SHARE * max(sc.SinusoidalReference().amplitude))
+    ours = tab.get("controllers", {})
+    over = _cells_over(ours, lim)
+    if not over:
+        return None
+    nf = _g(cases, NO_FRICTION, "controllers")
+    cells = "; ".join(f"{c} {j} {w} {num(v)} deg" + (
+        f" ({num(_stat(nf, c, j, w, 'max'))} without joint friction)" if nf else "")
+        for c, j, w, v in over)
+    th = max(v[j][w]["max"] for v in sc.THESIS_TABLES.values() for j in _JOINTS
+             for w in ("healthy", "faulty"))
+    ev = (f"limit {lim:.3g} deg; over it in the table run: {cells}; the thesis's largest "
+          f"max |e| {num(th)} deg")
+    nf_worst = _worst_max(nf) if nf else None
+    if nf_worst is not None:
+        ev += (f"; without joint friction the largest is {num(nf_worst[0])} deg "
+               f"({nf_worst[1]} {nf_worst[2]} {nf_worst[3]})")
+    fw = _worst_max(_g(cases, "figures", "controllers") or {})
+    fig_part = ""
+    if fw is not None and fw[0] > lim:
+        same = _stat(ours, fw[1], fw[2], fw[3], "max")
+
+        def after_onset(name):
+            on = _g(cases, name, "extra", "fault_onsets_s")
+            win = _g(cases, name, "extra", "windows_s", fw[3])
+            return (f" ({win[0] - on[-1]:g}-{win[1] - on[-1]:g} s after the last onset)"
+                    if on and win and fw[3] == "faulty" else "")
+        ev += (f"; figure run: {fw[1]} {fw[2]} {fw[3]} {num(fw[0])} deg"
+               f"{after_onset('figures')}, the same cell {num(same)} deg in the table run"
+               f"{after_onset('tables')}")
+        fig_part = (f" The figure run's larger value ({fw[2]}) is the fault transient its "
+                    f"{fw[3]} window{after_onset('figures')} still contains: the table run's "
+                    "later window gives the same cell the smaller value.")
+    knee = all(j == "joint2" for _, j, _, _ in over)
+    who = ("the knee's (joint 2) faulty-window maxima"
+           if knee and all(w == "faulty" for _, _, w, _ in over) else "the cells listed")
+    if nf_worst is None:
+        return study(f"Over the limit: {who}. Not established: the run without the joint "
+                     "friction, the modelling difference known to set the knee's error, is not "
+                     "in these runs.", ev, "fig3-6_tracking_figures.png")
+    if nf_worst[0] <= lim:
+        return study(f"Over the limit: {who}. The joint friction of Table 3-1 on the light "
+                     "lower leg sets them: the same run without it keeps every cell under the "
+                     "limit." + fig_part, ev, "fig3-7_errors_figures.png")
+    return study(f"Over the limit: {who}. Not the joint friction alone: without it the "
+                 f"largest max |e| is still {num(nf_worst[0])} deg, over the {lim:.3g} deg "
+                 "limit; the cause is not established by these runs.", ev,
+                 "fig3-7_errors_figures.png")
+
+
+def _healthy_fails(ours: Mapping) -> dict:
+    """joint -> the statistics in which FTC or BC2 is not below BCA in the healthy window."""
+    out: dict = {}
+    for j in _JOINTS:
+        for k in _STATS:
+            b = _stat(ours, "BCA", j, "healthy", k)
+            for c in ("FTC", "BC2"):
+                a = _stat(ours, c, j, "healthy", k)
+                if a is not None and b is not None and not a < b:
+                    out.setdefault(j, [])
+                    if k not in out[j]:
+                        out[j].append(k)
     return out
+
+
+def _authority_text(cases: Mapping) -> str:
+    a = _g(cases, "authority", "extra")
+    if not a or a.get("ratio") is None:
+        return ""
+    return (f"; the matched term ({a['matched_reading']} reading) peaks at "
+            f"{num(max(a['f_peak_N_per_s']))} N/s, {num(max(a['ratio']) * 100, 2)} % of the "
+            f"valve authority f_1 u_max ({num(min(a['f1_umax_N_per_s']))} N/s)")
+
+
+def _study_healthy_beat(cases: Mapping, quick: bool = False):
+    """healthy.ftc_bc2_beat_bca: the healthy error the joint friction adds to BC2 against
+    what BC2's matched compensation saves it over BCA without the friction."""
+    from ..claims import study
+    tab = None if quick else cases.get("tables")
+    if tab is None:
+        return None
+    ours = tab.get("controllers", {})
+    fails = _healthy_fails(ours)
+    if not fails:
+        return None
+    where = "; ".join(f"{j}: {', '.join(ks)}" for j, ks in fails.items())
+    nf = _g(cases, NO_FRICTION, "controllers")
+
+    def r(o, c, j):
+        return _stat(o, c, j, "healthy", "rmse")
+
+    ev = ["not below BCA in the table run: " + where]
+    for j in fails:
+        ev.append(f"{j} healthy RMSE BC2 {versus(r(ours, 'BC2', j), r(ours, 'BCA', j))} BCA "
+                  "deg")
+    if nf is None or any(r(nf, c, j) is None for c in ("BC2", "BCA") for j in fails):
+        return study("Where FTC and BC2 are not below BCA: " + where + ". Not established: "
+                     "the run without the joint friction is not in these runs.",
+                     "; ".join(ev) + _authority_text(cases))
+    dominated, parts = [], []
+    for j in fails:
+        add = r(ours, "BC2", j) - r(nf, "BC2", j)
+        save = r(nf, "BCA", j) - r(nf, "BC2", j)
+        parts.append(f"{j}: the joint friction adds {num(add)} deg to BC2's RMSE "
+                     f"({versus(r(nf, 'BC2', j), r(ours, 'BC2', j))} deg without / with it), "
+                     f"the matched compensation saves BC2 {num(save)} deg against BCA without "
+                     f"the friction ({versus(r(nf, 'BC2', j), r(nf, 'BCA', j))} deg)")
+        dominated.append(add > save > 0.0)
+    nf_ok = _beats(cases[NO_FRICTION], ("FTC", "BC2"), "BCA", "healthy")[0]
+    ev = "; ".join(ev + parts) + _authority_text(cases)
+    if nf_ok and all(dominated):
+        return study("The matched disturbance is not the main problem of our healthy runs: "
+                     "the joint friction of Table 3-1 is. On every joint where the claim "
+                     "fails the friction adds more to BC2's error than BC2's matched "
+                     "compensation saves over BCA, and without the friction the claim holds "
+                     "in all 16 comparisons. Why BCA then ends slightly below BC2 (a "
+                     "difference small against the friction's share) these runs do not "
+                     "isolate.", ev, "fig3-7_errors_figures.png")
+    return study("Not established: " + ("the claim fails without the joint friction too"
+                                        if not nf_ok else "the friction's share is not the "
+                                        "larger on every failing joint") + ".", ev)
+
+
+def _rmse_cell(ours, c, j, w):
+    return _stat(ours, c, j, w, "rmse")
+
+
+def _inheritance(ours: Mapping):
+    """Largest |FTC - BC2| / BC2 in the healthy window and |FTC - BCA| / BCA in the faulty
+    one over the four statistics and both joints (None where a window is missing)."""
+    out = {}
+    for w, other in (("healthy", "BC2"), ("faulty", "BCA")):
+        dev = [abs(_stat(ours, "FTC", j, w, k) - _stat(ours, other, j, w, k))
+               / _stat(ours, other, j, w, k) for j in _JOINTS for k in _STATS
+               if _stat(ours, "FTC", j, w, k) is not None
+               and _stat(ours, other, j, w, k)]
+        out[w] = max(dev) if dev else None
+    return out
+
+
+def _study_rmse_best(cases: Mapping, quick: bool = False):
+    """rmse.ftc_best: FTC inherits BC2 before a detection and BCA after, so it is best only
+    where the inherited controller is the better one; the cells where it is not, per run."""
+    from ..claims import study
+    tab = None if quick else cases.get("tables")
+    if tab is None:
+        return None
+    inh = _inheritance(tab.get("controllers", {}))
+    if inh["healthy"] is None or inh["faulty"] is None:
+        return None
+    inherit = {"healthy": ("BC2", "BCA"), "faulty": ("BCA", "BC2")}
+    per_run, other_cause = [], []
+    for name in ("tables", NO_FRICTION, "figures"):
+        o = _g(cases, name, "controllers")
+        if not o:
+            continue
+        bad = []
+        for j in _JOINTS:
+            for w in ("healthy", "faulty"):
+                f, mine, other = (_rmse_cell(o, c, j, w) for c in ("FTC", *inherit[w]))
+                if None in (f, mine, other) or f <= (1.0 + CLAIM_TOL) * min(mine, other):
+                    continue
+                if other < mine:
+                    bad.append(f"{j} {w} ({inherit[w][1]} {num(other)} < {inherit[w][0]} "
+                               f"{num(mine)} deg)")
+                else:
+                    other_cause.append(f"{name} {j} {w}")
+        if bad:
+            per_run.append(f"{name}: " + ", ".join(bad))
+    ev = (f"largest |FTC - BC2| / BC2 healthy {num(inh['healthy'] * 100, 2)} %, |FTC - BCA| "
+          f"/ BCA faulty {num(inh['faulty'] * 100, 2)} % (table run); cells where the other "
+          "controller is better: " + ("; ".join(per_run) or "none"))
+    if other_cause or not per_run:
+        return study("Not established: in " + (", ".join(other_cause) or "no cell")
+                     + " FTC is off the controller it should inherit.", ev)
+    nf = _g(cases, NO_FRICTION, "controllers")
+    cause = ("FTC is BC2 until its detection and BCA after it (largest differences in the "
+             "evidence), so its "
+             "RMSE is the best only where BC2 beats BCA before the faults and BCA beats BC2 "
+             "after them; the cells listed break one of the two: healthy, the joint friction "
+             "(healthy.ftc_bc2_beat_bca)")
+    rb = [_rmse_cell(nf, c, "joint2", w) for c, w in (("BC2", "healthy"), ("BCA", "healthy"),
+                                                      ("BC2", "faulty"))] if nf else []
+    if rb and None not in rb and any(NO_FRICTION in p and "faulty" in p for p in per_run):
+        cause += (", and faulty (without the joint friction), the matched observer "
+                  "switched off after a detection (Remark 3): BCA runs without matched "
+                  "compensation")
+    fon, fwin = (_g(cases, "figures", "extra", k) for k in ("fault_onsets_s", "windows_s"))
+    if any(p.startswith("figures:") and "faulty" in p for p in per_run):
+        when = (f" ({fwin['faulty'][0] - fon[-1]:g}-{fwin['faulty'][1] - fon[-1]:g} s after "
+                "the last onset)" if fon and fwin and fwin.get("faulty") else "")
+        cause += f"; the figure run's faulty window{when} also holds the fault transients"
+        ev += (f"; without the joint friction the knee's missing matched compensation costs "
+               f"BCA {num(rb[1] - rb[0])} deg already before the faults (BCA "
+               f"{versus(rb[1], rb[0])} BC2 deg), more than the knee's fault costs BC2 "
+               f"({num(rb[2] - rb[0])} deg: {versus(rb[0], rb[2])} deg healthy / faulty)")
+    return study(cause, ev)
+
+
+def _period_index(bp: Mapping, t0: float, t1: float, last: bool = True):
+    """Index of the last (or first) whole period of ``bp`` inside [t0, t1], or None."""
+    T = bp["period_s"]
+    ks = [k for k, s in enumerate(bp["t0_s"]) if s >= t0 - 1e-9 and s + T <= t1 + 1e-9]
+    return (ks[-1] if last else ks[0]) if ks else None
+
+
+def _study_pressures(cases: Mapping, quick: bool = False):
+    """pressures.change_after_fault: which chamber means move by less than the threshold over
+    whole periods, beside the load force the controller holds and the leakage flow (the
+    physics of the shift)."""
+    from ..claims import study
+    fig = None if quick else cases.get("figures")
+    per = _whole_periods(fig) if fig else None
+    if per is None:
+        return None
+    kh, kf, bp = per
+    P, F, q = (bp[k] for k in ("pressure_mean_bar", "load_force_mean_N",
+                               "leak_flow_mean_cm3_per_s"))
+    sh = {(p, i): P[p][kf][i] - P[p][kh][i] for p in ("P1", "P2") for i in range(2)}
+    small = [k for k, v in sh.items() if abs(v) < PRESSURE_SHIFT_BAR]
+    if not small:
+        return None
+    from ...actuators.presets import hyq_actuators
+    act = hyq_actuators(3)
+    area = float(np.asarray(act.A2, float)[0] / np.asarray(act.A1, float)[0])
+    ev = ("shift over whole periods " + ", ".join(f"{p} cyl {i + 1} {sh[(p, i)]:+.3g}"
+                                                  for p, i in sh)
+          + " bar; load force A_1 P_1 - A_2 P_2 " + ", ".join(
+              f"cyl {i + 1} {versus(F[kh][i], F[kf][i], 'N')}" for i in range(2))
+          + "; leakage flow at the end " + ", ".join(f"cyl {i + 1} {num(q[kf][i])} cm^3/s"
+                                                     for i in range(2))
+          + " (negative: chamber 2 to 1); dP_1 / dP_2 " + ", ".join(
+              f"cyl {i + 1} {num(sh[('P1', i)] / sh[('P2', i)])}" for i in range(2)
+              if sh[("P2", i)]) + f" against A_2 / A_1 = {area:.3g}")
+    return study("Over whole periods, " + ", ".join(f"{p} of cylinder {i + 1}"
+                                                    for p, i in small)
+                 + f" moves by less than {PRESSURE_SHIFT_BAR:g} bar: the controller holds the "
+                 "load force, so the leakage shifts the two chambers in about the ratio A_2 / "
+                 "A_1 and by as much as its flow asks (numbers below)", ev,
+                 "fig3-13_pressures2_figures.png")
+
+
+def _study_other_unaffected(cases: Mapping, quick: bool = False):
+    """pressures.other_actuator_unaffected: joint 2's RMSE per whole period between the two
+    onsets against its healthy periods, for FTC and BC2, beside joint 1's (its transient)."""
+    from ..claims import study
+    fig = None if quick else cases.get("figures")
+    bp = _fig(fig, "by_period") if fig else None
+    R = _g(bp, "tracking_rmse_deg")
+    on = _g(fig, "extra", "fault_onsets_s") if fig else None
+    if not R or not on or "FTC" not in R:
+        return None
+    wins = _fig(fig, "windows_s")
+    T = bp["period_s"]
+    hk = [k for k, s in enumerate(bp["t0_s"])
+          if s >= wins["healthy"][0] - 1e-9 and s + T <= on[0] + 1e-9]
+    sk = [k for k, s in enumerate(bp["t0_s"]) if s >= on[0] - 1e-9 and s + T <= on[1] + 1e-9]
+    if not hk or not sk or any(R["FTC"][k] is None for k in hk + sk):
+        return None
+
+    def healthy(c, j):
+        return math.sqrt(sum(R[c][k][j] ** 2 for k in hk) / len(hk))
+
+    ratio = {c: [R[c][k][1] / healthy(c, 1) for k in sk] for c in sc.CONTROLLERS
+             if c in R and all(R[c][k] is not None for k in hk + sk)}
+    spans = [f"{bp['t0_s'][k]:g}-{bp['t0_s'][k] + T:g} s" for k in sk]
+    ev = ("joint 2 RMSE per period / the controller's healthy RMSE (" + ", ".join(spans)
+          + "): " + "; ".join(f"{c} " + ", ".join(f"{x:.3g}" for x in v)
+                              for c, v in ratio.items())
+          + f" (FTC healthy {num(healthy('FTC', 1))} deg); joint 1 RMSE per period "
+          + "; ".join(f"{c} " + ", ".join(f"{R[c][k][0]:.3g}" for k in sk)
+                      for c in ratio) + f" deg (FTC healthy {num(healthy('FTC', 0))} deg)")
+    det = _g(fig, "extra", "fault_detection", "detection_delay_s")
+    if det and det[0] is not None:
+        ev += f"; FTC's joint 1 switched to BCA at {on[0] + det[0]:.4g} s"
+    f = ratio["FTC"]
+    transient = f[-1] <= UNAFFECTED_MAX_RATIO < max(f)
+    bc2 = ratio.get("BC2")
+    if transient and bc2 is not None and max(bc2) <= UNAFFECTED_MAX_RATIO:
+        j1_bc2 = max(R["BC2"][k][0] for k in sk)
+        also = (" and with BCA (whose identification acts from t = 0)" if "BCA" in ratio
+                and max(ratio["BCA"]) > UNAFFECTED_MAX_RATIO else "")
+        return study("Joint 2's excess is a transient after fault 1, not a lasting loss: by "
+                     f"the last period before fault 2 it is back at {f[-1]:.3g} x its healthy "
+                     "RMSE. It appears with FTC once joint 1 has switched to the "
+                     f"identification{also}, not with joint 1's error as such: BC2, whose "
+                     f"joint 1 error grows to {j1_bc2:.3g} deg without compensation, keeps "
+                     f"joint 2 at or below {max(bc2):.3g} x healthy. The path of that coupling "
+                     "(the leg's dynamics or the joint-space control law) these runs do not "
+                     "separate", ev, "fig3-7_errors_figures.png")
+    if transient:
+        return study("Joint 2's excess is a transient after fault 1: by the last period "
+                     f"before fault 2 it is back at {f[-1]:.3g} x its healthy RMSE; its source "
+                     "is not established (no BC2 run to compare with)", ev)
+    return study("Not established: joint 2's ratio does not decay within the single-fault "
+                 "interval (numbers below)", ev)
+
+
+#: claim id -> its study (:func:`hydrobs.report.claims.explain`): the claims that do not hold
+#: in the default configuration of the landed full run
+STUDIES = {
+    "tracking.follows": _study_follows,
+    "healthy.ftc_bc2_beat_bca": _study_healthy_beat,
+    "rmse.ftc_best": _study_rmse_best,
+    "pressures.change_after_fault": _study_pressures,
+    "pressures.other_actuator_unaffected": _study_other_unaffected,
+}
+
+
+#: what the named improvement must keep (:func:`improvement_checks`): the claims' limits
+IMPROVEMENT_KEEPS = "both faults detected within DETECT_MAX_S, no false alarm, identification " \
+    "within IDENT_MAX_REL"
+
+
+def improvement_checks(block: Mapping) -> dict:
+    """The named improvement's verdicts from its metrics.json block (``cases["improved"]``):
+    ``cells`` {"joint/window": {"ours", "thesis", "below"}} for Table 3-6's FTC RMSE (None
+    where the thesis has no number, e.g. in quick mode), ``detected`` (both faults within
+    :data:`DETECT_MAX_S`), ``no_false_alarm``, ``identified`` (within :data:`IDENT_MAX_REL`)
+    and ``all`` (every cell below the thesis and the three kept; None when a cell has no
+    thesis number)."""
+    ours, thesis = block["controllers"]["FTC"], _g(block, "thesis", "FTC")
+    cells = {}
+    for j in _JOINTS:
+        for w in ("healthy", "faulty"):
+            a = _g(ours, j, w, "rmse")
+            b = _g(thesis, j, w, "rmse") if thesis else None
+            cells[f"{j}/{w}"] = {"ours": a, "thesis": b,
+                                 "below": None if a is None or b is None else a < b}
+    case = {"extra": block["extra"]}
+    out = {"cells": cells, "detected": _p_detected(case)[0],
+           "no_false_alarm": _p_no_false_alarm(case)[0], "identified": _p_identified(case)[0]}
+    flags = [c["below"] for c in cells.values()] + [out["detected"], out["no_false_alarm"],
+                                                     out["identified"]]
+    out["all"] = None if any(f is None for f in flags) else all(flags)
+    return out
+
+
+def improvement_markdown(block: Mapping, checks: Mapping, default: Mapping | None) -> str:
+    """The "Named improvement" section: Table 3-6's FTC RMSE of the improvement beside the
+    thesis's and beside our thesis configuration's (``default``: the table case's block), then
+    what it keeps."""
+    from ..claims import yes_no
+    from ..tables import markdown_table
+    rows = []
+    for key, c in checks["cells"].items():
+        j, w = key.split("/")
+        ref = _stat(default["controllers"], "FTC", j, w, "rmse") if default else None
+        rows.append([j, w, num(c["ours"], 4), num(c["thesis"], 4), num(ref, 4),
+                     yes_no(c["below"])])
+    ex = block["extra"]
+    fd = ex["fault_detection"]
+    rho = _g(ex, "thresholds", "rho_N_per_s") or []
+    kept = (f"Detection delays {', '.join(num(d) for d in fd['detection_delay_s'])} s "
+            f"({yes_no(checks['detected'])}: within {DETECT_MAX_S:g} s), false alarms "
+            f"{fd['false_alarm']} ({yes_no(checks['no_false_alarm'])}: none), identification "
+            "max relative error " + ", ".join(
+                f"{x * 100:.2g} %" for x in _g(fd, "identification", "max_rel_error") or [])
+            + f" ({yes_no(checks['identified'])}: within {IDENT_MAX_REL * 100:g} %); "
+            f"thresholds rho {', '.join(f'{r:.0f}' for r in rho)} N/s from its own healthy "
+            "calibration.")
+    verdict = {True: "below the thesis's proposed controller in every cell, with both "
+                     "detections, no false alarm and the identification kept",
+               False: "NOT below the thesis in every cell or not keeping the detection and "
+                      "identification (rows above)",
+               None: "not compared (no thesis numbers in this run)"}[checks["all"]]
+    return (f"## Named improvement\n\n`{ex['label']}` (beyond the thesis; same plant, "
+            "disturbances, joint friction, faults and ideal sensors; "
+            "`hydrobs.scenarios.ch3.IMPROVED_GAINS`, rules in its module docstring): FTC RMSE "
+            f"[deg] of the {ex['case']} run against Table 3-6's proposed controller and our run "
+            "of the thesis's gains.\n\n"
+            + markdown_table(["joint", "window", "RMSE (improvement)", "RMSE (thesis, Table "
+                              "3-6)", "RMSE (ours, thesis gains)", "below the thesis"], rows)
+            + f"\n{kept}\n\nVerdict: {verdict}.\n")
 
 
 PREFIX_NOTE = ("Every run starts at t = 0. Bit-identical prefixes are recomputed (143 of the "
@@ -762,6 +1267,26 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
             _figures({m: r["figure_run"] for m, r in runs.items()}, case, out_dir / "figures")
     doc_cases.setdefault("authority", {"controllers": {}, "thesis": {},
                                        "extra": sc.control_authority(robot)})
+    imp = results.get(sc.improved_job(quick))
+    if imp is not None:
+        from dataclasses import asdict
+        cal = results[sc.IMPROVED_CALIBRATION]
+        main = doc_cases.get("quick" if quick else "tables")
+        block = {"controllers": {"FTC": imp["ours"]},
+                 "thesis": {} if quick else {"FTC": sc.THESIS_TABLES["FTC"]},
+                 "health": {k: v for k, v in (("FTC", imp.get("health")),
+                                              ("calibration", cal.get("health"))) if v},
+                 "extra": {"label": sc.IMPROVED_LABEL, "case": "quick" if quick else "tables",
+                           "gains": asdict(sc.IMPROVED_GAINS),
+                           "fault_detection": imp["faults"], "thresholds": cal["info"],
+                           "fault_onsets_s": main["extra"]["fault_onsets_s"],
+                           "windows_s": main["extra"]["windows_s"],
+                           "counters": {"FTC": imp["counters"]}}}
+        checks = improvement_checks(block)
+        block["extra"]["checks"] = checks
+        doc_cases["improved"] = block
+        md.append(improvement_markdown(block, checks, main))
+        md.append(keys_markdown(["Named improvement", "improved"], KEYS))
     items = claims(doc_cases, quick=quick)
     md.insert(intro_end, claims_markdown(items) + "\n"
               + keys_markdown(["Thesis claims"] + [v for v in CLAIM_VARIANTS
