@@ -23,6 +23,11 @@ Choices where the thesis is silent [A] (reported in ``meta`` and the tables):
   k_n(0)), on the reference's tangential position and orientation.
 * cylinder damping D = 1000 N s/m per cylinder (plant only; unknown to the controllers).
 * F_d enters (5.4) as a load on the left side: the environment pushes on the tip with -F_d.
+  The other sign would make sec. 5.5.3.1's two PD-CCC statements hold (the chapter report's
+  studies of those claims give its quasi-static errors: PD-CCC 11.9 mm settled against DCC's
+  7.76), but it contradicts the sign printed in (5.4) and sec. 5.5.3.2's reading of Fig. 5-14
+  (the load works against gravity on the boom, whose force it should turn negative; reversed,
+  it raises that force), so the printed sign stays.
 * DCC velocities: first-order filtered backward difference, 500 rad/s.
 * PD-CCC: joint-torque PD mapped to cylinder forces through J_a^-T, eps_q = J^-1 T^-1
   [eps_n, 0, 0] (see :mod:`hydrobs.control.pd_ccc`). Open reading, settled: (5.40) writes
