@@ -1319,7 +1319,7 @@ def _write_manifest(d: Path, chapter, quick: bool, outcomes: Mapping[str, Outcom
     ``run``: ``{"command", "options", "started", "commit"}`` of the :func:`reproduce`
     call."""
     from . import __version__
-    from .sim.result import atomic_write, jsonable
+    from .sim.result import atomic_write_text, jsonable
     run = dict(run or {})
     _remove_tmp_files(d)
     doc = {"chapter": chapter.id, "title": chapter.title, "quick": bool(quick),
@@ -1332,7 +1332,7 @@ def _write_manifest(d: Path, chapter, quick: bool, outcomes: Mapping[str, Outcom
            "jobs": {k.split(":", 1)[-1]: _timing(o) for k, o in outcomes.items()},
            "files": _files(d)}
     text = json.dumps(doc, indent=2) + "\n"
-    atomic_write(d / "manifest.json", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / "manifest.json", text)
 
 
 def previous_costs(out_root: Path, chapter_id: str, quick: bool) -> dict[str, float]:

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from ..errors import ParameterError
-from ..sim.result import atomic_write, jsonable
+from ..sim.result import atomic_write, atomic_write_text, jsonable
 
 STAT_KEYS = ("max", "mean", "std", "rmse")
 
@@ -162,7 +162,7 @@ def write_metrics_json(path: str | Path, chapter: str, cases: Mapping[str, Any],
     ``claims``: see :func:`metrics_document`)."""
     doc = metrics_document(chapter, cases, quick=quick, claims=claims)
     text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
-    atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(Path(path), text)
     return doc
 
 
@@ -353,7 +353,7 @@ def write_tables_md(path: str | Path, chapter: str, cases: Mapping[str, Any], *,
     text = tables_markdown(chapter, cases, title=title, digits=digits, notes=notes,
                            preamble=preamble, quick=quick, quick_contains=quick_contains,
                            keys=keys)
-    return atomic_write(Path(path), lambda f: f.write(text.encode("utf-8")))
+    return atomic_write_text(Path(path), text)
 
 
 def metrics_rows(chapter: str, cases: Mapping[str, Any]) -> list[dict]:

@@ -198,6 +198,12 @@ def atomic_write(path: Path, write) -> Path:
     return path
 
 
+def atomic_write_text(path: Path, text: str) -> Path:
+    """:func:`atomic_write` of ``text`` encoded as UTF-8; returns ``path``."""
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda f: f.write(data))
+
+
 # ---------------------------------------------------------------------- reading run files
 _CORE = ("t", "x", "u", "u_cmd")
 _OPTIONAL = ("x_final", "t_plant", "x_plant")

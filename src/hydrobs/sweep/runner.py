@@ -96,7 +96,7 @@ def make_report(store: Store, spec: SweepSpec, out: Path, runs: set[str] | None 
     drawn: <reason>"]}``. A figure that cannot be drawn (e.g. no ok run has the metric) is
     reported, never fatal: the rows are the result."""
     from . import figures as F
-    from ..sim.result import atomic_write
+    from ..sim.result import atomic_write_text
     rows = store.rows(sweep=spec.name, runs=spec_runs(spec) if runs is None else runs)
     done: dict[str, list] = {}
     rep = spec.report
@@ -123,7 +123,7 @@ def make_report(store: Store, spec: SweepSpec, out: Path, runs: set[str] | None 
             q = tuple(e.get("q", F.QUANTILES))
             md = F.quantile_markdown(F.quantile_table(rows, e["metrics"], by=e.get("by"), q=q),
                                      q)
-            atomic_write(out / "quantiles.md", lambda f: f.write(md.encode("utf-8")))
+            atomic_write_text(out / "quantiles.md", md)
             return str(out / "quantiles.md")
         draw("quantiles", quant)
     for e in _entries(rep.get("wins")):
@@ -180,7 +180,7 @@ def run_sweep(spec: SweepSpec | str | Path, *, executor: str = "processes",
         Ctrl-C or SIGTERM; the rows stored so far stay valid.
     """
     from .. import __version__
-    from ..sim.result import atomic_write, library_versions
+    from ..sim.result import atomic_write_text, library_versions
     from .builders import resolve_builder
     from .executors import make_executor
     from .progress import Progress
@@ -307,7 +307,7 @@ def run_sweep(spec: SweepSpec | str | Path, *, executor: str = "processes",
                 "wall_s": wall, "files": files, "hydrobs_version": __version__,
                 "git_commit": git_commit(), "versions": library_versions()}
     text = json.dumps(manifest, indent=2, default=str)
-    atomic_write(out / "manifest.json", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(out / "manifest.json", text)
     _note(f"[sweep {spec.name}] {status}: {counts.get('ok', 0)} ok, "
           f"{counts.get('diverged', 0)} diverged, {counts.get('failed', 0)} failed of "
           f"{len(tasks)}; {n_run} run now in {wall:.1f} s; {out}", progress)

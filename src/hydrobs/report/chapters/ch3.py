@@ -1207,7 +1207,7 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
     from ..claims import claims_markdown
     from ..tables import (health_markdown, keys_markdown, quick_banner,
                                  write_metrics_csv, write_metrics_json)
-    from ...sim.result import atomic_write
+    from ...sim.result import atomic_write_text
     out_dir = Path(out_dir)
     robot = hydrobs.load_robot("hyq_leg")
     t_cal = sc._calibration_t(quick)
@@ -1295,5 +1295,5 @@ def report(out_dir: Path, results: dict, *, quick: bool = False) -> dict:
                              claims=items)
     write_metrics_csv(out_dir / "metrics.csv", "ch3", doc_cases)
     text = "\n".join(md)
-    atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(out_dir / "tables.md", text)
     return doc

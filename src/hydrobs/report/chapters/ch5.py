@@ -426,7 +426,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     from ...sim.metrics import health_entry
     from ..tables import (keys_markdown, load_metrics_json, tables_markdown,
                           validate_metrics, write_metrics_csv, write_metrics_json)
-    from ...sim.result import atomic_write, jsonable
+    from ...sim.result import atomic_write_text, jsonable
     out_dir = Path(out_dir)
     t_end = sc._horizon(quick)
     cases_doc: dict = {}
@@ -471,7 +471,7 @@ def report(out_dir, results: dict, *, quick: bool = False) -> dict:
     text = (text.rstrip("\n") + "\n\n" + claims_markdown(items) + "\n"
             + (improvements_markdown(verdicts) + "\n" if verdicts else "")
             + keys_markdown(["Thesis claims", *variants], KEYS))
-    atomic_write(out_dir / "tables.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(out_dir / "tables.md", text)
     return load_metrics_json(out_dir / "metrics.json")
 
 

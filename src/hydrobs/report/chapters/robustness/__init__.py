@@ -19,17 +19,17 @@ def fmt(v, spec: str = ".3g") -> str:
 def write_study(d, name: str, doc: dict, rows: list[dict]) -> dict:
     """Write ``d/<name>.json`` (``doc`` with ``rows``) and ``d/<name>.csv`` (one line per row)
     atomically; returns the document."""
-    from ....sim.result import atomic_write, jsonable
+    from ....sim.result import atomic_write_text, jsonable
     d = Path(d)
     d.mkdir(parents=True, exist_ok=True)
     doc = {**doc, "rows": rows}
     text = json.dumps(jsonable(doc), indent=1) + "\n"
-    atomic_write(d / f"{name}.json", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / f"{name}.json", text)
     if rows:
         fields = list(dict.fromkeys(k for r in rows for k in r))
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
-        atomic_write(d / f"{name}.csv", lambda f: f.write(buf.getvalue().encode("utf-8")))
+        atomic_write_text(d / f"{name}.csv", buf.getvalue())
     return doc

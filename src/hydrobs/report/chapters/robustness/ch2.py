@@ -28,7 +28,7 @@ def report(d, results: dict, *, quick: bool = False) -> dict:
 
 def _markdown(doc: dict, d: Path) -> None:
     from ...tables import markdown_table
-    from ....sim.result import atomic_write
+    from ....sim.result import atomic_write_text
     lines = ["# Chapter 2: observers under real encoders", ""]
     if doc["quick"]:
         lines += ["**Quick mode**: a reduced grid and a 1 s horizon; run without --quick for "
@@ -45,7 +45,7 @@ def _markdown(doc: dict, d: Path) -> None:
                                 rows))
     lines += ["", f"Headline (ESO, noise-free encoders): {doc['headline']}", ""]
     text = "\n".join(lines)
-    atomic_write(d / "README.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / "README.md", text)
 
 
 def best_bandwidths(rows) -> list[dict]:

@@ -127,7 +127,7 @@ def headline(rows: list[dict]) -> str:
 
 def _markdown(doc: dict, rows: list[dict], d: Path) -> None:
     from ...tables import markdown_table, quick_banner
-    from ....sim.result import atomic_write
+    from ....sim.result import atomic_write_text
     lines = ["# Chapter 3: fault-tolerant control under real sensors (beyond the thesis)", ""]
     if doc["quick"]:
         lines += [quick_banner(ch3.QUICK_CONTAINS), "The quick grid is reduced to the settings "
@@ -177,7 +177,7 @@ def _markdown(doc: dict, rows: list[dict], d: Path) -> None:
                                  "joint 2 healthy", "joint 2 faulty"], body))
     lines += ["", f"Headline: {doc['headline']}", ""]
     text = "\n".join(lines)
-    atomic_write(d / "README.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / "README.md", text)
 
 
 def figures(rows: list[dict], d: Path, *, quick: bool = False) -> list[str]:

@@ -62,7 +62,7 @@ def headline(rows) -> str:
 
 def _markdown(doc: dict, rows, d: Path) -> None:
     from ...tables import markdown_table
-    from ....sim.result import atomic_write
+    from ....sim.result import atomic_write_text
     lines = ["# Chapter 4: admittance control under real load cells and encoders "
              "(beyond the thesis)", ""]
     if doc["quick"]:
@@ -91,7 +91,7 @@ def _markdown(doc: dict, rows, d: Path) -> None:
                                  "RMS p - p_ideal, late contact [mm]"], table))
     lines += ["", f"Headline: {doc['headline']}", ""]
     text = "\n".join(lines)
-    atomic_write(d / "README.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / "README.md", text)
 
 
 def figures(doc: dict, rows, d: Path) -> None:

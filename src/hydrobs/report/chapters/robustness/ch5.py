@@ -90,7 +90,7 @@ def _depth(r) -> str:
 
 def _markdown(doc: dict, rows, d: Path) -> None:
     from ...tables import markdown_table
-    from ....sim.result import atomic_write
+    from ....sim.result import atomic_write_text
     lines = ["# Chapter 5: the prescribed bound under real encoders (beyond the thesis)", ""]
     if doc["quick"]:
         lines += [f"**Quick mode**: a reduced grid and a {doc['t_end_s']:g} s horizon; run "
@@ -113,7 +113,7 @@ def _markdown(doc: dict, rows, d: Path) -> None:
                                  "min margin, sensed [mm]"], table))
     lines += ["", f"Headline: {doc['headline']}", ""]
     text = "\n".join(lines)
-    atomic_write(d / "README.md", lambda f: f.write(text.encode("utf-8")))
+    atomic_write_text(d / "README.md", text)
 
 
 def figures(doc: dict, rows, d: Path) -> None:
