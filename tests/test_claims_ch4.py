@@ -427,11 +427,16 @@ def test_every_non_holding_claim_gets_a_study_and_holding_ones_none():
 
 def test_sliding_study_names_the_bound_and_the_claims_own_numbers():
     cases = failing()
-    s = _study(cases, "c1.tracking.proposed_best")
+    first = ch4_report.SLIDING_CLAIMS[0]
+    s = _study(cases, first)                        # the first carries the condition in full
     assert "diverges at 7.39 s" in s["cause"] and "= 40 rad/s^2" in s["cause"]
     assert "110 rad/s^2" in s["cause"] and "holds in Proposed-eta5" in s["cause"]
     assert "9.65 rad/s" in s["evidence"] and "2.1 vs eta 5" in s["evidence"]
+    s = _study(cases, "c1.tracking.proposed_best")  # the others refer to it
+    assert "diverges at 7.39 s" in s["cause"] and f"the study of `{first}`" in s["cause"]
+    assert "holds in Proposed-eta5" in s["cause"] and "110 rad/s^2" not in s["cause"]
     assert "x max: Proposed-eta5 15" in s["evidence"]              # the claim's own numbers
+    assert "9.65 rad/s" not in s["evidence"]
     s2 = _study(cases, "c1.control.same_in_steady_state")
     assert "mean u before the release" in s2["evidence"]
     assert "x max" not in s2["evidence"]

@@ -1184,7 +1184,8 @@ def improvement_markdown(block: Mapping, checks: Mapping, default: Mapping | Non
     return (f"## Named improvement\n\n`{ex['label']}` (beyond the thesis; same plant, "
             "disturbances, joint friction, faults and ideal sensors; "
             "`hydrobs.scenarios.ch3.IMPROVED_GAINS`, rules in its module docstring): FTC RMSE "
-            f"[deg] of the {ex['case']} run against Table 3-6's proposed controller and our run "
+            f"[deg] of the {dict(tables='table').get(ex['case'], ex['case'])} run against Table "
+            "3-6's proposed controller and our run "
             "of the thesis's gains.\n\n"
             + markdown_table(["joint", "window", "RMSE (improvement)", "RMSE (thesis, Table "
                               "3-6)", "RMSE (ours, thesis gains)", "below the thesis"], rows)

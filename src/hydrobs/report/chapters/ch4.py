@@ -778,10 +778,11 @@ def _in_variants(cases: Mapping, cid: str) -> list[tuple[str, bool | None, str]]
     return out
 
 
-def _sliding_study(cid: str):
+def _sliding_study(cid: str, first: str):
     """The study of a case-1 claim that the thesis's Proposed cannot check because it
     diverged: the ESMO's sliding condition at the force step (:func:`sliding_condition`,
-    :func:`sliding_report`) and the claim's own numbers in the variants that satisfy it."""
+    :func:`sliding_report`; in full for the claim ``first``, by reference to it for the
+    others) and the claim's own numbers in the variants that satisfy it."""
     def fn(cases: Mapping) -> dict | None:
         from ..claims import study
         ex = _extra(cases, "case1m")
@@ -798,14 +799,25 @@ def _sliding_study(cid: str):
         x2 = after.get(f"{t_on:g}") if t_on is not None else None
         var = _in_variants(cases, cid)
         held = [v for v, ok, _ in var if ok]
+        holds_in = f"holds in {' and '.join(held)}" if held else "holds in none of them"
+        own = [f"the claim in {v} ({'holds' if ok else 'does not hold'}): {text}"
+               for v, ok, text in var]
+        if cid != first:
+            return study(f"The thesis's Proposed (eta = {num(p['eta'])}) diverges at "
+                         f"{num(at)} s, so the claim cannot be checked in the default: its "
+                         f"ESMO loses the sliding mode at the force step, as the study of "
+                         f"`{first}` shows; in the variants whose switching exceeds the jump "
+                         f"of x4 the claim {holds_in}", "; ".join(own),
+                         "case1_contact_force_steps.png")
         cause = (f"The thesis's Proposed (eta = {num(p['eta'])}) diverges at {num(at)} s, so "
                  "the claim cannot be checked in the default: at the force step at "
                  f"{num(t_on)} s its ESMO loses the sliding mode. The switching absorbs a jump "
                  f"of the lumped disturbance x4 of at most 2 omega_e1 eta = "
                  f"{num(p['capacity_rad_per_s2'])} rad/s^2, and the step makes x4 = "
                  f"M^-1 J^T F_c jump by {num(jump)} rad/s^2; the variants whose switching "
-                 "exceeds the jump keep the sliding mode, and the claim "
-                 + (f"holds in {' and '.join(held)}" if held else "holds in none of them"))
+                 "exceeds the jump keep the sliding mode, and the claim " + holds_in
+                 + ". The divergence does not depend on the controller rate (1-10 kHz: module "
+                 "docstring of hydrobs.scenarios.ch4, \"Discretization\")")
         parts = [f"Proposed max |x2_tilde| {num(x2)} rad/s after the step against eta = "
                  f"{num(p['eta'])} (eq. 2.14 needs it below eta)"]
         for v, ent in per.items():
@@ -816,9 +828,7 @@ def _sliding_study(cid: str):
                          f"max |x2_tilde| {num((sl.get(v) or {}).get('max_x2_tilde_rad_per_s'))}"
                          f" vs eta {num(ent['eta'])} rad/s (sliding mode "
                          f"{'kept' if kept else 'lost'})")
-        parts += [f"the claim in {v} ({'holds' if ok else 'does not hold'}): {text}"
-                  for v, ok, text in var]
-        return study(cause, "; ".join(parts), "case1_contact_force_steps.png")
+        return study(cause, "; ".join(parts + own), "case1_contact_force_steps.png")
     return fn
 
 
@@ -1091,11 +1101,13 @@ def _study_mean_order(cases: Mapping, table: Mapping | None = None) -> dict | No
 
 #: claim id -> its study (:func:`hydrobs.report.claims.explain`): for every claim that does not
 #: hold in the default configuration of the full run
+#: the case-1 claims the thesis's Proposed cannot check because it diverges (the first, in
+#: the claims table's order, carries the sliding-condition study in full)
+SLIDING_CLAIMS = ("c1.force.loadcell_observers_good", "c1.force.esmo_fastest_at_steps",
+                  "c1.admittance.steady_deflection", "c1.tracking.proposed_best",
+                  "c1.control.loadcell_signals_similar", "c1.control.same_in_steady_state")
 STUDIES = {
-    **{cid: _sliding_study(cid) for cid in (
-        "c1.force.loadcell_observers_good", "c1.force.esmo_fastest_at_steps",
-        "c1.admittance.steady_deflection", "c1.tracking.proposed_best",
-        "c1.control.loadcell_signals_similar", "c1.control.same_in_steady_state")},
+    **{cid: _sliding_study(cid, SLIDING_CLAIMS[0]) for cid in SLIDING_CLAIMS},
     "c1.force.esoc_worst": _study_esoc_force_worst,
     "c1.tracking.esoc_worst": _study_esoc_tracking_worst,
     "c1.control.proposed_larger_in_transient": _study_valve_transient,
