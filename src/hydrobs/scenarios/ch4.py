@@ -61,7 +61,10 @@ other natural reading, a continuous-time design run at the plant step, was run t
 controllers at 1, 2, 5 and 10 kHz): the thesis's Proposed (eta = 1) diverges at 7.389, 7.380,
 7.373 and 7.371 s, so its divergence is the lost sliding mode, not the sampling; ESOLCC's
 Table 4-3 maxima move by 0.45 % at most (x 25.89 mm at 1 kHz, 25.77 at 5 kHz). The outcome does
-not depend on the reading, so the stated rate stays (``tests/test_ch4_rates.py``, slow). Case 2's 1500 rad/s observers: with
+not depend on the reading, so the stated rate stays (``tests/test_ch4_rates.py``, slow). Case 2
+at 10 kHz instead of its 5 kHz (below) gives the same rankings of Table 4-4: maxima Proposed
+0.2487, ESOLCC 0.2485, ESOC 28.62 mm against 0.2500, 0.2483, 28.62 (measured once, not under
+test). Case 2's 1500 rad/s observers: with
 explicit Euler at 1 kHz the ESO's error dynamics (triple eigenvalue -1500) give ``|1 - omega dt| =
 0.5`` (stable), but the smoothed ESMO's boundary-layer linearization (gains eta/eps (1, 2w, w^2))
 has poles -793, -103 +- 1681j and ``|1 + s dt| = 1.9`` (unstable; Euler needs a step below 7.3e-5
