@@ -467,8 +467,10 @@ def test_boom_study_numbers_and_reaction():
 # ------------------------------------------------------- the studies' numbers on known signals
 def test_eso_step_settle_time_against_the_continuous_error():
     # dt -> 0: exp(-w t)(1 + w t + (w t)^2 / 2) = 0.1 at w t = 5.3223
-    assert ch5_report.eso_step_settle_time(200.0, 1e-6) * 200.0 == pytest.approx(5.3223, abs=2e-3)
-    assert ch5_report.eso_step_settle_time(2000.0, 1e-7) * 2000.0 == pytest.approx(5.3223, abs=2e-3)
+    # (horizons of 1.5x the settling time: the same answer, 40 000 steps instead of millions)
+    for w, dt in ((200.0, 1e-6), (2000.0, 1e-7)):
+        t5 = ch5_report.eso_step_settle_time(w, dt, horizon=8.0 / w)
+        assert t5 * w == pytest.approx(5.3223, abs=2e-3)
     # sampled at 1 ms (Euler, the thesis's period): 25 ms at 200 rad/s
     assert ch5_report.eso_step_settle_time(200.0, 1e-3) == pytest.approx(0.025)
     from hydrobs.errors import ParameterError
