@@ -84,6 +84,14 @@ def study(cause: str, evidence: str = "", figure: str | None = None) -> dict:
     return {"cause": cause, "evidence": evidence, "figure": _figure("study", figure)}
 
 
+def _check_study(where: str, s: Any) -> None:
+    """Raise :class:`ParameterError` unless ``s`` is None or a :func:`study` entry."""
+    if s is not None and (not isinstance(s, Mapping) or set(s) != set(STUDY_KEYS)
+                          or not isinstance(s["cause"], str) or not s["cause"].strip()):
+        raise ParameterError(f"{where} is not a study() entry or None: a dict with the keys "
+                             f"{list(STUDY_KEYS)} and a non-empty cause, got {s!r}")
+
+
 def explain(items: Iterable[Mapping[str, Any]], studies: Mapping[str, Any], *args) -> list[dict]:
     """``items`` with the study of each claim that does not hold attached:
     ``studies[claim id](*args)`` returns a :func:`study` entry, or None when the runs it needs
@@ -95,9 +103,7 @@ def explain(items: Iterable[Mapping[str, Any]], studies: Mapping[str, Any], *arg
         fn = studies.get(c["id"])
         if c["verdict"] != "holds" and fn is not None:
             s = fn(*args)
-            if s is not None and (not isinstance(s, Mapping) or set(s) != set(STUDY_KEYS)):
-                raise ParameterError(f"the study of claim {c['id']!r} returned {s!r}, not a "
-                                     "study() entry or None")
+            _check_study(f"the study of claim {c['id']!r}", s)
             c["study"] = None if s is None else dict(s)
         out.append(c)
     return out
@@ -171,10 +177,7 @@ def validate_claims(block: Any, where: str = "claims") -> None:
             raise ParameterError(f"{w} ({c['id']!r}): verdict {c['verdict']!r} does not follow "
                                  f"from holds = {c['holds']!r} and variants = {c['variants']!r}")
         s = c["study"]
-        if s is not None and (not isinstance(s, Mapping) or set(s) != set(STUDY_KEYS)
-                              or not isinstance(s["cause"], str) or not s["cause"].strip()):
-            raise ParameterError(f"{w}['study'] ({c['id']!r}) must be None or a dict with the "
-                                 f"keys {list(STUDY_KEYS)} and a non-empty cause, got {s!r}")
+        _check_study(f"{w}['study'] ({c['id']!r})", s)
         if s is not None and c["verdict"] == "holds":
             raise ParameterError(f"{w} ({c['id']!r}) holds, so it has no study; got {s!r}")
     n = block["count"]

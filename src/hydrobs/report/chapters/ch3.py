@@ -470,6 +470,18 @@ def _beats(case: Mapping, winners, loser: str, window: str):
                       if fails else ""))
 
 
+def _largest_deviation(ours: Mapping, other: str, window: str) -> float | None:
+    """Largest |FTC - other| / other over the four statistics of both joints in ``window``
+    (None where no statistic is there)."""
+    dev = []
+    for j in _JOINTS:
+        for k in _STATS:
+            a, b = _stat(ours, "FTC", j, window, k), _stat(ours, other, j, window, k)
+            if a is not None and b is not None and b:
+                dev.append(abs(a - b) / b)
+    return max(dev) if dev else None
+
+
 def _matches(case: Mapping, check: str, other: str, window: str):
     """The ranking check ``check`` of :func:`ranking_checks` (FTC within CLAIM_TOL of
     ``other``) in all four statistics of both joints."""
@@ -477,13 +489,8 @@ def _matches(case: Mapping, check: str, other: str, window: str):
     rc = ranking_checks(ours, tol=CLAIM_TOL)
     vals = {k: v[check] for k, v in rc.items()}
     ok = None if any(v is None for v in vals.values()) else all(vals.values())
-    dev = []
-    for j in _JOINTS:
-        for k in _STATS:
-            a, b = _stat(ours, "FTC", j, window, k), _stat(ours, other, j, window, k)
-            if a is not None and b is not None and b:
-                dev.append(abs(a - b) / b)
-    ev = (f"largest |FTC - {other}| / {other} {num(max(dev) * 100 if dev else None, 2)} %"
+    dev = _largest_deviation(ours, other, window)
+    ev = (f"largest |FTC - {other}| / {other} {num(None if dev is None else dev * 100, 2)} %"
           + (f"; off: {', '.join(k for k, v in vals.items() if v is False)}"
              if ok is False else ""))
     return ok, ev
@@ -938,21 +945,11 @@ def _study_healthy_beat(cases: Mapping, quick: bool = False):
                                         "larger on every failing joint") + ".", ev)
 
 
-def _rmse_cell(ours, c, j, w):
-    return _stat(ours, c, j, w, "rmse")
-
-
 def _inheritance(ours: Mapping):
     """Largest |FTC - BC2| / BC2 in the healthy window and |FTC - BCA| / BCA in the faulty
     one over the four statistics and both joints (None where a window is missing)."""
-    out = {}
-    for w, other in (("healthy", "BC2"), ("faulty", "BCA")):
-        dev = [abs(_stat(ours, "FTC", j, w, k) - _stat(ours, other, j, w, k))
-               / _stat(ours, other, j, w, k) for j in _JOINTS for k in _STATS
-               if _stat(ours, "FTC", j, w, k) is not None
-               and _stat(ours, other, j, w, k)]
-        out[w] = max(dev) if dev else None
-    return out
+    return {w: _largest_deviation(ours, other, w)
+            for w, other in (("healthy", "BC2"), ("faulty", "BCA"))}
 
 
 def _study_rmse_best(cases: Mapping, quick: bool = False):
@@ -974,7 +971,7 @@ def _study_rmse_best(cases: Mapping, quick: bool = False):
         bad = []
         for j in _JOINTS:
             for w in ("healthy", "faulty"):
-                f, mine, other = (_rmse_cell(o, c, j, w) for c in ("FTC", *inherit[w]))
+                f, mine, other = (_stat(o, c, j, w, "rmse") for c in ("FTC", *inherit[w]))
                 if None in (f, mine, other) or f <= (1.0 + CLAIM_TOL) * min(mine, other):
                     continue
                 if other < mine:
@@ -996,7 +993,7 @@ def _study_rmse_best(cases: Mapping, quick: bool = False):
              "RMSE is the best only where BC2 beats BCA before the faults and BCA beats BC2 "
              "after them; the cells listed break one of the two: healthy, the joint friction "
              "(healthy.ftc_bc2_beat_bca)")
-    rb = [_rmse_cell(nf, c, "joint2", w) for c, w in (("BC2", "healthy"), ("BCA", "healthy"),
+    rb = [_stat(nf, c, "joint2", w, "rmse") for c, w in (("BC2", "healthy"), ("BCA", "healthy"),
                                                       ("BC2", "faulty"))] if nf else []
     if rb and None not in rb and any(NO_FRICTION in p and "faulty" in p for p in per_run):
         cause += (", and faulty (without the joint friction), the matched observer "

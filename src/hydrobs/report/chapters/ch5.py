@@ -215,7 +215,7 @@ def eso_step_settle_time(omega: float, dt: float, method: str = "euler",
     check_positive("omega", omega, "rad/s")
     check_positive("dt", dt, "s")
     check_stable_bandwidth(float(omega), float(dt), method, eso_error_matrix, "ESO")
-    Phi, g_a, g_y = chain_matrices(3, float(omega), float(dt), method)
+    Phi, _, g_y = chain_matrices(3, float(omega), float(dt), method)
     n = int(math.ceil(horizon / dt))
     x = np.zeros(3)
     last = -1
@@ -223,7 +223,7 @@ def eso_step_settle_time(omega: float, dt: float, method: str = "euler",
         if abs(x[2] - 1.0) > ESO_SETTLE_TOL:
             last = k
         y = 0.5 * (k * dt) ** 2            # x1 of qdd = 1 (the step of x_e3) from rest
-        x = Phi @ x + g_a * 0.0 + g_y * y
+        x = Phi @ x + g_y * y              # the ESO's input a = 0 (no model)
     return (last + 1) * dt
 
 
