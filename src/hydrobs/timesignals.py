@@ -27,11 +27,59 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
+from ._jit import jitable
 from ._validation import check_finite_scalar
 from .errors import ParameterError
 
-__all__ = ["Onset", "SumOfSines"]
+__all__ = ["Onset", "SumOfSines", "OnsetParams", "onset_gain", "onset_scaled", "sum_of_sines"]
+
+
+class OnsetParams(NamedTuple):
+    """The timing of an :class:`Onset` as a record for compiled kernels: window
+    ``[t_on, t_off)`` [s], ``rate`` [1/s], ``ramp`` [s], ``step`` (True: neither)."""
+
+    t_on: float
+    t_off: float
+    rate: float
+    ramp: float
+    step: bool
+
+
+@jitable
+def onset_gain(p, t):
+    """``(inside, g)``: whether ``t`` [s] lies in ``[t_on, t_off)`` of the :class:`OnsetParams`
+    ``p``, and the unit onset there: 1 (step), ``min((t - t_on) / ramp, 1)`` (ramp) or
+    ``1 - exp(-rate (t - t_on))``; ``(False, 0.0)`` outside."""
+    if t < p.t_on or t >= p.t_off:
+        return False, 0.0
+    if p.step:
+        return True, 1.0
+    if p.ramp > 0.0:
+        return True, min((t - p.t_on) / p.ramp, 1.0)
+    return True, 1.0 - math.exp(-p.rate * (t - p.t_on))
+
+
+@jitable
+def onset_scaled(p, a, t):
+    """One entry of an :class:`Onset` at ``t``: ``a g(t)``, 0.0 outside the window and ``a``
+    itself for a step (what ``Onset.__call__`` returns, entry by entry)."""
+    inside, g = onset_gain(p, t)
+    if not inside:
+        return 0.0
+    if p.step:
+        return a
+    return a * g
+
+
+@jitable
+def sum_of_sines(a, omega, phi, offset, t):
+    """``offset + sum_j a_j sin(omega_j t + phi_j)``, accumulated in the order of the terms."""
+    s = offset
+    for j in range(len(a)):
+        s += a[j] * math.sin(omega[j] * t + phi[j])
+    return s
 
 
 def _floats(name: str, value) -> float | tuple[float, ...]:
@@ -104,6 +152,11 @@ class Onset:
         object.__setattr__(self, "_zero", tuple(0.0 for _ in a) if isinstance(a, tuple) else 0.0)
         object.__setattr__(self, "_step", ramp == 0.0 and math.isinf(self.rate))
         object.__setattr__(self, "_n", len(a) if isinstance(a, tuple) else 0)
+        object.__setattr__(self, "_p", self.params())
+
+    def params(self) -> OnsetParams:
+        """The timing as an :class:`OnsetParams` record (for compiled kernels)."""
+        return OnsetParams(self.t_on, self.t_off, self.rate, self.ramp, self._step)
 
     @property
     def size(self) -> int | None:
@@ -121,15 +174,11 @@ class Onset:
         return unit(t)
 
     def __call__(self, t: float):
-        t_on = self.t_on
-        if t < t_on or t >= self.t_off:
+        inside, g = onset_gain(self._p, t)
+        if not inside:
             return self._zero
         if self._step:                    # the amplitude itself (= amplitude * 1.0)
             return self.amplitude
-        if self.ramp > 0.0:
-            g = min((t - t_on) / self.ramp, 1.0)
-        else:
-            g = 1.0 - math.exp(-self.rate * (t - t_on))
         a = self.amplitude
         n = self._n
         if n == 2:                        # the planar forces of the hot paths
@@ -171,12 +220,17 @@ class SumOfSines:
                                  "numbers (a, omega [rad/s], phi [rad])")
         object.__setattr__(self, "terms", terms)
         object.__setattr__(self, "offset", check_finite_scalar("offset", self.offset))
+        object.__setattr__(self, "_columns", tuple(tuple(c) for c in zip(*terms)) if terms
+                           else ((), (), ()))
+
+    @property
+    def columns(self) -> tuple:
+        """``(a, omega, phi)``: the terms as three tuples (what :func:`sum_of_sines` reads)."""
+        return self._columns
 
     def __call__(self, t: float) -> float:
-        s = self.offset
-        for a, w, p in self.terms:
-            s += a * math.sin(w * t + p)
-        return s
+        a, w, p = self._columns
+        return sum_of_sines(a, w, p, self.offset, t)
 
     def to_dict(self) -> dict:
         return {"type": "SumOfSines", "terms": [list(term) for term in self.terms],
