@@ -9,8 +9,10 @@ Each ``controller.step`` is timed with ``time.process_time_ns`` (CPU time; the t
 cost, measured here, is reported and not subtracted).
 
 Variants, run interleaved ``--repeat`` times in this one process: ``compiled`` (the default
-controller: two numba kernels around the Pinocchio calls), ``python`` (``compiled=False``: the
-same kernels' ``py_func``, on a ``--python-t-end`` horizon) and, with ``--old DIR``, another
+controller: one compiled call per tick, Pinocchio through the bridge ``hydrobs._native`` when
+this machine has it), ``bindings`` (``native=False``: two compiled kernels around Pinocchio's
+Python bindings), ``python`` (``compiled=False``: the same kernels' ``py_func``, on a
+``--python-t-end`` horizon) and, with ``--old DIR``, another
 version of the controller: ``DIR`` is a package holding ``backstepping_ftc.py`` and the modules
 it imports relatively, for example the committed one::
 
@@ -147,7 +149,8 @@ def main(argv=None) -> dict:
         return lambda: cls(robot, hyq_actuators(3), ch3.SinusoidalReference(), mode="FTC",
                            rho=rho, t_arm=ch3.T_ARM, dt=ch3.DT_CTRL, **kw)
 
-    variants = {"compiled": (factory(BacksteppingFTC), a.t_end)}
+    variants = {"compiled": (factory(BacksteppingFTC), a.t_end),
+                "bindings": (factory(BacksteppingFTC, native=False), a.t_end)}
     if a.python_t_end > 0:
         variants["python"] = (factory(BacksteppingFTC, compiled=False), a.python_t_end)
     if a.old:
@@ -167,7 +170,8 @@ def main(argv=None) -> dict:
            "step": {k: _stats(v) for k, v in samples.items()},
            "timer_overhead_us": _timer_overhead_ns() / 1e3}
     st = out["step"]
-    for k in ("python", "old"):
+    out["tick_path"] = {k: make().tick_path for k, (make, _) in variants.items()}
+    for k in ("python", "old", "bindings"):
         if k in st:
             out[f"ratio_{k}_to_compiled_median"] = st[k]["median_us"] / st["compiled"]["median_us"]
     make = variants["compiled"][0]

@@ -80,13 +80,15 @@ ESO (3.19), matched observer (3.22)   ``discretization.chain_observer_rates``,
                                       ``discretization.chain_observer_update``
 ====================================  =======================================================
 
-Per :meth:`BacksteppingFTC.step`: the reference is called (Python); one compiled call
-(:func:`ftc_head`) runs the differentiators, the detector, the hydraulic terms, the
-identification and steps 1-2 up to ``beta``, and writes the inputs of the rigid-body calls;
-Pinocchio runs ``aba(q, x2_bar, J_a x_3)`` and ``computeRNEADerivatives(q, x2_bar, beta)`` on
-the controller's own ``Data``; a second compiled call (:func:`ftc_tail`) finishes alpha_2, its
-derivative, u, the saturation and the observer updates, and writes the logs. ``compiled=False``
-runs the same two functions uncompiled (``py_func``): the reference the tests compare with.
+Per :meth:`BacksteppingFTC.step`: the reference is called (Python); :func:`ftc_head` runs the
+differentiators, the detector, the hydraulic terms, the identification and steps 1-2 up to
+``beta``, and writes the inputs of the rigid-body calls; Pinocchio runs ``aba(q, x2_bar, J_a
+x_3)`` and ``computeRNEADerivatives(q, x2_bar, beta)`` on the controller's own ``Data``;
+:func:`ftc_tail` finishes alpha_2, its derivative, u, the saturation and the observer updates,
+and writes the logs. Compiled, the three run as one call (:func:`ftc_tick`, Pinocchio through
+the bridge :mod:`hydrobs._native`, bit-identical to its Python bindings); where the bridge is
+not available, as two compiled calls around the bindings. ``compiled=False`` runs head and
+tail uncompiled (``py_func``) around the bindings: the reference the tests compare with.
 
 The controller's state is one record, :class:`FTCState`.
 
@@ -121,6 +123,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from .. import _native
 from .._jit import entry_point, jitable, kernel
 from .._validation import as_vector, check_nonnegative, check_positive, one_or_each
 from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
@@ -735,12 +738,31 @@ class DifferentiatorSettings:
         check_positive("L_x3", self.L_x3, "N/s^(n+1)")
 
 
+@kernel
+def ftc_tick(h, t, q, P1, P2, v_in, R, K, KC, S, W, B, out):
+    """One whole tick: :func:`ftc_head` (the reference's rows ``R`` (4, n)), ``aba`` and
+    ``computeRNEADerivatives`` on the bridge model ``h`` (:mod:`hydrobs._native`) into the
+    C-contiguous buffer ``B`` (a_model, tau_beta, then dtau_dq, dtau_dv, M as (n, n) blocks),
+    then :func:`ftc_tail`."""
+    n = q.shape[0]
+    ftc_head(t, q, P1, P2, v_in, R[0], R[1], R[2], R[3], K, KC, S, W)
+    a_model = B[0:n]
+    tau_beta = B[n:2 * n]
+    nn = n * n
+    dtau_dq = B[2 * n:2 * n + nn].reshape((n, n))
+    dtau_dv = B[2 * n + nn:2 * n + 2 * nn].reshape((n, n))
+    M = B[2 * n + 2 * nn:2 * n + 3 * nn].reshape((n, n))
+    _native.rb_aba(h, q, W[_W_VBAR], W[_W_TAU], a_model)
+    _native.rb_rnea_derivatives(h, q, W[_W_VBAR], W[_W_BETA], tau_beta, dtau_dq, dtau_dv, M)
+    ftc_tail(a_model, tau_beta, dtau_dq, dtau_dv, M, K, KC, S, W, out)
+
+
 class _Tick:
     """The run-time machinery of one controller: the two kernels (compiled entry points or
     their ``py_func``), the work rows, Pinocchio ``Data`` for each rigid-body call and views of
     the outputs. Rebuilt, never copied (see ``BacksteppingFTC.__getstate__``)."""
 
-    def __init__(self, model, K, KC, n: int, compiled: bool) -> None:
+    def __init__(self, model, K, KC, n: int, compiled: bool, native: bool = True) -> None:
         self.triangle = bool(K[_TRIANGLE])
         self.measured_velocity = bool(K[_V_MEASURED])
         self.W = np.zeros((_W_ROWS, n))
@@ -755,6 +777,8 @@ class _Tick:
         d = self.data_rnea
         # views of the Data's own storage, which computeRNEADerivatives overwrites in place
         self.tau_beta, self.dtau_dq, self.dtau_dv, self.M = d.tau, d.dtau_dq, d.dtau_dv, d.M
+        self.fused = None
+        self.body = _native.rigid_body(model) if compiled and native else None
         if compiled:
             # the kernels are compiled for arrays of any layout ("A") where the caller's arrays
             # come in (measurements, reference, Pinocchio's column-major views)
@@ -775,6 +799,12 @@ class _Tick:
                                     vec(), K, KC, S, W)
             self.tail = entry_point(ftc_tail, vec(), vec(), mat(0.0), mat(0.0), mat(np.eye(n)),
                                     K, KC, S, W, np.zeros((_LOG_ROWS, n)))
+            if self.body is not None:
+                # the whole tick in one call; its rigid-body outputs are its own arrays
+                self.B = np.zeros(2 * n + 3 * n * n)
+                self.fused = entry_point(ftc_tick, self.body.handle, 0.0, vec(), P, P, vec(),
+                                         self.R.copy(), K, KC, S, W.copy(), self.B.copy(),
+                                         np.zeros((_LOG_ROWS, n)))
         else:
             self.head = ftc_head.py_func if hasattr(ftc_head, "py_func") else ftc_head
             self.tail = ftc_tail.py_func if hasattr(ftc_tail, "py_func") else ftc_tail
@@ -828,6 +858,11 @@ class BacksteppingFTC(Controller):
         True (default): the tick's two kernels run compiled (numba; without numba, or with
         ``HYDROBS_JIT=0``, they run as Python). False: their uncompiled ``py_func``, the same
         laws as Python (the reference the tests compare with; several times slower).
+    native : bool
+        True (default): a compiled tick calls Pinocchio through the bridge
+        (:mod:`hydrobs._native`) and runs as one compiled call, when the bridge is available
+        for this model; False (or no bridge): two compiled calls around Pinocchio's Python
+        bindings. The numbers are the same bit for bit; :attr:`tick_path` says which runs.
 
     The state is :attr:`state` (:class:`FTCState`, built by :meth:`reset`, advanced by
     :meth:`step`). The controller can be copied with ``copy.deepcopy`` (state included) and
@@ -838,7 +873,8 @@ class BacksteppingFTC(Controller):
                  gains: BacksteppingFTCGains | None = None, rho=None, t_arm: float = 1.0,
                  differentiators: DifferentiatorSettings | None = None,
                  dt: float = 1e-3, name: str | None = None,
-                 velocity_source: str = "levant", compiled: bool = True) -> None:
+                 velocity_source: str = "levant", compiled: bool = True,
+                 native: bool = True) -> None:
         if mode not in MODES:
             raise ParameterError(f"mode = {mode!r} is not valid: choose one of {list(MODES)} "
                                  "(FTC = proposed, BC2 = both observers, BCA = mismatched "
@@ -889,10 +925,23 @@ class BacksteppingFTC(Controller):
                                  "plant)")
         self.velocity_source = velocity_source
         self.compiled = bool(compiled)
+        self.native = bool(native)
         self._K, self._KC = self._constants()
         self._state: FTCState | None = None
         self._ref_into = self._ref = None     # how step() reads the reference (set by reset)
-        self._tick = _Tick(self.model, self._K, self._KC, self.n, self.compiled)
+        self._tick = _Tick(self.model, self._K, self._KC, self.n, self.compiled, self.native)
+
+    @property
+    def tick_path(self) -> str:
+        """How a tick runs: ``"compiled, one call (Pinocchio bridge)"``, ``"compiled, around
+        the Pinocchio bindings (<why>)"`` or ``"python"``."""
+        tk = self._tick
+        if tk.fused is not None:
+            return "compiled, one call (Pinocchio bridge)"
+        if tk.head is getattr(ftc_head, "py_func", ftc_head):
+            return "python"
+        why = "native=False" if not self.native else _native.refusal(self.model)
+        return f"compiled, around the Pinocchio bindings ({why})"
 
     def _thresholds(self, rho) -> np.ndarray:
         """rho as (n,) floats [N/s] (one value is used for every actuator)."""
@@ -989,7 +1038,7 @@ class BacksteppingFTC(Controller):
         self.__dict__.update(st)
         for a in (self._K, self._KC):         # copies come back writeable: same types as built
             a.setflags(write=False)
-        self._tick = _Tick(self.model, self._K, self._KC, self.n, self.compiled)
+        self._tick = _Tick(self.model, self._K, self._KC, self.n, self.compiled, self.native)
 
     # -- the controller ------------------------------------------------------------------------
     def reset(self, t0: float, y0) -> None:
@@ -1063,11 +1112,17 @@ class BacksteppingFTC(Controller):
             q_d, q_d_dot, q_d_ddot, q_d_dddot = self._ref(t)
         if not tk.triangle:
             tk.W[_W_J], tk.W[_W_JP], tk.W[_W_V1], tk.W[_W_V2] = self._mount_terms(q)
+        out = np.empty((_LOG_ROWS, self.n))
+        if tk.fused is not None:
+            if self._ref_into is None:
+                tk.R[0], tk.R[1], tk.R[2], tk.R[3] = q_d, q_d_dot, q_d_ddot, q_d_dddot
+            tk.fused(tk.body.handle, t, q, P1, P2, v_in, tk.R, self._K, self._KC, st.data,
+                     tk.W, tk.B, out)
+            return out[_L_U], dict(zip(LOG_KEYS, out))
         tk.head(t, q, P1, P2, v_in, q_d, q_d_dot, q_d_ddot, q_d_dddot, self._K, self._KC,
                 st.data, tk.W)
         a_model = pin.aba(self.model, tk.data_aba, q, tk.v_bar, tk.tau)
         pin.computeRNEADerivatives(self.model, tk.data_rnea, q, tk.v_bar, tk.beta)
-        out = np.empty((_LOG_ROWS, self.n))
         tk.tail(a_model, tk.tau_beta, tk.dtau_dq, tk.dtau_dv, tk.M, self._K, self._KC, st.data,
                 tk.W, out)
         return out[_L_U], dict(zip(LOG_KEYS, out))

@@ -195,18 +195,20 @@ class SinusoidalReference:
         a = np.asarray(self.amplitude, float)
         object.__setattr__(self, "_k", (np.asarray(self.offset, float), a, a * w, -a * w * w,
                                         -a * w ** 3))
+        object.__setattr__(self, "_kj", tuple(zip(*(v.tolist() for v in self._k))))
 
     def into(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write (q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s] as the rows of ``out``
         (4, n) without allocating; = off + a sin(w t), a w cos(w t), -a w^2 sin(w t),
         -a w^3 cos(w t)."""
         s, c = math.sin(self.omega * t), math.cos(self.omega * t)
-        off, a, aw, naw2, naw3 = self._k
-        np.multiply(a, s, out=out[0])
-        out[0] += off
-        np.multiply(aw, c, out=out[1])
-        np.multiply(naw2, s, out=out[2])
-        np.multiply(naw3, c, out=out[3])
+        # entry by entry on Python floats (the same IEEE products and sum as the array
+        # formulas, several times cheaper for a few joints)
+        for j, (off, a, aw, naw2, naw3) in enumerate(self._kj):
+            out[0, j] = a * s + off
+            out[1, j] = aw * c
+            out[2, j] = naw2 * s
+            out[3, j] = naw3 * c
         return out
 
     def __call__(self, t: float):
@@ -297,11 +299,12 @@ def _matched_disturbance(reading: str = MATCHED_READING, actuators=None):
 
 def build_plant(robot, case: Ch3Case | None, *, faults: bool = True, joint_friction: bool = True,
                 cylinder_friction: bool = True, foot_load: bool = True, matched: bool = True,
-                matched_reading: str = MATCHED_READING):
+                matched_reading: str = MATCHED_READING, **leg_options):
     """The chapter-3 plant; each disturbance can be switched off (for tests and the runs that
     remove one modelling difference). ``case=None`` or ``faults=False``: no leakage fault.
     ``matched_reading``: where the printed matched disturbance enters
-    (:data:`MATCHED_READINGS`; the default is the thesis reproduction's)."""
+    (:data:`MATCHED_READINGS`; the default is the thesis reproduction's). ``leg_options``
+    (``compiled``, ``native``) go to :class:`~hydrobs.plants.hydraulic_leg.HydraulicLeg`."""
     from ..actuators.presets import hyq_actuators, hyq_cylinder_friction, hyq_joint_friction
     from ..plants.hydraulic_leg import HydraulicLeg
     from ..timesignals import Onset
@@ -315,7 +318,7 @@ def build_plant(robot, case: Ch3Case | None, *, faults: bool = True, joint_frict
         joint_friction=hyq_joint_friction() if joint_friction else None,
         foot_force=Onset((10.0, -20.0), rate=1.0) if foot_load else None,
         matched_disturbance=_matched_disturbance(matched_reading, act) if matched else None,
-        leakage=leak)
+        leakage=leak, **leg_options)
 
 
 def build_controller(robot, mode: str, *, rho=None, gains: BacksteppingFTCGains | None = None,
