@@ -130,7 +130,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .._jit import entry_point, jit_enabled, kernel
+from .. import _native
+from .._jit import entry_point, jit_enabled, jitable, kernel
 from .._validation import as_vector, check_range
 from ..actuators.hydraulics import HydraulicActuators
 from ..actuators.laws import (control_terms, cylinder_rates, end_stop_force, friction_law,
@@ -143,7 +144,7 @@ from ..contracts import Plant, Signal
 from . import _records
 from ._records import fixed_tuple
 from ._pluggable import contact_law, friction_laws
-from ..timesignals import Onset, SumOfSines
+from ..timesignals import Onset, OnsetParams, SumOfSines, onset_scaled, sum_of_sines
 from .planar import PlanarLegParams, identify_planar_leg, planar_foot
 
 #: (name, length) of the entries of ``truth`` / ``truth_flat``, in order.
@@ -219,6 +220,53 @@ def _four_floats(w):
 
 
 # ------------------------------------------------------------------------------ the records
+class LegSignals(NamedTuple):
+    """The plant's time signals as parameters, so that a compiled derivative evaluates them
+    itself (:func:`leg_signals`): ``encoded`` is True when each time-varying signal is one
+    of hydrobs's own forms (an :class:`~hydrobs.timesignals.Onset` leakage or foot force, a
+    :class:`MatchedDisturbance`); a user's callable keeps them in Python. Per cylinder i:
+    ``lk<i>_on`` (the leakage is an Onset: ``lk[i]`` its timing, ``lk_amp[i]`` its final
+    coefficient) or the constant ``C[i]``; the matched disturbance ``w_on`` with its sine
+    columns ``sine_a``, ``sine_w``, ``sine_p``, ``sine_offset`` and chamber gains ``g1``,
+    ``g2``; the foot force ``fd_on`` (``fd``, ``fd_amp``) or the constant ``Fd``."""
+
+    encoded: bool
+    C: tuple
+    lk0_on: bool
+    lk1_on: bool
+    lk: tuple
+    lk_amp: tuple
+    w_on: bool
+    sine_a: tuple
+    sine_w: tuple
+    sine_p: tuple
+    sine_offset: float
+    g1: tuple
+    g2: tuple
+    fd_on: bool
+    fd: OnsetParams
+    fd_amp: tuple
+    Fd: tuple
+
+
+@jitable
+def leg_signals(S, t):
+    """The kernel's time signals ``(C_t, w1, w2, F_d)`` at ``t`` [s] from the record ``S``
+    (:class:`LegSignals`): the same numbers as the plant's Python signals, by the same laws."""
+    C0 = onset_scaled(S.lk[0], S.lk_amp[0], t) if S.lk0_on else S.C[0]
+    C1 = onset_scaled(S.lk[1], S.lk_amp[1], t) if S.lk1_on else S.C[1]
+    w1 = (0.0, 0.0)
+    w2 = (0.0, 0.0)
+    if S.w_on:
+        m = sum_of_sines(S.sine_a, S.sine_w, S.sine_p, S.sine_offset, t)
+        w1 = (S.g1[0] * m, S.g1[1] * m)
+        w2 = (S.g2[0] * m, S.g2[1] * m)
+    F_d = (S.Fd[0], S.Fd[1])
+    if S.fd_on:
+        F_d = (onset_scaled(S.fd, S.fd_amp[0], t), onset_scaled(S.fd, S.fd_amp[1], t))
+    return (C0, C1), w1, w2, F_d
+
+
 class LegParams(NamedTuple):
     """Every parameter of the right-hand side: per cylinder i the laws' records ``cyl[i]``
     (:class:`~hydrobs.actuators.laws.CylinderParams`), ``valve[i]``, ``mount[i]``
@@ -226,7 +274,8 @@ class LegParams(NamedTuple):
     [m^3/(s Pa)] and the friction records ``cyl_friction[i]``, ``joint_friction[i]`` (of the
     plant's friction laws); the bulk modulus ``beta_e`` [Pa]; whether the end stops act; the
     foot (``has_foot``: a foot load or a contact; ``leg``, the planar chain) and the contact
-    (``has_contact``, ``contact``: its law's record)."""
+    (``has_contact``, ``contact``: its law's record); the time signals ``sig``
+    (:class:`LegSignals`)."""
 
     cyl: tuple
     valve: tuple
@@ -240,6 +289,7 @@ class LegParams(NamedTuple):
     leg: PlanarLegParams
     has_contact: bool
     contact: tuple
+    sig: LegSignals
 
 
 class LegTruth(NamedTuple):
@@ -265,9 +315,10 @@ class LegTruth(NamedTuple):
 
 class LegOut(NamedTuple):
     """What the kernel writes (arrays of n entries): the ``pin.aba`` inputs q, v, tau; the
-    pressure rates P1_dot, P2_dot [Pa/s]; the load cells F [N]; with ``detail``, the intermediate signals c [m], J_a [m/rad], c_dot [m/s], x_p [m],
-    V1, V2 [m^3], Q1, Q2, q_L [m^3/s], tau_f [N m], the saturated input u [V] and ``truth``
-    (:class:`LegTruth`)."""
+    pressure rates P1_dot, P2_dot [Pa/s]; the load cells F [N]; with ``detail``, the
+    intermediate signals c [m], J_a [m/rad], c_dot [m/s], x_p [m], V1, V2 [m^3], Q1, Q2, q_L
+    [m^3/s], tau_f [N m], the saturated input u [V] and ``truth`` (:class:`LegTruth`);
+    ``ddq`` [rad/s^2] is written by the fused derivative (:func:`make_deriv`) only."""
 
     q: object
     v: object
@@ -286,6 +337,7 @@ class LegOut(NamedTuple):
     q_L: object
     tau_f: object
     u: object
+    ddq: object
     truth: LegTruth
 
 
@@ -418,6 +470,64 @@ def make_rhs(cylinder_friction, joint_friction, contact):
 _KERNELS: dict = {}
 
 
+def make_deriv(rhs):
+    """The whole derivative in one compiled call: ``deriv(R, x, u, t, h, B)`` evaluates the
+    time signals at ``t`` from the record (:func:`leg_signals`), runs the kernel ``rhs``
+    (above) and ``aba(q, v, tau)`` on the bridge model ``h`` (:mod:`hydrobs._native`), through
+    the C-contiguous scratch ``B`` (4, n), and returns x_dot = (q_dot, q_ddot, P1_dot, P2_dot)
+    as one tuple (the same numbers as the Python signals, the kernel and ``pin.aba``, bit for
+    bit). Used when the signals are encoded (``LegSignals.encoded``)."""
+
+    def deriv(R, x, u, t, h, B):
+        s = leg_signals(R[0].params.sig, t)
+        r = rhs(R, x, u, s, False)
+        o = R[0].out
+        n = B.shape[1]
+        for i in range(n):
+            B[0, i] = o.q[i]
+            B[1, i] = o.v[i]
+            B[2, i] = o.tau[i]
+        _native.rb_aba(h, B[0], B[1], B[2], B[3])
+        for i in range(n):
+            o.ddq[i] = B[3, i]
+        return fixed_tuple(o.v) + fixed_tuple(o.ddq) + r
+
+    return deriv
+
+
+def make_truth(rhs):
+    """``truth(R, x, u, t)``: the kernel ``rhs`` with ``detail`` at ``t``, its time signals
+    evaluated from the record (:func:`leg_signals`); the flat truth row is the record's."""
+
+    def truth(R, x, u, t):
+        rhs(R, x, u, leg_signals(R[0].params.sig, t), True)
+
+    return truth
+
+
+_DERIVS: dict = {}
+
+
+def deriv_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
+                 contact=spring_wall):
+    """The kernel of :func:`make_deriv` for these laws (cached like :func:`rhs_kernel`)."""
+    return _derived(make_deriv, (cylinder_friction, joint_friction, contact))
+
+
+def truth_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
+                 contact=spring_wall):
+    """The kernel of :func:`make_truth` for these laws (cached like :func:`rhs_kernel`)."""
+    return _derived(make_truth, (cylinder_friction, joint_friction, contact))
+
+
+def _derived(make, key):
+    k = _DERIVS.get((make, key))
+    if k is None:
+        builtin = key == (friction_law, friction_law, spring_wall)
+        k = _DERIVS[make, key] = kernel(make(rhs_kernel(*key)), cache=builtin)
+    return k
+
+
 def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, contact=spring_wall):
     """The kernel of :func:`make_rhs` for these laws, built once per process (and, for the
     built-in laws, compiled once and cached on disk; a user's laws: ``cache=False``)."""
@@ -523,6 +633,11 @@ class HydraulicLeg(Plant):
     compiled : bool
         Run the compiled kernel when it can be compiled (default); False runs its
         ``py_func`` (the reference). ``hot_path`` says which runs.
+    native : bool
+        True (default): with the compiled kernel, the derivative is one compiled call that
+        also runs ``aba`` through the Pinocchio bridge (:mod:`hydrobs._native`) when it is
+        available for this model; False: the kernel and then ``pin.aba`` through the Python
+        bindings. The numbers are the same bit for bit; ``rigid_body_path`` says which runs.
 
     Time signals (foot_force, matched_disturbance, leakage) must be functions of t alone: the
     plant caches their values for the last t it saw (RK4 asks for each stage time twice).
@@ -542,7 +657,8 @@ class HydraulicLeg(Plant):
                  matched_disturbance: Callable[[float], tuple] | None = None,
                  leakage=None, contact=None, end_stops: bool = True,
                  clamp_pressures: bool = True, pressure_limits=None,
-                 pressure_margin: float = 0.5, compiled: bool = True) -> None:
+                 pressure_margin: float = 0.5, compiled: bool = True,
+                 native: bool = True) -> None:
         self.robot = robot
         if getattr(robot, "nq", None) != 2 or getattr(robot, "nv", None) != 2:
             raise ModelError(f"HydraulicLeg needs a two-joint robot (nq = nv = 2), got "
@@ -618,9 +734,10 @@ class HydraulicLeg(Plant):
             C0=tuple(float(c) for c in act.C0), beta_e=float(act.beta_e),
             end_stops=bool(end_stops), cyl_friction=cf.records, joint_friction=jf.records,
             has_foot=(foot_force is not None) or has_contact, leg=self._leg,
-            has_contact=has_contact, contact=ct.records)
+            has_contact=has_contact, contact=ct.records, sig=self._signal_record())
         self._laws = (cf.law, jf.law, ct.law)
         self.compiled = bool(compiled)
+        self._native = bool(native)
         self._why_python = (None if self.compiled else "compiled=False") or \
             cf.why_python or jf.why_python or ct.why_python
 
@@ -653,7 +770,8 @@ class HydraulicLeg(Plant):
     # ------------------------------------------------------------------------- the hot path
     #: what :meth:`_install_hot_path` builds (not copied by deepcopy / pickle: rebuilt)
     _HOT = ("_data", "_record", "_o", "_kernel", "hot_path", "deriv_floats", "truth_flat",
-            "_eval", "_signals_at", "_load_cell_floats", "_signals_const")
+            "_eval", "_signals_at", "_load_cell_floats", "_signals_const", "_body",
+            "rigid_body_path")
 
     def _install_hot_path(self) -> None:
         """Build this instance's calls of the kernel: ``_eval(t, x, u, detail)`` (one kernel
@@ -690,7 +808,24 @@ class HydraulicLeg(Plant):
                 why = f"numba cannot compile the laws ({_COMPILE_ERRORS[key]})"
         if call is None:
             R, call = (LegRecord(params, o),), k.py_func
+        # the whole derivative in one compiled call when the bridge copies this model
+        body = fused = None
+        if why is None and self._native and params.sig.encoded:
+            body = _native.rigid_body(self._model)
+        truth_at = None
+        if body is not None:
+            B = np.zeros((4, n))
+            fused = entry_point(deriv_kernel(*self._laws), R, x0, (0.0,) * n, 0.0, body.handle,
+                                B)
+            truth_at = entry_point(truth_kernel(*self._laws), R, x0, (0.0,) * n, 0.0)
+        self._body = body
         self.hot_path = "compiled" if why is None else f"python: {why}"
+        self.rigid_body_path = (
+            "bridge (kernel and aba in one compiled call)" if fused is not None else
+            "bindings (" + ("native=False" if not self._native else
+                            "the kernel runs as Python" if why is not None else
+                            "a time signal is a user's callable" if not params.sig.encoded
+                            else _native.refusal(self._model)) + ")")
 
         model, data, aba = self._model, self._data, pin.aba
         qv, vv, tv = o.q, o.v, o.tau
@@ -711,7 +846,12 @@ class HydraulicLeg(Plant):
 
         # x_dot = (q_dot, aba(q, q_dot, tau), P1_dot, P2_dot); the state is a tuple on the
         # simulator's float path (a list converts)
-        if const:
+        if fused is not None:
+            h = body.handle
+
+            def deriv_floats(t, x, u):
+                return fused(R, x if type(x) is tuple else tuple(x), u, t, h, B)
+        elif const:
             def deriv_floats(t, x, u):
                 r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
                 a0, a1 = aba(model, data, qv, vv, tv).tolist()
@@ -726,9 +866,14 @@ class HydraulicLeg(Plant):
                 a0, a1 = aba(model, data, qv, vv, tv).tolist()
                 return (x[2], x[3], a0, a1, *r)
 
-        def truth_flat(t, x, u):
-            call(R, tuple(x), tuple(u), signals_at(t), True)
-            return tflat.tolist()
+        if truth_at is not None:
+            def truth_flat(t, x, u):
+                truth_at(R, tuple(x), tuple(u), t)
+                return tflat.tolist()
+        else:
+            def truth_flat(t, x, u):
+                call(R, tuple(x), tuple(u), signals_at(t), True)
+                return tflat.tolist()
 
         def load_cell(x):
             call(R, tuple(x), (0.0,) * n, sig, False)
@@ -750,6 +895,30 @@ class HydraulicLeg(Plant):
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._install_hot_path()
+
+    def _signal_record(self) -> LegSignals:
+        """The time signals as a :class:`LegSignals` record (``encoded`` False when one of
+        them is a user's callable)."""
+        lk1, c1, lk2, c2 = self._lk
+        w_fn, Fd_fn = self._w_fn, self._Fd_fn
+        off = OnsetParams(0.0, math.inf, math.inf, 0.0, True)
+        lks = (lk1, lk2)
+        encoded = all(lk is None or type(lk) is Onset for lk in lks) and \
+            (w_fn is None or type(w_fn) is MatchedDisturbance) and \
+            (Fd_fn is None or type(Fd_fn) is Onset)
+        if not encoded:
+            lks, w_fn, Fd_fn = (None, None), None, None
+        cols = w_fn._sines.columns if w_fn is not None else ((0.0,), (0.0,), (0.0,))
+        return LegSignals(
+            encoded=encoded, C=(c1, c2), lk0_on=lks[0] is not None, lk1_on=lks[1] is not None,
+            lk=tuple(off if lk is None else lk.params() for lk in lks),
+            lk_amp=tuple(0.0 if lk is None else lk.amplitude for lk in lks),
+            w_on=w_fn is not None, sine_a=cols[0], sine_w=cols[1], sine_p=cols[2],
+            sine_offset=w_fn._sines.offset if w_fn is not None else 0.0,
+            g1=w_fn.w1_gain if w_fn is not None else (0.0, 0.0),
+            g2=w_fn.w2_gain if w_fn is not None else (0.0, 0.0),
+            fd_on=Fd_fn is not None, fd=off if Fd_fn is None else Fd_fn.params(),
+            fd_amp=Fd_fn.amplitude if Fd_fn is not None else (0.0, 0.0), Fd=self._Fd_const)
 
     def _signals_fn(self):
         """signals(t) -> (C_t, w1, w2, F_d) at t, plain floats (the kernel's ``s``); sets
@@ -847,7 +1016,7 @@ class HydraulicLeg(Plant):
         inputs, pressure rates, load cells, c, J_a, c_dot, x_p, V1, V2, Q1, Q2, q_L, tau_f, the
         saturated u) and the truth (arrays, copies), for tests and inspection."""
         self._eval(t, _floats(x), _floats(u), True)
-        out = {name: np.array(getattr(self._o, name)) for name in LegOut._fields[:-1]}
+        out = {name: np.array(getattr(self._o, name)) for name in LegOut._fields[:-2]}
         out.update((name, np.array(getattr(self._o.truth, name))) for name in LegTruth._fields)
         return out
 
