@@ -18,11 +18,44 @@ state back to the initial one for the given first measurement.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
 from .signals import Signal
+
+
+class LogRows(Mapping):
+    """Logs as the rows of one array: ``LogRows(keys, rows)`` reads as the mapping
+    ``{keys[j]: rows[j]}`` (each value a view of one row), which a controller can build for
+    nothing; the recorder stores the whole array at once when the keys are the same tuple as
+    at the first tick. ``keys``: a tuple of str; ``rows``: an array whose first axis has one
+    entry per key."""
+
+    __slots__ = ("keys_", "rows")
+    _INDEX: dict = {}
+
+    def __init__(self, keys: tuple, rows: np.ndarray) -> None:
+        self.keys_ = keys
+        self.rows = rows
+
+    def _index(self) -> dict:
+        ix = LogRows._INDEX.get(self.keys_)
+        if ix is None:
+            ix = LogRows._INDEX[self.keys_] = {k: j for j, k in enumerate(self.keys_)}
+        return ix
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.rows[self._index()[key]]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.keys_)
+
+    def __len__(self) -> int:
+        return len(self.keys_)
+
+    def __repr__(self) -> str:
+        return f"LogRows({dict(self)!r})"
 
 
 class Controller:

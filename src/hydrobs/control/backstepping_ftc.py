@@ -135,7 +135,7 @@ from ..estimation.eso import eso_gains
 from ..estimation.fault_detection import detector_update
 from ..estimation.leakage_identification import identification_rate
 from ..estimation.levant import LEVANT_LAMBDAS, levant_update
-from ..contracts import Controller, Signal
+from ..contracts import Controller, LogRows, Signal
 from ._kernels import gauss_solve_into
 
 __all__ = ["BacksteppingFTC", "BacksteppingFTCGains", "DifferentiatorSettings", "VirtualControls",
@@ -1118,14 +1118,14 @@ class BacksteppingFTC(Controller):
                 tk.R[0], tk.R[1], tk.R[2], tk.R[3] = q_d, q_d_dot, q_d_ddot, q_d_dddot
             tk.fused(tk.body.handle, t, q, P1, P2, v_in, tk.R, self._K, self._KC, st.data,
                      tk.W, tk.B, out)
-            return out[_L_U], dict(zip(LOG_KEYS, out))
+            return out[_L_U], LogRows(LOG_KEYS, out[:_L_U])
         tk.head(t, q, P1, P2, v_in, q_d, q_d_dot, q_d_ddot, q_d_dddot, self._K, self._KC,
                 st.data, tk.W)
         a_model = pin.aba(self.model, tk.data_aba, q, tk.v_bar, tk.tau)
         pin.computeRNEADerivatives(self.model, tk.data_rnea, q, tk.v_bar, tk.beta)
         tk.tail(a_model, tk.tau_beta, tk.dtau_dq, tk.dtau_dv, tk.M, self._K, self._KC, st.data,
                 tk.W, out)
-        return out[_L_U], dict(zip(LOG_KEYS, out))
+        return out[_L_U], LogRows(LOG_KEYS, out[:_L_U])
 
     def params(self):
         g = self.gains

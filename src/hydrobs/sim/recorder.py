@@ -25,6 +25,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ..contracts.controller import LogRows
 from ..errors import ShapeError
 from .integrators import _Failed
 
@@ -164,6 +165,9 @@ class Recorder:
             self.TR = np.empty((n_ticks, self.width))
         self.y: dict[str, np.ndarray] = {}
         self.logs: dict[str, np.ndarray] = {}
+        # logs that arrive as LogRows: one array (key, tick, ...) whose rows are self.logs
+        self.LOG: np.ndarray | None = None
+        self._log_keys: tuple | None = None
         self.truth: dict[str, np.ndarray] = {}
         # pending rows (i, u, u_cmd, flat truth), written into the arrays by flush()
         self._rows: list[tuple] = []
@@ -192,6 +196,11 @@ class Recorder:
                 setattr(self, attr, _alloc(group, sample, self.n_ticks))
             except Exception as exc:
                 raise _Failed(_SOURCE[group], t, exc) from exc
+        if type(logs) is LogRows and logs.rows.dtype.kind in "iuf":
+            # the rows of one array per tick: stored at once (the keys' arrays are its rows)
+            self.LOG = np.zeros((len(logs),) + (self.n_ticks,) + logs.rows.shape[1:])
+            self.logs = {k: self.LOG[j] for j, k in enumerate(logs.keys_)}
+            self._log_keys = logs.keys_
         tr = None
         if self.TR is None:
             try:
@@ -215,6 +224,7 @@ class Recorder:
         ny, nl, nt = len(y_items), len(l_items), len(t_items)
         truth, truth_flat = self._truth, self._truth_flat
         width = self.width
+        LOG, log_keys = self.LOG, self._log_keys
 
         def record(i, t, x, xa, u, u_row, uc_row, y, logs, tr=None):
             # a shape or key that changed is diagnosed on failure only (_group_failure)
@@ -226,10 +236,13 @@ class Recorder:
             except Exception as exc:
                 raise _group_failure("plant.measure()", y, ys, t, exc) from exc
             try:
-                if len(logs) != nl:
-                    raise KeyError(None)
-                for k, a in l_items:
-                    a[i] = logs[k]
+                if LOG is not None and type(logs) is LogRows and logs.keys_ is log_keys:
+                    LOG[:, i] = logs.rows
+                else:
+                    if len(logs) != nl:
+                        raise KeyError(None)
+                    for k, a in l_items:
+                        a[i] = logs[k]
             except Exception as exc:
                 raise _group_failure("controller logs", logs, lgs, t, exc) from exc
             if TR is not None:
