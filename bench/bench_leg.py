@@ -7,7 +7,8 @@ what a SciPy user writes instead; prints JSON. Every ratio is measured in this o
 (b) ``replay``: the chapter-3 plant driven by the valve commands recorded from a 1 kHz BC2 run
     (so only the plant integration is timed: a tracking, non-saturating loop), RK4 at 1e-4 s:
     real-time factor and the ratio to the floor, the same number of bare ``pin.aba`` calls
-    (4 per plant step) timed here.
+    (4 per plant step) timed here from Python, and to the algorithm's own floor, the same
+    calls from a compiled loop through the Pinocchio bridge (``bridge_floor_ratio``).
 (c) ``peer``: on the replay of (b) ("smooth") and on a stress case ("non_smooth": a stiff PD
     valve loop that saturates the valves and clamps the chamber pressures), the CPU time per
     simulated second of each integrator at its cheapest setting whose error against a converged
@@ -167,12 +168,30 @@ def replay(robot, u, t_end: float, repeat: int) -> dict:
         for _ in range(n_aba):
             pin.aba(model, data, q, v, tau)
     floor_cpu, _ = _cpu(floor, repeat)
-    return {"t_end_s": t_end, "cpu_s": cpu, "rtf": t_end / cpu, "floor_cpu_s": floor_cpu,
-            "floor_rtf": t_end / floor_cpu, "floor_ratio": cpu / floor_cpu,
-            "cpu_per_plant_step_us": cpu / res.counters["plant_steps"] * 1e6,
-            "pin_aba_us": floor_cpu / n_aba * 1e6,
-            "saturated_ticks": res.counters["saturated_ticks"],
-            "clamped_entries": res.counters["clamped_entries"]}
+    out = {"t_end_s": t_end, "cpu_s": cpu, "rtf": t_end / cpu, "floor_cpu_s": floor_cpu,
+           "floor_rtf": t_end / floor_cpu, "floor_ratio": cpu / floor_cpu,
+           "cpu_per_plant_step_us": cpu / res.counters["plant_steps"] * 1e6,
+           "pin_aba_us": floor_cpu / n_aba * 1e6,
+           "rigid_body_path": plant.rigid_body_path,
+           "saturated_ticks": res.counters["saturated_ticks"],
+           "clamped_entries": res.counters["clamped_entries"]}
+    # the algorithm's own floor: the same number of aba calls from a compiled loop through the
+    # Pinocchio bridge (no Python per call)
+    from hydrobs import _native
+    rb = _native.rigid_body(model)
+    if rb is not None:
+        from hydrobs._jit import kernel
+
+        @kernel(cache=False)
+        def loop(h, n, q, v, tau, out):
+            for _ in range(n):
+                _native.rb_aba(h, q, v, tau, out)
+        ddq = np.zeros(2)
+        loop(rb.handle, 10, q, v, tau, ddq)
+        bridge_cpu, _ = _cpu(lambda: loop(rb.handle, n_aba, q, v, tau, ddq), repeat)
+        out.update({"bridge_floor_cpu_s": bridge_cpu, "bridge_aba_us": bridge_cpu / n_aba * 1e6,
+                    "bridge_floor_ratio": cpu / bridge_cpu})
+    return out
 
 
 def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) -> dict:

@@ -552,7 +552,9 @@ def _compile_job(ctx, *, quick: bool) -> dict:
                                     else None, t_arm=0.0)
             _simulate(plant, ctrl, 3 * DT_CTRL)
             n += 1
-    return {"configurations": n}
+    # how the runs will call Pinocchio (the bridge is built here, once per machine)
+    return {"configurations": n, "plant_rigid_body": plant.rigid_body_path,
+            "controller_tick": ctrl.tick_path}
 
 
 def _calibration_job(ctx, *, t_end: float, plant_options: dict, run_file: str,
