@@ -195,3 +195,76 @@ def test_signal_record_equals_the_python_signals():
         want = signals(t)
         assert leg_signals(S, t) == want, t
         assert k(plant._record, t) == want, t
+
+
+class _StiffPD:
+    """A stiff valve loop that saturates the valves and drives the chamber pressures into their
+    clamps (the stress case of bench/bench_leg.py)."""
+
+    dt = 1e-3
+
+    def reset(self, t0, y0):
+        self.q0 = np.asarray(y0["q"], dtype=float).copy()
+
+    def step(self, t, y):
+        q_d = self.q0 + np.array([0.3, -0.4]) * math.sin(8.0 * t)
+        return 400.0 * (q_d - np.asarray(y["q"], dtype=float)), {}
+
+
+def _stress(native, t_end=0.4):
+    from hydrobs.sim import Controller
+    robot = hydrobs.load_robot("hyq_leg")
+    plant = ch3.build_plant(robot, ch3.Ch3Case("s", t_end, (0.1, 0.2)), native=native)
+    ctrl = type("StiffPD", (_StiffPD, Controller), {})()
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    return plant, simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=1e-4, dt_ctrl=1e-3)
+
+
+def test_compiled_runs_of_steps_leave_the_box_as_the_python_loop_does():
+    """RK4 steps in one compiled call (plant.compiled_rhs) on a run that clamps pressures on
+    many steps: each step that leaves the hook box goes back to the Python loop's handling,
+    so states, clamp and saturation counts equal the bindings path's bit for bit."""
+    fast_plant, fast = _stress(True)
+    slow_plant, slow = _stress(False)
+    if _native.available():
+        assert getattr(fast_plant, "compiled_rhs", None) is not None
+    assert getattr(slow_plant, "compiled_rhs", None) is None
+    assert slow.counters["clamped_entries"] > 50, slow.counters
+    assert fast.x.tobytes() == slow.x.tobytes()
+    assert fast.x_final.tobytes() == slow.x_final.tobytes()
+    for key in ("clamped_entries", "saturated_ticks", "plant_steps"):
+        assert fast.counters[key] == slow.counters[key], key
+
+
+def test_the_hook_box_is_where_the_hooks_do_nothing():
+    """States drawn inside the plant's box: post_step clips nothing and check_state passes;
+    just outside a face of the box, the hooks' fast paths no longer apply."""
+    robot = hydrobs.load_robot("hyq_leg")
+    plant = ch3.build_plant(robot, ch3.CASES["tables"])
+    box = plant._hook_box()
+    assert box.shape == (8, 2) and np.all(box[:, 0] < box[:, 1])
+    rng = np.random.default_rng(11)
+    lo, hi = np.maximum(box[:, 0], -50.0), np.minimum(box[:, 1], 50.0)
+    lo[4:], hi[4:] = box[4:, 0], box[4:, 1]
+    for _ in range(2000):
+        x = rng.uniform(lo, hi)
+        xm = x.copy()
+        assert plant.post_step(xm) == 0 and xm.tobytes() == x.tobytes()
+        assert plant.check_state(0.0, x) is None
+    x = plant.static_state([-0.2, 1.4])
+    x[4] = math.nextafter(box[4, 1], math.inf)
+    xm = x.copy()
+    assert plant.post_step(xm) == 1 or plant.check_state(0.0, x) is not None \
+        or not (plant._q_safe[0] <= x[4] <= plant._q_safe[1])
+
+
+def test_a_subclass_with_its_own_hooks_keeps_the_python_steps():
+    from hydrobs.plants.hydraulic_leg import HydraulicLeg
+
+    class Capped(HydraulicLeg):
+        def post_step(self, x):
+            return super().post_step(x)
+
+    robot = hydrobs.load_robot("hyq_leg")
+    plant = Capped(robot, hyq_actuators(3))
+    assert getattr(plant, "compiled_rhs", None) is None

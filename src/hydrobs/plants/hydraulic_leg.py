@@ -520,6 +520,22 @@ def truth_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
     return _derived(make_truth, (cylinder_friction, joint_friction, contact))
 
 
+def rk4_rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
+                   contact=spring_wall):
+    """``f(t, x, u, R, h, B)``: the fused derivative (:func:`deriv_kernel`) in the argument
+    order of the RK4 stepper's compiled run (``hydrobs.sim.integrators._rk4_run``)."""
+    key = (cylinder_friction, joint_friction, contact)
+    k = _DERIVS.get(("rk4", key))
+    if k is None:
+        deriv = deriv_kernel(*key)
+
+        def f(t, x, u, R, h, B):
+            return deriv(R, x, u, t, h, B)
+
+        k = _DERIVS["rk4", key] = kernel(f, cache=False)
+    return k
+
+
 def _derived(make, key):
     k = _DERIVS.get((make, key))
     if k is None:
@@ -771,7 +787,7 @@ class HydraulicLeg(Plant):
     #: what :meth:`_install_hot_path` builds (not copied by deepcopy / pickle: rebuilt)
     _HOT = ("_data", "_record", "_o", "_kernel", "hot_path", "deriv_floats", "truth_flat",
             "_eval", "_signals_at", "_load_cell_floats", "_signals_const", "_body",
-            "rigid_body_path")
+            "rigid_body_path", "compiled_rhs")
 
     def _install_hot_path(self) -> None:
         """Build this instance's calls of the kernel: ``_eval(t, x, u, detail)`` (one kernel
@@ -810,6 +826,7 @@ class HydraulicLeg(Plant):
             R, call = (LegRecord(params, o),), k.py_func
         # the whole derivative in one compiled call when the bridge copies this model
         body = fused = None
+        self.__dict__.pop("compiled_rhs", None)
         if why is None and self._native and params.sig.encoded:
             body = _native.rigid_body(self._model)
         truth_at = None
@@ -851,6 +868,14 @@ class HydraulicLeg(Plant):
 
             def deriv_floats(t, x, u):
                 return fused(R, x if type(x) is tuple else tuple(x), u, t, h, B)
+
+            cls = type(self)
+            if (cls.deriv_floats is HydraulicLeg.deriv_floats
+                    and cls.post_step is HydraulicLeg.post_step
+                    and cls.check_state is HydraulicLeg.check_state):
+                # whole runs of RK4 steps in one compiled call, inside the box where
+                # post_step and check_state provably change and refuse nothing
+                self.compiled_rhs = (rk4_rhs_kernel(*self._laws), (R, h, B), self._hook_box())
         elif const:
             def deriv_floats(t, x, u):
                 r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
@@ -895,6 +920,20 @@ class HydraulicLeg(Plant):
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._install_hot_path()
+
+    def _hook_box(self) -> np.ndarray:
+        """(8, 2) closed bounds per state entry inside which :meth:`post_step` clips nothing
+        and :meth:`check_state` takes its fast path to None: pressures inside both the clamp
+        range (when clamping) and the check's limits, angles inside the safe joint box (open
+        intervals, as closed ones one ulp inwards), velocities free."""
+        lo, hi, a1, b1, a2, b2 = self._q_safe
+        if self.clamp_pressures:
+            lo, hi = max(lo, self._plim[0]), min(hi, self._plim[1])
+        up, down = math.inf, -math.inf
+        box = np.array([[math.nextafter(a1, up), math.nextafter(b1, down)],
+                        [math.nextafter(a2, up), math.nextafter(b2, down)],
+                        [down, up], [down, up]] + [[lo, hi]] * 4)
+        return box
 
     def _signal_record(self) -> LegSignals:
         """The time signals as a :class:`LegSignals` record (``encoded`` False when one of

@@ -206,12 +206,48 @@ def _rk_error(buf, j, k, h, e, rows, xn, y6, atol, rtol):
     return math.sqrt(s / n), num, den
 
 
+def _rk4_step(f, fa, buf, x, u, k, rate, h, stage, update):
+    """One RK4 step from ``t_k = k / rate`` (module docstring): the stage times from the
+    counter, the last stage at the left limit of ``t_{k+1}``; ``f(t, x, u, *fa)`` the
+    right-hand side, ``stage`` and ``update`` the kernels :func:`_rk4_stage` and
+    :func:`_rk4_update` (``buf[0]`` holds ``x``). Returns ``(x_new, finite)``. The Python
+    stepper and the compiled run (:func:`_rk4_run`) both take their steps here."""
+    tk = k / rate
+    tm = (k + 0.5) / rate
+    tn = (k + 1) / rate
+    a = f(tk, x, u, *fa)
+    b = f(tm, stage(buf, 1, a, 0.5 * h), u, *fa)
+    c = f(tm, stage(buf, 2, b, 0.5 * h), u, *fa)
+    d = f(math.nextafter(tn, -math.inf), stage(buf, 3, c, h), u, *fa)
+    return update(buf, d, h / 3.0, h / 6.0)
+
+
+def _rk4_run(f, fa, buf, x, u, k, k_end, rate, h, box, stage, update):
+    """RK4 steps (:func:`_rk4_step`) from step ``k`` towards ``k_end`` in one compiled call, for
+    a plant whose right-hand side ``f`` is itself compiled, while each new state lies inside
+    ``box`` (nx, 2: ``box[i, 0] <= x_i <= box[i, 1]``), where the plant guarantees that its
+    ``post_step`` and ``check_state`` change and refuse nothing. Returns ``(x, k, status)``:
+    after a step whose state left the box or is not finite it stops (``x`` is that
+    state, before the plant's hooks; the caller handles that step as the Python loop does):
+    ``status`` 0 (done), 1 (left the box) or 2 (not finite)."""
+    while k < k_end:
+        xn, finite = _rk4_step(f, fa, buf, x, u, k, rate, h, stage, update)
+        k += 1
+        if not finite:
+            return xn, k, 2
+        for i in range(len(xn)):
+            if not (box[i, 0] <= xn[i] <= box[i, 1]):
+                return xn, k, 1
+        x = xn
+    return x, k, 0
+
+
 @functools.lru_cache(maxsize=None)
 def _kernels() -> dict[str, Callable]:
     """The kernels, compiled (numba) or as the Python functions above."""
     if jit_enabled():
         from numba.cpython.unsafe.tuple import tuple_setitem
-        from numba.extending import overload
+        from numba.extending import overload, register_jitable
 
         @overload(_with_item)
         def _with_item_nb(tup, i, v):
@@ -219,8 +255,9 @@ def _kernels() -> dict[str, Callable]:
                 return tuple_setitem(tup, i, v)
             return impl
 
+        register_jitable(_rk4_step)
     return {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
-                                             _rk_error)}
+                                             _rk_error, _rk4_run)}
 
 
 # --------------------------------------------------------------------------- the interfaces
@@ -358,6 +395,11 @@ class RK4(Integrator):
 
 
 class _RK4Stepper(Stepper):
+    """RK4 over a hold interval: step by step in Python through :func:`_rk4_step`, or, for a
+    plant that offers a compiled right-hand side (``plant.compiled_rhs``: ``(f, fa, box)``, see
+    :func:`_rk4_run`; ``rhs.compiled``) and no plant-rate recording, as many steps per
+    compiled call as stay inside the plant's box (the same steps, bit for bit)."""
+
     def __init__(self, rhs, checker, clock: Clock, XP) -> None:
         self.rhs, self.checker, self.XP = rhs, checker, XP
         self.rate = clock.rate
@@ -370,6 +412,24 @@ class _RK4Stepper(Stepper):
         self._store = entry_point(ks["_store"], self.buf, 0, x)
         self._stage = entry_point(ks["_rk4_stage"], self.buf, 1, x, 0.5)
         self._update = entry_point(ks["_rk4_update"], self.buf, x, 0.5, 0.5)
+        self._run = self._run_args = None
+        compiled = getattr(rhs, "compiled", None) if XP is None else None
+        if compiled is not None and jit_enabled():
+            f, fa, box = compiled
+            self._run_args = (f, fa, box, ks["_rk4_stage"], ks["_rk4_update"])
+            self._run = self._first_run
+
+    def _first_run(self, x, u, k, k_end):
+        """The compiled run's first call: resolve its entry point for these argument types."""
+        f, fa, box, stage, update = self._run_args
+        ep = entry_point(_kernels()["_rk4_run"], f, fa, self.buf, x, u, k, k, self.rate,
+                         self.h, box, stage, update)
+        buf, rate, h = self.buf, self.rate, self.h
+
+        def run(x, u, k, k_end):
+            return ep(f, fa, buf, x, u, k, k_end, rate, h, box, stage, update)
+        self._run = run
+        return run(x, u, k, k_end)
 
     def advance(self, x, u, k, k_end):
         f = self.rhs.f
@@ -377,24 +437,25 @@ class _RK4Stepper(Stepper):
         hooks = self.checker.hooks
         XP = self.XP
         rate, h = self.rate, self.h
-        h2, h3, h6 = 0.5 * h, h / 3.0, h / 6.0
-        nextafter, inf = math.nextafter, math.inf
+        run = self._run
         if x is not self._x:
             store(buf, 0, x)
         self._x = None
         k_done = k
-        tn = k / rate
         try:
             while k < k_end:
-                tk = tn
-                tm = (k + 0.5) / rate
-                k += 1
+                if run is not None:
+                    xn, k, status = run(x, u, k, k_end)
+                    if status == 0:
+                        x = xn
+                        k_done = k
+                        break
+                    finite = status == 1
+                    run = self._run
+                else:
+                    xn, finite = _rk4_step(f, (), buf, x, u, k, rate, h, stage, update)
+                    k += 1
                 tn = k / rate
-                a = f(tk, x, u)
-                b = f(tm, stage(buf, 1, a, h2), u)
-                c = f(tm, stage(buf, 2, b, h2), u)
-                d = f(nextafter(tn, -inf), stage(buf, 3, c, h), u)
-                xn, finite = update(buf, d, h3, h6)
                 if not finite:
                     bad = self.checker.nonfinite(xn)
                     if bad is not None:
@@ -419,7 +480,7 @@ class _RK4Stepper(Stepper):
             raise
         except Exception as exc:                    # the right-hand side raised
             raise _Failed(self.rhs.component, k_done / rate, exc, x, k_done / rate,
-                          k / rate) from exc
+                          (k_done + 1) / rate) from exc
         finally:
             self.k_done = k_done
         self._x = x

@@ -57,6 +57,9 @@ class PlantRHS:
         self._name = "deriv_floats" if self.floats else "deriv"
         #: what a failure of the right-hand side is attributed to
         self.component = f"plant.{self._name}"
+        #: the plant's compiled right-hand side for whole runs of steps (``plant.compiled_rhs``:
+        #: ``(f, fa, box)``, read by the RK4 stepper), on the float path only
+        self.compiled = getattr(plant, "compiled_rhs", None) if self.floats else None
         self.f: Callable = self._checked
 
     def _shape_error(self, n) -> ShapeError:
