@@ -256,8 +256,12 @@ def _kernels() -> dict[str, Callable]:
             return impl
 
         register_jitable(_rk4_step)
-    return {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
-                                             _rk_error, _rk4_run)}
+    ks = {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
+                                           _rk_error)}
+    # compiled per process: its argument f is a compiled function, a type numba cannot key a
+    # disk cache on (each process would add an entry)
+    ks["_rk4_run"] = kernel(_rk4_run, cache=False)
+    return ks
 
 
 # --------------------------------------------------------------------------- the interfaces
