@@ -86,15 +86,29 @@ void hb_rb_finish(void* h, const double* armature, const double* gravity) {
 
 int hb_rb_nv(void* h) { return static_cast<Body*>(h)->model.nv; }
 
+}  // extern "C"
+
+namespace {
+
+// copies the inputs (q, v, and tau or a) into the body's buffers
+Body* load(void* h, const double* q, const double* v, const double* w) {
+  Body* b = static_cast<Body*>(h);
+  for (int i = 0; i < b->model.nq; ++i) b->q[i] = q[i];
+  for (int i = 0; i < b->model.nv; ++i) {
+    b->v[i] = v[i];
+    b->w[i] = w[i];
+  }
+  return b;
+}
+
+}  // namespace
+
+extern "C" {
+
 // ddq = aba(q, v, tau)
 void hb_rb_aba(void* h, const double* q, const double* v, const double* tau, double* ddq) {
-  Body* b = static_cast<Body*>(h);
+  Body* b = load(h, q, v, tau);
   const int n = b->model.nv;
-  for (int i = 0; i < b->model.nq; ++i) b->q[i] = q[i];
-  for (int i = 0; i < n; ++i) {
-    b->v[i] = v[i];
-    b->w[i] = tau[i];
-  }
   pinocchio::aba(b->model, *b->data, b->q, b->v, b->w, pinocchio::Convention::LOCAL);
   for (int i = 0; i < n; ++i) ddq[i] = b->data->ddq[i];
 }
@@ -103,13 +117,8 @@ void hb_rb_aba(void* h, const double* q, const double* v, const double* tau, dou
 // its lower triangle copied from the upper one, as pin.computeRNEADerivatives returns it)
 void hb_rb_rnea_derivatives(void* h, const double* q, const double* v, const double* a,
                             double* tau, double* dtau_dq, double* dtau_dv, double* M) {
-  Body* b = static_cast<Body*>(h);
+  Body* b = load(h, q, v, a);
   const int n = b->model.nv;
-  for (int i = 0; i < b->model.nq; ++i) b->q[i] = q[i];
-  for (int i = 0; i < n; ++i) {
-    b->v[i] = v[i];
-    b->w[i] = a[i];
-  }
   pinocchio::Data& d = *b->data;
   pinocchio::computeRNEADerivatives(b->model, d, b->q, b->v, b->w);
   for (int i = 0; i < n; ++i) {
