@@ -300,7 +300,9 @@ def test_all_holds_every_runtime_extra_and_test_holds_all():
     for e in RUNTIME_EXTRAS:
         assert _resolved(extras, e) <= all_, e
     assert all_ <= _resolved(extras, "test")
-    assert {"numba"} == _resolved(extras, "fast") and {"meshcat"} == _resolved(extras, "viz")
+    # fast: numba, and Eigen's headers for the Pinocchio bridge of compiled kernels
+    assert {"numba", "cmeel-eigen"} == _resolved(extras, "fast")
+    assert {"meshcat"} == _resolved(extras, "viz")
     assert {"matplotlib"} == _resolved(extras, "plots")
     from hydrobs._optional import EXTRAS
     assert set(EXTRAS) == set(RUNTIME_EXTRAS)

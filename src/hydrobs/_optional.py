@@ -13,7 +13,8 @@ numba (the ``[fast]`` extra) is the exception: without it the laws run uncompile
 ====================  ==============================================================
 extra                 packages, and what needs them
 ====================  ==============================================================
-``fast``              numba: compiled laws and plant kernels (:mod:`hydrobs._jit`)
+``fast``              numba: compiled laws and plant kernels (:mod:`hydrobs._jit`); cmeel-eigen:
+                      the headers of the Pinocchio bridge (:mod:`hydrobs._native`)
 ``viz``               meshcat: :mod:`hydrobs.viz` (3D playback, HTML export)
 ``plots``             matplotlib: :mod:`hydrobs.report.figures`, :mod:`hydrobs.sweep.figures`
 ``notebooks``         Jupyter, matplotlib, meshcat: ``notebooks/``, ``notebook_view``
