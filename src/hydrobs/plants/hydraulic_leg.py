@@ -471,14 +471,16 @@ _KERNELS: dict = {}
 
 
 def make_deriv(rhs):
-    """The whole derivative in one compiled call: ``deriv(R, x, u, t, h, B)`` evaluates the
+    """The whole derivative in one compiled call: ``deriv(t, x, u, R, h, B)`` evaluates the
     time signals at ``t`` from the record (:func:`leg_signals`), runs the kernel ``rhs``
     (above) and ``aba(q, v, tau)`` on the bridge model ``h`` (:mod:`hydrobs._native`), through
     the C-contiguous scratch ``B`` (4, n), and returns x_dot = (q_dot, q_ddot, P1_dot, P2_dot)
     as one tuple (the same numbers as the Python signals, the kernel and ``pin.aba``, bit for
-    bit). Used when the signals are encoded (``LegSignals.encoded``)."""
+    bit). Used when the signals are encoded (``LegSignals.encoded``). The argument order is
+    the RK4 stepper's ``f(t, x, u, *fa)`` (``hydrobs.sim.integrators._rk4_run``), so the
+    same kernel serves ``deriv_floats`` and the compiled runs of steps."""
 
-    def deriv(R, x, u, t, h, B):
+    def deriv(t, x, u, R, h, B):
         s = leg_signals(R[0].params.sig, t)
         r = rhs(R, x, u, s, False)
         o = R[0].out
@@ -518,22 +520,6 @@ def truth_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
                  contact=spring_wall):
     """The kernel of :func:`make_truth` for these laws (cached like :func:`rhs_kernel`)."""
     return _derived(make_truth, (cylinder_friction, joint_friction, contact))
-
-
-def rk4_rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
-                   contact=spring_wall):
-    """``f(t, x, u, R, h, B)``: the fused derivative (:func:`deriv_kernel`) in the argument
-    order of the RK4 stepper's compiled run (``hydrobs.sim.integrators._rk4_run``)."""
-    key = (cylinder_friction, joint_friction, contact)
-    k = _DERIVS.get(("rk4", key))
-    if k is None:
-        deriv = deriv_kernel(*key)
-
-        def f(t, x, u, R, h, B):
-            return deriv(R, x, u, t, h, B)
-
-        k = _DERIVS["rk4", key] = kernel(f, cache=False)
-    return k
 
 
 def _derived(make, key):
@@ -832,7 +818,7 @@ class HydraulicLeg(Plant):
         truth_at = None
         if body is not None:
             B = np.zeros((4, n))
-            fused = entry_point(deriv_kernel(*self._laws), R, x0, (0.0,) * n, 0.0, body.handle,
+            fused = entry_point(deriv_kernel(*self._laws), 0.0, x0, (0.0,) * n, R, body.handle,
                                 B)
             truth_at = entry_point(truth_kernel(*self._laws), R, x0, (0.0,) * n, 0.0)
         self._body = body
@@ -867,7 +853,7 @@ class HydraulicLeg(Plant):
             h = body.handle
 
             def deriv_floats(t, x, u):
-                return fused(R, x if type(x) is tuple else tuple(x), u, t, h, B)
+                return fused(t, x if type(x) is tuple else tuple(x), u, R, h, B)
 
             cls = type(self)
             if (cls.deriv_floats is HydraulicLeg.deriv_floats
@@ -875,7 +861,7 @@ class HydraulicLeg(Plant):
                     and cls.check_state is HydraulicLeg.check_state):
                 # whole runs of RK4 steps in one compiled call, inside the box where
                 # post_step and check_state provably change and refuse nothing
-                self.compiled_rhs = (rk4_rhs_kernel(*self._laws), (R, h, B), self._hook_box())
+                self.compiled_rhs = (deriv_kernel(*self._laws), (R, h, B), self._hook_box())
         elif const:
             def deriv_floats(t, x, u):
                 r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
