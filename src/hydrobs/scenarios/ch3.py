@@ -190,12 +190,12 @@ class SinusoidalReference:
 
     def __post_init__(self) -> None:
         # the constant factors of the four rows, built once (the controller reads the reference
-        # every tick): off, a, a w, -a w^2, -a w^3, each formed exactly as in the formulas
+        # every tick), per joint: off, a, a w, -a w^2, -a w^3, each formed exactly as in the
+        # formulas
         w = self.omega
         a = np.asarray(self.amplitude, float)
-        object.__setattr__(self, "_k", (np.asarray(self.offset, float), a, a * w, -a * w * w,
-                                        -a * w ** 3))
-        object.__setattr__(self, "_kj", tuple(zip(*(v.tolist() for v in self._k))))
+        rows = (np.asarray(self.offset, float), a, a * w, -a * w * w, -a * w ** 3)
+        object.__setattr__(self, "_kj", tuple(zip(*(r.tolist() for r in rows))))
 
     def into(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write (q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s] as the rows of ``out``
@@ -213,7 +213,7 @@ class SinusoidalReference:
 
     def __call__(self, t: float):
         """(q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s], four fresh (n,) arrays."""
-        return tuple(self.into(t, np.empty((4, len(self._k[0])))))
+        return tuple(self.into(t, np.empty((4, len(self._kj)))))
 
 
 @dataclass(frozen=True)
