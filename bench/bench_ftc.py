@@ -23,6 +23,12 @@ it imports relatively, for example the committed one::
     # then make its "from ..x import" lines absolute ("from hydrobs.x import") except those of
     # the copied modules, which become "from .levant import" etc.
 
+In the compiled tick loop (``hydrobs.sim.compiled_loop``, what ``simulate`` runs for this
+controller and plant) the step is not a Python call; ``step_in_compiled_loop`` times it there:
+the compiled step (``BacksteppingFTC.compiled_step``) of a fresh controller replays the
+measurement rows of the ``compiled`` run from a compiled driver, in blocks of ``--block``
+ticks (CPU time per block / block, median over the blocks).
+
 Breakdown (on the compiled controller, replaying the measurements recorded in its run): the
 two Pinocchio calls of a tick (``aba``, ``computeRNEADerivatives``, on the tick's own inputs and
 ``Data``) and the reference call, each timed alone; ``share`` = their median over the median
@@ -127,6 +133,40 @@ def _breakdown(robot, make, res) -> dict:
             "computeRNEADerivatives": _stats(rnea_ns), "reference": _stats(ref_ns)}
 
 
+def _drive(fn, args, T, Y, out, i0, i1):
+    for i in range(i0, i1):
+        fn(T[i], Y[i], out, *args)
+
+
+def _in_compiled_loop(robot, make, res, block: int) -> dict:
+    """The compiled step's CPU time per tick replaying ``res``'s measurements (module
+    docstring)."""
+    from hydrobs._jit import entry_point, kernel
+    from hydrobs.sim.recorder import flat_layout
+    plant = ch3.build_plant(robot, ch3.CASES["tables"])
+    layout, _ = flat_layout(plant.measure_layout)
+    n = len(res.t)
+    Y = np.concatenate([np.asarray(res.y[k], dtype=float).reshape(n, -1)
+                        for k, *_ in layout], axis=1)
+    T = np.asarray(res.t, dtype=float)
+    c = make()
+    c.reset(float(T[0]), {k: res.y[k][0] for k, *_ in layout})
+    step = c.compiled_step(layout)
+    if isinstance(step, str):
+        return {"skipped": step}
+    out = np.zeros(step.out_shape)
+    args = tuple(step.args)
+    drive = entry_point(kernel(_drive, cache=False), step.fn, args, T, Y, out, 0, 0)
+    per = []
+    for i0 in range(0, n - block + 1, block):
+        t0 = _ns()
+        drive(step.fn, args, T, Y, out, i0, i0 + block)
+        per.append((_ns() - t0) / block)
+    st = _stats(per)
+    st["block_ticks"] = block
+    return st
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--t-end", type=float, default=1.0, help="closed-loop horizon [s]")
@@ -136,6 +176,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--cal-t", type=float, default=2.0, help="calibration horizon [s]")
     ap.add_argument("--rho", type=str, default=None, help="thresholds 'r1,r2' [N/s]")
     ap.add_argument("--old", type=str, default=None, help="package dir of another version")
+    ap.add_argument("--block", type=int, default=100,
+                    help="ticks per timed block of the compiled-loop replay")
     a = ap.parse_args(argv)
 
     robot = hydrobs.load_robot("hyq_leg")
@@ -180,6 +222,7 @@ def main(argv=None) -> dict:
     bd["share_of_median_step"] = {k: bd[k]["median_us"] / med
                                   for k in ("pinocchio_pair", "reference")}
     out["breakdown"] = bd
+    out["step_in_compiled_loop"] = _in_compiled_loop(robot, make, runs["compiled"], a.block)
     if "old" in runs:
         o, n_ = runs["old"], runs["compiled"]
         m = min(len(o.t), len(n_.t))

@@ -140,7 +140,9 @@ def _compare_paths(fast, ref, states, ts, rng, truth=True):
         assert _bits(xl) == x.tobytes()                 # inputs untouched
         if truth:
             assert _same_bits(fast.truth_flat(t, xl, u), ref.truth_flat(t, xl, u)), k
-        assert _same_bits(fast._load_cell_floats(xl), ref._load_cell_floats(xl))
+        # the measurement row (load cells), compiled and as its py_func
+        assert _same_bits(fast._measure(t, tuple(xl)).tolist(),
+                          ref._measure(t, tuple(xl)).tolist())
         assert fast.check_state(t, x) == ref._check_state_full(t, x)
         assert fast.check_state(t, xl) == ref._check_state_full(t, x)
         xa, xb = x.tolist(), x.copy()

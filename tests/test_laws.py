@@ -37,6 +37,19 @@ def test_saturate():
     assert math.isnan(laws.saturate(math.nan, 12.0))
 
 
+def test_saturate_into_clips_every_input_and_counts_the_clipped():
+    u = np.array([13.0, -1.0, -7.5, 12.0, math.nan])
+    out = np.full(5, -99.0)
+    n = laws.saturate_into(u, out, (12.0, 12.0, 5.0, 12.0, 12.0))
+    assert n == 2                          # 13 > 12 and -7.5 < -5; exactly 12 and NaN: not
+    np.testing.assert_array_equal(out[:4], [12.0, -1.0, -5.0, 12.0])
+    assert math.isnan(out[4])
+    from hydrobs.plants.hydraulic_leg import saturate_kernel     # its compiled form agrees
+    out2 = np.zeros(5)
+    assert saturate_kernel(u, out2, (12.0, 12.0, 5.0, 12.0, 12.0)) == n
+    np.testing.assert_array_equal(out2, out)
+
+
 @pytest.mark.parametrize("delta", [0.0, 1e4])
 def test_signed_root_closed_form_and_odd(delta):
     for d in RNG.uniform(-1e8, 1e8, 200).tolist() + [0.0, 1.0, -1.0, 1e-300]:

@@ -160,13 +160,14 @@ def entry_point(k, *example_args) -> Callable:
     few floats, 3-5 us for named-tuple records); a hot loop that always passes the same types
     calls the compiled entry point instead, which only unboxes (0.25-0.5 us). The caller
     promises to pass arguments of the example's types (a wrong type raises or is converted by
-    numba's unboxing, as the dispatcher would after type resolution). Without numba this is
-    ``k.py_func``."""
+    numba's unboxing, as the dispatcher would after type resolution). The kernel is compiled
+    (or loaded from the cache) for these types, not called: the example arguments are left
+    as they are. Without numba this is ``k.py_func``."""
     py = getattr(k, "py_func", k)
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
         return py
-    k(*example_args)                      # compile (or load from the cache) for these types
     types = tuple(k.typeof_pyval(a) for a in example_args)
+    k.compile(types)
     for s, cres in k.overloads.items():
         if tuple(s) == types:
             return cres.entry_point

@@ -48,7 +48,7 @@ from .._jit import jitable
 __all__ = ["CylinderParams", "ValveParams", "TriangleMountParams", "TanhViscousParams",
            "SimscapeParams", "signed_root", "triangle_mount", "chamber_volumes", "valve_flows",
            "internal_leakage", "pressure_rates", "load_force", "control_terms", "end_stop_force",
-           "tanh_viscous_friction", "simscape_friction", "no_friction", "saturate",
+           "tanh_viscous_friction", "simscape_friction", "no_friction", "saturate", "saturate_into",
            "CylinderRates", "cylinder_rates", "FrictionLawParams", "FRICTION_NONE",
            "FRICTION_TANH_VISCOUS", "FRICTION_SIMSCAPE", "friction_law", "SpringWallParams",
            "spring_wall"]
@@ -148,6 +148,20 @@ def saturate(u, u_max):
     if u < -u_max:
         return -u_max
     return u
+
+
+@jitable
+def saturate_into(u, out, u_max) -> int:
+    """``out[i] = saturate(u[i], u_max[i])`` for every input (eq. 3.46; ``u``, ``out`` arrays,
+    ``u_max`` a sequence); returns how many entries were clipped (``|u_i| > u_max_i``; a NaN
+    passes through and is not counted)."""
+    n = 0
+    for i in range(len(u_max)):
+        ui = u[i]
+        if ui > u_max[i] or ui < -u_max[i]:
+            n += 1
+        out[i] = saturate(ui, u_max[i])
+    return n
 
 
 @jitable

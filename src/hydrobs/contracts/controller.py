@@ -14,11 +14,16 @@ State: a controller keeps everything that changes from tick to tick in one recor
 checkpoint); assigning a record of the same layout restores it, so that the next steps repeat
 bit for bit; ``copy.deepcopy(controller)`` gives an independent controller; ``reset`` puts the
 state back to the initial one for the given first measurement.
+
+Compiled step (optional): ``compiled_step(layout)`` returns a :class:`CompiledStep` (the step
+as a compiled kernel over the plant's measurement row, whose ``layout`` it is given) or a
+string saying why not; :mod:`hydrobs.sim.compiled_loop` then runs whole blocks of ticks in one
+compiled call.
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, NamedTuple
 
 import numpy as np
 
@@ -56,6 +61,22 @@ class LogRows(Mapping):
 
     def __repr__(self) -> str:
         return f"LogRows({dict(self)!r})"
+
+
+class CompiledStep(NamedTuple):
+    """A controller's step as a compiled kernel, for the compiled tick loop
+    (:mod:`hydrobs.sim.compiled_loop`): ``fn(t, y, out, *args)`` reads the measurement row
+    ``y`` and writes ``out`` (an array of shape ``out_shape``) with the same numbers as
+    ``step(t, y)``: the command is ``out[u_row]`` and the logs are
+    ``LogRows(log_keys, out[:len(log_keys)])``. ``fn`` is a compiled function (a numba
+    dispatcher); ``args`` holds the controller's state arrays, which the kernel advances in
+    place as ``step`` would."""
+
+    fn: Any
+    args: tuple
+    out_shape: tuple
+    u_row: int
+    log_keys: tuple
 
 
 class Controller:

@@ -757,6 +757,21 @@ def ftc_tick(h, t, q, P1, P2, v_in, R, K, KC, S, W, B, out):
     ftc_tail(a_model, tau_beta, dtau_dq, dtau_dv, M, K, KC, S, W, out)
 
 
+@kernel(cache=False)
+def ftc_step(t, y, out, iq, ip1, ip2, iv, ref, ra, h, R, K, KC, S, W, B):
+    """:meth:`BacksteppingFTC.step` as one compiled call over a measurement row (the compiled
+    tick loop's controller, :meth:`BacksteppingFTC.compiled_step`): the reference's rows at
+    ``t`` by ``ref(t, R, *ra)``, q, P1, P2 (and the velocity when ``iv >= 0``) the slices of
+    ``y`` at these offsets, then :func:`ftc_tick` writing ``out`` (the log rows, then u).
+    Compiled per process (``ref`` is a compiled function, a type numba cannot key a disk cache
+    on); the tick it calls is cached."""
+    n = R.shape[1]
+    ref(t, R, *ra)
+    q = y[iq:iq + n]
+    v_in = y[iv:iv + n] if iv >= 0 else q
+    ftc_tick(h, t, q, y[ip1:ip1 + n], y[ip2:ip2 + n], v_in, R, K, KC, S, W, B, out)
+
+
 class _Tick:
     """The run-time machinery of one controller: the two kernels (compiled entry points or
     their ``py_func``), the work rows, Pinocchio ``Data`` for each rigid-body call and views of
@@ -942,6 +957,36 @@ class BacksteppingFTC(Controller):
             return "python"
         why = "native=False" if not self.native else _native.refusal(self.model)
         return f"compiled, around the Pinocchio bindings ({why})"
+
+    def compiled_step(self, layout):
+        """This controller's step for the compiled tick loop (:mod:`hydrobs.sim.compiled_loop`):
+        a :class:`~hydrobs.contracts.CompiledStep` over the measurement row of ``layout``
+        (``(key, shape, offset, size)`` per key) running :func:`ftc_step`, or a string saying
+        why not (call it after :meth:`reset`: it holds the state of this run)."""
+        from ..contracts import CompiledStep
+        tk, n = self._tick, self.n
+        if type(self).step is not _OWN_STEP or "step" in self.__dict__:
+            return "step is not BacksteppingFTC's own (overridden or replaced)"
+        if tk.fused is None:
+            return f"the controller's tick is {self.tick_path}, not one compiled call"
+        if not tk.triangle:
+            return "the mounting's terms are computed in Python (not a triangle mount)"
+        if self._state is None:
+            return "the controller has not been reset"
+        into = getattr(self.reference, "compiled_into", None)
+        if into is None or self._ref_into is None:
+            return (f"the reference {type(self.reference).__name__} has no compiled_into "
+                    "(a kernel writing its rows, as its into(t, out) does)")
+        where = {key: (off, shape) for key, shape, off, _ in layout}
+        keys = ("q", "P1", "P2") + (("v",) if tk.measured_velocity else ())
+        for key in keys:
+            if key not in where or where[key][1] != (n,):
+                return f"the measurement row has no {key!r} of shape ({n},)"
+        off = [where[key][0] for key in keys] + ([] if tk.measured_velocity else [-1])
+        ref_fn, ref_args = into
+        args = (*off, ref_fn, tuple(ref_args), tk.body.handle, tk.R, self._K, self._KC,
+                self._state.data, tk.W, tk.B)
+        return CompiledStep(ftc_step, args, (_LOG_ROWS, n), _L_U, LOG_KEYS)
 
     def _thresholds(self, rho) -> np.ndarray:
         """rho as (n,) floats [N/s] (one value is used for every actuator)."""
@@ -1136,3 +1181,7 @@ class BacksteppingFTC(Controller):
                 "levant": {"order_q": self.diff.order_q, "L_q": self.diff.L_q,
                            "order_x3": self.diff.order_x3, "L_x3": self.diff.L_x3},
                 "discretization": "explicit Euler (observers, differentiators, identification)"}
+
+
+#: the step that :meth:`BacksteppingFTC.compiled_step` compiles
+_OWN_STEP = BacksteppingFTC.step

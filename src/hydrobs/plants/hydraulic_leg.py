@@ -135,7 +135,8 @@ from .._jit import entry_point, jit_enabled, jitable, kernel
 from .._validation import as_vector, check_range
 from ..actuators.hydraulics import HydraulicActuators
 from ..actuators.laws import (control_terms, cylinder_rates, end_stop_force, friction_law,
-                              load_force, saturate, spring_wall, triangle_mount)
+                              load_force, saturate, saturate_into, spring_wall,
+                              triangle_mount)
 from ..actuators.leakage import check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
@@ -498,13 +499,37 @@ def make_deriv(rhs):
 
 
 def make_truth(rhs):
-    """``truth(R, x, u, t)``: the kernel ``rhs`` with ``detail`` at ``t``, its time signals
-    evaluated from the record (:func:`leg_signals`); the flat truth row is the record's."""
+    """``truth(t, x, u, tr, R, flat)``: the kernel ``rhs`` with ``detail`` at ``t``, its time
+    signals evaluated from the record (:func:`leg_signals`), then the record's flat truth row
+    ``flat`` (a view of ``R``'s truth fields, in :data:`TRUTH_LAYOUT` order) copied into the
+    row ``tr``. The argument order is the compiled tick loop's (:mod:`hydrobs.sim.compiled_loop`)."""
 
-    def truth(R, x, u, t):
+    def truth(t, x, u, tr, R, flat):
         rhs(R, x, u, leg_signals(R[0].params.sig, t), True)
+        for j in range(len(tr)):
+            tr[j] = flat[j]
 
     return truth
+
+
+def make_measure(rhs):
+    """``measure(t, x, y, R, uz)``: the measurement row ``y`` = (q, P1, P2, F) of the state
+    ``x`` (:meth:`HydraulicLeg.measure`), the load cells F (eq. 4.2) from the kernel ``rhs``
+    at the input ``uz`` (zeros): F = x_3 - F_a + F_stop depends on neither the input nor the
+    time signals (evaluated at ``t`` from the record all the same). The argument order is the
+    compiled tick loop's (:mod:`hydrobs.sim.compiled_loop`)."""
+
+    def measure(t, x, y, R, uz):
+        n = len(uz)
+        rhs(R, x, uz, leg_signals(R[0].params.sig, t), False)
+        F = R[0].out.F
+        for i in range(n):
+            y[i] = x[i]
+            y[n + i] = x[2 * n + i]
+            y[2 * n + i] = x[3 * n + i]
+            y[3 * n + i] = F[i]
+
+    return measure
 
 
 _DERIVS: dict = {}
@@ -520,6 +545,17 @@ def truth_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
                  contact=spring_wall):
     """The kernel of :func:`make_truth` for these laws (cached like :func:`rhs_kernel`)."""
     return _derived(make_truth, (cylinder_friction, joint_friction, contact))
+
+
+def measure_kernel(cylinder_friction=friction_law, joint_friction=friction_law,
+                   contact=spring_wall):
+    """The kernel of :func:`make_measure` for these laws (cached like :func:`rhs_kernel`)."""
+    return _derived(make_measure, (cylinder_friction, joint_friction, contact))
+
+
+#: the valve saturation of every input (:func:`~hydrobs.actuators.laws.saturate_into`) as a
+#: kernel: what :meth:`HydraulicLeg.saturate` and the compiled tick loop call
+saturate_kernel = kernel(saturate_into)
 
 
 def _derived(make, key):
@@ -649,6 +685,8 @@ class HydraulicLeg(Plant):
     input_labels = ("u_hfe", "u_kfe")
     #: keys and shapes of :meth:`truth` in order (the simulator's flat truth recording)
     truth_layout = TRUTH_LAYOUT
+    #: the entries of :meth:`measure` as one row (the compiled ``measure`` kernel's), in order
+    measure_layout = (("q", 2), ("P1", 2), ("P2", 2), ("F", 2))
     input_signals = LEG_INPUT_SIGNALS
     measurement_signals = LEG_MEASUREMENT_SIGNALS
     truth_signals = LEG_TRUTH_SIGNALS
@@ -772,8 +810,8 @@ class HydraulicLeg(Plant):
     # ------------------------------------------------------------------------- the hot path
     #: what :meth:`_install_hot_path` builds (not copied by deepcopy / pickle: rebuilt)
     _HOT = ("_data", "_record", "_o", "_kernel", "hot_path", "deriv_floats", "truth_flat",
-            "_eval", "_signals_at", "_load_cell_floats", "_signals_const", "_body",
-            "rigid_body_path", "compiled_rhs")
+            "_eval", "_signals_at", "_measure", "_signals_const", "_body",
+            "rigid_body_path", "compiled_rhs", "_compiled", "_saturate")
 
     def _install_hot_path(self) -> None:
         """Build this instance's calls of the kernel: ``_eval(t, x, u, detail)`` (one kernel
@@ -810,17 +848,33 @@ class HydraulicLeg(Plant):
                 why = f"numba cannot compile the laws ({_COMPILE_ERRORS[key]})"
         if call is None:
             R, call = (LegRecord(params, o),), k.py_func
+        uz = (0.0,) * n
+        tflat = np.ndarray((sum(size for _, size in TRUTH_LAYOUT),), np.float64, buffer=rec,
+                           offset=rec.dtype.fields["out"][1] + _out_dtype(n).fields["truth"][1])
+        # the measurement row (compiled when the kernel is) and the valve saturation
+        y_row = np.zeros(4 * n)
+        measure = (entry_point(measure_kernel(*self._laws), 0.0, x0, y_row, R, uz)
+                   if why is None else make_measure(k.py_func))
+
+        def measure_row(t, x):
+            measure(t, x, y_row, R, uz)
+            return y_row
+        self._measure = measure_row
+        # for arrays of any layout ("A": a controller's output may be a strided view)
+        u_any = np.zeros(2 * n)[::2]
+        self._saturate = entry_point(saturate_kernel, u_any, u_any, self._umax)
         # the whole derivative in one compiled call when the bridge copies this model
         body = fused = None
         self.__dict__.pop("compiled_rhs", None)
+        self._compiled = {}
         if why is None and self._native and params.sig.encoded:
             body = _native.rigid_body(self._model)
         truth_at = None
         if body is not None:
             B = np.zeros((4, n))
-            fused = entry_point(deriv_kernel(*self._laws), 0.0, x0, (0.0,) * n, R, body.handle,
-                                B)
-            truth_at = entry_point(truth_kernel(*self._laws), R, x0, (0.0,) * n, 0.0)
+            fused = entry_point(deriv_kernel(*self._laws), 0.0, x0, uz, R, body.handle, B)
+            tr_row = tflat.copy()
+            truth_at = entry_point(truth_kernel(*self._laws), 0.0, x0, uz, tr_row, R, tflat)
         self._body = body
         self.hot_path = "compiled" if why is None else f"python: {why}"
         self.rigid_body_path = (
@@ -832,9 +886,6 @@ class HydraulicLeg(Plant):
 
         model, data, aba = self._model, self._data, pin.aba
         qv, vv, tv = o.q, o.v, o.tau
-        tflat = np.ndarray((sum(size for _, size in TRUTH_LAYOUT),), np.float64, buffer=rec,
-                           offset=rec.dtype.fields["out"][1] + _out_dtype(n).fields["truth"][1])
-        F = o.F
         sig_t = -math.inf if const else math.nan    # the time of ``sig`` (NaN: none yet)
 
         def signals_at(t):
@@ -862,6 +913,11 @@ class HydraulicLeg(Plant):
                 # whole runs of RK4 steps in one compiled call, inside the box where
                 # post_step and check_state provably change and refuse nothing
                 self.compiled_rhs = (deriv_kernel(*self._laws), (R, h, B), self._hook_box())
+                # and whole runs of ticks (hydrobs.sim.compiled_loop): the other parts of a
+                # tick (offered while the methods are the class's own: _compiled_part)
+                self._compiled = {"measure": (measure_kernel(*self._laws), (R, uz)),
+                                  "truth": (truth_kernel(*self._laws), (R, tflat)),
+                                  "saturate": (saturate_kernel, (self._umax,))}
         elif const:
             def deriv_floats(t, x, u):
                 r = call(R, x if type(x) is tuple else tuple(x), u, sig, False)
@@ -879,25 +935,38 @@ class HydraulicLeg(Plant):
 
         if truth_at is not None:
             def truth_flat(t, x, u):
-                truth_at(R, tuple(x), tuple(u), t)
-                return tflat.tolist()
+                truth_at(t, tuple(x), tuple(u), tr_row, R, tflat)
+                return tr_row.tolist()
         else:
             def truth_flat(t, x, u):
                 call(R, tuple(x), tuple(u), signals_at(t), True)
                 return tflat.tolist()
 
-        def load_cell(x):
-            call(R, tuple(x), (0.0,) * n, sig, False)
-            return F.tolist()
-
         self._eval = evaluate
         self._signals_at = signals_at
-        self._load_cell_floats = load_cell
         if type(self).deriv_floats is HydraulicLeg.deriv_floats:
             self.deriv_floats = deriv_floats
         if type(self).truth is HydraulicLeg.truth:
             # the simulator's flat truth recording (hydrobs.sim.loop): one row per tick
             self.truth_flat = truth_flat
+
+    def _compiled_part(self, name: str):
+        """The compiled form of method ``name`` for the compiled tick loop, or None when the
+        method is not this class's own (a subclass's, or replaced on the class or the
+        instance)."""
+        if getattr(type(self), name) is not _OWN[name] or name in self.__dict__:
+            return None
+        return self._compiled.get(name)
+
+    compiled_measure = property(lambda self: self._compiled_part("measure"), doc="""
+        ``(fn, args)``: :meth:`measure` as the kernel of :func:`make_measure` (the row of
+        :attr:`measure_layout`), for :mod:`hydrobs.sim.compiled_loop`; None if not offered.""")
+    compiled_truth = property(lambda self: self._compiled_part("truth"), doc="""
+        ``(fn, args)``: :meth:`truth_flat` as the kernel of :func:`make_truth`, for
+        :mod:`hydrobs.sim.compiled_loop`; None if not offered.""")
+    compiled_saturate = property(lambda self: self._compiled_part("saturate"), doc="""
+        ``(fn, args)``: :meth:`saturate` as :data:`saturate_kernel`, for
+        :mod:`hydrobs.sim.compiled_loop`; None if not offered.""")
 
     def __getstate__(self) -> dict:
         # copies (copy.deepcopy, pickle) build their own hot path, pin.Data and buffers
@@ -1014,9 +1083,7 @@ class HydraulicLeg(Plant):
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """{"q" (2,) rad, "P1" (2,) Pa, "P2" (2,) Pa, "F" (2,) N (load cells, eq. 4.2)}: views
         of one new array (never of x)."""
-        xl = _floats(x)
-        F1, F2 = self._load_cell_floats(xl)
-        a = np.array((xl[0], xl[1], xl[4], xl[5], xl[6], xl[7], F1, F2))
+        a = self._measure(t, tuple(_floats(x))).copy()
         return {"q": a[0:2], "P1": a[2:4], "P2": a[4:6], "F": a[6:8]}
 
     def truth(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -1051,12 +1118,8 @@ class HydraulicLeg(Plant):
         if a.shape != (2,):
             raise ShapeError(f"u must have shape (2,) (one valve voltage per joint), got "
                              f"{a.shape}")
-        out, n = [], 0
-        for ui, um in zip(a.tolist(), self._umax):
-            if ui > um or ui < -um:
-                n += 1
-            out.append(saturate(ui, um))
-        return np.array(out), n
+        out = np.empty(2)
+        return out, self._saturate(a, out, self._umax)
 
     def check_initial_state(self, x0: np.ndarray) -> None:
         """Refuse a start state outside the physical range, before anything runs
@@ -1224,3 +1287,7 @@ class HydraulicLeg(Plant):
 
 __all__ = ["HydraulicLeg", "MatchedDisturbance", "LegParams", "LegOut",
            "LegTruth", "LegRecord", "TRUTH_LAYOUT", "make_rhs", "rhs_kernel"]
+
+
+#: the leg's own methods that the compiled tick loop's parts stand for
+_OWN = {name: getattr(HydraulicLeg, name) for name in ("measure", "truth", "saturate")}

@@ -136,6 +136,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._jit import kernel
 from ..control.backstepping_ftc import (BacksteppingFTC, BacksteppingFTCGains,
                                         DifferentiatorSettings)
 from ..sim.metrics import health_entry
@@ -178,6 +179,21 @@ THESIS_TABLES = {
     for c in CONTROLLERS}
 
 
+@kernel
+def sinusoid_rows(t, out, omega, kj):
+    """The rows of ``out`` (4, n) at ``t`` [s]: off + a sin(w t), a w cos(w t), -a w^2 sin(w t),
+    -a w^3 cos(w t), from the per-joint factors ``kj[j] = (off, a, a w, -a w^2, -a w^3)``,
+    entry by entry (the same IEEE products and sums as the array formulas)."""
+    s = math.sin(omega * t)
+    c = math.cos(omega * t)
+    for j in range(len(kj)):
+        off, a, aw, naw2, naw3 = kj[j]
+        out[0, j] = a * s + off
+        out[1, j] = aw * c
+        out[2, j] = naw2 * s
+        out[3, j] = naw3 * c
+
+
 @dataclass(frozen=True)
 class SinusoidalReference:
     """q_d(t) = offset + amplitude sin(omega t) per joint and its first three derivatives.
@@ -199,21 +215,26 @@ class SinusoidalReference:
 
     def into(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write (q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s] as the rows of ``out``
-        (4, n) without allocating; = off + a sin(w t), a w cos(w t), -a w^2 sin(w t),
-        -a w^3 cos(w t)."""
-        s, c = math.sin(self.omega * t), math.cos(self.omega * t)
-        # entry by entry on Python floats (the same IEEE products and sum as the array
-        # formulas, several times cheaper for a few joints)
-        for j, (off, a, aw, naw2, naw3) in enumerate(self._kj):
-            out[0, j] = a * s + off
-            out[1, j] = aw * c
-            out[2, j] = naw2 * s
-            out[3, j] = naw3 * c
+        (4, n) without allocating (:func:`sinusoid_rows`)."""
+        sinusoid_rows.py_func(t, out, self.omega, self._kj)
         return out
+
+    @property
+    def compiled_into(self):
+        """``(fn, args)``: ``fn(t, out, *args)`` is :meth:`into` as a compiled kernel (the
+        compiled tick loop's reference, :meth:`BacksteppingFTC.compiled_step`); None when
+        ``into`` is not this class's own (overridden or replaced)."""
+        if type(self).into is not _SINUSOID_INTO:
+            return None
+        return sinusoid_rows, (float(self.omega), self._kj)
 
     def __call__(self, t: float):
         """(q_d, q_d_dot, q_d_ddot, q_d_dddot) at ``t`` [s], four fresh (n,) arrays."""
         return tuple(self.into(t, np.empty((4, len(self._kj)))))
+
+
+#: the reference's own into (compiled_into is its compiled form only)
+_SINUSOID_INTO = SinusoidalReference.into
 
 
 @dataclass(frozen=True)

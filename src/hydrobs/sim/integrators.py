@@ -435,20 +435,28 @@ class _RK4Stepper(Stepper):
         self._run = run
         return run(x, u, k, k_end)
 
-    def advance(self, x, u, k, k_end):
+    def advance(self, x, u, k, k_end, pending=None):
+        """The state at step ``k_end`` from ``x`` at step ``k`` under the held input ``u``.
+        ``pending = (xn, k_n, finite)``: a step to ``k_n`` already taken by a compiled run
+        (:func:`_rk4_run`'s state and status, ``buf[0]`` holding ``xn``) whose state left the
+        box or is not finite: it gets the plant's checks and hooks first, then the steps go
+        on to ``k_end``."""
         f = self.rhs.f
         buf, store, stage, update = self.buf, self._store, self._stage, self._update
         hooks = self.checker.hooks
         XP = self.XP
         rate, h = self.rate, self.h
         run = self._run
-        if x is not self._x:
+        if x is not self._x and pending is None:
             store(buf, 0, x)
         self._x = None
         k_done = k
         try:
-            while k < k_end:
-                if run is not None:
+            while k < k_end or pending is not None:
+                if pending is not None:
+                    xn, k, finite = pending
+                    pending = None
+                elif run is not None:
                     xn, k, status = run(x, u, k, k_end)
                     if status == 0:
                         x = xn

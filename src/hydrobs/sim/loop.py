@@ -109,6 +109,7 @@ from ..errors import (ParameterError, ShapeError, SimulationDivergedError, Simul
 from .integrators import (Clock, Integrator, _Diverged, _Failed, _StepsInterrupted,
                           resolve_integrator)
 from ..contracts import Controller, Plant, SignalSet
+from .compiled_loop import BAD_COMMAND, BLOCK, DONE, LEFT_BOX, bind as bind_ticks
 from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
 from ..contracts.signals import GROUPS, signal_problems
@@ -294,6 +295,9 @@ class _Results:
         self.clock, self.integ, self.labels, self.name = clock, integ, labels, name
         self.rec, self.stepper, self.checker, self.inputs, self.wall0 = (rec, stepper, checker,
                                                                          inputs, wall0)
+        #: how the ticks ran (``counters["tick_loop"]``): "compiled" (after the first, see
+        #: :mod:`hydrobs.sim.compiled_loop`) or "python: <why>"
+        self.tick_loop = "python"
         p_params = dict(plant.params()) if hasattr(plant, "params") else {}
         c_params = dict(controller.params()) if hasattr(controller, "params") else {}
         self.params = {
@@ -316,6 +320,7 @@ class _Results:
              "clamped_entries": self.checker.clamped, "integrator": self.integ.name,
              "integrator_settings": jsonable(self.integ.settings())}
         c.update({f"integrator_{k}": v for k, v in st.items()})
+        c["tick_loop"] = self.tick_loop
         c["wall_time_s"] = time.perf_counter() - self.wall0
         return c
 
@@ -378,7 +383,8 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
              progress: bool | Callable[[float, float], Any] = False,
              name: str = "", record_plant_rate: bool = False,
              meta: Mapping[str, Any] | None = None, on_interrupt: str = "raise",
-             use_floats: bool = True, sensors: SensorSet | None = None) -> SimResult:
+             use_floats: bool = True, sensors: SensorSet | None = None,
+             compiled_loop: bool = True) -> SimResult:
     """Run ``plant`` under ``controller`` from ``x0`` over [0, ``t_end``] (semantics in the
     module docstring).
 
@@ -424,6 +430,11 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
         quantization, noise, bias and drift, delay, sensor faults; seeded). None: ideal
         sensors, ``plant.measure`` called directly. Recorded in ``result.meta["sensors"]``;
         ``result.y`` holds what the controller saw.
+    compiled_loop : bool
+        Run the ticks after the first in compiled blocks when every part of a tick has a
+        compiled form (:mod:`hydrobs.sim.compiled_loop`; the same numbers, bit for bit);
+        False keeps every tick in Python. ``result.counters["tick_loop"]`` says which ran
+        and, for Python, why.
 
     Returns
     -------
@@ -473,10 +484,13 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
     prog = _Progress(progress, clock, clock.t_end, name or type(plant).__name__, wall0)
 
     step, advance, X = controller.step, stepper.advance, rec.X
-    rate, ratio, n_steps = clock.rate, clock.ratio, clock.n_steps
+    rate, ratio, n_steps, n_ticks = clock.rate, clock.ratio, clock.n_steps, clock.n_ticks
     next_report = prog.next
     n_rec = n_calls = i = 0
     t = 0.0
+    ticks = None
+    if not compiled_loop:
+        out.tick_loop = "python: compiled_loop=False"
     # each call of a part is wrapped so that a failure names it (try costs nothing in the
     # no-error path); the recorder and the steppers name their own parts
     try:
@@ -489,7 +503,39 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                 controller.reset(0.0, y)
             except Exception as exc:
                 raise _Failed("controller.reset", 0.0, exc) from exc
-            for i in range(clock.n_ticks):
+            while i < n_ticks:
+                if ticks is not None:      # a block of ticks in one compiled call
+                    t = i * ratio / rate
+                    try:
+                        xo, i1, k, status = ticks.run(x, uh, i, min(i + BLOCK, n_ticks))
+                    except Exception as exc:
+                        raise _Failed("compiled tick loop", t, exc) from exc
+                    n_calls += i1 - i
+                    if status == BAD_COMMAND:
+                        n_rec, x, t = i1, xo, i1 * ratio / rate
+                        n_calls += 1
+                        uc_row = ticks.out[ticks_u_row].tolist()
+                        raise _Diverged(t, "controller", StateChecker.first_nonfinite(uc_row),
+                                        f"output became non-finite (u_cmd = {uc_row})")
+                    if status != DONE:     # the plant left its box: Python ends the interval
+                        n_calls += 1
+                        n_rec, i = i1 + 1, i1
+                        x, t = tuple(X[i1].tolist()), i1 * ratio / rate
+                        uh = tuple(rec.U[i1].tolist())
+                        k1 = (i1 + 1) * ratio
+                        x = advance(x, uh, i1 * ratio, k1 if k1 < n_steps else n_steps,
+                                    pending=(xo, k, status == LEFT_BOX))
+                        i1 += 1
+                    else:
+                        x = xo
+                    i = n_rec = i1
+                    t = i * ratio / rate       # x is the state at tick i (not yet recorded)
+                    if i - 1 >= next_report:
+                        try:
+                            next_report = prog.update(i - 1, (i - 1) * ratio / rate)
+                        except Exception as exc:
+                            raise _Failed("progress", t, exc) from exc
+                    continue
                 k0 = i * ratio
                 t = k0 / rate
                 X[i] = x                   # the state at the tick, recorded and measured
@@ -516,6 +562,13 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                         raise _Failed("progress", t, exc) from exc
                 k1 = k0 + ratio
                 x = advance(x, uh, k0, k1 if k1 < n_steps else n_steps)
+                if i == 0 and compiled_loop:
+                    ticks = bind_ticks(plant, controller, stepper, rec, clock, inputs, sensors)
+                    if isinstance(ticks, str):
+                        out.tick_loop, ticks = f"python: {ticks}", None
+                    else:
+                        out.tick_loop, ticks_u_row = "compiled", ticks.u_row
+                i += 1
     except _Diverged as d:
         err = out.diverged(d, n_rec, n_calls, x, t, i)
         _finish_after_failure(prog, err.partial_result.t_final, d.subsystem)

@@ -1,0 +1,215 @@
+"""The compiled tick loop (:mod:`hydrobs.sim.compiled_loop`): whole chapter-3 runs bit for bit
+equal to the Python loop (every recorded array, the final state and the counters), the
+hand-back to Python where the plant leaves its box, a non-finite command, progress and
+Ctrl-C between blocks, and every reason for staying on the Python loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import hydrobs
+from hydrobs._jit import jit_enabled, kernel
+from hydrobs.errors import SimulationDivergedError
+from hydrobs.scenarios import ch3
+from hydrobs.sim import DormandPrince54, SensorSet, simulate
+from hydrobs.sim import compiled_loop
+
+pytestmark = pytest.mark.skipif(not jit_enabled(), reason="the compiled loop needs numba")
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return hydrobs.load_robot("hyq_leg")
+
+
+def _run(robot, mode="FTC", t_end=0.3, case=ch3.QUICK_CASE, plant_kw=None, ref=None,
+         **kw):
+    plant = ch3.build_plant(robot, case, **(plant_kw or {}))
+    ctrl = ch3.build_controller(robot, mode, rho=np.full(2, 3000.0) if mode == "FTC" else None)
+    if ref is not None:
+        ctrl.reference = ref
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    return simulate(plant, ctrl, t_end=t_end, x0=x0, dt_plant=ch3.DT_PLANT, dt_ctrl=ctrl.dt,
+                    **kw)
+
+
+def _same_runs(a, b, n=None) -> None:
+    """Every recorded array, the final state and the counters bit for bit equal."""
+    n = len(a.t) if n is None else n
+    assert len(a.t) == len(b.t) == n
+    for name in ("t", "x", "u", "u_cmd"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    for group in ("y", "logs", "truth"):
+        ga, gb = getattr(a, group), getattr(b, group)
+        assert sorted(ga) == sorted(gb), group
+        for k in ga:
+            assert np.array_equal(ga[k], gb[k], equal_nan=True), (group, k)
+    assert np.array_equal(a.x_final, b.x_final) and a.t_final == b.t_final
+    drop = ("wall_time_s", "tick_loop")
+    assert ({k: v for k, v in a.counters.items() if k not in drop}
+            == {k: v for k, v in b.counters.items() if k not in drop})
+
+
+@pytest.mark.parametrize("mode", ch3.CONTROLLERS)
+def test_whole_runs_equal_the_python_loop_bit_for_bit(robot, mode):
+    """Both faults set in, FTC detects them and identifies the leakages (the quick case's
+    onsets at 1.5 and 1.8 s; thresholds low enough to detect): every sample equal."""
+    t_end = 2.2 if mode == "FTC" else 0.4
+    fast = _run(robot, mode, t_end)
+    slow = _run(robot, mode, t_end, compiled_loop=False)
+    assert fast.counters["tick_loop"] == "compiled"
+    assert slow.counters["tick_loop"] == "python: compiled_loop=False"
+    _same_runs(fast, slow)
+    if mode == "FTC":         # the run went through the detection and identification
+        assert np.isfinite(fast.logs["C_hat"][-1]).all() and (fast.logs["C_hat"][-1] > 0).any()
+
+
+def test_clamped_pressures_hand_the_interval_back_to_python(robot):
+    """Pressure limits inside the operating range: post_step clamps on many steps (the
+    compiled run stops at each, Python applies the hook and goes on); equal to the Python
+    loop, clamps counted the same."""
+    kw = dict(plant_kw=dict(pressure_limits=(20e5, 90e5)), t_end=0.2)
+    fast, slow = _run(robot, **kw), _run(robot, compiled_loop=False, **kw)
+    assert fast.counters["tick_loop"] == "compiled"
+    assert fast.counters["clamped_entries"] > 100
+    _same_runs(fast, slow)
+
+
+def test_saturated_valves_are_counted_the_same(robot):
+    """BC2 (commands up to 12 V) on a leg whose valves take 1.5 V: they clip on many ticks."""
+    from hydrobs.actuators import HydraulicActuators, ServoValve
+    from hydrobs.actuators.presets import HYQ_C0, hyq_cylinder, hyq_fluid, hyq_mounting
+
+    def run(**kw):
+        weak = ServoValve(k_q=4.65e-4, k_u=3e-6, P_s=160e5, P_r=3e5, u_max=1.5)
+        act = HydraulicActuators(cylinders=hyq_cylinder(), valves=weak, fluid=hyq_fluid(),
+                                 mounting=hyq_mounting(), C0=HYQ_C0, n=2)
+        plant = hydrobs.plants.HydraulicLeg(robot, act)
+        ctrl = ch3.build_controller(robot, "BC2")
+        x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+        return simulate(plant, ctrl, t_end=0.1, x0=x0, dt_plant=1e-4, dt_ctrl=1e-4, **kw)
+    fast, slow = run(), run(compiled_loop=False)
+    assert fast.counters["saturated_ticks"] > 100
+    _same_runs(fast, slow)
+
+
+class NaNAfter(ch3.SinusoidalReference):
+    """The chapter's reference, NaN from ``T_NAN`` on (its own into and compiled form)."""
+
+    T_NAN = 0.01234
+
+    def into(self, t, out):
+        ch3.sinusoid_rows.py_func(t, out, self.omega, self._kj)
+        if t >= self.T_NAN:
+            out[0, 1] = math.nan
+        return out
+
+    @property
+    def compiled_into(self):
+        return _nan_rows, (float(self.omega), self._kj, self.T_NAN)
+
+
+def _nan_rows_py(t, out, omega, kj, t_nan):
+    ch3.sinusoid_rows(t, out, omega, kj)
+    if t >= t_nan:
+        out[0, 1] = math.nan
+
+
+_nan_rows = kernel(_nan_rows_py, cache=False)
+
+
+def test_non_finite_command_stops_the_run_as_in_python(robot):
+    errs = []
+    for cl in (True, False):
+        with pytest.raises(SimulationDivergedError) as ei:
+            _run(robot, "BC2", 0.05, ref=NaNAfter(), compiled_loop=cl)
+        errs.append(ei.value)
+    fast, slow = errs
+    assert fast.subsystem == slow.subsystem == "controller"
+    assert fast.time == slow.time and fast.index == slow.index
+    assert str(fast) == str(slow)
+    assert fast.partial_result.counters["tick_loop"] == "compiled"
+    _same_runs(fast.partial_result, slow.partial_result, n=round(NaNAfter.T_NAN / 1e-4 + 0.5))
+
+
+def test_progress_between_blocks_and_interrupt_keeps_a_consistent_state(robot, monkeypatch):
+    """The progress callable is called between blocks (every block: no rate limit here);
+    Ctrl-C raised there returns the samples so far, bit for bit the uninterrupted run's."""
+    monkeypatch.setattr(hydrobs.sim.loop, "PROGRESS_INTERVAL_S", 0.0)
+    seen = []
+
+    def progress(t, t_end):
+        seen.append(t)
+        if t > 0.25 and len(seen) == 3:       # once (the last call after it must not raise)
+            raise KeyboardInterrupt
+
+    full = _run(robot, "BC2", 0.6)
+    res = _run(robot, "BC2", 0.6, progress=progress, on_interrupt="return")
+    assert res.status == "interrupted" and res.counters["tick_loop"] == "compiled"
+    assert seen == sorted(seen) and seen[-1] == res.t_final
+    n = len(res.t)
+    assert 0 < n < len(full.t) and res.t_final == n / 1e4
+    # the samples so far and the final state are the uninterrupted run's
+    assert np.array_equal(res.x, full.x[:n]) and np.array_equal(res.u, full.u[:n])
+    assert np.array_equal(res.x_final, full.x[n])
+    for k in res.logs:
+        assert np.array_equal(res.logs[k], full.logs[k][:n])
+
+
+def test_blocks_cover_long_runs_exactly(robot):
+    """More ticks than one block, not a multiple of it."""
+    assert 0.25 / 1e-4 > compiled_loop.BLOCK and (0.25 / 1e-4) % compiled_loop.BLOCK
+    fast, slow = _run(robot, "BCA", 0.25), _run(robot, "BCA", 0.25, compiled_loop=False)
+    _same_runs(fast, slow)
+
+
+def test_bind_gives_the_loop_for_the_chapter_parts(robot, monkeypatch):
+    bound = []
+
+    def spy(*args):
+        bound.append(compiled_loop.bind(*args))
+        return bound[-1]
+    monkeypatch.setattr(hydrobs.sim.loop, "bind_ticks", spy)
+    _run(robot, "BC2", 0.002)
+    _run(robot, "BC2", 0.002, sensors=SensorSet(seed=1))
+    assert isinstance(bound[0], compiled_loop.TickLoop)
+    assert bound[1] == "sensor models run in Python"
+
+
+def test_why_the_python_loop_runs(robot, monkeypatch):
+    def why(**kw):
+        return _run(robot, "BC2", 0.002, **kw).counters["tick_loop"]
+
+    assert why() == "compiled"
+    assert why(compiled_loop=False) == "python: compiled_loop=False"
+    assert why(sensors=SensorSet(seed=1)) == "python: sensor models run in Python"
+    assert "plant-rate" in why(record_plant_rate=True)
+    assert "not RK4" in why(integrator=DormandPrince54(rtol=1e-6))
+    assert "not RK4" in why(use_floats=False)
+    assert "BC2" not in why(ref=NaNAfter())            # a compiled reference of its own
+
+    class Plain(ch3.SinusoidalReference):
+        def into(self, t, out):                    # an into of its own, no compiled form
+            return super().into(t, out)
+    assert "has no compiled_into" in why(ref=Plain())
+    def replaced(self, t, out):
+        ch3.sinusoid_rows.py_func(t, out, self.omega, self._kj)
+        return out
+    with monkeypatch.context() as m:
+        m.setattr(ch3.SinusoidalReference, "into", replaced)
+        assert "has no compiled_into" in why()
+    with monkeypatch.context() as m:
+        m.setattr(hydrobs.plants.HydraulicLeg, "measure",
+                  lambda self, t, x: compiled_loop_measure(self, t, x))
+        assert why() == "python: the plant has no compiled_measure"
+    with monkeypatch.context() as m:
+        m.setattr(ch3.BacksteppingFTC, "step", lambda self, t, y: FTC_STEP(self, t, y))
+        assert "step is not BacksteppingFTC's own" in why()
+    assert why() == "compiled"
+
+
+compiled_loop_measure = hydrobs.plants.HydraulicLeg.measure
+FTC_STEP = ch3.BacksteppingFTC.step
