@@ -22,7 +22,9 @@ mismatch) gets none, and its callers keep the Python bindings (:func:`rigid_body
 ``None`` and :func:`why_not` says why).
 
 Build: ``g++`` (or ``$CXX``) with Pinocchio's and Eigen's headers from the installed ``pin`` and
-``cmeel-eigen`` wheels (the ``[fast]`` extra), about two minutes, into
+``cmeel-eigen`` wheels (the ``[fast]`` extra), about 15 s (the algorithms are called with the
+argument types of the library's explicit instantiations, so they link to
+``libpinocchio_default`` instead of being compiled here), into
 ``$HYDROBS_CACHE_DIR/native/<key>`` (default ``~/.cache/hydrobs/native``), keyed by the
 source, the Pinocchio version and the compiler; concurrent first uses wait on a lock and one
 builds. ``HYDROBS_NATIVE=0`` (or ``HYDROBS_JIT=0``, or no numba) turns the bridge off; a build
@@ -114,8 +116,8 @@ def _command(prefix: Path, cxx: str, out: Path) -> list[str]:
 
 
 def build(quiet: bool = False) -> Path:
-    """The path of the built library, building it first if this machine has none (about two
-    minutes; one process builds, others wait on a lock). Raises ``OSError``/``RuntimeError``
+    """The path of the built library, building it first if this machine has none (about
+    15 s; one process builds, others wait on a lock). Raises ``OSError``/``RuntimeError``
     with the compiler's message when it cannot be built."""
     import fcntl
     prefix = _prefix()
@@ -131,7 +133,7 @@ def build(quiet: bool = False) -> Path:
             return lib
         if not quiet:
             print("hydrobs: building the Pinocchio bridge for compiled kernels "
-                  f"(once per machine, about 2 minutes) into {folder}", file=sys.stderr,
+                  f"(once per machine, about 15 s) into {folder}", file=sys.stderr,
                   flush=True)
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
         os.close(fd)

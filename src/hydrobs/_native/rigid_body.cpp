@@ -39,6 +39,13 @@ pinocchio::JointModel joint_of_kind(int kind, const double* axis) {
 
 }  // namespace
 
+// the argument types of the library's explicit instantiations (PINOCCHIO_ENABLE_TEMPLATE_
+// INSTANTIATION): calls with them use libpinocchio_default's compiled algorithms (the ones the
+// Python bindings call) instead of instantiating them here, which is most of the build time
+using ConstRef = Eigen::Ref<const Eigen::VectorXd>;
+using RowRef = Eigen::Ref<pinocchio::Data::RowMatrixXs>;
+using MatRef = Eigen::Ref<pinocchio::Data::MatrixXs>;
+
 extern "C" {
 
 void* hb_rb_new() { return new Body(); }
@@ -109,7 +116,8 @@ extern "C" {
 void hb_rb_aba(void* h, const double* q, const double* v, const double* tau, double* ddq) {
   Body* b = load(h, q, v, tau);
   const int n = b->model.nv;
-  pinocchio::aba(b->model, *b->data, b->q, b->v, b->w, pinocchio::Convention::LOCAL);
+  pinocchio::aba(b->model, *b->data, ConstRef(b->q), ConstRef(b->v), ConstRef(b->w),
+                 pinocchio::Convention::LOCAL);
   for (int i = 0; i < n; ++i) ddq[i] = b->data->ddq[i];
 }
 
@@ -120,7 +128,8 @@ void hb_rb_rnea_derivatives(void* h, const double* q, const double* v, const dou
   Body* b = load(h, q, v, a);
   const int n = b->model.nv;
   pinocchio::Data& d = *b->data;
-  pinocchio::computeRNEADerivatives(b->model, d, b->q, b->v, b->w);
+  pinocchio::computeRNEADerivatives(b->model, d, ConstRef(b->q), ConstRef(b->v), ConstRef(b->w),
+                                    RowRef(d.dtau_dq), RowRef(d.dtau_dv), MatRef(d.M));
   for (int i = 0; i < n; ++i) {
     tau[i] = d.tau[i];
     for (int j = 0; j < n; ++j) {
