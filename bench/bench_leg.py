@@ -34,25 +34,45 @@ import numpy as np
 import pinocchio as pin
 
 import hydrobs
+from hydrobs._jit import kernel
+from hydrobs.contracts import CompiledStep
 from hydrobs.sim import Controller, simulate
 
 BAR = 1e5
 
 
+def _replay_row(t, y, out, U, I):
+    """Row ``I[0]`` of ``U`` (the last one after the end) into ``out[0]``; ``I[0] += 1``."""
+    i = I[0]
+    if i > U.shape[0] - 1:
+        i = U.shape[0] - 1
+    for j in range(U.shape[1]):
+        out[0, j] = U[i, j]
+    I[0] += 1
+
+
+_replay_kernel = kernel(_replay_row, cache=False)
+
+
 class Replay(Controller):
-    """Plays back a recorded input sequence, one row per tick."""
+    """Plays back a recorded input sequence, one row per tick; compiled in the compiled tick
+    loop (``compiled_step``: the same row), so that only the plant is timed."""
 
     def __init__(self, u, dt: float) -> None:
-        self.u = np.asarray(u, dtype=float)
+        self.u = np.ascontiguousarray(u, dtype=float)
         self.dt = dt
+        self.i = np.zeros(1, dtype=np.int64)
 
     def reset(self, t0, y0):
-        self.i = 0
+        self.i[0] = 0
 
     def step(self, t, y):
-        u = self.u[min(self.i, len(self.u) - 1)]
-        self.i += 1
-        return u, {}
+        out = np.empty((1, self.u.shape[1]))
+        _replay_row(t, None, out, self.u, self.i)
+        return out[0], {}
+
+    def compiled_step(self, layout):
+        return CompiledStep(_replay_kernel, (self.u, self.i), (1, self.u.shape[1]), 0, ())
 
 
 class StiffPD(Controller):
@@ -141,6 +161,7 @@ def closed_loop(robot, t_end: float, repeat: int) -> dict:
     n = res.counters["controller_calls"]
     return {"t_end_s": t_end, "dt_plant_s": ch3.DT_PLANT, "dt_ctrl_s": ctrl.dt,
             "cpu_s": cpu, "rtf": t_end / cpu, "cpu_per_tick_us": cpu / n * 1e6,
+            "tick_loop": res.counters["tick_loop"],
             "saturated_ticks": res.counters["saturated_ticks"],
             "clamped_entries": res.counters["clamped_entries"]}
 
@@ -172,7 +193,7 @@ def replay(robot, u, t_end: float, repeat: int) -> dict:
            "floor_rtf": t_end / floor_cpu, "floor_ratio": cpu / floor_cpu,
            "cpu_per_plant_step_us": cpu / res.counters["plant_steps"] * 1e6,
            "pin_aba_us": floor_cpu / n_aba * 1e6,
-           "rigid_body_path": plant.rigid_body_path,
+           "rigid_body_path": plant.rigid_body_path, "tick_loop": res.counters["tick_loop"],
            "saturated_ticks": res.counters["saturated_ticks"],
            "clamped_entries": res.counters["clamped_entries"]}
     # the algorithm's own floor: the same number of aba calls from a compiled loop through the

@@ -14,7 +14,8 @@ import hydrobs
 from hydrobs._jit import jit_enabled, kernel
 from hydrobs.errors import SimulationDivergedError
 from hydrobs.scenarios import ch3
-from hydrobs.sim import DormandPrince54, SensorSet, simulate
+from hydrobs.contracts import CompiledStep
+from hydrobs.sim import Controller, DormandPrince54, SensorSet, simulate
 from hydrobs.sim import compiled_loop
 
 pytestmark = pytest.mark.skipif(not jit_enabled(), reason="the compiled loop needs numba")
@@ -163,6 +164,44 @@ def test_blocks_cover_long_runs_exactly(robot):
     """More ticks than one block, not a multiple of it."""
     assert 0.25 / 1e-4 > compiled_loop.BLOCK and (0.25 / 1e-4) % compiled_loop.BLOCK
     fast, slow = _run(robot, "BCA", 0.25), _run(robot, "BCA", 0.25, compiled_loop=False)
+    _same_runs(fast, slow)
+
+
+def _hold_row(t, y, out, U):
+    for j in range(U.shape[0]):
+        out[0, j] = U[j] * (1.0 + math.sin(7.0 * t))
+
+
+class Hold(Controller):
+    """A controller without logs, compiled: u = U (1 + sin 7t)."""
+
+    dt = 1e-4
+
+    def __init__(self, u) -> None:
+        self.u = np.array(u, dtype=float)
+
+    def reset(self, t0, y0) -> None:
+        pass
+
+    def step(self, t, y):
+        out = np.empty((1, 2))
+        _hold_row(t, y, out, self.u)
+        return out[0], {}
+
+    def compiled_step(self, layout):
+        return CompiledStep(_hold, (self.u,), (1, 2), 0, ())
+
+
+_hold = kernel(_hold_row, cache=False)
+
+
+def test_a_controller_of_the_user_without_logs(robot):
+    plant = ch3.build_plant(robot, ch3.QUICK_CASE)
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    fast, slow = (simulate(plant, Hold([0.3, -0.2]), t_end=0.15, x0=x0, dt_ctrl=1e-4,
+                           compiled_loop=cl)
+                  for cl in (True, False))
+    assert fast.counters["tick_loop"] == "compiled" and fast.logs == {}
     _same_runs(fast, slow)
 
 

@@ -142,8 +142,9 @@ class TickLoop:
                        _kernels()["_rk4_run"], f, fa, stepper.buf, box, stage, update,
                        meas, tuple(ma), step.fn, tuple(step.args), sat, tuple(sa), tru,
                        tuple(ta))
-        self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, rec.LOG, rec.TR,
-                      self.cnt)
+        # a controller without logs writes none (an empty block of log rows)
+        LOG = rec.LOG if rec.LOG is not None else np.zeros((0, 1, step.out_shape[1]))
+        self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, LOG, rec.TR, self.cnt)
         self._ep = None
 
     def run(self, x: tuple, u: tuple, i: int, i_end: int):
@@ -199,7 +200,9 @@ def bind(plant, controller, stepper, rec, clock, inputs, sensors) -> TickLoop | 
     step = make(layout)
     if isinstance(step, str):
         return step
-    if (rec.LOG is None or rec._log_keys != tuple(step.log_keys) or len(step.out_shape) != 2
-            or rec.LOG.shape[2:] != tuple(step.out_shape[1:])):
+    if len(step.out_shape) != 2 or not (
+            (rec.LOG is not None and rec._log_keys == tuple(step.log_keys)
+             and rec.LOG.shape[2:] == tuple(step.out_shape[1:]))
+            or (not step.log_keys and not rec.logs)):
         return "the controller's logs are not the rows of its compiled step's output"
     return TickLoop(plant, step, stepper, rec, clock, inputs, layout)
