@@ -268,3 +268,23 @@ def test_a_subclass_with_its_own_hooks_keeps_the_python_steps():
     robot = hydrobs.load_robot("hyq_leg")
     plant = Capped(robot, hyq_actuators(3))
     assert getattr(plant, "compiled_rhs", None) is None
+
+
+def test_old_builds_and_kernel_folders_are_pruned(tmp_path):
+    """One folder per source version (bridge builds, numba caches): the current one and the
+    newest few stay, and so does anything used within a day; older ones go."""
+    import time
+    now = time.time()
+    cur = tmp_path / "current"
+    ages = {"a": 3, "b": 5, "c": 7, "d": 9, "e": 0.5}          # days since last use
+    for name, days in ages.items():
+        p = tmp_path / name
+        p.mkdir()
+        (p / "librigid_body.so").write_bytes(b"x")
+        os.utime(p, (now - days * 86400, now - days * 86400))
+    _jit.prune_versions(cur, keep=3)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    # kept: the current, the two newest others (e, a), and none of the older b, c, d
+    assert left == ["a", "current", "e"]
+    _jit.prune_versions(cur, keep=1)      # e was used within a day: kept all the same
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["current", "e"]

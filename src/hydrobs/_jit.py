@@ -28,7 +28,8 @@ import os
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir"]
+__all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir",
+           "prune_versions"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -63,10 +64,16 @@ KEEP_VERSIONS = 4
 
 def _prune_cache() -> None:
     """Remove the kernel folders of source versions unused for a day, beyond the newest
-    :data:`KEEP_VERSIONS` (every edit of the sources makes a new one); the current one is
-    always kept, and so is any folder another process may still be using today."""
+    :data:`KEEP_VERSIONS` (every edit of the sources makes a new one)."""
+    prune_versions(cache_dir())
+
+
+def prune_versions(cur: Path, keep: int = KEEP_VERSIONS) -> None:
+    """Mark the folder ``cur`` used (its time stamp) and remove the other folders beside it
+    that have not been used for a day, beyond the newest ``keep``: the current one is always
+    kept, and so is any folder another process may still be using today. (The numba cache
+    and the Pinocchio bridge's builds keep one folder per source version.)"""
     import shutil
-    cur = cache_dir()
     try:
         cur.mkdir(parents=True, exist_ok=True)
         os.utime(cur)
@@ -75,7 +82,7 @@ def _prune_cache() -> None:
     except OSError:
         return
     import time
-    for p in others[KEEP_VERSIONS - 1:]:
+    for p in others[keep - 1:]:
         try:
             if time.time() - p.stat().st_mtime > 86400.0:
                 shutil.rmtree(p, ignore_errors=True)

@@ -164,6 +164,8 @@ def _library():
     try:
         path = build()
         lib = ctypes.CDLL(str(path))
+        from .._jit import prune_versions
+        prune_versions(path.parent)           # builds of other sources, unused for a day
     except Exception as exc:            # no compiler, no headers, a failed build
         return None, f"{type(exc).__name__}: {exc}"
     lib.hb_rb_new.restype = _VOIDP
