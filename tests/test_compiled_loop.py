@@ -247,6 +247,13 @@ def test_why_the_python_loop_runs(robot, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(ch3.BacksteppingFTC, "step", lambda self, t, y: FTC_STEP(self, t, y))
         assert "step is not BacksteppingFTC's own" in why()
+
+    def broken(self, layout):
+        raise RuntimeError("no kernel today")
+    with monkeypatch.context() as m:         # a compiled_step that raises: Python runs on
+        m.setattr(ch3.BacksteppingFTC, "compiled_step", broken)
+        assert why() == ("python: binding the compiled loop raised RuntimeError: "
+                         "no kernel today")
     assert why() == "compiled"
 
 

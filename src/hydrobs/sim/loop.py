@@ -84,6 +84,14 @@ end; a callable ``progress(t_sim, t_end)`` is called at most every :data:`PROGRE
 of wall time (the loop looks at the clock every few ticks, not at every one) and once when the
 run ends, however it ends.
 
+Compiled tick loop (:mod:`hydrobs.sim.compiled_loop`): when every part of a tick has a
+compiled form, the ticks after the first run in blocks of :data:`~hydrobs.sim.compiled_loop.
+BLOCK` in one compiled call each, with the semantics above bit for bit (a state leaving the
+plant's box hands the rest of its hold interval back to the Python stepper; progress and
+Ctrl-C are seen between blocks; an exception inside a block stops the run as component
+"compiled tick loop" with the samples before the block). ``compiled_loop=False`` keeps every
+tick in Python; ``result.counters["tick_loop"]`` says which ran and why.
+
 Structure: :func:`simulate` is a scheduler over the controller ticks; the pieces are helpers:
 the integrator's stepper (:mod:`~hydrobs.sim.integrators`), the
 :class:`~hydrobs.sim.recorder.Recorder` (arrays allocated once, one row per tick), the state
@@ -563,7 +571,12 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                 k1 = k0 + ratio
                 x = advance(x, uh, k0, k1 if k1 < n_steps else n_steps)
                 if i == 0 and compiled_loop:
-                    ticks = bind_ticks(plant, controller, stepper, rec, clock, inputs, sensors)
+                    try:
+                        ticks = bind_ticks(plant, controller, stepper, rec, clock, inputs,
+                                           sensors)
+                    except Exception as exc:   # e.g. a user's compiled_step: Python runs on
+                        ticks = (f"binding the compiled loop raised {type(exc).__name__}: "
+                                 f"{exc}")
                     if isinstance(ticks, str):
                         out.tick_loop, ticks = f"python: {ticks}", None
                     else:
