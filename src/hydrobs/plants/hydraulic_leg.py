@@ -502,7 +502,8 @@ def make_truth(rhs):
     """``truth(t, x, u, tr, R, flat)``: the kernel ``rhs`` with ``detail`` at ``t``, its time
     signals evaluated from the record (:func:`leg_signals`), then the record's flat truth row
     ``flat`` (a view of ``R``'s truth fields, in :data:`TRUTH_LAYOUT` order) copied into the
-    row ``tr``. The argument order is the compiled tick loop's (:mod:`hydrobs.sim.compiled_loop`)."""
+    row ``tr``. The argument order is the compiled tick loop's
+    (:mod:`hydrobs.sim.compiled_loop`)."""
 
     def truth(t, x, u, tr, R, flat):
         rhs(R, x, u, leg_signals(R[0].params.sig, t), True)
