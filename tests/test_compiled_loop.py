@@ -218,6 +218,21 @@ def test_bind_gives_the_loop_for_the_chapter_parts(robot, monkeypatch):
     assert bound[1] == "sensor models run in Python"
 
 
+def test_is_own_method_sees_overrides_and_replacements():
+    from hydrobs.contracts import is_own_method
+    own = ch3.SinusoidalReference.into
+
+    class Sub(ch3.SinusoidalReference):
+        def into(self, t, out):
+            return out
+    r = ch3.SinusoidalReference()
+    assert is_own_method(r, "into", own)
+    assert not is_own_method(Sub(), "into", own)                 # a subclass's override
+    object.__setattr__(r, "into", lambda t, out: out)             # replaced on the instance
+    assert not is_own_method(r, "into", own)
+    assert not is_own_method(r, "no_such_method", own)
+
+
 def test_why_the_python_loop_runs(robot, monkeypatch):
     def why(**kw):
         return _run(robot, "BC2", 0.002, **kw).counters["tick_loop"]

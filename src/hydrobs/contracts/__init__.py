@@ -6,10 +6,10 @@ This is the base layer (see ``docs/ARCHITECTURE.md``): it imports only numpy and
 :mod:`hydrobs.errors`; plants, estimation, control and the simulator import it.
 """
 
-from .controller import CompiledStep, Controller, LogRows
+from .controller import CompiledStep, Controller, LogRows, is_own_method
 from .observer import Observer
 from .plant import Plant
 from .signals import (ROLES, Signal, SignalSet, UndeclaredSignalWarning, check_signal_name)
 
 __all__ = ["Plant", "Controller", "LogRows", "CompiledStep", "Observer", "Signal", "SignalSet",
-           "ROLES", "UndeclaredSignalWarning", "check_signal_name"]
+           "ROLES", "UndeclaredSignalWarning", "check_signal_name", "is_own_method"]

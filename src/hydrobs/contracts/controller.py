@@ -63,6 +63,15 @@ class LogRows(Mapping):
         return f"LogRows({dict(self)!r})"
 
 
+def is_own_method(obj, name: str, original) -> bool:
+    """True when ``obj.<name>`` is ``original``, the function a compiled form was written for:
+    neither a subclass's override nor replaced on the class or on the instance. A part offers
+    its compiled form (``compiled_step``, ``compiled_measure``, ...) only then, so that a
+    changed method is what runs."""
+    return (getattr(type(obj), name, None) is original
+            and name not in getattr(obj, "__dict__", {}))
+
+
 class CompiledStep(NamedTuple):
     """A controller's step as a compiled kernel, for the compiled tick loop
     (:mod:`hydrobs.sim.compiled_loop`): ``fn(t, y, out, *args)`` reads the measurement row

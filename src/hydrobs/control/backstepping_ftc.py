@@ -135,7 +135,7 @@ from ..estimation.eso import eso_gains
 from ..estimation.fault_detection import detector_update
 from ..estimation.leakage_identification import identification_rate
 from ..estimation.levant import LEVANT_LAMBDAS, levant_update
-from ..contracts import Controller, LogRows, Signal
+from ..contracts import Controller, LogRows, Signal, is_own_method
 from ._kernels import gauss_solve_into
 
 __all__ = ["BacksteppingFTC", "BacksteppingFTCGains", "DifferentiatorSettings", "VirtualControls",
@@ -965,7 +965,7 @@ class BacksteppingFTC(Controller):
         why not (call it after :meth:`reset`: it holds the state of this run)."""
         from ..contracts import CompiledStep
         tk, n = self._tick, self.n
-        if type(self).step is not _OWN_STEP or "step" in self.__dict__:
+        if not is_own_method(self, "step", _OWN_STEP):
             return "step is not BacksteppingFTC's own (overridden or replaced)"
         if tk.fused is None:
             return f"the controller's tick is {self.tick_path}, not one compiled call"

@@ -141,7 +141,7 @@ from ..actuators.leakage import check_leakage_coefficient
 from ..actuators.mounting import HyQLegMounting
 from ..actuators.presets import hyq_actuators
 from ..errors import ModelError, NonFiniteError, ParameterError, ShapeError
-from ..contracts import Plant, Signal
+from ..contracts import Plant, Signal, is_own_method
 from . import _records
 from ._records import fixed_tuple
 from ._pluggable import contact_law, friction_laws
@@ -955,7 +955,7 @@ class HydraulicLeg(Plant):
         """The compiled form of method ``name`` for the compiled tick loop, or None when the
         method is not this class's own (a subclass's, or replaced on the class or the
         instance)."""
-        if getattr(type(self), name) is not _OWN[name] or name in self.__dict__:
+        if not is_own_method(self, name, _OWN[name]):
             return None
         return self._compiled.get(name)
 

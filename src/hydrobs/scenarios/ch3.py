@@ -137,6 +137,7 @@ from pathlib import Path
 import numpy as np
 
 from .._jit import kernel
+from ..contracts import is_own_method
 from ..control.backstepping_ftc import (BacksteppingFTC, BacksteppingFTCGains,
                                         DifferentiatorSettings)
 from ..sim.metrics import health_entry
@@ -224,7 +225,7 @@ class SinusoidalReference:
         """``(fn, args)``: ``fn(t, out, *args)`` is :meth:`into` as a compiled kernel (the
         compiled tick loop's reference, :meth:`BacksteppingFTC.compiled_step`); None when
         ``into`` is not this class's own (overridden or replaced)."""
-        if type(self).into is not _SINUSOID_INTO:
+        if not is_own_method(self, "into", _SINUSOID_INTO):
             return None
         return sinusoid_rows, (float(self.omega), self._kj)
 
