@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir",
-           "prune_versions"]
+           "prune_versions", "arg_type"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -160,6 +160,34 @@ def kernel(fn: Callable | None = None, *, cache: bool = True):
     return wrap(fn) if fn is not None else wrap
 
 
+_RECORD_ARRAY_TYPES: dict = {}
+
+
+def arg_type(k, a):
+    """numba's type of the argument ``a``, as the dispatcher ``k`` types it
+    (``k.typeof_pyval(a)``), with the types of structured arrays memoized.
+
+    numba rebuilds a record type from its dtype field by field on every call (1-3 ms for the
+    plant's records), so binding a kernel to a few records cost tens of milliseconds per
+    simulation. The memo is keyed by what that type depends on: the dtype (fields, offsets,
+    alignment), the array class, the number of dimensions, the layout and the writeable and
+    aligned flags.
+    Tuples are typed element by element through the memo."""
+    import numpy as np
+    if isinstance(a, np.ndarray) and a.dtype.fields is not None:
+        f = a.flags
+        key = (type(a), a.dtype, a.dtype.isalignedstruct, a.ndim, f.c_contiguous, f.f_contiguous,
+               f.writeable, f.aligned)
+        t = _RECORD_ARRAY_TYPES.get(key)
+        if t is None:
+            t = _RECORD_ARRAY_TYPES[key] = k.typeof_pyval(a)
+        return t
+    if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray)) for e in a):
+        from numba.core import types
+        return types.BaseTuple.from_types([arg_type(k, e) for e in a], type(a))
+    return k.typeof_pyval(a)
+
+
 def entry_point(k, *example_args) -> Callable:
     """A direct caller of kernel ``k`` compiled for the types of ``example_args``.
 
@@ -173,7 +201,7 @@ def entry_point(k, *example_args) -> Callable:
     py = getattr(k, "py_func", k)
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
         return py
-    types = tuple(k.typeof_pyval(a) for a in example_args)
+    types = tuple(arg_type(k, a) for a in example_args)
     k.compile(types)
     for s, cres in k.overloads.items():
         if tuple(s) == types:
