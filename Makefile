@@ -6,18 +6,28 @@ JOBS ?=
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hydrobs-installed
+DEMO_STAMP := $(VENV)/.hydrobs-demo-installed
 
 .PHONY: install demo test test-all bench docs clean mutation
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check -e ".[all,test]"
-	touch $(STAMP)
+	touch $(STAMP) $(DEMO_STAMP)
+
+# The main job needs only the [demo] extra (compiled laws, figures, playback): a third of the
+# full environment's install. An environment that has everything already (make install /
+# make test) serves it as it is.
+$(DEMO_STAMP): pyproject.toml
+	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ]; then :; else \
+	  $(PYTHON) -m venv $(VENV) && \
+	  $(PY) -m pip install -q --disable-pip-version-check -e ".[demo]"; fi
+	touch $(DEMO_STAMP)
 
 # Only the environment (.venv with hydrobs, every optional part and the test tools), nothing run.
 install: $(STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(VENV)/bin/hydrobs reproduce all --out out $(if $(JOBS),--jobs $(JOBS))
 
 test: $(STAMP)

@@ -333,7 +333,7 @@ def bench_plant(setup, args, new: bool) -> dict:
     x = setup.x0.copy()
     q, v, tau = x[:3].copy(), x[3:].copy(), np.zeros(3)
     u = np.array([2.0e4, 5.0e3, 3.0e3])
-    onset = plant.load.onset if plant.load is not None else 0.0
+    onset = plant.load.t_on if plant.load is not None else 0.0
     t_off, t_on = 0.5 * onset, onset + 0.1
     n_steps = 2000
 

@@ -206,3 +206,56 @@ def test_commanded_is_eq_4_14_with_its_derivatives():
     np.testing.assert_allclose(p_c, [1.01, 1.98], rtol=1e-15)
     np.testing.assert_allclose(p_c_dot, [0.8, 0.1], rtol=1e-15)
     np.testing.assert_allclose(p_c_ddot, [0.0 + e_dd[0], -1.0 + e_dd[1]], rtol=1e-14)
+
+
+def _coupled_filter():
+    par = AdmittanceParams(M_d=np.array([[2.0, 0.3], [0.3, 1.0]]), C_d=[40.0, 20.0],
+                           K_d=[100.0, 50.0])
+    return AdmittanceFilter(par, 1e-3)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_run_is_step_applied_period_by_period(compiled):
+    """run(F) row k = the state before F[k], bit for bit the per-period step (compiled, and
+    the uncompiled law)."""
+    from hydrobs.control import admittance_filter as af
+    filt = _coupled_filter()
+    rng = np.random.default_rng(3)
+    F = rng.normal(0.0, 20.0, (400, 2))
+    s0 = AdmittanceState(np.array([0.01, -0.02]), np.array([0.1, 0.05]))
+    if compiled:
+        e, ed = filt.run(F, s0)
+    else:
+        out = np.empty((len(F), 2, 2))
+        af.admittance_filter_run(filt.Phi, filt.Gamma, s0.e_d.copy(), s0.e_d_dot.copy(), F, out)
+        e, ed = out[:, 0], out[:, 1]
+    s = s0
+    for k in range(len(F)):
+        assert np.array_equal(e[k], s.e_d) and np.array_equal(ed[k], s.e_d_dot), k
+        s = filt.step(s, F[k])
+    assert np.array_equal(s0.e_d, [0.01, -0.02])            # the initial state is not written
+
+
+def test_run_from_rest_is_the_analytic_step_response():
+    par = AdmittanceParams.thesis()
+    filt = AdmittanceFilter(par, 1e-3)
+    F = np.tile([10.0, -4.0], (1500, 1))
+    e, _ = filt.run(F)
+    t = np.arange(1500) * 1e-3
+    m, c, k = par.M_d[0, 0], par.C_d[0, 0], par.K_d[0, 0]
+    np.testing.assert_allclose(e[:, 0], admittance_step_response(t, 10.0, m, c, k), rtol=1e-9,
+                               atol=1e-15)
+    np.testing.assert_allclose(e[:, 1], admittance_step_response(t, -4.0, m, c, k), rtol=1e-9,
+                               atol=1e-15)
+
+
+def test_run_rejects_bad_forces():
+    filt = _coupled_filter()
+    with pytest.raises(ShapeError, match=r"\(N, 2\)"):
+        filt.run(np.zeros(10))
+    with pytest.raises(ShapeError, match=r"\(N, 2\)"):
+        filt.run(np.zeros((10, 3)))
+    F = np.zeros((10, 2))
+    F[4, 1] = np.nan
+    with pytest.raises(ParameterError, match=r"F\[4\]"):
+        filt.run(F)

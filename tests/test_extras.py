@@ -295,7 +295,7 @@ def test_core_dependencies_are_the_five_core_packages():
 
 def test_all_holds_every_runtime_extra_and_test_holds_all():
     extras = _pyproject()["project"]["optional-dependencies"]
-    assert set(RUNTIME_EXTRAS) | {"all", "docs", "test"} == set(extras)
+    assert set(RUNTIME_EXTRAS) | {"all", "demo", "docs", "test"} == set(extras)
     all_ = _resolved(extras, "all")
     for e in RUNTIME_EXTRAS:
         assert _resolved(extras, e) <= all_, e
@@ -307,6 +307,22 @@ def test_all_holds_every_runtime_extra_and_test_holds_all():
     from hydrobs._optional import EXTRAS
     assert set(EXTRAS) == set(RUNTIME_EXTRAS)
     assert '-e ".[all,test]"' in (ROOT / "Makefile").read_text(encoding="utf-8")
+
+
+def test_the_demo_extra_holds_what_the_main_job_requires():
+    """`make demo` installs only [demo]: every extra that `hydrobs reproduce` and the
+    playback of its runs require is in it, and none of the heavy ones (notebooks, dask,
+    parquet)."""
+    extras = _pyproject()["project"]["optional-dependencies"]
+    demo = _resolved(extras, "demo")
+    assert demo == _resolved(extras, "fast") | _resolved(extras, "plots") | _resolved(extras,
+                                                                                    "viz")
+    for name in ("runner.py", "cli.py"):
+        for m in re.finditer(r'require\(\s*"([\w.]+)"\s*,\s*"(\w+)"',
+                             (ROOT / "src" / "hydrobs" / name).read_text(encoding="utf-8")):
+            assert _resolved(extras, m.group(2)) <= demo, (name, m.groups())
+    make = (ROOT / "Makefile").read_text(encoding="utf-8")
+    assert '-e ".[demo]"' in make and "demo: $(DEMO_STAMP)" in make
 
 
 #: the distributions of an extra that provide an import name (others: the same name)

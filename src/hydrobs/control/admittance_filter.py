@@ -39,7 +39,9 @@ methods are stable at 1 kHz; "zoh" has no discretization error at all for the he
 Laws (jitable, :mod:`hydrobs._jit`): :func:`admittance_accel_law` is eq. 4.13 solved for
 ``e_d''`` -- the one function behind :meth:`AdmittanceFilter.accel`, :func:`admittance_accel`
 and the chapter-4 inner loop (:mod:`hydrobs.control.admittance`, also its compiled tick);
-:func:`admittance_filter_update` is one period ``s_{k+1} = Phi s_k + Gamma F_k``.
+:func:`admittance_filter_update` is one period ``s_{k+1} = Phi s_k + Gamma F_k``, and
+:func:`admittance_filter_run` the same period over a whole force sequence in one compiled call
+(:meth:`AdmittanceFilter.run`).
 
 Analytic step response (used by the tests): for one axis with mass m, damping c, stiffness k and
 distinct real poles ``s_1, s_2`` of ``m s^2 + c s + k``, a force step F applied at t = 0 from rest::
@@ -70,13 +72,14 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
-from .._jit import jitable
+from .._jit import jitable, kernel
 from .._validation import as_vector, check_positive
 from ..errors import ParameterError, ShapeError
 from ._kernels import solve_square_into
 
 __all__ = ["AdmittanceParams", "AdmittanceState", "AdmittanceFilter", "admittance_accel",
-           "admittance_accel_law", "admittance_filter_update", "admittance_system_matrices",
+           "admittance_accel_law", "admittance_filter_update", "admittance_filter_run",
+           "admittance_system_matrices",
            "admittance_step_response", "ADMITTANCE_METHODS"]
 
 #: discretization methods of the admittance filter
@@ -196,6 +199,25 @@ def admittance_filter_update(Phi, Gamma, e_d, e_d_dot, F_c_hat):
     return out
 
 
+def admittance_filter_run(Phi, Gamma, e_d0, e_d_dot0, F, out):
+    """The filter over a held-force sequence: ``out[k]`` (rows e_d, e_d') is the state at the
+    start of period k, whose force is ``F[k]``; each period is
+    :func:`admittance_filter_update` (float arrays: Phi (2n, 2n), Gamma (2n, n); the initial
+    state e_d0, e_d_dot0 (n,); F (N, n); out (N, 2, n), written)."""
+    e = e_d0
+    ed = e_d_dot0
+    for k in range(F.shape[0]):
+        for i in range(e.shape[0]):
+            out[k, 0, i] = e[i]
+            out[k, 1, i] = ed[i]
+        s = admittance_filter_update(Phi, Gamma, e, ed, F[k])
+        e = s[0]
+        ed = s[1]
+
+
+_filter_run = kernel(admittance_filter_run)
+
+
 def admittance_accel(state: AdmittanceState, F_c_hat, params: AdmittanceParams) -> np.ndarray:
     """e_d'' = M_d^-1 (F_c_hat - C_d e_d' - K_d e_d), eq. 4.13 solved for the acceleration
     (:func:`admittance_accel_law`)."""
@@ -244,6 +266,7 @@ class AdmittanceFilter:
 
     * :meth:`initial_state` -> zeros;
     * :meth:`step` ``(state, F_c_hat) -> state`` one period with ``F_c_hat`` held;
+    * :meth:`run` ``(F) -> (e_d, e_d_dot)`` the states over a whole force sequence;
     * :meth:`accel` ``(state, F_c_hat)`` -> e_d'' at the sample (eq. 4.13);
     * :meth:`commanded` ``(state, F_c_hat, p_d, p_d_dot, p_d_ddot)`` -> (p_c, p_c', p_c'').
     """
@@ -300,6 +323,27 @@ class AdmittanceFilter:
             self.Phi, self.Gamma, np.asarray(state.e_d, dtype=float),
             np.asarray(state.e_d_dot, dtype=float), np.asarray(F_c_hat, dtype=float).reshape(n))
         return AdmittanceState(e1, ed1)
+
+    def run(self, F, state: AdmittanceState | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The filter driven by the force sequence ``F`` (N, n) [N], one row per period, from
+        ``state`` (default: rest): ``(e_d, e_d_dot)``, each (N, n) [m, m/s], row k the state
+        at the start of period k (before ``F[k]`` acts). The same numbers as :meth:`step`
+        applied N times, in one compiled call (:func:`admittance_filter_run`)."""
+        n = self.n
+        F = np.asarray(F, dtype=float)
+        if F.ndim != 2 or F.shape[1] != n:
+            raise ShapeError(f"F must be an (N, {n}) array of forces, one row per period, got "
+                             f"shape {F.shape}")
+        if not np.all(np.isfinite(F)):
+            k = int(np.flatnonzero(~np.all(np.isfinite(F), axis=1))[0])
+            raise ParameterError(f"F[{k}] = {F[k]} is not finite; the admittance filter needs "
+                                 f"finite forces [N]")
+        s = self.initial_state() if state is None else state
+        out = np.empty((F.shape[0], 2, n))
+        _filter_run(self.Phi, self.Gamma, as_vector("state.e_d", s.e_d, n).copy(),
+                    as_vector("state.e_d_dot", s.e_d_dot, n).copy(), np.ascontiguousarray(F),
+                    out)
+        return out[:, 0, :], out[:, 1, :]
 
     def commanded(self, state: AdmittanceState, F_c_hat, p_d, p_d_dot, p_d_ddot):
         """p_c = p_d + e_d (eq. 4.14) with its first two derivatives at the sample."""

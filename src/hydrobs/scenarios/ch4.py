@@ -344,14 +344,7 @@ def ideal_deflection(res, admittance: AdmittanceParams | None = None, dt: float 
     adm = admittance or AdmittanceParams.thesis()
     if dt is None:
         dt = float(np.round(res.t[1] - res.t[0], 12))
-    filt = AdmittanceFilter(adm, dt, "zoh")
-    F = true_contact_force(res)
-    s = filt.initial_state()
-    out = np.empty_like(F)
-    for k in range(F.shape[0]):
-        out[k] = s.e_d
-        s = filt.step(s, F[k])
-    return out
+    return AdmittanceFilter(adm, dt, "zoh").run(true_contact_force(res))[0]
 
 
 def error_signals(res) -> dict:
