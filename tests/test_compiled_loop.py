@@ -140,6 +140,7 @@ def test_progress_between_blocks_and_interrupt_keeps_a_consistent_state(robot, m
     """The progress callable is called between blocks (every block: no rate limit here);
     Ctrl-C raised there returns the samples so far, bit for bit the uninterrupted run's."""
     monkeypatch.setattr(hydrobs.sim.loop, "PROGRESS_INTERVAL_S", 0.0)
+    monkeypatch.setattr(compiled_loop, "BLOCK", 1000)          # 0.1 s blocks
     seen = []
 
     def progress(t, t_end):
@@ -160,11 +161,89 @@ def test_progress_between_blocks_and_interrupt_keeps_a_consistent_state(robot, m
         assert np.array_equal(res.logs[k], full.logs[k][:n])
 
 
-def test_blocks_cover_long_runs_exactly(robot):
+def test_blocks_cover_long_runs_exactly(robot, monkeypatch):
     """More ticks than one block, not a multiple of it."""
+    monkeypatch.setattr(compiled_loop, "BLOCK", 1000)
     assert 0.25 / 1e-4 > compiled_loop.BLOCK and (0.25 / 1e-4) % compiled_loop.BLOCK
     fast, slow = _run(robot, "BCA", 0.25), _run(robot, "BCA", 0.25, compiled_loop=False)
     _same_runs(fast, slow)
+
+
+def _raising_row(t, y, out, U):
+    d = 0.0 if t > 0.01 else 1.0
+    for j in range(U.shape[0]):
+        out[0, j] = U[j] / d
+
+
+_raising = kernel(_raising_row, cache=False)
+
+
+class Raising(Controller):
+    """u = U until t = 0.01 s, then a division by zero inside the compiled step."""
+
+    dt = 1e-4
+
+    def __init__(self, u) -> None:
+        self.u = np.array(u, dtype=float)
+
+    def reset(self, t0, y0) -> None:
+        pass
+
+    def step(self, t, y):
+        out = np.empty((1, 2))
+        _raising_row(t, y, out, self.u)
+        return out[0], {}
+
+    def compiled_step(self, layout):
+        return CompiledStep(_raising, (self.u,), (1, 2), 0, ())
+
+
+def test_an_exception_inside_a_block_stops_the_run_with_the_samples_before_it(robot,
+                                                                              monkeypatch):
+    """The parts are called through their signatures' addresses: an exception raised in a
+    compiled part still reaches Python, named, with the ticks of the blocks before it."""
+    from hydrobs.errors import SimulationError
+    monkeypatch.setattr(compiled_loop, "BLOCK", 40)
+    plant = ch3.build_plant(robot, ch3.QUICK_CASE)
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    with pytest.raises(SimulationError, match="compiled tick loop") as ei:
+        simulate(plant, Raising([0.3, -0.2]), t_end=0.05, x0=x0, dt_ctrl=1e-4)
+    assert isinstance(ei.value.__cause__, ZeroDivisionError)
+    res = ei.value.partial_result
+    assert res is not None and len(res.t) == 81       # the first tick, then two blocks of 40
+    assert np.all(res.u_cmd == [0.3, -0.2])
+
+
+def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path):
+    """The chapter's parts reach the loop typed by their signatures (hydrobs._jit.Fn): a
+    second process loads the tick loop and the FTC step from the disk cache, compiling
+    neither."""
+    import os
+    import subprocess
+    import sys
+    child = (
+        "import numpy as np, hydrobs\n"
+        "from hydrobs.scenarios import ch3\n"
+        "from hydrobs.sim import simulate, compiled_loop\n"
+        "from hydrobs.control import backstepping_ftc as b\n"
+        "robot = hydrobs.load_robot('hyq_leg')\n"
+        "plant = ch3.build_plant(robot, ch3.QUICK_CASE)\n"
+        "ctrl = ch3.build_controller(robot, 'FTC', rho=np.full(2, 3000.0))\n"
+        "x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])\n"
+        "r = simulate(plant, ctrl, t_end=0.01, x0=x0, dt_plant=ch3.DT_PLANT, dt_ctrl=ctrl.dt)\n"
+        "k = compiled_loop._kernel(True)\n"
+        "print(r.counters['tick_loop'], len(k.stats.cache_hits), len(k.stats.cache_misses),\n"
+        "      len(b.ftc_step.stats.cache_hits), len(b.ftc_step.stats.cache_misses))\n")
+    env = dict(os.environ)
+    src = str(compiled_loop.__file__).rsplit(os.sep + "hydrobs" + os.sep, 1)[0]
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    outs = [subprocess.run([sys.executable, "-c", child], env=env, capture_output=True,
+                           text=True, timeout=900) for _ in range(2)]
+    for p in outs:
+        assert p.returncode == 0, p.stderr[-3000:]
+    loop, hits, misses, ftc_hits, ftc_misses = outs[1].stdout.split()
+    assert loop == "compiled"
+    assert (int(hits), int(misses), int(ftc_hits), int(ftc_misses)) == (1, 0, 1, 0)
 
 
 def _hold_row(t, y, out, U):

@@ -89,3 +89,38 @@ def test_entry_point_of_a_record_kernel_runs_like_the_dispatcher():
     assert f is not total                       # the compiled entry point, not the dispatcher
     assert f(r, (1.0, 4.0)) == total(r, (1.0, 4.0)) == 14.0
     assert len(total.overloads) == 1            # one compilation: the types were the same
+
+
+@_jit.kernel(cache=False)
+def _scaled(x, a, r):
+    return a * x + r[0].x
+
+
+@_jit.kernel(cache=False)
+def _apply(f, n, fa):
+    s = 0.0
+    for i in range(n):
+        s += f(1.0 * i, *fa)
+    return s
+
+
+def test_fn_arg_types_a_kernel_by_its_signature_and_values_unwraps_it():
+    dt = np.dtype([("x", "f8")])
+    r = np.ones(1, dtype=dt)
+    f = _jit.fn_arg(_scaled, 0.0, 2.0, r)
+    assert isinstance(f, _jit.Fn) and f.fn is _scaled
+    sig = f.type.signature
+    assert sig.return_type == numba.types.float64
+    assert sig.args == (numba.types.float64, numba.types.float64, _scaled.typeof_pyval(r))
+    assert _jit.arg_type(_apply, f) == f.type
+    args = (f, 4, (2.0, r))
+    nested = Pair(f, (1.0, f))
+    assert _jit.values(args) == (_scaled, 4, (2.0, r))
+    v = _jit.values(nested)
+    assert type(v) is Pair and v.a is _scaled and v.b[1] is _scaled
+    ep = _jit.entry_point(_apply, *args)
+    # 2 (0 + 1 + 2 + 3) + 4 r.x, the function called through its signature's address
+    assert ep(*_jit.values(args)) == 16.0
+    assert len(_apply.overloads) == 1
+    (key,) = _apply.overloads
+    assert isinstance(key[0], numba.types.FunctionType)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir",
-           "prune_versions", "arg_type"]
+           "prune_versions", "arg_type", "Fn", "fn_arg", "values"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -182,10 +182,63 @@ def arg_type(k, a):
         if t is None:
             t = _RECORD_ARRAY_TYPES[key] = k.typeof_pyval(a)
         return t
-    if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray)) for e in a):
+    if isinstance(a, Fn):
+        return a.type
+    if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray, Fn)) for e in a):
         from numba.core import types
         return types.BaseTuple.from_types([arg_type(k, e) for e in a], type(a))
     return k.typeof_pyval(a)
+
+
+class Fn:
+    """A compiled function handed to a kernel as an argument typed by its signature
+    (:func:`fn_arg`): ``fn``, the function (a numba dispatcher); ``type``, numba's first-class
+    function type of one of its compiled signatures.
+
+    A kernel whose argument is typed by a dispatcher (numba's default for a function
+    argument) cannot be cached on disk, since that type names one dispatcher object of one
+    process, and compiling it links and re-optimizes the callee's whole code. Typed by the
+    signature, the kernel calls the function through its address: it is cached like any
+    other kernel, and compiled in a fraction of the time. In the argument tuples given to
+    :func:`entry_point` and :func:`arg_type` an ``Fn`` stands for its function; the call
+    itself takes the plain values (:func:`values`)."""
+
+    __slots__ = ("fn", "type")
+
+    def __init__(self, fn, type_) -> None:
+        self.fn = fn
+        self.type = type_
+
+    def __repr__(self) -> str:
+        return f"Fn({getattr(self.fn, '__name__', self.fn)!r}, {self.type})"
+
+
+def fn_arg(k, *example_args):
+    """Kernel ``k`` as an argument of another kernel, typed by its signature for the types of
+    ``example_args`` (those of the call inside the other kernel; an ``Fn`` among them stands
+    for its type): an :class:`Fn`, ``k`` compiled (or loaded from the cache) for them.
+    Without numba: ``k.py_func``."""
+    if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
+        return getattr(k, "py_func", k)
+    from numba.core import types
+    ts = tuple(arg_type(k, a) for a in example_args)
+    k.compile(ts)
+    for s, cres in k.overloads.items():
+        if tuple(s) == ts:
+            return Fn(k, types.FunctionType(cres.signature))
+    raise TypeError(f"numba compiled {k} for other types than "  # pragma: no cover
+                    f"{ts}")
+
+
+def values(a):
+    """``a`` with every :class:`Fn` replaced by its function (in tuples, recursively): the
+    arguments to call an entry point with."""
+    if isinstance(a, Fn):
+        return a.fn
+    if isinstance(a, tuple) and any(isinstance(e, (tuple, Fn)) for e in a):
+        vs = [values(e) for e in a]
+        return type(a)(*vs) if hasattr(a, "_fields") else tuple(vs)
+    return a
 
 
 def entry_point(k, *example_args) -> Callable:
@@ -197,7 +250,8 @@ def entry_point(k, *example_args) -> Callable:
     promises to pass arguments of the example's types (a wrong type raises or is converted by
     numba's unboxing, as the dispatcher would after type resolution). The kernel is compiled
     (or loaded from the cache) for these types, not called: the example arguments are left
-    as they are. Without numba this is ``k.py_func``."""
+    as they are. An :class:`Fn` among them is typed by its signature (the call then takes
+    its function: :func:`values`). Without numba this is ``k.py_func``."""
     py = getattr(k, "py_func", k)
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
         return py

@@ -79,7 +79,10 @@ class CompiledStep(NamedTuple):
     ``step(t, y)``: the command is ``out[u_row]`` and the logs are
     ``LogRows(log_keys, out[:len(log_keys)])``. ``fn`` is a compiled function (a numba
     dispatcher); ``args`` holds the controller's state arrays, which the kernel advances in
-    place as ``step`` would."""
+    place as ``step`` would. A compiled function among ``args`` may be given as a
+    :class:`hydrobs._jit.Fn` (``fn_arg``: typed by the signature of its call in ``fn``, so
+    that ``fn`` and the loop are cached on disk); ``fn`` receives the function itself
+    (``hydrobs._jit.values(args)``)."""
 
     fn: Any
     args: tuple

@@ -124,7 +124,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _native
-from .._jit import entry_point, jitable, kernel
+from .._jit import entry_point, fn_arg, jitable, kernel
 from .._validation import as_vector, check_nonnegative, check_positive, one_or_each
 from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
                               control_terms, load_force, saturate, triangle_mount)
@@ -757,14 +757,14 @@ def ftc_tick(h, t, q, P1, P2, v_in, R, K, KC, S, W, B, out):
     ftc_tail(a_model, tau_beta, dtau_dq, dtau_dv, M, K, KC, S, W, out)
 
 
-@kernel(cache=False)
+@kernel
 def ftc_step(t, y, out, iq, ip1, ip2, iv, ref, ra, h, R, K, KC, S, W, B):
     """:meth:`BacksteppingFTC.step` as one compiled call over a measurement row (the compiled
     tick loop's controller, :meth:`BacksteppingFTC.compiled_step`): the reference's rows at
     ``t`` by ``ref(t, R, *ra)``, q, P1, P2 (and the velocity when ``iv >= 0``) the slices of
     ``y`` at these offsets, then :func:`ftc_tick` writing ``out`` (the log rows, then u).
-    Compiled per process (``ref`` is a compiled function, a type numba cannot key a disk cache
-    on); the tick it calls is cached."""
+    :meth:`BacksteppingFTC.compiled_step` hands ``ref`` over typed by its signature
+    (:class:`~hydrobs._jit.Fn`), so that this kernel is cached on disk."""
     n = R.shape[1]
     ref(t, R, *ra)
     q = y[iq:iq + n]
@@ -984,8 +984,9 @@ class BacksteppingFTC(Controller):
                 return f"the measurement row has no {key!r} of shape ({n},)"
         off = [where[key][0] for key in keys] + ([] if tk.measured_velocity else [-1])
         ref_fn, ref_args = into
-        args = (*off, ref_fn, tuple(ref_args), tk.body.handle, tk.R, self._K, self._KC,
-                self._state.data, tk.W, tk.B)
+        ref_args = tuple(ref_args)
+        args = (*off, fn_arg(ref_fn, 0.0, tk.R, *ref_args), ref_args, tk.body.handle, tk.R,
+                self._K, self._KC, self._state.data, tk.W, tk.B)
         return CompiledStep(ftc_step, args, (_LOG_ROWS, n), _L_U, LOG_KEYS)
 
     def _thresholds(self, rho) -> np.ndarray:

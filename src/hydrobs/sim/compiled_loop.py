@@ -38,8 +38,17 @@ finite hands the rest of that hold interval back to the Python stepper (the plan
 checks and hooks, then on), a non-finite command is the same
 :class:`~hydrobs.errors.SimulationDivergedError` (tick not recorded). An exception raised
 inside a block (a compiled law's ``ZeroDivisionError``, say) stops the run with the samples
-before the block; so does Ctrl-C, which Python sees when the block returns (a block takes
-some tens of milliseconds).
+before the block; so does Ctrl-C, which Python sees when the block returns (a block of the
+chapter-3 loop takes about 0.1 s).
+
+Typing and caching: the parts reach :func:`_tick_run` typed by the signatures of their calls
+(:class:`hydrobs._jit.Fn`, numba's first-class function type), not as the dispatchers they
+are. The loop then calls each part through its address: it is compiled without re-optimizing
+the parts' code (about 2 s instead of 11) and cached on disk, so a new process loads it (a
+dispatcher type names one object of one process and cannot key a disk cache). Each block's
+call unboxes the parts' addresses, about 0.15 ms per function (numba rebuilds the signature
+and looks the overload up), hence blocks of :data:`BLOCK` ticks. A right-hand side whose
+result is not a tuple of the state's type keeps the dispatcher typing (compiled per process).
 """
 
 from __future__ import annotations
@@ -48,7 +57,7 @@ import math
 
 import numpy as np
 
-from .._jit import entry_point, jit_enabled, kernel
+from .._jit import arg_type, entry_point, fn_arg, jit_enabled, kernel, values
 from ..contracts.controller import CompiledStep
 from .integrators import _kernels, _with_item
 from .recorder import flat_layout
@@ -56,7 +65,7 @@ from .recorder import flat_layout
 __all__ = ["BLOCK", "TickLoop", "bind"]
 
 #: ticks per compiled call (Ctrl-C and progress are seen between calls)
-BLOCK = 1000
+BLOCK = 10_000
 
 #: statuses of :func:`_tick_run`
 DONE, LEFT_BOX, NONFINITE, BAD_COMMAND = 0, 1, 2, 3
@@ -112,15 +121,37 @@ def _tick_run(i, i_end, i0, x, u, ratio, n_steps, rate, h, run, f, fa, buf, box,
     return x, i, k, DONE
 
 
-_KERNEL = []
+_KERNEL: dict = {}
 
 
-def _kernel():
-    """:func:`_tick_run` compiled (once per process: its arguments are compiled functions, a
-    type numba cannot key a disk cache on)."""
-    if not _KERNEL:
-        _KERNEL.append(kernel(_tick_run, cache=False))
-    return _KERNEL[0]
+def _kernel(typed: bool = True):
+    """:func:`_tick_run` compiled: ``typed``, for parts typed by their signatures
+    (:class:`~hydrobs._jit.Fn`), cached on disk like any kernel; else for parts typed as the
+    dispatchers they are (compiled once per process: numba cannot key a disk cache on a
+    dispatcher)."""
+    if typed not in _KERNEL:
+        _KERNEL[typed] = kernel(_tick_run, cache=typed)
+    return _KERNEL[typed]
+
+
+def _typed_parts(parts, x: tuple, u: tuple, Y, out, U, TR):
+    """The compiled functions among ``parts`` (the tick loop's arguments after ``u``, up to
+    the recorder's arrays) typed by the signatures of their calls in :func:`_tick_run` and
+    :func:`~hydrobs.sim.integrators._rk4_run` (:func:`~hydrobs._jit.fn_arg`), or None when
+    the right-hand side does not return the state's type (a tuple of nx floats)."""
+    (ratio, n_steps, rate, h, run, f, fa, buf, box, stage, update, meas, ma, ctl, ca, sat, sa,
+     tru, ta) = parts
+    f_t = fn_arg(f, 0.0, x, u, *fa)
+    if f_t.type.signature.return_type != arg_type(f, x):
+        return None
+    stage_t = fn_arg(stage, buf, 1, x, 0.5)
+    update_t = fn_arg(update, buf, x, 0.5, 0.5)
+    k = ratio * 0
+    run_t = fn_arg(_kernels()["_rk4_run_typed"], f_t, fa, buf, x, u, k, k, rate, h, box,
+                   stage_t, update_t)
+    return (ratio, n_steps, rate, h, run_t, f_t, fa, buf, box, stage_t, update_t,
+            fn_arg(meas, 0.0, x, Y[0], *ma), ma, fn_arg(ctl, 0.0, Y[0], out, *ca), ca,
+            fn_arg(sat, out[0], U[0], *sa), sa, fn_arg(tru, 0.0, x, u, TR[0], *ta), ta)
 
 
 class TickLoop:
@@ -134,7 +165,9 @@ class TickLoop:
         sat, sa = plant.compiled_saturate
         tru, ta = plant.compiled_truth
         width = sum(size for _, _, _, size in layout)
-        self.Y = np.zeros((BLOCK, width))
+        #: ticks per compiled call (:data:`BLOCK` when bound)
+        self.block = int(BLOCK)
+        self.Y = np.zeros((self.block, width))
         self.out = np.zeros(step.out_shape)
         self.cnt = np.zeros(2, dtype=np.int64)
         self.u_row = int(step.u_row)
@@ -146,9 +179,23 @@ class TickLoop:
         LOG = rec.LOG if rec.LOG is not None else np.zeros((0, 1, step.out_shape[1]))
         self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, LOG, rec.TR, self.cnt)
         self._ep = None
+        #: how the parts are typed: "signature" (the loop is cached on disk) or "dispatcher"
+        self.typing = None
+
+    def _bind(self, x: tuple, u: tuple) -> None:
+        """The entry point of :func:`_tick_run` for this run's types: the parts typed by their
+        signatures (cached kernel; each block's call then unboxes every function, some
+        hundred microseconds), else as dispatchers (a kernel compiled in this process)."""
+        rec = self.rec
+        typed = _typed_parts(self._parts, x, u, self.Y, self.out, rec.U, rec.TR)
+        parts = typed if typed is not None else self._parts
+        self.typing = "signature" if typed is not None else "dispatcher"
+        self._ep = entry_point(_kernel(typed is not None),
+                               *((0, 0, 0, x, u) + parts + self._tail))
+        self._values = values(parts)
 
     def run(self, x: tuple, u: tuple, i: int, i_end: int):
-        """Ticks ``i`` to ``i_end - 1`` (at most :data:`BLOCK`) from the state ``x`` at tick
+        """Ticks ``i`` to ``i_end - 1`` (at most :attr:`block`) from the state ``x`` at tick
         ``i`` (``u`` the last held input, for its length): ``(x, i, k, status)`` as
         :func:`_tick_run`, the measurements of the ticks run copied into the record and the
         plant stepper's count of steps updated. The caller counts the controller calls and
@@ -158,9 +205,9 @@ class TickLoop:
         if x is not stepper._x:
             stepper._store(stepper.buf, 0, x)
         stepper._x = None
-        args = (i, i_end, i, x, u) + self._parts + self._tail
         if self._ep is None:
-            self._ep = entry_point(_kernel(), *args)
+            self._bind(x, u)
+        args = (i, i_end, i, x, u) + self._values + self._tail
         self.cnt[:] = 0
         xo, i1, k, status = self._ep(*args)
         n_y = i1 - i + (1 if status in (LEFT_BOX, NONFINITE) else 0)

@@ -261,6 +261,9 @@ def _kernels() -> dict[str, Callable]:
     # compiled per process: its argument f is a compiled function, a type numba cannot key a
     # disk cache on (each process would add an entry)
     ks["_rk4_run"] = kernel(_rk4_run, cache=False)
+    # the same run for f, stage and update typed by their signatures (hydrobs._jit.Fn), as the
+    # compiled tick loop calls it: cached
+    ks["_rk4_run_typed"] = kernel(_rk4_run)
     return ks
 
 

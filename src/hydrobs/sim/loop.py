@@ -117,7 +117,7 @@ from ..errors import (ParameterError, ShapeError, SimulationDivergedError, Simul
 from .integrators import (Clock, Integrator, _Diverged, _Failed, _StepsInterrupted,
                           resolve_integrator)
 from ..contracts import Controller, Plant, SignalSet
-from .compiled_loop import BAD_COMMAND, BLOCK, DONE, LEFT_BOX, bind as bind_ticks
+from .compiled_loop import BAD_COMMAND, DONE, LEFT_BOX, bind as bind_ticks
 from .plant_calls import PlantRHS, StateChecker, overrides
 from .recorder import Recorder
 from ..contracts.signals import GROUPS, signal_problems
@@ -515,7 +515,7 @@ def simulate(plant: Plant, controller: Controller, *, t_end: float, x0,
                 if ticks is not None:      # a block of ticks in one compiled call
                     t = i * ratio / rate
                     try:
-                        xo, i1, k, status = ticks.run(x, uh, i, min(i + BLOCK, n_ticks))
+                        xo, i1, k, status = ticks.run(x, uh, i, min(i + ticks.block, n_ticks))
                     except Exception as exc:
                         raise _Failed("compiled tick loop", t, exc) from exc
                     n_calls += i1 - i
