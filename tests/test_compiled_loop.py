@@ -353,3 +353,28 @@ def test_why_the_python_loop_runs(robot, monkeypatch):
 
 compiled_loop_measure = hydrobs.plants.HydraulicLeg.measure
 FTC_STEP = ch3.BacksteppingFTC.step
+
+
+def test_parts_numba_cannot_type_by_signature_run_as_dispatchers(robot, monkeypatch):
+    """If typing the parts by their signatures fails, the loop takes them as dispatchers
+    (compiled in this process): the same numbers."""
+    made = []
+    real = compiled_loop.TickLoop._bind
+
+    def bind(self, x, u):
+        real(self, x, u)
+        made.append(self.typing)
+
+    def refuse(*a, **k):
+        raise TypeError("no signature")
+    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
+    monkeypatch.setattr(compiled_loop, "_typed_parts", refuse)
+    fast, slow = _run(robot, "BC2", 0.02), _run(robot, "BC2", 0.02, compiled_loop=False)
+    assert made and made[0].startswith("dispatcher: typing the parts by signature raised")
+    assert fast.counters["tick_loop"] == "compiled"
+    _same_runs(fast, slow)
+    monkeypatch.undo()
+    made.clear()
+    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
+    _run(robot, "BC2", 0.02)
+    assert made == ["signature"]

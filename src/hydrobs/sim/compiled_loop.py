@@ -179,7 +179,8 @@ class TickLoop:
         LOG = rec.LOG if rec.LOG is not None else np.zeros((0, 1, step.out_shape[1]))
         self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, LOG, rec.TR, self.cnt)
         self._ep = None
-        #: how the parts are typed: "signature" (the loop is cached on disk) or "dispatcher"
+        #: how the parts are typed once bound: "signature" (the loop is cached on disk) or
+        #: "dispatcher: <why>"
         self.typing = None
 
     def _bind(self, x: tuple, u: tuple) -> None:
@@ -187,9 +188,13 @@ class TickLoop:
         signatures (cached kernel; each block's call then unboxes every function, some
         hundred microseconds), else as dispatchers (a kernel compiled in this process)."""
         rec = self.rec
-        typed = _typed_parts(self._parts, x, u, self.Y, self.out, rec.U, rec.TR)
+        try:
+            typed = _typed_parts(self._parts, x, u, self.Y, self.out, rec.U, rec.TR)
+            why = "the right-hand side does not return a tuple of the state's type"
+        except Exception as exc:      # a part numba cannot type so: the dispatchers then
+            typed, why = None, f"typing the parts by signature raised {exc!r}"[:300]
         parts = typed if typed is not None else self._parts
-        self.typing = "signature" if typed is not None else "dispatcher"
+        self.typing = "signature" if typed is not None else f"dispatcher: {why}"
         self._ep = entry_point(_kernel(typed is not None),
                                *((0, 0, 0, x, u) + parts + self._tail))
         self._values = values(parts)
