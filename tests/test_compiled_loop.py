@@ -217,7 +217,8 @@ def test_an_exception_inside_a_block_stops_the_run_with_the_samples_before_it(ro
 def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path):
     """The chapter's parts reach the loop typed by their signatures (hydrobs._jit.Fn): a
     second process loads the tick loop and the FTC step from the disk cache, compiling
-    neither."""
+    neither, nor any other kernel that has a disk cache (the plant's measure, derivative and
+    truth closures among them)."""
     import os
     import subprocess
     import sys
@@ -232,8 +233,15 @@ def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path
         "x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])\n"
         "r = simulate(plant, ctrl, t_end=0.01, x0=x0, dt_plant=ch3.DT_PLANT, dt_ctrl=ctrl.dt)\n"
         "k = compiled_loop._kernel(True)\n"
+        "import gc\n"
+        "from numba.core.dispatcher import Dispatcher\n"
+        "from numba.core.caching import FunctionCache\n"
+        "missed = sorted(d.py_func.__qualname__ for d in gc.get_objects()\n"
+        "                if isinstance(d, Dispatcher) and isinstance(d._cache, FunctionCache)\n"
+        "                and d.stats.cache_misses)\n"
         "print(r.counters['tick_loop'], len(k.stats.cache_hits), len(k.stats.cache_misses),\n"
-        "      len(b.ftc_step.stats.cache_hits), len(b.ftc_step.stats.cache_misses))\n")
+        "      len(b.ftc_step.stats.cache_hits), len(b.ftc_step.stats.cache_misses),\n"
+        "      ','.join(missed) or '-')\n")
     env = dict(os.environ)
     src = str(compiled_loop.__file__).rsplit(os.sep + "hydrobs" + os.sep, 1)[0]
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
@@ -241,9 +249,10 @@ def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path
                            text=True, timeout=900) for _ in range(2)]
     for p in outs:
         assert p.returncode == 0, p.stderr[-3000:]
-    loop, hits, misses, ftc_hits, ftc_misses = outs[1].stdout.split()
+    loop, hits, misses, ftc_hits, ftc_misses, missed = outs[1].stdout.split()
     assert loop == "compiled"
     assert (int(hits), int(misses), int(ftc_hits), int(ftc_misses)) == (1, 0, 1, 0)
+    assert missed == "-"
 
 
 def _hold_row(t, y, out, U):

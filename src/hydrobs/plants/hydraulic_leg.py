@@ -560,11 +560,19 @@ saturate_kernel = kernel(saturate_into)
 
 
 def _derived(make, key):
+    """``make``'s kernel over the right-hand side of these laws. It closes over the law (a
+    plain function numba compiles into it), not over the law's kernel: numba keys a disk cache
+    on the pickled closure, and a dispatcher pickles differently in every process, so a
+    closure over one would never be loaded from the cache."""
     k = _DERIVS.get((make, key))
     if k is None:
         builtin = key == (friction_law, friction_law, spring_wall)
-        k = _DERIVS[make, key] = kernel(make(rhs_kernel(*key)), cache=builtin)
+        rhs_kernel(*key)
+        k = _DERIVS[make, key] = kernel(make(_RHS[key]), cache=builtin)
     return k
+
+
+_RHS: dict = {}
 
 
 def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, contact=spring_wall):
@@ -574,7 +582,8 @@ def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, cont
     k = _KERNELS.get(key)
     if k is None:
         builtin = key == (friction_law, friction_law, spring_wall)
-        k = _KERNELS[key] = kernel(make_rhs(*key), cache=builtin)
+        _RHS[key] = jitable(make_rhs(*key))
+        k = _KERNELS[key] = kernel(_RHS[key], cache=builtin)
     return k
 
 
