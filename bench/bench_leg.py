@@ -16,7 +16,10 @@ what a SciPy user writes instead; prints JSON. Every ratio is measured in this o
     non-smooth: 1e-5 rad and 0.1 bar), over the settings listed in ``SETTINGS``: hydrobs's RK4 and
     Dormand-Prince 5(4), and SciPy's ``solve_ivp`` (LSODA and BDF) restarted over each hold
     interval on the same ``plant.deriv`` (pressure clamps applied at the end of each interval,
-    the closest a SciPy user gets to the plant's post-step clamp).
+    the closest a SciPy user gets to the plant's post-step clamp). ``reference_vs_half_step``:
+    the reference against RK4 at 1e-6 s, how far the reference is from convergence itself
+    (``tolerance_below_it``: the case's tolerance is tighter than that, so no method that
+    converges can meet it).
 
 CPU times (``time.process_time``), best of ``--repeat``. Run:
 ``python bench/bench_leg.py [--t-end 1.0] [--repeat 3] [--quick]``.
@@ -224,6 +227,12 @@ def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) ->
     tol_q, tol_p = TOLERANCES[case]
     out = {"tolerance": {"rad": tol_q, "bar": tol_p}, "reference": "RK4 at 2e-6 s",
            "t_end_s": t_end, "methods": {}}
+    # how far the reference itself is from convergence: RK4 at half its step (error of a
+    # first-order method ~ this difference; of a fourth-order one, 1/15 of it)
+    half, _ = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), 1e-6)
+    eq, ep = _error(half, ref)
+    out["reference_vs_half_step"] = {"err_rad": eq, "err_bar": ep,
+                                     "tolerance_below_it": bool(eq > tol_q or ep > tol_p)}
     for method, settings in SETTINGS.items():
         tried = []
         for s in settings:
