@@ -5,14 +5,23 @@ PYTHON ?= python3
 JOBS ?=
 VENV ?= .venv
 PY := $(VENV)/bin/python
+comma := ,
 STAMP := $(VENV)/.hydrobs-installed
 DEMO_STAMP := $(VENV)/.hydrobs-demo-installed
 
 .PHONY: install demo test test-all bench docs clean mutation
 
+# Installs go through uv (from PyPI, into the venv: it fetches and unpacks in parallel, a
+# fifth of pip's time for the same versions); pip does the same install where uv cannot.
+define pip_install
+$(PY) -m pip install -q --disable-pip-version-check uv && \
+  $(VENV)/bin/uv pip install -q --python $(PY) --compile-bytecode -e "$(1)" || \
+  $(PY) -m pip install -q --disable-pip-version-check -e "$(1)"
+endef
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e ".[all,test]"
+	$(call pip_install,.[all$(comma)test])
 	touch $(STAMP) $(DEMO_STAMP)
 
 # The main job needs only the [demo] extra (compiled laws, figures, playback): a third of the
@@ -20,8 +29,7 @@ $(STAMP): pyproject.toml
 # make test) serves it as it is.
 $(DEMO_STAMP): pyproject.toml
 	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ]; then :; else \
-	  $(PYTHON) -m venv $(VENV) && \
-	  $(PY) -m pip install -q --disable-pip-version-check -e ".[demo]"; fi
+	  $(PYTHON) -m venv $(VENV) && { $(call pip_install,.[demo]); }; fi
 	touch $(DEMO_STAMP)
 
 # Only the environment (.venv with hydrobs, every optional part and the test tools), nothing run.

@@ -306,7 +306,7 @@ def test_all_holds_every_runtime_extra_and_test_holds_all():
     assert {"matplotlib"} == _resolved(extras, "plots")
     from hydrobs._optional import EXTRAS
     assert set(EXTRAS) == set(RUNTIME_EXTRAS)
-    assert '-e ".[all,test]"' in (ROOT / "Makefile").read_text(encoding="utf-8")
+    assert "pip_install,.[all$(comma)test]" in (ROOT / "Makefile").read_text(encoding="utf-8")
 
 
 def test_the_demo_extra_holds_what_the_main_job_requires():
@@ -322,7 +322,7 @@ def test_the_demo_extra_holds_what_the_main_job_requires():
                              (ROOT / "src" / "hydrobs" / name).read_text(encoding="utf-8")):
             assert _resolved(extras, m.group(2)) <= demo, (name, m.groups())
     make = (ROOT / "Makefile").read_text(encoding="utf-8")
-    assert '-e ".[demo]"' in make and "demo: $(DEMO_STAMP)" in make
+    assert "pip_install,.[demo]" in make and "demo: $(DEMO_STAMP)" in make
 
 
 #: the distributions of an extra that provide an import name (others: the same name)
