@@ -170,32 +170,10 @@ def test_blocks_cover_long_runs_exactly(robot, monkeypatch):
 
 
 def _raising_row(t, y, out, U):
+    """u = U until t = 0.01 s, then a division by zero."""
     d = 0.0 if t > 0.01 else 1.0
     for j in range(U.shape[0]):
         out[0, j] = U[j] / d
-
-
-_raising = kernel(_raising_row, cache=False)
-
-
-class Raising(Controller):
-    """u = U until t = 0.01 s, then a division by zero inside the compiled step."""
-
-    dt = 1e-4
-
-    def __init__(self, u) -> None:
-        self.u = np.array(u, dtype=float)
-
-    def reset(self, t0, y0) -> None:
-        pass
-
-    def step(self, t, y):
-        out = np.empty((1, 2))
-        _raising_row(t, y, out, self.u)
-        return out[0], {}
-
-    def compiled_step(self, layout):
-        return CompiledStep(_raising, (self.u,), (1, 2), 0, ())
 
 
 def test_an_exception_inside_a_block_stops_the_run_with_the_samples_before_it(robot,
@@ -207,7 +185,7 @@ def test_an_exception_inside_a_block_stops_the_run_with_the_samples_before_it(ro
     plant = ch3.build_plant(robot, ch3.QUICK_CASE)
     x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
     with pytest.raises(SimulationError, match="compiled tick loop") as ei:
-        simulate(plant, Raising([0.3, -0.2]), t_end=0.05, x0=x0, dt_ctrl=1e-4)
+        simulate(plant, RowController(_raising_row, [0.3, -0.2]), t_end=0.05, x0=x0, dt_ctrl=1e-4)
     assert isinstance(ei.value.__cause__, ZeroDivisionError)
     res = ei.value.partial_result
     assert res is not None and len(res.t) == 81       # the first tick, then two blocks of 40
@@ -256,37 +234,42 @@ def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path
 
 
 def _hold_row(t, y, out, U):
+    """u = U (1 + sin 7t)."""
     for j in range(U.shape[0]):
         out[0, j] = U[j] * (1.0 + math.sin(7.0 * t))
 
 
-class Hold(Controller):
-    """A controller without logs, compiled: u = U (1 + sin 7t)."""
+_ROW_KERNELS: dict = {}
+
+
+class RowController(Controller):
+    """A controller of the user without logs, compiled: its step is the row function
+    ``row(t, y, out, U)``, which writes u into ``out[0]`` (compiled: ``kernel(row)``)."""
 
     dt = 1e-4
 
-    def __init__(self, u) -> None:
+    def __init__(self, row, u) -> None:
+        self.row = row
         self.u = np.array(u, dtype=float)
+        if row not in _ROW_KERNELS:
+            _ROW_KERNELS[row] = kernel(row, cache=False)
 
     def reset(self, t0, y0) -> None:
         pass
 
     def step(self, t, y):
         out = np.empty((1, 2))
-        _hold_row(t, y, out, self.u)
+        self.row(t, y, out, self.u)
         return out[0], {}
 
     def compiled_step(self, layout):
-        return CompiledStep(_hold, (self.u,), (1, 2), 0, ())
-
-
-_hold = kernel(_hold_row, cache=False)
+        return CompiledStep(_ROW_KERNELS[self.row], (self.u,), (1, 2), 0, ())
 
 
 def test_a_controller_of_the_user_without_logs(robot):
     plant = ch3.build_plant(robot, ch3.QUICK_CASE)
     x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
-    fast, slow = (simulate(plant, Hold([0.3, -0.2]), t_end=0.15, x0=x0, dt_ctrl=1e-4,
+    fast, slow = (simulate(plant, RowController(_hold_row, [0.3, -0.2]), t_end=0.15, x0=x0, dt_ctrl=1e-4,
                            compiled_loop=cl)
                   for cl in (True, False))
     assert fast.counters["tick_loop"] == "compiled" and fast.logs == {}
