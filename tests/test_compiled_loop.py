@@ -370,3 +370,48 @@ def test_parts_numba_cannot_type_by_signature_run_as_dispatchers(robot, monkeypa
     monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
     _run(robot, "BC2", 0.02)
     assert made == ["signature"]
+
+
+@kernel(cache=False)
+def _double(v):
+    return 2.0 * v
+
+
+def _gain_row(t, y, out, U, g):
+    """u = g(U): ``g`` a compiled function among the step's arguments."""
+    for j in range(U.shape[0]):
+        out[0, j] = g(U[j])
+
+
+class GainController(RowController):
+    """A step whose arguments hold a compiled function as a plain dispatcher."""
+
+    def step(self, t, y):
+        out = np.empty((1, 2))
+        _gain_row(t, y, out, self.u, _double)
+        return out[0], {}
+
+    def compiled_step(self, layout):
+        return CompiledStep(_ROW_KERNELS[self.row], (self.u, _double), (1, 2), 0, ())
+
+
+def test_a_dispatcher_among_the_arguments_keeps_the_dispatcher_typing(robot, monkeypatch):
+    """A compiled function handed over as a plain dispatcher would key the loop's disk cache on
+    one process's object: the loop then keeps the dispatcher typing (compiled in this
+    process), with the same numbers, and says why."""
+    made = []
+    real = compiled_loop.TickLoop._bind
+
+    def bind(self, x, u):
+        real(self, x, u)
+        made.append(self.typing)
+    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
+    plant = ch3.build_plant(robot, ch3.QUICK_CASE)
+    x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
+    fast, slow = (simulate(plant, GainController(_gain_row, [0.1, -0.05]), t_end=0.02, x0=x0,
+                           dt_ctrl=1e-4, compiled_loop=cl) for cl in (True, False))
+    assert made == ["dispatcher: the controller step's arguments hold a compiled function that "
+                    "is not typed by its signature (pass it as hydrobs._jit.fn_arg(...))"]
+    assert fast.counters["tick_loop"] == "compiled"
+    _same_runs(fast, slow)
+    assert np.allclose(fast.u_cmd, [0.2, -0.1])

@@ -134,16 +134,40 @@ def _kernel(typed: bool = True):
     return _KERNEL[typed]
 
 
+class _Untyped(Exception):
+    """Why the parts keep the dispatcher typing."""
+
+
+def _names_a_dispatcher(t) -> bool:
+    """Whether numba type ``t`` holds a dispatcher's type (which no disk cache can key on)."""
+    from numba.core import types
+    if isinstance(t, types.Dispatcher):
+        return True
+    if isinstance(t, types.FunctionType):
+        sig = t.signature
+        return any(_names_a_dispatcher(a) for a in sig.args + (sig.return_type,))
+    if isinstance(t, types.BaseTuple):
+        return any(_names_a_dispatcher(e) for e in t.types)
+    return False
+
+
 def _typed_parts(parts, x: tuple, u: tuple, Y, out, U, TR):
     """The compiled functions among ``parts`` (the tick loop's arguments after ``u``, up to
     the recorder's arrays) typed by the signatures of their calls in :func:`_tick_run` and
-    :func:`~hydrobs.sim.integrators._rk4_run` (:func:`~hydrobs._jit.fn_arg`), or None when
-    the right-hand side does not return the state's type (a tuple of nx floats)."""
+    :func:`~hydrobs.sim.integrators._rk4_run` (:func:`~hydrobs._jit.fn_arg`). Raises
+    :class:`_Untyped` when that cannot give a loop keyed by value: a part's arguments hold a
+    compiled function as a dispatcher, or the right-hand side does not return the state's
+    type (a tuple of nx floats)."""
     (ratio, n_steps, rate, h, run, f, fa, buf, box, stage, update, meas, ma, ctl, ca, sat, sa,
      tru, ta) = parts
+    for name, args in (("right-hand side", fa), ("measure", ma), ("controller step", ca),
+                       ("saturate", sa), ("truth", ta)):
+        if any(_names_a_dispatcher(arg_type(f, a)) for a in args):
+            raise _Untyped(f"the {name}'s arguments hold a compiled function that is not typed "
+                           "by its signature (pass it as hydrobs._jit.fn_arg(...))")
     f_t = fn_arg(f, 0.0, x, u, *fa)
     if f_t.type.signature.return_type != arg_type(f, x):
-        return None
+        raise _Untyped("the right-hand side does not return a tuple of the state's type")
     stage_t = fn_arg(stage, buf, 1, x, 0.5)
     update_t = fn_arg(update, buf, x, 0.5, 0.5)
     k = ratio * 0
@@ -188,9 +212,11 @@ class TickLoop:
         signatures (cached kernel; each block's call then unboxes every function, some
         hundred microseconds), else as dispatchers (a kernel compiled in this process)."""
         rec = self.rec
+        why = ""
         try:
             typed = _typed_parts(self._parts, x, u, self.Y, self.out, rec.U, rec.TR)
-            why = "the right-hand side does not return a tuple of the state's type"
+        except _Untyped as exc:
+            typed, why = None, str(exc)
         except Exception as exc:      # a part numba cannot type so: the dispatchers then
             typed, why = None, f"typing the parts by signature raised {exc!r}"[:300]
         parts = typed if typed is not None else self._parts
