@@ -269,8 +269,8 @@ class RowController(Controller):
 def test_a_controller_of_the_user_without_logs(robot):
     plant = ch3.build_plant(robot, ch3.QUICK_CASE)
     x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
-    fast, slow = (simulate(plant, RowController(_hold_row, [0.3, -0.2]), t_end=0.15, x0=x0, dt_ctrl=1e-4,
-                           compiled_loop=cl)
+    fast, slow = (simulate(plant, RowController(_hold_row, [0.3, -0.2]), t_end=0.15, x0=x0,
+                           dt_ctrl=1e-4, compiled_loop=cl)
                   for cl in (True, False))
     assert fast.counters["tick_loop"] == "compiled" and fast.logs == {}
     _same_runs(fast, slow)
