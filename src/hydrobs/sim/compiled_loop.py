@@ -47,8 +47,11 @@ are. The loop then calls each part through its address: it is compiled without r
 the parts' code (about 2 s instead of 11) and cached on disk, so a new process loads it (a
 dispatcher type names one object of one process and cannot key a disk cache). Each block's
 call unboxes the parts' addresses, about 0.15 ms per function (numba rebuilds the signature
-and looks the overload up), hence blocks of :data:`BLOCK` ticks. A right-hand side whose
-result is not a tuple of the state's type keeps the dispatcher typing (compiled per process).
+and looks the overload up), hence blocks of :data:`BLOCK` ticks. The parts keep the
+dispatcher typing (a loop compiled per process; ``TickLoop.typing`` says why) when a part's
+arguments hold a compiled function as a plain dispatcher (give it as
+:func:`hydrobs._jit.fn_arg` instead), when the right-hand side does not return a tuple of the
+state's type, or when numba cannot type a part so.
 """
 
 from __future__ import annotations
