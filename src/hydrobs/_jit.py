@@ -171,8 +171,7 @@ def arg_type(k, a):
     plant's records), so binding a kernel to a few records cost tens of milliseconds per
     simulation. The memo is keyed by what that type depends on: the dtype (fields, offsets,
     alignment), the array class, the number of dimensions, the layout and the writeable and
-    aligned flags.
-    Tuples are typed element by element through the memo."""
+    aligned flags. Tuples are typed element by element through the memo."""
     import numpy as np
     if isinstance(a, np.ndarray) and a.dtype.fields is not None:
         f = a.flags
