@@ -347,29 +347,33 @@ compiled_loop_measure = hydrobs.plants.HydraulicLeg.measure
 FTC_STEP = ch3.BacksteppingFTC.step
 
 
-def test_parts_numba_cannot_type_by_signature_run_as_dispatchers(robot, monkeypatch):
-    """If typing the parts by their signatures fails, the loop takes them as dispatchers
-    (compiled in this process): the same numbers."""
+@pytest.fixture
+def typings(monkeypatch):
+    """The ``typing`` of every tick loop bound while the test runs, in order."""
     made = []
     real = compiled_loop.TickLoop._bind
 
     def bind(self, x, u):
         real(self, x, u)
         made.append(self.typing)
+    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
+    return made
 
+
+def test_parts_numba_cannot_type_by_signature_run_as_dispatchers(robot, monkeypatch, typings):
+    """If typing the parts by their signatures fails, the loop takes them as dispatchers
+    (compiled in this process): the same numbers."""
     def refuse(*a, **k):
         raise TypeError("no signature")
-    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
-    monkeypatch.setattr(compiled_loop, "_typed_parts", refuse)
-    fast, slow = _run(robot, "BC2", 0.02), _run(robot, "BC2", 0.02, compiled_loop=False)
-    assert made and made[0].startswith("dispatcher: typing the parts by signature raised")
+    with monkeypatch.context() as m:
+        m.setattr(compiled_loop, "_typed_parts", refuse)
+        fast, slow = _run(robot, "BC2", 0.02), _run(robot, "BC2", 0.02, compiled_loop=False)
+    assert typings and typings[0].startswith("dispatcher: typing the parts by signature raised")
     assert fast.counters["tick_loop"] == "compiled"
     _same_runs(fast, slow)
-    monkeypatch.undo()
-    made.clear()
-    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
+    typings.clear()
     _run(robot, "BC2", 0.02)
-    assert made == ["signature"]
+    assert typings == ["signature"]
 
 
 @kernel(cache=False)
@@ -395,22 +399,15 @@ class GainController(RowController):
         return CompiledStep(_ROW_KERNELS[self.row], (self.u, _double), (1, 2), 0, ())
 
 
-def test_a_dispatcher_among_the_arguments_keeps_the_dispatcher_typing(robot, monkeypatch):
+def test_a_dispatcher_among_the_arguments_keeps_the_dispatcher_typing(robot, typings):
     """A compiled function handed over as a plain dispatcher would key the loop's disk cache on
     one process's object: the loop then keeps the dispatcher typing (compiled in this
     process), with the same numbers, and says why."""
-    made = []
-    real = compiled_loop.TickLoop._bind
-
-    def bind(self, x, u):
-        real(self, x, u)
-        made.append(self.typing)
-    monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
     plant = ch3.build_plant(robot, ch3.QUICK_CASE)
     x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
     fast, slow = (simulate(plant, GainController(_gain_row, [0.1, -0.05]), t_end=0.02, x0=x0,
                            dt_ctrl=1e-4, compiled_loop=cl) for cl in (True, False))
-    assert made == ["dispatcher: the controller step's arguments hold a compiled function that "
+    assert typings == ["dispatcher: the controller step's arguments hold a compiled function that "
                     "is not typed by its signature (pass it as hydrobs._jit.fn_arg(...))"]
     assert fast.counters["tick_loop"] == "compiled"
     _same_runs(fast, slow)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir",
-           "prune_versions", "arg_type", "Fn", "fn_arg", "values"]
+           "prune_versions", "arg_type", "Fn", "fn_arg", "values", "names_a_dispatcher"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -184,9 +184,36 @@ def arg_type(k, a):
     if isinstance(a, Fn):
         return a.type
     if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray, Fn)) for e in a):
-        from numba.core import types
-        return types.BaseTuple.from_types([arg_type(k, e) for e in a], type(a))
+        from numba.core import types as nb_types
+        return nb_types.BaseTuple.from_types([arg_type(k, e) for e in a], type(a))
     return k.typeof_pyval(a)
+
+
+def names_a_dispatcher(t) -> bool:
+    """Whether numba type ``t`` holds a dispatcher's type (in a tuple or a first-class
+    function's signature): such a type names one object of one process, so no disk cache can
+    key on it."""
+    from numba.core import types as nb_types
+    if isinstance(t, nb_types.Dispatcher):
+        return True
+    if isinstance(t, nb_types.FunctionType):
+        sig = t.signature
+        return any(names_a_dispatcher(a) for a in sig.args + (sig.return_type,))
+    if isinstance(t, nb_types.BaseTuple):
+        return any(names_a_dispatcher(e) for e in t.types)
+    return False
+
+
+def _compiled_for(k, example_args):
+    """``k`` compiled (or loaded from the cache) for the types of ``example_args``
+    (:func:`arg_type`): numba's compile result of that overload."""
+    ts = tuple(arg_type(k, a) for a in example_args)
+    k.compile(ts)
+    for s, cres in k.overloads.items():
+        if tuple(s) == ts:
+            return cres
+    raise TypeError(f"numba compiled {k} for other types than "  # pragma: no cover
+                    f"{ts}")
 
 
 class Fn:
@@ -219,14 +246,8 @@ def fn_arg(k, *example_args):
     Without numba: ``k.py_func``."""
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
         return getattr(k, "py_func", k)
-    from numba.core import types
-    ts = tuple(arg_type(k, a) for a in example_args)
-    k.compile(ts)
-    for s, cres in k.overloads.items():
-        if tuple(s) == ts:
-            return Fn(k, types.FunctionType(cres.signature))
-    raise TypeError(f"numba compiled {k} for other types than "  # pragma: no cover
-                    f"{ts}")
+    from numba.core import types as nb_types
+    return Fn(k, nb_types.FunctionType(_compiled_for(k, example_args).signature))
 
 
 def values(a):
@@ -251,12 +272,6 @@ def entry_point(k, *example_args) -> Callable:
     (or loaded from the cache) for these types, not called: the example arguments are left
     as they are. An :class:`Fn` among them is typed by its signature (the call then takes
     its function: :func:`values`). Without numba this is ``k.py_func``."""
-    py = getattr(k, "py_func", k)
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
-        return py
-    types = tuple(arg_type(k, a) for a in example_args)
-    k.compile(types)
-    for s, cres in k.overloads.items():
-        if tuple(s) == types:
-            return cres.entry_point
-    return k                                # pragma: no cover - numba resolved other types
+        return getattr(k, "py_func", k)
+    return _compiled_for(k, example_args).entry_point

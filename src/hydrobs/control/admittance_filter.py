@@ -340,9 +340,8 @@ class AdmittanceFilter:
                                  f"finite forces [N]")
         s = self.initial_state() if state is None else state
         out = np.empty((F.shape[0], 2, n))
-        _filter_run(self.Phi, self.Gamma, as_vector("state.e_d", s.e_d, n).copy(),
-                    as_vector("state.e_d_dot", s.e_d_dot, n).copy(), np.ascontiguousarray(F),
-                    out)
+        _filter_run(self.Phi, self.Gamma, as_vector("state.e_d", s.e_d, n),
+                    as_vector("state.e_d_dot", s.e_d_dot, n), np.ascontiguousarray(F), out)
         return out[:, 0, :], out[:, 1, :]
 
     def commanded(self, state: AdmittanceState, F_c_hat, p_d, p_d_dot, p_d_ddot):

@@ -566,13 +566,25 @@ def _derived(make, key):
     closure over one would never be loaded from the cache."""
     k = _DERIVS.get((make, key))
     if k is None:
-        builtin = key == (friction_law, friction_law, spring_wall)
-        rhs_kernel(*key)
-        k = _DERIVS[make, key] = kernel(make(_RHS[key]), cache=builtin)
+        k = _DERIVS[make, key] = kernel(make(_rhs_law(key)), cache=_builtin(key))
     return k
 
 
 _RHS: dict = {}
+
+
+def _builtin(key) -> bool:
+    """Whether ``key`` names the built-in laws (their kernels are cached on disk)."""
+    return key == (friction_law, friction_law, spring_wall)
+
+
+def _rhs_law(key):
+    """:func:`make_rhs` for the laws ``key`` as a law (``jitable``: numba compiles it into its
+    callers), built once per process."""
+    f = _RHS.get(key)
+    if f is None:
+        f = _RHS[key] = jitable(make_rhs(*key))
+    return f
 
 
 def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, contact=spring_wall):
@@ -581,9 +593,7 @@ def rhs_kernel(cylinder_friction=friction_law, joint_friction=friction_law, cont
     key = (cylinder_friction, joint_friction, contact)
     k = _KERNELS.get(key)
     if k is None:
-        builtin = key == (friction_law, friction_law, spring_wall)
-        _RHS[key] = jitable(make_rhs(*key))
-        k = _KERNELS[key] = kernel(_RHS[key], cache=builtin)
+        k = _KERNELS[key] = kernel(_rhs_law(key), cache=_builtin(key))
     return k
 
 
@@ -850,7 +860,7 @@ class HydraulicLeg(Plant):
                 try:
                     call = entry_point(k, R, x0, (0.0,) * n, sig, False)
                 except Exception as exc:      # a user's law numba cannot compile
-                    if self._laws == (friction_law, friction_law, spring_wall):
+                    if _builtin(self._laws):
                         raise
                     msg = str(exc).strip().splitlines()
                     _COMPILE_ERRORS[key] = f"{type(exc).__name__}: {msg[0] if msg else ''}"

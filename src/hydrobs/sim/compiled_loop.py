@@ -60,7 +60,7 @@ import math
 
 import numpy as np
 
-from .._jit import arg_type, entry_point, fn_arg, jit_enabled, kernel, values
+from .._jit import arg_type, entry_point, fn_arg, jit_enabled, kernel, names_a_dispatcher, values
 from ..contracts.controller import CompiledStep
 from .integrators import _kernels, _with_item
 from .recorder import flat_layout
@@ -141,19 +141,6 @@ class _Untyped(Exception):
     """Why the parts keep the dispatcher typing."""
 
 
-def _names_a_dispatcher(t) -> bool:
-    """Whether numba type ``t`` holds a dispatcher's type (which no disk cache can key on)."""
-    from numba.core import types
-    if isinstance(t, types.Dispatcher):
-        return True
-    if isinstance(t, types.FunctionType):
-        sig = t.signature
-        return any(_names_a_dispatcher(a) for a in sig.args + (sig.return_type,))
-    if isinstance(t, types.BaseTuple):
-        return any(_names_a_dispatcher(e) for e in t.types)
-    return False
-
-
 def _typed_parts(parts, x: tuple, u: tuple, Y, out, U, TR):
     """The compiled functions among ``parts`` (the tick loop's arguments after ``u``, up to
     the recorder's arrays) typed by the signatures of their calls in :func:`_tick_run` and
@@ -165,7 +152,7 @@ def _typed_parts(parts, x: tuple, u: tuple, Y, out, U, TR):
      tru, ta) = parts
     for name, args in (("right-hand side", fa), ("measure", ma), ("controller step", ca),
                        ("saturate", sa), ("truth", ta)):
-        if any(_names_a_dispatcher(arg_type(f, a)) for a in args):
+        if any(names_a_dispatcher(arg_type(f, a)) for a in args):
             raise _Untyped(f"the {name}'s arguments hold a compiled function that is not typed "
                            "by its signature (pass it as hydrobs._jit.fn_arg(...))")
     f_t = fn_arg(f, 0.0, x, u, *fa)
