@@ -10,16 +10,20 @@ what a SciPy user writes instead; prints JSON. Every ratio is measured in this o
     (4 per plant step) timed here from Python, and to the algorithm's own floor, the same
     calls from a compiled loop through the Pinocchio bridge (``bridge_floor_ratio``).
 (c) ``peer``: on the replay of (b) ("smooth") and on a stress case ("non_smooth": a stiff PD
-    valve loop that saturates the valves and clamps the chamber pressures), the CPU time per
-    simulated second of each integrator at its cheapest setting whose error against a converged
-    reference (RK4 at 2e-6 s) stays within the case's tolerance (smooth: 1e-8 rad and 0.01 bar;
-    non-smooth: 1e-5 rad and 0.1 bar), over the settings listed in ``SETTINGS``: hydrobs's RK4 and
-    Dormand-Prince 5(4), and SciPy's ``solve_ivp`` (LSODA and BDF) restarted over each hold
-    interval on the same ``plant.deriv`` (pressure clamps applied at the end of each interval,
-    the closest a SciPy user gets to the plant's post-step clamp). ``reference_vs_half_step``:
-    the reference against RK4 at 1e-6 s, how far the reference is from convergence itself
-    (``tolerance_below_it``: the case's tolerance is tighter than that, so no method that
-    converges can meet it).
+    valve loop that saturates the valves and drives the chamber pressures onto their clamps),
+    the CPU time per simulated second of each integrator at its cheapest setting whose error
+    against a converged reference stays within the case's tolerance (smooth: 1e-8 rad and
+    0.01 bar; non-smooth: 1e-5 rad and 0.1 bar), over the settings listed in ``SETTINGS``:
+    hydrobs's RK4, ProjectedRK4 and Dormand-Prince 5(4), and SciPy's ``solve_ivp`` (LSODA and
+    BDF) restarted over each hold interval on the same ``plant.deriv``, the plant's clamp
+    applied at the end of each interval; on the non-smooth case SciPy integrates the projected
+    right-hand side (:func:`projected`: ProjectedRK4's hold rule, what a SciPy user writes for
+    a clamped state). The reference is ProjectedRK4 at 2e-6 s: the clamped plant's solution as
+    the step goes to 0 (RK4 with the clamp after each step converges to it only at first
+    order: at 2e-6 s it is 0.36 bar from its own half step), and RK4's bits while no clamp
+    bound is met (the smooth case). ``reference_vs_half_step``: the reference against the same
+    at 1e-6 s, how far it is from convergence itself (``tolerance_below_it``: the case's
+    tolerance is tighter than that, so no method that converges can meet it).
 
 CPU times (``time.process_time``), best of ``--repeat``. Run:
 ``python bench/bench_leg.py [--t-end 1.0] [--repeat 3] [--quick]``.
@@ -108,8 +112,24 @@ def _error(x, ref):
     return float(np.max(np.abs(x[:, :2] - ref[:, :2]))), float(np.max(np.abs(x[:, 4:] - ref[:, 4:])) / BAR)
 
 
-def scipy_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, method: str, rtol: float):
-    """solve_ivp restarted over each hold interval, the controller sampled at the ticks."""
+def projected(plant, u):
+    """The projected right-hand side of ``plant`` under the held input ``u``, as a SciPy user
+    writes it: an entry on a bound of ``plant.projection_bounds()`` whose derivative points
+    outwards gets rate 0 (ProjectedRK4's rule)."""
+    lo, hi = plant.projection_bounds()
+
+    def f(t, x):
+        d = plant.deriv(t, x, u)
+        d[((x >= hi) & (d > 0.0)) | ((x <= lo) & (d < 0.0))] = 0.0
+        return d
+    return f
+
+
+def scipy_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, method: str, rtol: float,
+              project: bool = False):
+    """solve_ivp restarted over each hold interval, the controller sampled at the ticks; the
+    plant's clamp (``post_step``) at each interval's end; ``project``: on the projected
+    right-hand side (:func:`projected`)."""
     from scipy.integrate import solve_ivp
     n = int(round(t_end / dt_ctrl))
     x = np.array(x0, dtype=float)
@@ -121,7 +141,8 @@ def scipy_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, method: str, rtol: 
         t = i * dt_ctrl
         u, _ = ctrl.step(t, plant.measure(t, x))
         u, _ = plant.saturate(np.asarray(u, dtype=float))
-        sol = solve_ivp(lambda tt, xx: plant.deriv(tt, xx, u), (t, t + dt_ctrl), x, method=method,
+        rhs = projected(plant, u) if project else (lambda tt, xx: plant.deriv(tt, xx, u))
+        sol = solve_ivp(rhs, (t, t + dt_ctrl), x, method=method,
                         rtol=rtol, atol=rtol * np.maximum(np.abs(x), 1e-3))
         nfev += sol.nfev
         x = sol.y[:, -1].copy()
@@ -139,6 +160,7 @@ def hydrobs_run(plant, ctrl, x0, t_end: float, dt_ctrl: float, integrator, dt_pl
 
 SETTINGS = {
     "RK4": [1e-4, 5e-5, 2.5e-5, 1e-5, 5e-6],                    # dt [s]
+    "ProjectedRK4": [1e-4, 5e-5, 2.5e-5, 1e-5, 5e-6],           # dt [s]
     "DormandPrince54": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],   # rtol
     "LSODA": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],             # rtol
     "BDF": [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10],
@@ -220,29 +242,33 @@ def replay(robot, u, t_end: float, repeat: int) -> dict:
 
 def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) -> dict:
     """(c): each integrator at its cheapest setting within the case's tolerance."""
-    from hydrobs.sim import RK4, DormandPrince54
+    from hydrobs.sim import RK4, DormandPrince54, ProjectedRK4
     ch3, plant, x0 = _setup(robot)
     dt_c = 1e-3
-    ref, _ = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), 2e-6)
+    ref, info = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, ProjectedRK4(), 2e-6)
     tol_q, tol_p = TOLERANCES[case]
-    out = {"tolerance": {"rad": tol_q, "bar": tol_p}, "reference": "RK4 at 2e-6 s",
+    out = {"tolerance": {"rad": tol_q, "bar": tol_p},
+           "reference": "ProjectedRK4 at 2e-6 s (RK4's bits while no clamp bound is met)",
+           "reference_located_crossings": info["integrator_located_crossings"],
            "t_end_s": t_end, "methods": {}}
-    # how far the reference itself is from convergence: RK4 at half its step (error of a
-    # first-order method ~ this difference; of a fourth-order one, 1/15 of it)
-    half, _ = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), 1e-6)
+    # how far the reference itself is from convergence: the same at half its step
+    half, _ = hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, ProjectedRK4(), 1e-6)
     eq, ep = _error(half, ref)
     out["reference_vs_half_step"] = {"err_rad": eq, "err_bar": ep,
                                      "tolerance_below_it": bool(eq > tol_q or ep > tol_p)}
+    project = case == "non_smooth"
     for method, settings in SETTINGS.items():
         tried = []
         for s in settings:
-            if method == "RK4":
-                fn = lambda: hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, RK4(), s)  # noqa
+            if method in ("RK4", "ProjectedRK4"):
+                integ = RK4() if method == "RK4" else ProjectedRK4()
+                fn = lambda: hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c, integ, s)  # noqa
             elif method == "DormandPrince54":
                 fn = lambda: hydrobs_run(plant, make_ctrl(), x0, t_end, dt_c,  # noqa: E731
                                          DormandPrince54(rtol=s, atol=s * 1e-3), 1e-6)
             else:
-                fn = lambda: scipy_run(plant, make_ctrl(), x0, t_end, dt_c, method, s)  # noqa
+                fn = lambda: scipy_run(plant, make_ctrl(), x0, t_end, dt_c,  # noqa: E731
+                                       method, s, project)
             t0 = time.process_time()
             try:
                 X, info = fn()
@@ -264,7 +290,7 @@ def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) ->
         out["methods"][method] = {"cheapest": ok[0] if ok else None, "tried": tried}
     best = {m: v["cheapest"]["cpu_per_sim_s"] for m, v in out["methods"].items()
             if v["cheapest"] is not None}
-    ours = [best[m] for m in ("RK4", "DormandPrince54") if m in best]
+    ours = [best[m] for m in ("RK4", "ProjectedRK4", "DormandPrince54") if m in best]
     theirs = [best[m] for m in ("LSODA", "BDF") if m in best]
     out["speedup_vs_fastest_scipy"] = (min(theirs) / min(ours)) if ours and theirs else None
     return out

@@ -104,6 +104,14 @@ class Plant:
         keeps its own copy). Default: nothing."""
         return 0
 
+    def projection_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The box :meth:`post_step` clips to, when that is all it does: ``(lo, hi)``, one
+        bound pair per state entry in the entry's unit (``-inf`` / ``inf`` where it clips
+        nothing), or None (default: none declared). Read by
+        :class:`~hydrobs.sim.integrators.ProjectedRK4`, which locates the crossings of this
+        box instead of clipping after each step."""
+        return None
+
     def params(self) -> Mapping[str, object]:
         """The parameters used, JSON-serialisable, recorded in the result."""
         return {}

@@ -1248,6 +1248,16 @@ class HydraulicLeg(Plant):
                 return i, why
         return None
 
+    def projection_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The box :meth:`post_step` clips to: the four chamber pressures in the clamp range
+        ``pressure_limits`` [Pa], the other entries free; None when not clamping."""
+        if not self.clamp_pressures:
+            return None
+        lo = np.full(len(self.state_labels), -math.inf)
+        hi = np.full(len(self.state_labels), math.inf)
+        lo[4:], hi[4:] = self._plim
+        return lo, hi
+
     def post_step(self, x: np.ndarray) -> int:
         """Clip the pressures to the clamp range in place (if enabled); return how many."""
         if not self.clamp_pressures:

@@ -9,7 +9,7 @@ saturations and status of a run, flagged beyond documented limits).
 """
 
 from . import metrics
-from .integrators import RK4, DormandPrince54, Integrator
+from .integrators import RK4, DormandPrince54, Integrator, ProjectedRK4
 from ..contracts import Controller, Plant
 from .loop import SimulationInterrupted, simulate
 from .metrics import (error_metrics, first_crossing, metrics_table, overshoot, peak, run_health,
@@ -18,6 +18,6 @@ from .result import SimResult
 from .sensors import Sensor, SensorFault, SensorSet
 
 __all__ = ["Controller", "Plant", "SimResult", "SimulationInterrupted", "simulate", "metrics",
-           "Integrator", "RK4", "DormandPrince54",
+           "Integrator", "RK4", "ProjectedRK4", "DormandPrince54",
            "error_metrics", "time_to_band", "peak", "overshoot", "first_crossing",
            "metrics_table", "run_health", "Sensor", "SensorFault", "SensorSet"]

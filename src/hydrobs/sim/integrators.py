@@ -1,6 +1,8 @@
 """Integrators of the plant over one hold interval: :class:`RK4` (classical, fixed step; the
-default and the thesis's) and :class:`DormandPrince54` (embedded 5(4) pair with error control),
-chosen with ``simulate(..., integrator=...)``.
+default and the thesis's), :class:`ProjectedRK4` (RK4 on the projected ODE of a plant that clips
+its state to a box: the crossings located within the step, for clamped plants) and
+:class:`DormandPrince54` (embedded 5(4) pair with error control), chosen with
+``simulate(..., integrator=...)``.
 
 Between two controller ticks ``t_i`` and ``t_{i+1}`` the input ``u`` is held (zero-order hold,
 see :mod:`hydrobs.sim.loop`), so the plant is the smooth (or piecewise smooth) ODE
@@ -87,7 +89,8 @@ import numpy as np
 from .._jit import entry_point, jit_enabled, kernel
 from ..errors import ParameterError
 
-__all__ = ["Clock", "Integrator", "Stepper", "RK4", "DormandPrince54", "resolve_integrator"]
+__all__ = ["Clock", "Integrator", "Stepper", "RK4", "ProjectedRK4", "DormandPrince54",
+           "resolve_integrator"]
 
 
 class Clock(NamedTuple):
@@ -242,6 +245,168 @@ def _rk4_run(f, fa, buf, x, u, k, k_end, rate, h, box, stage, update):
     return x, k, 0
 
 
+# ---------------------------------------------------------- RK4 on the projected ODE (kernels)
+# ProjectedRK4 (below): a plant's ``post_step`` that clips entries to a box [lo, hi] makes
+# every fixed step size converge at first order only (the overshoot of the step that crosses a
+# bound is cut at the step's end). As the step shrinks, the clipped run converges to the
+# projected ODE: an entry on a bound whose derivative points outwards stays there (its rate is
+# 0), and it leaves again when the derivative points inwards. These kernels integrate that
+# ODE with RK4: the held entries' stage derivatives are zeroed (the right-hand side is smooth
+# between events), and a step that carries a free entry beyond its bound is cut at the
+# crossing, located by regula falsi (Illinois) on the RK4 sub-step from the step's start.
+
+def _held(k, x, lo, hi, held):
+    """The entries held at a (sub-)step start: ``held[i]`` = 1 when ``x_i >= hi_i`` and
+    ``k_i > 0`` (on the upper bound, pushed out), -1 when ``x_i <= lo_i`` and ``k_i < 0``,
+    else 0 (free: inside, or on a bound and pushed inwards); returns ``k`` with the held
+    entries zeroed. ``k``: the unconstrained derivative at ``x``."""
+    out = k
+    for i in range(len(k)):
+        if x[i] >= hi[i] and k[i] > 0.0:
+            held[i] = 1
+            out = _with_item(out, i, 0.0)
+        elif x[i] <= lo[i] and k[i] < 0.0:
+            held[i] = -1
+            out = _with_item(out, i, 0.0)
+        else:
+            held[i] = 0
+    return out
+
+
+def _zero_held(k, held):
+    """``k`` with the entries ``held`` marks zeroed."""
+    out = k
+    for i in range(len(k)):
+        if held[i] != 0:
+            out = _with_item(out, i, 0.0)
+    return out
+
+
+def _prk4_sub(f, fa, buf, a, u, tm, h, te, held, stage, update):
+    """One RK4 step of size ``h`` from ``buf[0]`` with first stage ``a`` (held entries
+    zeroed), the other stages at the times ``tm`` (the middle two) and ``te`` (the last),
+    every stage's held entries zeroed; returns ``(x_new, finite)`` (:func:`_rk4_update`)."""
+    b = _zero_held(f(tm, stage(buf, 1, a, 0.5 * h), u, *fa), held)
+    c = _zero_held(f(tm, stage(buf, 2, b, 0.5 * h), u, *fa), held)
+    d = _zero_held(f(te, stage(buf, 3, c, h), u, *fa), held)
+    return update(buf, d, h / 3.0, h / 6.0)
+
+
+def _first_crossing(x, xn, lo, hi, held):
+    """The free entry that crosses a bound first in the step ``x -> xn`` (by the linear
+    estimate of the crossing fraction ``s``): ``(j, s, side)``, ``side`` +1 (upper) or -1
+    (lower); ``j`` = -1 when none crosses."""
+    j, s, side = -1, 2.0, 0
+    for i in range(len(x)):
+        if held[i] != 0:
+            continue
+        if xn[i] > hi[i]:
+            d = xn[i] - x[i]
+            si = (hi[i] - x[i]) / d if d > 0.0 else 0.0
+            if si < s:
+                j, s, side = i, si, 1
+        elif xn[i] < lo[i]:
+            d = xn[i] - x[i]
+            si = (lo[i] - x[i]) / d if d < 0.0 else 0.0
+            if si < s:
+                j, s, side = i, si, -1
+    return j, s, side
+
+
+def _prk4_step(f, fa, buf, x, u, k, rate, h, lo, hi, tol, held, cnt, stage, update):
+    """One step of :class:`ProjectedRK4` from ``t_k`` to ``t_{k+1}`` (``buf[0]`` holds ``x``,
+    every entry within ``[lo, hi]``). While no bound is met it is :func:`_rk4_step` operation
+    for operation (the same bits). A free entry that the step carries beyond its bound cuts
+    the step at the crossing (regula falsi, Illinois variant, on the sub-step size, until the
+    entry is within ``tol`` of the bound, at most 50 trials): the entry is set on the bound,
+    and the rest of the step starts afresh (new first stage, new held set). ``cnt``:
+    [crossings located, extra derivative evaluations, entries clipped because a step held
+    more crossings than it may locate (4 n + 4)]. Returns ``(x_new, finite)``."""
+    t = k / rate
+    t1 = (k + 1) / rate
+    te = math.nextafter(t1, -math.inf)
+    hs = h
+    a = _held(f(t, x, u, *fa), x, lo, hi, held)
+    xn, finite = _prk4_sub(f, fa, buf, a, u, (k + 0.5) / rate, hs, te, held, stage, update)
+    events = 0
+    while finite:
+        j, s, side = _first_crossing(x, xn, lo, hi, held)
+        if j < 0:
+            return xn, finite
+        bnd = hi[j] if side > 0 else lo[j]
+        if events >= 4 * len(x) + 4:          # a chattering step: clip what is left
+            for i in range(len(xn)):
+                if held[i] == 0 and (xn[i] > hi[i] or xn[i] < lo[i]):
+                    xn = _with_item(xn, i, min(max(xn[i], lo[i]), hi[i]))
+                    cnt[2] += 1
+            _store(buf, 0, xn)
+            return xn, finite
+        # regula falsi on g(s) = side (x_j(s) - bound): g(0) <= 0 < g(1)
+        sa, ga = 0.0, side * (x[j] - bnd)
+        sb, gb = 1.0, side * (xn[j] - bnd)
+        if not 0.0 < s < 1.0:
+            s = 0.5
+        last = 0
+        xs = xn
+        for _ in range(50):
+            _store(buf, 0, x)
+            xs, finite = _prk4_sub(f, fa, buf, a, u, t + 0.5 * s * hs, s * hs, t + s * hs,
+                                   held, stage, update)
+            cnt[1] += 3
+            if not finite:
+                break
+            g = side * (xs[j] - bnd)
+            if abs(g) <= tol[j] or sb - sa <= 1e-15:
+                break
+            if g > 0.0:
+                sb, gb = s, g
+                if last == 1:
+                    ga *= 0.5
+                last = 1
+            else:
+                sa, ga = s, g
+                if last == -1:
+                    gb *= 0.5
+                last = -1
+            s = sa - ga * (sb - sa) / (gb - ga)
+        if not finite:
+            return xs, finite
+        # the crossing: the entry on its bound, the rest of the step afresh
+        cnt[0] += 1
+        events += 1
+        x = _with_item(xs, j, bnd)
+        for i in range(len(x)):                # another entry beyond its bound by round-off
+            if x[i] > hi[i] or x[i] < lo[i]:
+                x = _with_item(x, i, min(max(x[i], lo[i]), hi[i]))
+        _store(buf, 0, x)
+        t = t + s * hs
+        hs = t1 - t
+        if hs <= 0.0:
+            return x, finite
+        a = _held(f(t, x, u, *fa), x, lo, hi, held)
+        cnt[1] += 1
+        xn, finite = _prk4_sub(f, fa, buf, a, u, t + 0.5 * hs, hs, te, held, stage, update)
+        cnt[1] += 3
+    return xn, finite
+
+
+def _prk4_run(f, fa, buf, x, u, k, k_end, rate, h, box, lo, hi, tol, held, cnt, stage,
+              update):
+    """:func:`_rk4_run` with :func:`_prk4_step`: ProjectedRK4 steps in one compiled call while
+    each new state stays inside ``box``; returns ``(x, k, status)`` as :func:`_rk4_run`."""
+    while k < k_end:
+        xn, finite = _prk4_step(f, fa, buf, x, u, k, rate, h, lo, hi, tol, held, cnt, stage,
+                                update)
+        k += 1
+        if not finite:
+            return xn, k, 2
+        for i in range(len(xn)):
+            if not (box[i, 0] <= xn[i] <= box[i, 1]):
+                return xn, k, 1
+        x = xn
+    return x, k, 0
+
+
 @functools.lru_cache(maxsize=None)
 def _kernels() -> dict[str, Callable]:
     """The kernels, compiled (numba) or as the Python functions above."""
@@ -255,7 +420,9 @@ def _kernels() -> dict[str, Callable]:
                 return tuple_setitem(tup, i, v)
             return impl
 
-        register_jitable(_rk4_step)
+        for fn in (_rk4_step, _store, _held, _zero_held, _prk4_sub, _first_crossing,
+                   _prk4_step):
+            register_jitable(fn)
     ks = {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
                                            _rk_error)}
     # compiled per process: its argument f is a compiled function, a type numba cannot key a
@@ -264,6 +431,7 @@ def _kernels() -> dict[str, Callable]:
     # the same run for f, stage and update typed by their signatures (hydrobs._jit.Fn), as the
     # compiled tick loop calls it: cached
     ks["_rk4_run_typed"] = kernel(_rk4_run)
+    ks["_prk4_run"] = kernel(_prk4_run, cache=False)
     return ks
 
 
@@ -438,6 +606,11 @@ class _RK4Stepper(Stepper):
         self._run = run
         return run(x, u, k, k_end)
 
+    def _py_step(self, f, x, u, k):
+        """One step in Python (``buf[0]`` holds ``x``): ``(x_new, finite)``."""
+        return _rk4_step(f, (), self.buf, x, u, k, self.rate, self.h, self._stage,
+                         self._update)
+
     def advance(self, x, u, k, k_end, pending=None):
         """The state at step ``k_end`` from ``x`` at step ``k`` under the held input ``u``.
         ``pending = (xn, k_n, finite)``: a step to ``k_n`` already taken by a compiled run
@@ -450,6 +623,7 @@ class _RK4Stepper(Stepper):
         XP = self.XP
         rate, h = self.rate, self.h
         run = self._run
+        py_step = self._py_step
         if x is not self._x and pending is None:
             store(buf, 0, x)
         self._x = None
@@ -468,7 +642,7 @@ class _RK4Stepper(Stepper):
                     finite = status == 1
                     run = self._run
                 else:
-                    xn, finite = _rk4_step(f, (), buf, x, u, k, rate, h, stage, update)
+                    xn, finite = py_step(f, x, u, k)
                     k += 1
                 tn = k / rate
                 if not finite:
@@ -503,6 +677,122 @@ class _RK4Stepper(Stepper):
 
     def stats(self) -> dict[str, Any]:
         return {"steps": self.k_done, "rejected_steps": 0, "deriv_calls": 4 * self.k_done}
+
+
+# ------------------------------------------------------------------------- ProjectedRK4
+class ProjectedRK4(RK4):
+    """RK4 on the *projected* ODE of a plant whose ``post_step`` clips entries to a box: the
+    crossings of the box are located within the step instead of being cut at its end.
+
+    A plant that clips (``post_step``) declares its box with ``plant.projection_bounds()``
+    (``(lo, hi)``, one pair per state entry, infinite where it clips nothing; the chapter-3
+    leg's chamber pressures, [P_r, P_s]). Under :class:`RK4` the step that crosses a bound
+    carries its overshoot to the step's end, where it is cut: the result converges only at
+    first order in the step (measured on the leg's saturating stress case: RK4 at 2e-6 s
+    and at 1e-6 s differ by 0.36 bar). As the step shrinks, that run converges to the projected
+    ODE, which this integrator solves directly:
+
+    * an entry on a bound whose derivative points outwards is *held* (its rate is 0) and
+      leaves when its derivative points inwards (decided at each step or sub-step start from
+      the unconstrained derivative there);
+    * a step that carries a free entry beyond its bound is cut at the crossing: the sub-step
+      size ``s h`` is found by regula falsi (Illinois), each trial an RK4 step of ``s h``
+      from the step's start, until the entry is within ``xtol * max(|bound|, 1)`` of the
+      bound; the entry is set on the bound and the step goes on from there to ``t_{k+1}``
+      (a new first stage, a new held set). A step may locate up to ``4 nx + 4`` crossings;
+      beyond that the rest is clipped (``counters["integrator_clipped"]``).
+
+    While no bound is met a step is :class:`RK4`'s, operation for operation (the same bits);
+    the steps stay on the plant clock (``dt`` = ``dt_plant``), the ticks are never stepped
+    across, and ``post_step`` then finds nothing to clip (``clamped_entries`` stays 0 unless
+    the fallback clipped). The leaving of a bound is found at the next step start, so a
+    release costs a local error of order ``h^2``; a crossing costs the location's tolerance.
+    Counters: ``integrator_located_crossings``, ``integrator_extra_deriv_calls`` (the trials
+    and fresh first stages beyond 4 evaluations per step), ``integrator_clipped``.
+
+    This is another reading of the plant's clamp (the relief and anti-cavitation valves acting
+    instantly, as a limited integrator in Simulink), not the thesis reproduction's default:
+    select it by name (``simulate(..., integrator=ProjectedRK4())``).
+
+    Parameters
+    ----------
+    dt : float or None
+        Step [s]: the plant clock, as for :class:`RK4`.
+    xtol : float
+        Relative tolerance of a located crossing (> 0, < 1e-2; default 1e-9): the entry lies
+        within ``xtol * max(|bound|, 1)`` (in the entry's unit) of its bound when it is set
+        on it.
+    """
+
+    name = "ProjectedRK4"
+    method = ("classical Runge-Kutta 4, fixed step, on the projected ODE of the plant's "
+              "projection bounds: crossings located within the step (Illinois regula falsi), "
+              "entries held on a bound while pushed outwards")
+
+    def __init__(self, dt: float | None = None, xtol: float = 1e-9) -> None:
+        super().__init__(dt)
+        self.xtol = _positive("xtol", xtol, "1", "e.g. xtol=1e-9")
+        if not self.xtol < 1e-2:
+            raise ParameterError(f"xtol = {xtol!r} must be below 1e-2 (a relative tolerance "
+                                 "of the located crossing), e.g. xtol=1e-9")
+
+    def settings(self) -> dict[str, Any]:
+        return {"dt": self.dt, "xtol": self.xtol}
+
+    def for_clock(self, clock: Clock, *, record_plant_rate: bool) -> "ProjectedRK4":
+        rk4 = RK4.for_clock(self, clock, record_plant_rate=record_plant_rate)
+        return ProjectedRK4(rk4.dt, self.xtol)
+
+    def stepper(self, rhs, checker, clock: Clock, XP=None) -> Stepper:
+        return _ProjectedRK4Stepper(rhs, checker, clock, XP, self.xtol)
+
+
+class _ProjectedRK4Stepper(_RK4Stepper):
+    """:class:`ProjectedRK4` over a hold interval: :class:`_RK4Stepper`'s loop (the plant's
+    hooks after each step, a compiled run of steps when the plant has ``compiled_rhs``) with
+    :func:`_prk4_step` for the step. The compiled tick loop does not take it (it runs plain
+    RK4): ``_run_args`` stays None."""
+
+    def __init__(self, rhs, checker, clock: Clock, XP, xtol: float) -> None:
+        bounds = getattr(checker, "bounds", None)
+        if bounds is None:
+            raise ParameterError(
+                "ProjectedRK4 needs the plant's projection bounds (plant.projection_bounds() "
+                "returning (lo, hi)); this plant declares none: use RK4()")
+        super().__init__(rhs, checker, clock, XP)
+        lo, hi = bounds
+        self.lo, self.hi = lo, hi
+        scale = np.maximum(np.maximum(np.where(np.isfinite(lo), np.abs(lo), 0.0),
+                                      np.where(np.isfinite(hi), np.abs(hi), 0.0)), 1.0)
+        self.tol = xtol * scale
+        self.held = np.zeros(rhs.nx, dtype=np.int8)
+        #: [crossings located, extra derivative evaluations, entries clipped]
+        self.cnt = np.zeros(3, dtype=np.int64)
+        self._prun_args, self._run_args = self._run_args, None
+        if self._prun_args is not None:
+            self._run = self._first_run
+
+    def _py_step(self, f, x, u, k):
+        return _prk4_step(f, (), self.buf, x, u, k, self.rate, self.h, self.lo, self.hi,
+                          self.tol, self.held, self.cnt, self._stage, self._update)
+
+    def _first_run(self, x, u, k, k_end):
+        f, fa, box, stage, update = self._prun_args
+        args = (self.lo, self.hi, self.tol, self.held, self.cnt)
+        ep = entry_point(_kernels()["_prk4_run"], f, fa, self.buf, x, u, k, k, self.rate,
+                         self.h, box, *args, stage, update)
+        buf, rate, h = self.buf, self.rate, self.h
+
+        def run(x, u, k, k_end):
+            return ep(f, fa, buf, x, u, k, k_end, rate, h, box, *args, stage, update)
+        self._run = run
+        return run(x, u, k, k_end)
+
+    def stats(self) -> dict[str, Any]:
+        located, extra, clipped = (int(v) for v in self.cnt)
+        return {"steps": self.k_done, "rejected_steps": 0,
+                "deriv_calls": 4 * self.k_done + extra, "located_crossings": located,
+                "extra_deriv_calls": extra, "clipped": clipped}
 
 
 # ------------------------------------------------------------------------ Dormand-Prince 5(4)
@@ -800,5 +1090,6 @@ def resolve_integrator(integrator) -> Integrator:
         return RK4()
     if not isinstance(integrator, Integrator):
         raise ParameterError(f"integrator = {integrator!r} is not an integrator; pass "
-                             "hydrobs.sim.integrators.RK4() or DormandPrince54(rtol, atol)")
+                             "hydrobs.sim.integrators.RK4(), ProjectedRK4() or "
+                             "DormandPrince54(rtol, atol)")
     return integrator

@@ -100,6 +100,30 @@ class PlantRHS:
         return tuple(np.asarray(self._raw(t, _array(x), u), dtype=float).tolist())
 
 
+def _bounds(plant: Plant) -> tuple[np.ndarray, np.ndarray] | None:
+    """``plant.projection_bounds()`` checked: two float arrays of the state's size with
+    ``lo <= hi`` and no NaN, or None."""
+    b = plant.projection_bounds()
+    if b is None:
+        return None
+    name = f"{type(plant).__name__}.projection_bounds()"
+    try:
+        lo, hi = (np.array(v, dtype=float) for v in b)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name} must return (lo, hi), two sequences of {plant.nx} numbers, "
+                         f"or None; got {b!r}") from None
+    if lo.shape != (plant.nx,) or hi.shape != (plant.nx,):
+        raise ShapeError(f"{name} returned bounds of shapes {lo.shape} and {hi.shape}; the "
+                         f"state has shape ({plant.nx},)")
+    bad = np.flatnonzero(np.isnan(lo) | np.isnan(hi) | (lo > hi))
+    if bad.size:
+        i = int(bad[0])
+        raise ShapeError(f"{name}: entry {i} ({plant.state_labels[i]}) has bounds "
+                         f"[{lo[i]}, {hi[i]}]; each must be a number with lo <= hi (use "
+                         "-inf / inf where nothing is clipped)")
+    return lo, hi
+
+
 class StateChecker:
     """What happens to a new state after an accepted step.
 
@@ -119,6 +143,8 @@ class StateChecker:
         check = plant.check_state if overrides(plant, "check_state") else None
         self.hooks = None if post is None and check is None else self._make_hooks(
             post, check, floats)
+        #: the plant's projection box ``(lo, hi)`` (float arrays of nx), or None
+        self.bounds = _bounds(plant) if overrides(plant, "projection_bounds") else None
 
     def _make_hooks(self, post, check, floats: bool):
         to_mutable = list if floats else np.array
