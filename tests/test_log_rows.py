@@ -75,3 +75,52 @@ def test_a_change_is_diagnosed_as_for_a_dict(how, match):
                  dt_plant=1e-3, dt_ctrl=1e-2)
     part = info.value.partial_result
     assert part is not None and len(part.t) == 10 and "controller logs" in str(info.value)
+
+
+# ----------------------------------------------------- logs of several shapes in one array
+MIXED_KEYS = ("vec", "head", "s0", "s1")
+MIXED_INDEX = ((0, slice(None)), (1, slice(0, 2)), (2, 0), (2, 2))
+
+
+class _Mixed(Controller):
+    """Logs of shapes (3,), (2,) and two scalars read from one (4, 3) array (row 3 read by no
+    key), as LogRows with an index (``rows=True``) or as the dict it stands for."""
+
+    def __init__(self, rows: bool) -> None:
+        self.dt = 1e-2
+        self.rows = rows
+
+    def reset(self, t0, y0):
+        pass
+
+    def step(self, t, y):
+        q = float(np.asarray(y["q"], dtype=float)[0])
+        out = np.empty((4, 3))
+        out[:] = np.arange(12.0).reshape(4, 3) * q + t
+        u = np.array([-q])
+        if self.rows:
+            return u, LogRows(MIXED_KEYS, out, MIXED_INDEX)
+        return u, {"vec": out[0], "head": out[1, :2], "s0": float(out[2, 0]),
+                   "s1": float(out[2, 2])}
+
+
+def test_an_index_reads_parts_of_rows_and_scalars():
+    rows = np.arange(12.0).reshape(4, 3)
+    logs = LogRows(MIXED_KEYS, rows, MIXED_INDEX)
+    assert list(logs) == list(MIXED_KEYS) and len(logs) == 4
+    assert logs["vec"].tolist() == [0.0, 1.0, 2.0]
+    assert logs["head"].tolist() == [3.0, 4.0]
+    assert logs["s0"] == 6.0 and logs["s1"] == 8.0
+    assert np.shares_memory(logs["head"], rows)
+
+
+def test_an_indexed_log_is_recorded_as_the_dict_would_be():
+    x0 = np.array([0.3, 0.0])
+    a = simulate(Osc(), _Mixed(rows=True), t_end=0.5, x0=x0, dt_plant=1e-3, dt_ctrl=1e-2)
+    b = simulate(Osc(), _Mixed(rows=False), t_end=0.5, x0=x0, dt_plant=1e-3, dt_ctrl=1e-2)
+    assert list(a.logs) == list(b.logs) == list(MIXED_KEYS)
+    for k in MIXED_KEYS:
+        assert a.logs[k].shape == b.logs[k].shape, k
+        assert np.array_equal(a.logs[k], b.logs[k]), k
+    assert a.logs["vec"].shape == (50, 3) and a.logs["s1"].shape == (50,)
+    assert a.x.tobytes() == b.x.tobytes()

@@ -35,14 +35,21 @@ class LogRows(Mapping):
     ``{keys[j]: rows[j]}`` (each value a view of one row), which a controller can build for
     nothing; the recorder stores the whole array at once when the keys are the same tuple as
     at the first tick. ``keys``: a tuple of str; ``rows``: an array whose first axis has one
-    entry per key."""
+    entry per key.
 
-    __slots__ = ("keys_", "rows")
+    ``LogRows(keys, rows, index)``: logs of several shapes in one array, ``keys[j]`` reading
+    ``rows[index[j]]`` with ``index[j] = (row, col)``: ``col`` a slice (a row or part of one)
+    or an int (a scalar); ``rows`` may then hold rows no key reads. The recorder stores the
+    whole array at once when ``keys`` and ``index`` are the same objects as at the first
+    tick."""
+
+    __slots__ = ("keys_", "rows", "index")
     _INDEX: dict = {}
 
-    def __init__(self, keys: tuple, rows: np.ndarray) -> None:
+    def __init__(self, keys: tuple, rows: np.ndarray, index: tuple | None = None) -> None:
         self.keys_ = keys
         self.rows = rows
+        self.index = index
 
     def _index(self) -> dict:
         ix = LogRows._INDEX.get(self.keys_)
@@ -51,7 +58,10 @@ class LogRows(Mapping):
         return ix
 
     def __getitem__(self, key: str) -> np.ndarray:
-        return self.rows[self._index()[key]]
+        j = self._index()[key]
+        if self.index is None:
+            return self.rows[j]
+        return self.rows[self.index[j]]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.keys_)

@@ -79,7 +79,7 @@ from ..estimation.discretization import (METHODS, chain_matrices, chain_observer
                                          check_method, check_stable_bandwidth)
 from ..estimation.eso import eso_error_matrix
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..contracts import Controller, Signal
+from ..contracts import Controller, LogRows, Signal
 from ..contracts.controller import RowState, assign_state
 from ._kernels import Rebound, TaskTerms, matvec, solve_square, task_coordinates
 from .surface_flattening import SurfaceFlatteningReference, surface_flattening_sample
@@ -311,6 +311,11 @@ _X1, _X2, _X3, _QP, _VF = 0, 3, 6, 9, 12
 _VEC_KEYS = ("eps", "eps_dot", "u3", "q_hat", "v_hat", "x3_hat", "tau_f_hat", "r_d", "q_d")
 _SCALAR_KEYS = ("k_n", "margin", "alpha", "z", "barrier", "lambda_n")
 _OUT_ROWS = 13
+#: the logs as the parts of the tick's output rows (LogRows): the vectors, p_d (the first two
+#: entries of r_d's row), the scalars (rows 10 and 11 in order)
+_LOG_KEYS = _VEC_KEYS + ("p_d",) + _SCALAR_KEYS
+_LOG_INDEX = tuple((j, slice(None)) for j in range(len(_VEC_KEYS))) + ((7, slice(0, 2)),) + \
+    tuple((10 + j // 3, j % 3) for j in range(len(_SCALAR_KEYS)))
 
 #: per-component units of the task-frame vectors (normal, tangential, orientation)
 _TASK_UNIT = "(m, m, rad)"
@@ -680,15 +685,11 @@ class TaskFrameContouringController(Rebound, Controller):
             u3n, nlog = self.normal_law(t, float(out[12, 0]), float(out[12, 1]))
             self._tick(*self._tick_args(t, q, M, nle, J6, p, acc6, self._constants(
                 LAW_GIVEN, float(u3n)), out))
-        else:
-            nlog = None
-            self._tick(t, q, M, nle, J6, p, acc6, *self._tail, out)
-        logs = dict(zip(_VEC_KEYS, out))
-        logs["p_d"] = out[7, :2]
-        logs.update(zip(_SCALAR_KEYS, out[10:12].ravel().tolist()))
-        if nlog is not None:
+            logs = dict(LogRows(_LOG_KEYS, out, _LOG_INDEX))
             logs.update(nlog)
-        return out[9], logs
+            return out[9], logs
+        self._tick(t, q, M, nle, J6, p, acc6, *self._tail, out)
+        return out[9], LogRows(_LOG_KEYS, out, _LOG_INDEX)
 
     def params(self) -> dict:
         return {"name": self.name, "theta": self.frame.theta, "gains": asdict(self.gains),

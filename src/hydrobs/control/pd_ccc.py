@@ -42,7 +42,7 @@ from .._validation import as_vector, check_positive
 from ..actuators.excavator_laws import ExcavatorLinkageParams, linkage_jacobian_diagonal
 from ..errors import ParameterError
 from ..estimation.filtered_difference import filtered_difference, filtered_difference_gain
-from ..contracts import Controller, Signal
+from ..contracts import Controller, LogRows, Signal
 from ..contracts.controller import RowState, assign_state
 from ._kernels import TaskTerms, matvec, solve_square, task_coordinates
 from .contouring_blf import THESIS_FORCE_LIMITS, PrescribedBound, prescribed_bound
@@ -118,6 +118,11 @@ def _linkage(P):
 #: output rows of :func:`pd_ccc_tick`: the vectors of _VEC_KEYS, u, then (k_n, margin, 0)
 _VEC_KEYS = ("eps", "eps_dot", "eps_q", "tau", "v_hat", "r_d", "q_d")
 _OUT_ROWS = 9
+#: the logs as the parts of the tick's output rows (LogRows): the vectors, p_d (the first two
+#: entries of r_d's row), k_n and the margin (row 8)
+_LOG_KEYS = _VEC_KEYS + ("p_d", "k_n", "margin")
+_LOG_INDEX = tuple((j, slice(None)) for j in range(len(_VEC_KEYS))) + (
+    (5, slice(0, 2)), (8, 0), (8, 1))
 
 #: the declarations of the logs of :class:`PDCCCController`
 PDCCC_LOG_SIGNALS = (
@@ -306,10 +311,7 @@ class PDCCCController(Controller):
         _ufp(model, data, fid)
         out = np.empty((_OUT_ROWS, 3))
         self._tick(t, q, J6, *self._tail, out)
-        logs = dict(zip(_VEC_KEYS, out))
-        logs["p_d"] = out[5, :2]
-        logs["k_n"], logs["margin"] = out[8, :2].tolist()
-        return (out[7] if self.form == "torque" else out[3]), logs
+        return (out[7] if self.form == "torque" else out[3]), LogRows(_LOG_KEYS, out, _LOG_INDEX)
 
     def params(self):
         return {"name": self.name, "theta": self.frame.theta,

@@ -269,7 +269,8 @@ def bind(plant, controller, stepper, rec, clock, inputs, sensors) -> TickLoop | 
     if isinstance(step, str):
         return step
     if len(step.out_shape) != 2 or not (
-            (rec.LOG is not None and rec._log_keys == tuple(step.log_keys)
+            (rec.LOG is not None and rec._log_index is None
+             and rec._log_keys == tuple(step.log_keys)
              and rec.LOG.shape[2:] == tuple(step.out_shape[1:]))
             or (not step.log_keys and not rec.logs)):
         return "the controller's logs are not the rows of its compiled step's output"

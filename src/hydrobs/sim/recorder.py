@@ -165,9 +165,11 @@ class Recorder:
             self.TR = np.empty((n_ticks, self.width))
         self.y: dict[str, np.ndarray] = {}
         self.logs: dict[str, np.ndarray] = {}
-        # logs that arrive as LogRows: one array (key, tick, ...) whose rows are self.logs
+        # logs that arrive as LogRows: one array (row, tick, ...) whose rows (or the parts
+        # LogRows.index names) are self.logs
         self.LOG: np.ndarray | None = None
         self._log_keys: tuple | None = None
+        self._log_index: tuple | None = None
         self.truth: dict[str, np.ndarray] = {}
         # pending rows (i, u, u_cmd, flat truth), written into the arrays by flush()
         self._rows: list[tuple] = []
@@ -197,10 +199,17 @@ class Recorder:
             except Exception as exc:
                 raise _Failed(_SOURCE[group], t, exc) from exc
         if type(logs) is LogRows and logs.rows.dtype.kind in "iuf":
-            # the rows of one array per tick: stored at once (the keys' arrays are its rows)
-            self.LOG = np.zeros((len(logs),) + (self.n_ticks,) + logs.rows.shape[1:])
-            self.logs = {k: self.LOG[j] for j, k in enumerate(logs.keys_)}
-            self._log_keys = logs.keys_
+            # the rows of one array per tick: stored at once (the keys' arrays are its rows,
+            # or the parts of them logs.index names)
+            rows = logs.rows
+            n_rows = len(logs) if logs.index is None else rows.shape[0]
+            self.LOG = np.zeros((n_rows, self.n_ticks) + rows.shape[1:])
+            if logs.index is None:
+                self.logs = {k: self.LOG[j] for j, k in enumerate(logs.keys_)}
+            else:
+                self.logs = {k: self.LOG[(r, slice(None), c)]
+                             for k, (r, c) in zip(logs.keys_, logs.index)}
+            self._log_keys, self._log_index = logs.keys_, logs.index
         tr = None
         if self.TR is None:
             try:
@@ -224,7 +233,7 @@ class Recorder:
         ny, nl, nt = len(y_items), len(l_items), len(t_items)
         truth, truth_flat = self._truth, self._truth_flat
         width = self.width
-        LOG, log_keys = self.LOG, self._log_keys
+        LOG, log_keys, log_index = self.LOG, self._log_keys, self._log_index
 
         def record(i, t, x, xa, u, u_row, uc_row, y, logs, tr=None):
             # a shape or key that changed is diagnosed on failure only (_group_failure)
@@ -236,7 +245,8 @@ class Recorder:
             except Exception as exc:
                 raise _group_failure("plant.measure()", y, ys, t, exc) from exc
             try:
-                if LOG is not None and type(logs) is LogRows and logs.keys_ is log_keys:
+                if LOG is not None and type(logs) is LogRows and logs.keys_ is log_keys \
+                        and logs.index is log_index:
                     LOG[:, i] = logs.rows
                 else:
                     if len(logs) != nl:
