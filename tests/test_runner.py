@@ -325,3 +325,36 @@ def test_overrides_reach_every_job_and_are_restored(tmp_path, workers):
         runner.reproduce([GOOD], tmp_path / "c", quick=True, workers=workers,
                          overrides={"toy_loop": {"KP_SCALES": 4.0}})
     assert not (tmp_path / "c" / "chjobs").exists()
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
+_KEPT: list = []
+
+
+def _fragmenting_job(ctx):
+    """Leaves the heap fragmented: many small arrays (8 kB, below the mmap threshold) freed,
+    one in 64 kept between them."""
+    a = [np.ones(1000) for _ in range(50_000)]
+    _KEPT[:] = a[::64]
+    return _rss_mb()
+
+
+def _rss_job(ctx):
+    return _rss_mb()
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="needs Linux /proc")
+def test_memory_freed_by_a_job_goes_back_before_the_next(tmp_path):
+    """A job that leaves its heap fragmented does not raise the next job's footprint: the
+    runner gives the freed pages back before a job starts (about 390 MB here)."""
+    peak = runner.execute(runner.Job("fragment", _fragmenting_job), tmp_path, {}, True,
+                          emit=lambda m: None).value
+    after = runner.execute(runner.Job("measure", _rss_job), tmp_path, {}, True,
+                           emit=lambda m: None).value
+    assert len(_KEPT) == 782
+    _KEPT.clear()
+    assert after < peak - 200, (peak, after)

@@ -129,6 +129,7 @@ parent is gone and exit.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import gc
 import importlib
 import json
 import math
@@ -346,6 +347,26 @@ def _queue_emit(msg: tuple) -> None:
             pass
 
 
+def _release_memory() -> None:
+    """Give the memory earlier jobs freed back to the system before a job starts, so that a
+    worker's footprint does not grow from job to job: a full garbage collection, then glibc's
+    ``malloc_trim(0)`` (freed heap pages that the allocator would otherwise keep; skipped
+    where there is no glibc)."""
+    gc.collect()
+    global _TRIM
+    if _TRIM is None:
+        try:
+            import ctypes
+            _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _TRIM = False
+    if _TRIM:
+        _TRIM(0)
+
+
+_TRIM = None
+
+
 def _reset_peak_rss() -> bool:
     """Reset the kernel's peak-RSS counter of this process (Linux ``clear_refs``)."""
     try:
@@ -423,6 +444,7 @@ def execute(job: Job, out_dir: str | Path, deps: Mapping[str, Any], quick: bool,
     "Overrides")."""
     emit = emit or _queue_emit
     label = label or job.name
+    _release_memory()
     _reset_peak_rss()
     emit(("start", label, os.getpid(), time.time()))
     ctx = JobContext(job.name, Path(out_dir), deps, quick, emit, label, runs_hz)
