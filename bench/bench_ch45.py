@@ -14,6 +14,11 @@ replay is timed (``time.process_time``, best of ``--repeat``). In the same proce
 * ``kernels_us``: the compiled kernels of one tick, called through their entry points on a
   snapshot of the state (restored between calls, the restore timed and subtracted);
 * ``ratio_to_floor = tick_us / (pinocchio_floor_us + kernels_us)`` (target: <= 2).
+* chapter 4 also: ``ratio_to_one_set_floor``, the same against the strictest floor, one
+  rigid-body evaluation per tick (the sample's; as if the derivative alpha2' cost no Pinocchio
+  call), and ``alpha2_derivative``: the central difference's two extra evaluations against
+  the derivative algorithms an exact alpha2' needs at the least (``exact_algorithms_at_least``;
+  which of the two is fewer decides the floor the target means).
 
 The three are measured one after the other inside each of ``--repeat`` rounds (the machine is
 shared: rounds interleave the measurements so that a busy moment hits all three); the times
@@ -216,6 +221,11 @@ def bench_ch4(args, new: bool) -> dict:
                 pin_once()
                 for _ in range(ns - 1):
                     pin.aba(m, d, q0, v0, tau0)
+
+            def one_set_calls():
+                pin_once()
+                for _ in range(ns - 1):
+                    pin.aba(m, d, q0, v0, tau0)
             meas = {"tick": lambda: _replay_cost(make, t, ys, 1),
                     "pinocchio_floor": lambda: _cpu_per_call(floor_calls, 1000, 1)}
             if new:
@@ -227,11 +237,51 @@ def bench_ch4(args, new: bool) -> dict:
                 meas["kernels"] = lambda: _kernel_cost(calls, [c._S, c._W], 1000, 1)
                 meas["pinocchio_floor_min"] = lambda: _min_per_call(floor_calls, 300, 1)
                 meas["kernels_min"] = lambda: _kernel_min(calls, [c._S, c._W], 300)
-            row = _row(_rounds(meas, args.repeat), new,
-                       _replay_per_tick(make, t, ys, args.repeat) if new else None)
+                meas["pinocchio_one_set"] = lambda: _cpu_per_call(one_set_calls, 1000, 1)
+            rd = _rounds(meas, args.repeat)
+            row = _row(rd, new, _replay_per_tick(make, t, ys, args.repeat) if new else None)
+            if new:
+                # against the strictest floor: one rigid-body evaluation (the sample's), as if
+                # alpha2' cost no Pinocchio call at all
+                row["ratio_to_one_set_floor"] = float(np.median(
+                    [tk / (f + k) for tk, f, k in zip(rd["tick"][1], rd["pinocchio_one_set"][1],
+                                                      rd["kernels"][1])]))
             row.update(observer_substeps=ns, dt_ctrl_s=case.dt_ctrl, status=res.status)
             out[f"{cname} {ctrl}"] = row
+    if new:
+        out["alpha2_derivative"] = _alpha2_derivative_calls(robot, args.repeat)
     return out
+
+
+def _alpha2_derivative_calls(robot, repeat: int) -> dict:
+    """What alpha2' costs in Pinocchio calls either way [us]: the central difference's two
+    extra rigid-body evaluations (this implementation), against the algorithms an exact
+    chain-rule derivative needs at the least (d(C v + G)/dt: ``computeRNEADerivatives``;
+    dJ/dt: ``computeJointJacobiansTimeVariation`` + ``getFrameJacobianTimeVariation``;
+    d(J_dot v)/dt: ``computeForwardKinematicsDerivatives`` +
+    ``getFrameAccelerationDerivatives``; dM/dt not even counted), bare."""
+    m = robot.model
+    d = m.createData()
+    fid = m.getFrameId(robot.task_frame)
+    q, v, a = pin.neutral(m) + 0.1, np.full(robot.nv, 0.2), np.full(robot.nv, 0.3)
+    one = _pin_set(robot)
+
+    def difference():
+        one()
+        one()
+
+    def exact():
+        pin.computeRNEADerivatives(m, d, q, v, a)
+        pin.computeJointJacobiansTimeVariation(m, d, q, v)
+        pin.getFrameJacobianTimeVariation(m, d, fid, LWA)
+        pin.computeForwardKinematicsDerivatives(m, d, q, v, a)
+        pin.getFrameAccelerationDerivatives(m, d, fid, LWA)
+    rd = _rounds({"difference": lambda: _cpu_per_call(difference, 2000, 1),
+                  "exact_at_least": lambda: _cpu_per_call(exact, 2000, 1)}, repeat)
+    return {"difference_extra_us": rd["difference"][0],
+            "exact_algorithms_at_least_us": rd["exact_at_least"][0],
+            "ratio_exact_to_difference": float(np.median(
+                [e / f for e, f in zip(rd["exact_at_least"][1], rd["difference"][1])]))}
 
 
 def _ch4_kernel_calls(c, t, y):
