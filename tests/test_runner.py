@@ -327,9 +327,7 @@ def test_overrides_reach_every_job_and_are_restored(tmp_path, workers):
     assert not (tmp_path / "c" / "chjobs").exists()
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+_rss_mb = runner._rss_mb
 
 
 _KEPT: list = []
@@ -348,9 +346,17 @@ def _rss_job(ctx):
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="needs Linux /proc")
-def test_memory_freed_by_a_job_goes_back_before_the_next(tmp_path):
+def test_memory_freed_by_a_job_goes_back_before_the_next(tmp_path, monkeypatch):
     """A job that leaves its heap fragmented does not raise the next job's footprint: the
-    runner gives the freed pages back before a job starts (about 390 MB here)."""
+    runner gives the freed pages back before a job starts (about 390 MB here) when the
+    process holds more than TRIM_ABOVE_MB, and keeps them below it."""
+    monkeypatch.setattr(runner, "TRIM_ABOVE_MB", _rss_mb() + 10_000)
+    peak = runner.execute(runner.Job("fragment", _fragmenting_job), tmp_path, {}, True,
+                          emit=lambda m: None).value
+    kept = runner.execute(runner.Job("measure", _rss_job), tmp_path, {}, True,
+                          emit=lambda m: None).value
+    assert kept > peak - 50, (peak, kept)
+    monkeypatch.setattr(runner, "TRIM_ABOVE_MB", 0.0)
     peak = runner.execute(runner.Job("fragment", _fragmenting_job), tmp_path, {}, True,
                           emit=lambda m: None).value
     after = runner.execute(runner.Job("measure", _rss_job), tmp_path, {}, True,

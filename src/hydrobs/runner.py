@@ -347,11 +347,13 @@ def _queue_emit(msg: tuple) -> None:
             pass
 
 
-def _release_memory() -> None:
-    """Give the memory earlier jobs freed back to the system before a job starts, so that a
-    worker's footprint does not grow from job to job: a full garbage collection, then glibc's
-    ``malloc_trim(0)`` (freed heap pages that the allocator would otherwise keep; skipped
-    where there is no glibc)."""
+def _release_memory(above_mb: float | None = None) -> None:
+    """Before a job: a full garbage collection, then, when the process holds more than
+    ``above_mb`` [MB] resident (default :data:`TRIM_ABOVE_MB`), glibc's ``malloc_trim(0)``
+    gives back the heap pages earlier jobs freed, so that a worker's footprint does not grow
+    from job to job (skipped where there is no glibc or no ``/proc``). Below the limit the
+    freed pages are kept for the next job: giving them back costs page faults when it
+    allocates again, about 1 CPU s per GB."""
     gc.collect()
     global _TRIM
     if _TRIM is None:
@@ -360,10 +362,22 @@ def _release_memory() -> None:
             _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
         except (OSError, AttributeError):
             _TRIM = False
-    if _TRIM:
+    limit = TRIM_ABOVE_MB if above_mb is None else above_mb
+    if _TRIM and _rss_mb() > limit:
         _TRIM(0)
 
 
+def _rss_mb() -> float:
+    """Resident memory of this process now [MB] (0 where ``/proc`` is missing)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+#: resident memory [MB] above which a worker gives freed heap pages back before a job
+TRIM_ABOVE_MB = 1024.0
 _TRIM = None
 
 
