@@ -18,7 +18,9 @@ replay is timed (``time.process_time``, best of ``--repeat``). In the same proce
   rigid-body evaluation per tick (the sample's; as if the derivative alpha2' cost no Pinocchio
   call), and ``alpha2_derivative``: the central difference's two extra evaluations against
   the derivative algorithms an exact alpha2' needs at the least (``exact_algorithms_at_least``;
-  which of the two is fewer decides the floor the target means).
+  which of the two is fewer decides the floor the target means), and
+  ``ratio_to_fewest_floor``: the tick against one evaluation plus the cheaper way to alpha2'
+  plus the kernels (best-round times).
 
 The three are measured one after the other inside each of ``--repeat`` rounds (the machine is
 shared: rounds interleave the measurements so that a busy moment hits all three); the times
@@ -249,7 +251,14 @@ def bench_ch4(args, new: bool) -> dict:
             row.update(observer_substeps=ns, dt_ctrl_s=case.dt_ctrl, status=res.status)
             out[f"{cname} {ctrl}"] = row
     if new:
-        out["alpha2_derivative"] = _alpha2_derivative_calls(robot, args.repeat)
+        a2 = out["alpha2_derivative"] = _alpha2_derivative_calls(robot, args.repeat)
+        # the fewest Pinocchio calls the law needs: the sample's evaluation and the cheaper
+        # way to alpha2' (best-round times)
+        extra = min(a2["difference_extra_us"], a2["exact_algorithms_at_least_us"])
+        for row in out.values():
+            if "pinocchio_one_set_us" in row:
+                row["ratio_to_fewest_floor"] = row["tick_us"] / (
+                    row["pinocchio_one_set_us"] + extra + row["kernels_us"])
     return out
 
 
