@@ -25,7 +25,8 @@ what a SciPy user writes instead; prints JSON. Every ratio is measured in this o
     at 1e-6 s, how far it is from convergence itself (``tolerance_below_it``: the case's
     tolerance is tighter than that, so no method that converges can meet it).
 
-CPU times (``time.process_time``), best of ``--repeat``. Run:
+CPU times (``time.process_time``), best of ``--repeat`` (a run of (c) over 30 s is timed once).
+Run:
 ``python bench/bench_leg.py [--t-end 1.0] [--repeat 3] [--quick]``.
 """
 
@@ -280,8 +281,8 @@ def peer(robot, case: str, make_ctrl, t_end: float, repeat: int, quick: bool) ->
             row = {"setting": s, "err_rad": eq, "err_bar": ep, "cpu_s": cpu1, **info}
             tried.append(row)
             if eq <= tol_q and ep <= tol_p:
-                if repeat > 1:
-                    row["cpu_s"], _ = _cpu(fn, repeat)
+                if repeat > 1 and cpu1 < 30.0:      # a slow run is timed once
+                    row["cpu_s"] = min(cpu1, _cpu(fn, repeat - 1)[0])
                 row["cpu_per_sim_s"] = row["cpu_s"] / t_end
                 break
             if quick or cpu1 > 60.0:        # too slow to refine further

@@ -13,6 +13,8 @@ import pytest
 from hydrobs.errors import ParameterError, SimulationDivergedError
 from hydrobs.sim import Controller, DormandPrince54, Plant, RK4, SimulationInterrupted, simulate
 
+from toy_loop import Zero
+
 
 class Oscillator(Plant):
     """q_dd = -w^2 q: x = (cos w t, -w sin w t) from (1, 0); float and array path."""
@@ -44,17 +46,6 @@ class ForcedPendulum(Plant):
 
     def measure(self, t, x):
         return {"q": x[:1].copy()}
-
-
-class Zero(Controller):
-    def __init__(self, dt):
-        self.dt = dt
-
-    def reset(self, t0, y0):
-        pass
-
-    def step(self, t, y):
-        return np.zeros(1), {}
 
 
 class Ramp(Controller):

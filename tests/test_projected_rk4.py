@@ -14,6 +14,8 @@ import pytest
 from hydrobs.errors import ParameterError, ShapeError
 from hydrobs.sim import Controller, Plant, ProjectedRK4, RK4, simulate
 
+from toy_loop import Zero
+
 
 class Clamped(Plant):
     """a_dot = r(t), b_dot = a, with ``a`` clipped to [lo, hi] by ``post_step`` (declared as
@@ -55,17 +57,6 @@ class Unbounded(Clamped):
 
     def projection_bounds(self):
         return None
-
-
-class Zero(Controller):
-    def __init__(self, dt):
-        self.dt = dt
-
-    def reset(self, t0, y0):
-        pass
-
-    def step(self, t, y):
-        return np.zeros(1), {}
 
 
 def _run(plant, integ, dt, t_end, dt_ctrl=None, **kw):

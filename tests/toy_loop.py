@@ -1,5 +1,6 @@
 """A one-joint oscillator under a PD controller: the small closed loop the CLI and runner tests
-run as a chapter's job (imported by tests/test_cli.py and tests/test_runner.py)."""
+run as a chapter's job (imported by tests/test_cli.py and tests/test_runner.py); and
+:class:`Zero`, a controller that holds u = 0 (the integrator tests)."""
 
 from __future__ import annotations
 
@@ -34,6 +35,19 @@ class PD(Controller):
 
     def params(self):
         return {"kp": self.kp}
+
+
+class Zero(Controller):
+    """Holds one zero input at period ``dt`` (a plant's own dynamics under simulate)."""
+
+    def __init__(self, dt):
+        self.dt = dt
+
+    def reset(self, t0, y0):
+        pass
+
+    def step(self, t, y):
+        return np.zeros(1), {}
 
 
 #: a module constant the runner's overrides replace in the jobs (tests/test_runner.py)

@@ -236,13 +236,22 @@ def _rk4_run(f, fa, buf, x, u, k, k_end, rate, h, box, stage, update):
     while k < k_end:
         xn, finite = _rk4_step(f, fa, buf, x, u, k, rate, h, stage, update)
         k += 1
-        if not finite:
-            return xn, k, 2
-        for i in range(len(xn)):
-            if not (box[i, 0] <= xn[i] <= box[i, 1]):
-                return xn, k, 1
+        status = _step_status(xn, finite, box)
+        if status:
+            return xn, k, status
         x = xn
     return x, k, 0
+
+
+def _step_status(xn, finite, box):
+    """A run of steps' status after one step: 2 (the new state is not finite), 1 (it left
+    ``box``) or 0 (go on)."""
+    if not finite:
+        return 2
+    for i in range(len(xn)):
+        if not (box[i, 0] <= xn[i] <= box[i, 1]):
+            return 1
+    return 0
 
 
 # ---------------------------------------------------------- RK4 on the projected ODE (kernels)
@@ -398,11 +407,9 @@ def _prk4_run(f, fa, buf, x, u, k, k_end, rate, h, box, lo, hi, tol, held, cnt, 
         xn, finite = _prk4_step(f, fa, buf, x, u, k, rate, h, lo, hi, tol, held, cnt, stage,
                                 update)
         k += 1
-        if not finite:
-            return xn, k, 2
-        for i in range(len(xn)):
-            if not (box[i, 0] <= xn[i] <= box[i, 1]):
-                return xn, k, 1
+        status = _step_status(xn, finite, box)
+        if status:
+            return xn, k, status
         x = xn
     return x, k, 0
 
@@ -420,8 +427,8 @@ def _kernels() -> dict[str, Callable]:
                 return tuple_setitem(tup, i, v)
             return impl
 
-        for fn in (_rk4_step, _store, _held, _zero_held, _prk4_sub, _first_crossing,
-                   _prk4_step):
+        for fn in (_rk4_step, _step_status, _store, _held, _zero_held, _prk4_sub,
+                   _first_crossing, _prk4_step):
             register_jitable(fn)
     ks = {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
                                            _rk_error)}
