@@ -12,11 +12,15 @@ DEMO_STAMP := $(VENV)/.hydrobs-demo-installed
 .PHONY: install demo test test-all bench docs clean mutation
 
 # Installs go through uv (from PyPI, into the venv: it fetches and unpacks in parallel, a
-# fifth of pip's time for the same versions); pip does the same install where uv cannot.
+# fifth of pip's time for the same versions), put there by the venv's pip or, in a venv made
+# without pip, by the base Python's (pip --python); pip does the same install where uv cannot.
 define pip_install
-$(PY) -m pip install -q --disable-pip-version-check uv && \
+{ { $(PY) -m pip --version >/dev/null 2>&1 && \
+    $(PY) -m pip install -q --disable-pip-version-check uv; } || \
+  $(PYTHON) -m pip --python $(PY) install -q --disable-pip-version-check uv; } && \
   $(VENV)/bin/uv pip install -q --python $(PY) --compile-bytecode -e "$(1)" || \
-  $(PY) -m pip install -q --disable-pip-version-check -e "$(1)"
+  { { $(PY) -m pip --version >/dev/null 2>&1 || $(PY) -m ensurepip -q; } && \
+    $(PY) -m pip install -q --disable-pip-version-check -e "$(1)"; }
 endef
 
 $(STAMP): pyproject.toml
@@ -25,11 +29,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP) $(DEMO_STAMP)
 
 # The main job needs only the [demo] extra (compiled laws, figures, playback): a third of the
-# full environment's install. An environment that has everything already (make install /
-# make test) serves it as it is.
+# full environment's install, in a venv made without pip (its ensurepip alone takes 7 s; make
+# install adds pip). An environment that has everything already (make install / make test)
+# serves it as it is.
 $(DEMO_STAMP): pyproject.toml
 	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ]; then :; else \
-	  $(PYTHON) -m venv $(VENV) && { $(call pip_install,.[demo]); }; fi
+	  $(PYTHON) -m venv --without-pip $(VENV) && { $(call pip_install,.[demo]); }; fi
 	touch $(DEMO_STAMP)
 
 # Only the environment (.venv with hydrobs, every optional part and the test tools), nothing run.
