@@ -188,7 +188,9 @@ def test_stopped_sweep_resumes_with_each_run_once(tmp_path, sig):
     os.killpg(proc.pid, sig)                   # Ctrl-C reaches the whole process group
     stdout, stderr = proc.communicate(timeout=60)
     first = _rows(db)
-    assert proc.returncode == (130 if sig == signal.SIGINT else -signal.SIGKILL), stderr
+    # the rows stored when it stopped and both streams, to diagnose a stop that did not act
+    assert proc.returncode == (130 if sig == signal.SIGINT else -signal.SIGKILL), (
+        proc.returncode, first, stdout[-2000:], stderr[-2000:])
     assert 3 <= first < 16
     c = sqlite3.connect(str(db))
     assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
