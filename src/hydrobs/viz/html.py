@@ -57,7 +57,7 @@ _HUD = """
       var ta = Math.max(0, Math.min(a.duration, (t - cfg.t0) / cfg.speed));
       a.pause(); a.seek(ta); a.display_progress(ta); draw(a); };
     api.time = function () { return cfg.t0 + cfg.speed * shownTime(a); };
-    var m = /[#&]t=([-+0-9.eE]+)/.exec(window.location.hash);
+    var m = window.location.hash.match(/[#&]t=([-+0-9.eE]+)/);
     if (m) { api.seek(parseFloat(m[1])); }
     api.ready = true;
     document.title = "hydrobs: " + cfg.title;
