@@ -141,7 +141,7 @@ def _drive(fn, args, T, Y, out, i0, i1):
 def _in_compiled_loop(robot, make, res, block: int) -> dict:
     """The compiled step's CPU time per tick replaying ``res``'s measurements (module
     docstring)."""
-    from hydrobs._jit import entry_point, kernel, values
+    from hydrobs._jit import entry_point, kernel
     from hydrobs.sim.recorder import flat_layout
     plant = ch3.build_plant(robot, ch3.CASES["tables"])
     layout, _ = flat_layout(plant.measure_layout)
@@ -155,10 +155,9 @@ def _in_compiled_loop(robot, make, res, block: int) -> dict:
     if isinstance(step, str):
         return {"skipped": step}
     out = np.zeros(step.out_shape)
-    # the reference's kernel comes typed by its signature (hydrobs._jit.Fn): the entry point
-    # is typed with it and called with the function itself (unboxed once per block, ~0.1 ms)
-    drive = entry_point(kernel(_drive, cache=False), step.fn, tuple(step.args), T, Y, out, 0, 0)
-    args = values(tuple(step.args))
+    # the step's kernel is an argument of the driving loop (a dispatcher: compiled into it)
+    args = tuple(step.args)
+    drive = entry_point(kernel(_drive, cache=False), step.fn, args, T, Y, out, 0, 0)
     per = []
     for i0 in range(0, n - block + 1, block):
         t0 = _ns()

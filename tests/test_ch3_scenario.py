@@ -265,3 +265,13 @@ def test_a_run_that_stops_is_reported_with_its_time_not_as_completed(robot, monk
     tables = (tmp_path / "tables.md").read_text()
     assert f"| {label} |" in tables and "'not reached']" in tables
     assert len(list((tmp_path / "figures").glob("fig3-*_stops.png"))) == 9
+
+
+@pytest.mark.parametrize("kw", [dict(t_end=0.5), dict(t_end=2.0, t_arm=2.0),
+                                dict(t_end=math.nan), dict(t_end=2.0, t_arm=-0.1)])
+def test_calibration_window_must_be_inside_the_run(robot, kw):
+    """A window [t_arm, t_end] that is empty or not finite is refused before the run, naming
+    the values and the thesis's window (it failed inside numpy before)."""
+    from hydrobs.errors import ParameterError
+    with pytest.raises(ParameterError, match=r"0 <= t_arm < t_end.*t_arm = 1 s to t_end = 9 s"):
+        ch3.calibrate_thresholds(robot, **kw)

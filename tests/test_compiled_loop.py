@@ -192,11 +192,11 @@ def test_an_exception_inside_a_block_stops_the_run_with_the_samples_before_it(ro
     assert np.all(res.u_cmd == [0.3, -0.2])
 
 
-def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path):
-    """The chapter's parts reach the loop typed by their signatures (hydrobs._jit.Fn): a
-    second process loads the tick loop and the FTC step from the disk cache, compiling
-    neither, nor any other kernel that has a disk cache (the plant's measure, derivative and
-    truth closures among them)."""
+def test_the_chapter_loop_is_cached_on_disk(robot, tmp_path):
+    """The chapter's loop closes over hydrobs's own functions only, which pickle the same way
+    in every process: a second process loads the tick loop from the disk cache, compiling
+    neither it nor any other kernel that has a disk cache (the plant's measure, derivative
+    and truth closures among them)."""
     import os
     import subprocess
     import sys
@@ -204,22 +204,27 @@ def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path
         "import numpy as np, hydrobs\n"
         "from hydrobs.scenarios import ch3\n"
         "from hydrobs.sim import simulate, compiled_loop\n"
-        "from hydrobs.control import backstepping_ftc as b\n"
         "robot = hydrobs.load_robot('hyq_leg')\n"
         "plant = ch3.build_plant(robot, ch3.QUICK_CASE)\n"
         "ctrl = ch3.build_controller(robot, 'FTC', rho=np.full(2, 3000.0))\n"
         "x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])\n"
+        "seen = []\n"
+        "bind = compiled_loop.TickLoop._bind\n"
+        "def spy(self, x, u):\n"
+        "    bind(self, x, u)\n"
+        "    seen.append(self)\n"
+        "compiled_loop.TickLoop._bind = spy\n"
         "r = simulate(plant, ctrl, t_end=0.01, x0=x0, dt_plant=ch3.DT_PLANT, dt_ctrl=ctrl.dt)\n"
-        "k = compiled_loop._kernel(True)\n"
+        "(loop,) = seen\n"
+        "k = compiled_loop._loop_kernel(loop.laws, True)\n"
         "import gc\n"
         "from numba.core.dispatcher import Dispatcher\n"
         "from numba.core.caching import FunctionCache\n"
         "missed = sorted(d.py_func.__qualname__ for d in gc.get_objects()\n"
         "                if isinstance(d, Dispatcher) and isinstance(d._cache, FunctionCache)\n"
         "                and d.stats.cache_misses)\n"
-        "print(r.counters['tick_loop'], len(k.stats.cache_hits), len(k.stats.cache_misses),\n"
-        "      len(b.ftc_step.stats.cache_hits), len(b.ftc_step.stats.cache_misses),\n"
-        "      ','.join(missed) or '-')\n")
+        "print(r.counters['tick_loop'], loop.caching, len(k.stats.cache_hits),\n"
+        "      len(k.stats.cache_misses), ','.join(missed) or '-')\n")
     env = dict(os.environ)
     src = str(compiled_loop.__file__).rsplit(os.sep + "hydrobs" + os.sep, 1)[0]
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
@@ -227,10 +232,7 @@ def test_the_parts_are_typed_by_signature_and_the_loop_is_cached(robot, tmp_path
                            text=True, timeout=900) for _ in range(2)]
     for p in outs:
         assert p.returncode == 0, p.stderr[-3000:]
-    loop, hits, misses, ftc_hits, ftc_misses, missed = outs[1].stdout.split()
-    assert loop == "compiled"
-    assert (int(hits), int(misses), int(ftc_hits), int(ftc_misses)) == (1, 0, 1, 0)
-    assert missed == "-"
+    assert outs[1].stdout.split() == ["compiled", "disk", "1", "0", "-"], outs[1].stdout
 
 
 def _hold_row(t, y, out, U):
@@ -348,32 +350,32 @@ FTC_STEP = ch3.BacksteppingFTC.step
 
 
 @pytest.fixture
-def typings(monkeypatch):
-    """The ``typing`` of every tick loop bound while the test runs, in order."""
+def cachings(monkeypatch):
+    """The ``caching`` of every tick loop bound while the test runs, in order."""
     made = []
     real = compiled_loop.TickLoop._bind
 
     def bind(self, x, u):
         real(self, x, u)
-        made.append(self.typing)
+        made.append(self.caching)
     monkeypatch.setattr(compiled_loop.TickLoop, "_bind", bind)
     return made
 
 
-def test_parts_numba_cannot_type_by_signature_run_as_dispatchers(robot, monkeypatch, typings):
-    """If typing the parts by their signatures fails, the loop takes them as dispatchers
-    (compiled in this process): the same numbers."""
-    def refuse(*a, **k):
-        raise TypeError("no signature")
-    with monkeypatch.context() as m:
-        m.setattr(compiled_loop, "_typed_parts", refuse)
-        fast, slow = _run(robot, "BC2", 0.02), _run(robot, "BC2", 0.02, compiled_loop=False)
-    assert typings and typings[0].startswith("dispatcher: typing the parts by signature raised")
+def test_a_loop_over_code_of_the_user_is_compiled_in_the_process(robot, cachings):
+    """A part that is not hydrobs's own code (here the test's reference) keeps its loop out of
+    the disk cache, whose key would not see an edit of it, and says so; the numbers are the
+    Python loop's all the same."""
+    fast = _run(robot, "BC2", 0.005, ref=NaNAfter())
+    slow = _run(robot, "BC2", 0.005, ref=NaNAfter(), compiled_loop=False)
+    assert cachings == ["process: a part's code: '_nan_rows_py' of module "
+                        f"{__name__!r} is not hydrobs's own code (the cache would not see an "
+                        "edit of it)"]
     assert fast.counters["tick_loop"] == "compiled"
     _same_runs(fast, slow)
-    typings.clear()
-    _run(robot, "BC2", 0.02)
-    assert typings == ["signature"]
+    cachings.clear()
+    _run(robot, "BC2", 0.005)
+    assert cachings == ["disk"]
 
 
 @kernel(cache=False)
@@ -399,16 +401,19 @@ class GainController(RowController):
         return CompiledStep(_ROW_KERNELS[self.row], (self.u, _double), (1, 2), 0, ())
 
 
-def test_a_dispatcher_among_the_arguments_keeps_the_dispatcher_typing(robot, typings):
-    """A compiled function handed over as a plain dispatcher would key the loop's disk cache on
-    one process's object: the loop then keeps the dispatcher typing (compiled in this
-    process), with the same numbers, and says why."""
+def test_a_dispatcher_among_the_arguments_keeps_the_loop_in_the_process(robot, cachings,
+                                                                          monkeypatch):
+    """A compiled function among a part's arguments is typed as its dispatcher, which names
+    one object of one process: no disk cache can key on it, so the loop is compiled in the
+    process (even where its code would allow the cache: the check of the code is bypassed
+    here), with the same numbers, and says why."""
+    monkeypatch.setattr(compiled_loop, "why_not_cached", lambda cells: None)
     plant = ch3.build_plant(robot, ch3.QUICK_CASE)
     x0 = plant.static_state(ch3.SinusoidalReference()(0.0)[0])
     fast, slow = (simulate(plant, GainController(_gain_row, [0.1, -0.05]), t_end=0.02, x0=x0,
                            dt_ctrl=1e-4, compiled_loop=cl) for cl in (True, False))
-    assert typings == ["dispatcher: the controller step's arguments hold a compiled function that "
-                    "is not typed by its signature (pass it as hydrobs._jit.fn_arg(...))"]
+    assert cachings == ["process: the controller step's arguments hold a compiled function "
+                        "(typed as a dispatcher, which no disk cache can key on)"]
     assert fast.counters["tick_loop"] == "compiled"
     _same_runs(fast, slow)
     assert np.allclose(fast.u_cmd, [0.2, -0.1])

@@ -1,5 +1,7 @@
-"""hydrobs._jit.arg_type: numba's argument types with structured arrays memoized must be the
-types numba's dispatcher gives the same arguments, for every flag the type depends on."""
+"""hydrobs._jit: arg_type, numba's argument types with structured arrays memoized, must be the
+types numba's dispatcher gives the same arguments, for every flag the type depends on; law and
+why_not_cached, how kernels closing over given functions are built and when they may be
+cached on disk."""
 
 from typing import NamedTuple
 
@@ -91,36 +93,44 @@ def test_entry_point_of_a_record_kernel_runs_like_the_dispatcher():
     assert len(total.overloads) == 1            # one compilation: the types were the same
 
 
-@_jit.kernel(cache=False)
-def _scaled(x, a, r):
-    return a * x + r[0].x
+def _plain(x):
+    return 3.0 * x
 
 
-@_jit.kernel(cache=False)
-def _apply(f, n, fa):
-    s = 0.0
-    for i in range(n):
-        s += f(1.0 * i, *fa)
-    return s
+def _caller(f):
+    def call(x):
+        return f(x) + 1.0
+    return call
 
 
-def test_fn_arg_types_a_kernel_by_its_signature_and_values_unwraps_it():
-    dt = np.dtype([("x", "f8")])
-    r = np.ones(1, dtype=dt)
-    f = _jit.fn_arg(_scaled, 0.0, 2.0, r)
-    assert isinstance(f, _jit.Fn) and f.fn is _scaled
-    sig = f.type.signature
-    assert sig.return_type == numba.types.float64
-    assert sig.args == (numba.types.float64, numba.types.float64, _scaled.typeof_pyval(r))
-    assert _jit.arg_type(_apply, f) == f.type
-    args = (f, 4, (2.0, r))
-    nested = Pair(f, (1.0, f))
-    assert _jit.values(args) == (_scaled, 4, (2.0, r))
-    v = _jit.values(nested)
-    assert type(v) is Pair and v.a is _scaled and v.b[1] is _scaled
-    ep = _jit.entry_point(_apply, *args)
-    # 2 (0 + 1 + 2 + 3) + 4 r.x, the function called through its signature's address
-    assert ep(*_jit.values(args)) == 16.0
-    assert len(_apply.overloads) == 1
-    (key,) = _apply.overloads
-    assert isinstance(key[0], numba.types.FunctionType)
+def test_law_is_the_plain_function_and_compiles_into_callers():
+    """law(kernel) is the kernel's py_func, law(plain) the function itself, which a kernel
+    closing over it then compiles into its own code."""
+    k = _jit.kernel(_plain, cache=False)
+    assert _jit.law(k) is _plain and _jit.law(_plain) is _plain
+    assert _jit.kernel(_caller(_jit.law(_plain)), cache=False)(2.0) == 7.0
+
+
+def test_why_not_cached_admits_only_hydrobs_code_that_pickles_the_same_everywhere():
+    from hydrobs.actuators.laws import saturate_into
+    from hydrobs.control.backstepping_ftc import make_ftc_step
+    from hydrobs.scenarios import ch3
+    ref = _jit.law(ch3.sinusoid_rows)
+    assert _jit.why_not_cached((saturate_into, 1.0, (2, "a"))) is None
+    # a hydrobs closure over hydrobs functions: pickled by value, the same in every process
+    assert _jit.why_not_cached((make_ftc_step(ref),)) is None
+    # a function of another module: the cache key (its name) would not see an edit of it
+    why = _jit.why_not_cached((make_ftc_step(_plain),))
+    assert why == (f"'_plain' of module {__name__!r} is not hydrobs's own code (the cache "
+                   "would not see an edit of it)")
+    # a dispatcher pickles with an identifier of its process
+    why = _jit.why_not_cached((make_ftc_step(ch3.sinusoid_rows),))
+    assert why == ("it holds the compiled function 'sinusoid_rows' (a dispatcher pickles "
+                   "differently in every process)")
+
+
+def test_names_a_dispatcher_looks_into_tuples():
+    t = _first.typeof_pyval
+    assert _jit.names_a_dispatcher(t(_first))
+    assert _jit.names_a_dispatcher(t((1.0, (2, _first))))
+    assert not _jit.names_a_dispatcher(t((1.0, (2, np.zeros(3)))))

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["jitable", "kernel", "entry_point", "numba_available", "jit_enabled", "cache_dir",
-           "prune_versions", "arg_type", "Fn", "fn_arg", "values", "names_a_dispatcher"]
+           "prune_versions", "arg_type", "law", "why_not_cached", "names_a_dispatcher"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -181,24 +181,18 @@ def arg_type(k, a):
         if t is None:
             t = _RECORD_ARRAY_TYPES[key] = k.typeof_pyval(a)
         return t
-    if isinstance(a, Fn):
-        return a.type
-    if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray, Fn)) for e in a):
+    if isinstance(a, tuple) and any(isinstance(e, (tuple, np.ndarray)) for e in a):
         from numba.core import types as nb_types
         return nb_types.BaseTuple.from_types([arg_type(k, e) for e in a], type(a))
     return k.typeof_pyval(a)
 
 
 def names_a_dispatcher(t) -> bool:
-    """Whether numba type ``t`` holds a dispatcher's type (in a tuple or a first-class
-    function's signature): such a type names one object of one process, so no disk cache can
-    key on it."""
+    """Whether numba type ``t`` holds a dispatcher's type (alone or in a tuple): such a type
+    names one object of one process, so no disk cache can key on it."""
     from numba.core import types as nb_types
     if isinstance(t, nb_types.Dispatcher):
         return True
-    if isinstance(t, nb_types.FunctionType):
-        sig = t.signature
-        return any(names_a_dispatcher(a) for a in sig.args + (sig.return_type,))
     if isinstance(t, nb_types.BaseTuple):
         return any(names_a_dispatcher(e) for e in t.types)
     return False
@@ -216,49 +210,66 @@ def _compiled_for(k, example_args):
                     f"{ts}")
 
 
-class Fn:
-    """A compiled function handed to a kernel as an argument typed by its signature
-    (:func:`fn_arg`): ``fn``, the function (a numba dispatcher); ``type``, numba's first-class
-    function type of one of its compiled signatures.
-
-    A kernel whose argument is typed by a dispatcher (numba's default for a function
-    argument) cannot be cached on disk, since that type names one dispatcher object of one
-    process, and compiling it links and re-optimizes the callee's whole code. Typed by the
-    signature, the kernel calls the function through its address: it is cached like any
-    other kernel, and compiled in a fraction of the time. In the argument tuples given to
-    :func:`entry_point` and :func:`arg_type` an ``Fn`` stands for its function; the call
-    itself takes the plain values (:func:`values`)."""
-
-    __slots__ = ("fn", "type")
-
-    def __init__(self, fn, type_) -> None:
-        self.fn = fn
-        self.type = type_
-
-    def __repr__(self) -> str:
-        return f"Fn({getattr(self.fn, '__name__', self.fn)!r}, {self.type})"
+_LAWS: set = set()
 
 
-def fn_arg(k, *example_args):
-    """Kernel ``k`` as an argument of another kernel, typed by its signature for the types of
-    ``example_args`` (those of the call inside the other kernel; an ``Fn`` among them stands
-    for its type): an :class:`Fn`, ``k`` compiled (or loaded from the cache) for them.
-    Without numba: ``k.py_func``."""
-    if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
-        return getattr(k, "py_func", k)
-    from numba.core import types as nb_types
-    return Fn(k, nb_types.FunctionType(_compiled_for(k, example_args).signature))
+def law(fn: Callable) -> Callable:
+    """The plain function of ``fn`` (a kernel's ``py_func``, or ``fn`` itself), marked as a law
+    (:func:`jitable`) once per process, so that another kernel may call it, and compile it
+    into its own code: how a kernel built around given parts (a closure over them, such as
+    the compiled tick loop) calls them."""
+    f = getattr(fn, "py_func", fn)
+    if id(f) not in _LAWS and _numba() is not None:
+        jitable(f)
+        _LAWS.add(id(f))
+    return f
 
 
-def values(a):
-    """``a`` with every :class:`Fn` replaced by its function (in tuples, recursively): the
-    arguments to call an entry point with."""
-    if isinstance(a, Fn):
-        return a.fn
-    if isinstance(a, tuple) and any(isinstance(e, (tuple, Fn)) for e in a):
-        vs = [values(e) for e in a]
-        return type(a)(*vs) if hasattr(a, "_fields") else tuple(vs)
-    return a
+def why_not_cached(cells) -> str | None:
+    """None if a kernel that closes over ``cells`` (plain functions and constants) may be
+    cached on disk, else why not.
+
+    numba keys the disk cache of a closure on its pickled cells. That key is sound only when
+    (a) the pickle is the same in every process: a dispatcher pickles with an identifier of
+    its process, so a cell or a global of a function pickled by value that holds one would
+    add a cache entry in every process and never load one; and (b) it changes whenever the
+    code does: a function pickled by reference (its module and name) is keyed by its name
+    only, and the cache folder is keyed by hydrobs's own sources (:func:`cache_dir`), so a
+    function of any other module (numba's own aside, whose version the cache checks) could
+    be served stale code after an edit."""
+    nb = _numba()
+    if nb is None:
+        return "numba is not in use"
+    import inspect
+
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.serialize import NumbaPickler
+
+    class _Refuse(Exception):
+        pass
+
+    class Probe(NumbaPickler):
+        def reducer_override(self, obj):
+            if isinstance(obj, Dispatcher):
+                raise _Refuse(f"it holds the compiled function {obj.py_func.__qualname__!r} "
+                              "(a dispatcher pickles differently in every process)")
+            if inspect.isfunction(obj):
+                mod = obj.__module__ or ""
+                # numba's own functions (its pickler's among them) change with its version,
+                # which numba's cache index checks
+                if not any(mod == top or mod.startswith(top + ".") for top in ("hydrobs", "numba")):
+                    raise _Refuse(f"{obj.__qualname__!r} of module {mod!r} is not hydrobs's "
+                                  "own code (the cache would not see an edit of it)")
+            return super().reducer_override(obj)
+
+    import io
+    try:
+        Probe(io.BytesIO(), protocol=4).dump(tuple(cells))
+    except _Refuse as exc:
+        return str(exc)
+    except Exception as exc:      # not picklable at all: numba could not key a cache either
+        return f"its parts cannot be pickled ({type(exc).__name__}: {exc})"[:300]
+    return None
 
 
 def entry_point(k, *example_args) -> Callable:
@@ -270,8 +281,7 @@ def entry_point(k, *example_args) -> Callable:
     promises to pass arguments of the example's types (a wrong type raises or is converted by
     numba's unboxing, as the dispatcher would after type resolution). The kernel is compiled
     (or loaded from the cache) for these types, not called: the example arguments are left
-    as they are. An :class:`Fn` among them is typed by its signature (the call then takes
-    its function: :func:`values`). Without numba this is ``k.py_func``."""
+    as they are. Without numba this is ``k.py_func``."""
     if isinstance(k, _PyKernel) or not hasattr(k, "overloads"):
         return getattr(k, "py_func", k)
     return _compiled_for(k, example_args).entry_point

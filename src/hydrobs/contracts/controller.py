@@ -87,12 +87,13 @@ class CompiledStep(NamedTuple):
     (:mod:`hydrobs.sim.compiled_loop`): ``fn(t, y, out, *args)`` reads the measurement row
     ``y`` and writes ``out`` (an array of shape ``out_shape``) with the same numbers as
     ``step(t, y)``: the command is ``out[u_row]`` and the logs are
-    ``LogRows(log_keys, out[:len(log_keys)])``. ``fn`` is a compiled function (a numba
-    dispatcher); ``args`` holds the controller's state arrays, which the kernel advances in
-    place as ``step`` would. A compiled function among ``args`` may be given as a
-    :class:`hydrobs._jit.Fn` (``fn_arg``: typed by the signature of its call in ``fn``, so
-    that ``fn`` and the loop are cached on disk); ``fn`` receives the function itself
-    (``hydrobs._jit.values(args)``)."""
+    ``LogRows(log_keys, out[:len(log_keys)])``. ``fn`` is a kernel (``hydrobs._jit.kernel``)
+    or a plain function numba can compile: the loop compiles its plain form into its own code
+    (:func:`hydrobs._jit.law`). ``args`` holds the controller's state arrays, which the kernel
+    advances in place as ``step`` would. The loop is cached on disk when ``fn`` is hydrobs's
+    own code and no argument is a compiled function (``hydrobs.sim.compiled_loop``); a
+    function a step needs is best closed over (a factory, as
+    ``hydrobs.control.backstepping_ftc.make_ftc_step`` closes over its reference)."""
 
     fn: Any
     args: tuple

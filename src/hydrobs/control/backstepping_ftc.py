@@ -124,7 +124,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _native
-from .._jit import entry_point, fn_arg, jitable, kernel
+from .._jit import entry_point, jitable, kernel, law, why_not_cached
 from .._validation import as_vector, check_nonnegative, check_positive, one_or_each
 from ..actuators.laws import (CylinderParams, TriangleMountParams, chamber_volumes,
                               control_terms, load_force, saturate, triangle_mount)
@@ -738,7 +738,7 @@ class DifferentiatorSettings:
         check_positive("L_x3", self.L_x3, "N/s^(n+1)")
 
 
-@kernel
+@jitable
 def ftc_tick(h, t, q, P1, P2, v_in, R, K, KC, S, W, B, out):
     """One whole tick: :func:`ftc_head` (the reference's rows ``R`` (4, n)), ``aba`` and
     ``computeRNEADerivatives`` on the bridge model ``h`` (:mod:`hydrobs._native`) into the
@@ -757,19 +757,41 @@ def ftc_tick(h, t, q, P1, P2, v_in, R, K, KC, S, W, B, out):
     ftc_tail(a_model, tau_beta, dtau_dq, dtau_dv, M, K, KC, S, W, out)
 
 
-@kernel
-def ftc_step(t, y, out, iq, ip1, ip2, iv, ref, ra, h, R, K, KC, S, W, B):
+#: :func:`ftc_tick` compiled: the controller's one call per tick
+ftc_tick_kernel = kernel(ftc_tick)
+
+
+def make_ftc_step(ref):
     """:meth:`BacksteppingFTC.step` as one compiled call over a measurement row (the compiled
-    tick loop's controller, :meth:`BacksteppingFTC.compiled_step`): the reference's rows at
-    ``t`` by ``ref(t, R, *ra)``, q, P1, P2 (and the velocity when ``iv >= 0``) the slices of
-    ``y`` at these offsets, then :func:`ftc_tick` writing ``out`` (the log rows, then u).
-    :meth:`BacksteppingFTC.compiled_step` hands ``ref`` over typed by its signature
-    (:class:`~hydrobs._jit.Fn`), so that this kernel is cached on disk."""
-    n = R.shape[1]
-    ref(t, R, *ra)
-    q = y[iq:iq + n]
-    v_in = y[iv:iv + n] if iv >= 0 else q
-    ftc_tick(h, t, q, y[ip1:ip1 + n], y[ip2:ip2 + n], v_in, R, K, KC, S, W, B, out)
+    tick loop's controller, :meth:`BacksteppingFTC.compiled_step`), for the reference's
+    compiled rows ``ref(t, R, *ra)`` (a plain function numba compiles into it):
+    ``ftc_step(t, y, out, iq, ip1, ip2, iv, ra, h, R, K, KC, S, W, B)`` writes the
+    reference's rows at ``t`` into ``R``, takes q, P1, P2 (and the velocity when ``iv >= 0``)
+    as the slices of ``y`` at these offsets, then runs :func:`ftc_tick` writing ``out`` (the
+    log rows, then u)."""
+
+    def ftc_step(t, y, out, iq, ip1, ip2, iv, ra, h, R, K, KC, S, W, B):
+        n = R.shape[1]
+        ref(t, R, *ra)
+        q = y[iq:iq + n]
+        v_in = y[iv:iv + n] if iv >= 0 else q
+        ftc_tick(h, t, q, y[ip1:ip1 + n], y[ip2:ip2 + n], v_in, R, K, KC, S, W, B, out)
+
+    return ftc_step
+
+
+_STEPS: dict = {}
+
+
+def ftc_step_kernel(ref):
+    """The kernel of :func:`make_ftc_step` for the reference's function ``ref`` (a kernel or a
+    plain function), built once per process; cached on disk when its code is hydrobs's own
+    (:func:`hydrobs._jit.why_not_cached`)."""
+    f = law(ref)
+    k = _STEPS.get(f)
+    if k is None:
+        k = _STEPS[f] = kernel(make_ftc_step(f), cache=why_not_cached((f,)) is None)
+    return k
 
 
 class _Tick:
@@ -817,7 +839,7 @@ class _Tick:
             if self.body is not None:
                 # the whole tick in one call; its rigid-body outputs are its own arrays
                 self.B = np.zeros(2 * n + 3 * n * n)
-                self.fused = entry_point(ftc_tick, self.body.handle, 0.0, vec(), P, P, vec(),
+                self.fused = entry_point(ftc_tick_kernel, self.body.handle, 0.0, vec(), P, P, vec(),
                                          self.R.copy(), K, KC, S, W.copy(), self.B.copy(),
                                          np.zeros((_LOG_ROWS, n)))
         else:
@@ -961,8 +983,9 @@ class BacksteppingFTC(Controller):
     def compiled_step(self, layout):
         """This controller's step for the compiled tick loop (:mod:`hydrobs.sim.compiled_loop`):
         a :class:`~hydrobs.contracts.CompiledStep` over the measurement row of ``layout``
-        (``(key, shape, offset, size)`` per key) running :func:`ftc_step`, or a string saying
-        why not (call it after :meth:`reset`: it holds the state of this run)."""
+        (``(key, shape, offset, size)`` per key) running :func:`make_ftc_step`'s step for the
+        reference's compiled rows, or a string saying why not (call it after :meth:`reset`: it
+        holds the state of this run)."""
         from ..contracts import CompiledStep
         tk, n = self._tick, self.n
         if not is_own_method(self, "step", _OWN_STEP):
@@ -985,9 +1008,9 @@ class BacksteppingFTC(Controller):
         off = [where[key][0] for key in keys] + ([] if tk.measured_velocity else [-1])
         ref_fn, ref_args = into
         ref_args = tuple(ref_args)
-        args = (*off, fn_arg(ref_fn, 0.0, tk.R, *ref_args), ref_args, tk.body.handle, tk.R,
-                self._K, self._KC, self._state.data, tk.W, tk.B)
-        return CompiledStep(ftc_step, args, (_LOG_ROWS, n), _L_U, LOG_KEYS)
+        args = (*off, ref_args, tk.body.handle, tk.R, self._K, self._KC, self._state.data,
+                tk.W, tk.B)
+        return CompiledStep(ftc_step_kernel(ref_fn), args, (_LOG_ROWS, n), _L_U, LOG_KEYS)
 
     def _thresholds(self, rho) -> np.ndarray:
         """rho as (n,) floats [N/s] (one value is used for every actuator)."""

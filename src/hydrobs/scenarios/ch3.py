@@ -371,6 +371,12 @@ def calibrate_thresholds(robot, *, t_end: float = CALIBRATION_T, t_arm: float = 
     :class:`hydrobs.sim.SensorSet`; None: ideal sensors).
 
     Returns ``(rho, info)`` with ``info`` = peak, margin, window and the run itself."""
+    from ..errors import ParameterError
+    if not (math.isfinite(t_arm) and math.isfinite(t_end) and 0.0 <= t_arm < t_end):
+        raise ParameterError(
+            f"calibrate_thresholds: t_end = {t_end!r} s and t_arm = {t_arm!r} s must satisfy "
+            f"0 <= t_arm < t_end (the peak is taken over [t_arm, t_end]); the thesis's "
+            f"window is t_arm = {T_ARM:g} s to t_end = {CALIBRATION_T:g} s")
     opts = dict(plant_options or {})
     opts["faults"] = False
     plant = build_plant(robot, None, **opts)

@@ -1,8 +1,8 @@
 """Whole runs of controller ticks in one compiled call: the compiled tick loop.
 
 When every part of a tick has a compiled form, :func:`hydrobs.sim.simulate` runs the ticks
-after the first in blocks of :data:`BLOCK` ticks through one compiled call,
-:func:`_tick_run`, instead of calling each part from Python. A tick there is the Python
+after the first in blocks of :data:`BLOCK` ticks through one compiled call (the loop of
+:func:`make_tick_run`) instead of calling each part from Python. A tick there is the Python
 loop's tick (:mod:`hydrobs.sim.loop`), part for part and in the same order:
 
     X[i] = x;  y = measure(t_i, x);  out = controller step(t_i, y);  u_cmd = out[u_row]
@@ -41,17 +41,13 @@ inside a block (a compiled law's ``ZeroDivisionError``, say) stops the run with 
 before the block; so does Ctrl-C, which Python sees when the block returns (a block of the
 chapter-3 loop takes about 0.1 s).
 
-Typing and caching: the parts reach :func:`_tick_run` typed by the signatures of their calls
-(:class:`hydrobs._jit.Fn`, numba's first-class function type), not as the dispatchers they
-are. The loop then calls each part through its address: it is compiled without re-optimizing
-the parts' code (about 2 s instead of 11) and cached on disk, so a new process loads it (a
-dispatcher type names one object of one process and cannot key a disk cache). Each block's
-call unboxes the parts' addresses, about 0.15 ms per function (numba rebuilds the signature
-and looks the overload up), hence blocks of :data:`BLOCK` ticks. The parts keep the
-dispatcher typing (a loop compiled per process; ``TickLoop.typing`` says why) when a part's
-arguments hold a compiled function as a plain dispatcher (give it as
-:func:`hydrobs._jit.fn_arg` instead), when the right-hand side does not return a tuple of the
-state's type, or when numba cannot type a part so.
+Compiling and caching: the loop is a closure over the parts' plain functions
+(:func:`make_tick_run`; a kernel's ``py_func``, :func:`hydrobs._jit.law`), which numba compiles
+into the loop's own code; one loop is built per set of parts and process. It is cached on
+disk, so that a new process loads it, when numba's cache key is sound for it
+(:func:`hydrobs._jit.why_not_cached`): every function it closes over is hydrobs's own code and
+pickles the same way in every process, and no argument is typed as a dispatcher. Otherwise it
+is compiled in each process (``TickLoop.caching`` says why).
 """
 
 from __future__ import annotations
@@ -60,112 +56,92 @@ import math
 
 import numpy as np
 
-from .._jit import arg_type, entry_point, fn_arg, jit_enabled, kernel, names_a_dispatcher, values
+from .._jit import (arg_type, entry_point, jit_enabled, kernel, law, names_a_dispatcher,
+                    why_not_cached)
 from ..contracts.controller import CompiledStep
-from .integrators import _kernels, _with_item
+from .integrators import _kernels, _rk4_run, _rk4_stage, _rk4_update, _with_item
 from .recorder import flat_layout
 
-__all__ = ["BLOCK", "TickLoop", "bind"]
+__all__ = ["BLOCK", "TickLoop", "bind", "make_tick_run"]
 
 #: ticks per compiled call (Ctrl-C and progress are seen between calls)
 BLOCK = 10_000
 
-#: statuses of :func:`_tick_run`
+#: statuses of the loop (:func:`make_tick_run`)
 DONE, LEFT_BOX, NONFINITE, BAD_COMMAND = 0, 1, 2, 3
 
 
-def _tick_run(i, i_end, i0, x, u, ratio, n_steps, rate, h, run, f, fa, buf, box, stage,
-              update, meas, ma, ctl, ca, sat, sa, tru, ta, X, Y, U, UC, out, u_row, LOG, TR,
-              cnt):
-    """Ticks ``i`` to ``i_end - 1`` (module docstring) from the state ``x`` (a tuple; ``buf[0]``
-    holds it) at tick ``i``; ``u`` is a tuple of the input's length (its values unused); the
-    measurement of tick ``j`` goes to row ``j - i0`` of ``Y``. Returns ``(x, i, k, status)``:
-    status :data:`DONE`: ``x`` the state at tick ``i = i_end`` (step ``k``);
-    :data:`LEFT_BOX` / :data:`NONFINITE`: tick ``i`` is recorded and its steps reached step
-    ``k`` with the state ``x`` outside the box / not finite (before the plant's hooks);
-    :data:`BAD_COMMAND`: the command of tick ``i`` is not finite (tick ``i`` not recorded,
-    ``x`` its state). ``cnt`` counts the ticks and entries clipped by ``sat``."""
-    nx = len(x)
-    nu = len(u)
-    k = i * ratio
-    while i < i_end:
+def make_tick_run(f, meas, ctl, sat, tru):
+    """The tick loop over these parts (plain functions numba compiles into it): the right-hand
+    side ``f(t, x, u, *fa)``, ``meas(t, x, y, *ma)``, the controller step
+    ``ctl(t, y, out, *ca)``, ``sat(u_cmd, u, *sa)`` and ``tru(t, x, u, tr, *ta)`` (module
+    docstring)."""
+
+    def tick_run(i, i_end, i0, x, u, ratio, n_steps, rate, h, fa, buf, box, ma, ca, sa, ta, X,
+                 Y, U, UC, out, u_row, LOG, TR, cnt):
+        """Ticks ``i`` to ``i_end - 1`` (module docstring) from the state ``x`` (a tuple;
+        ``buf[0]`` holds it) at tick ``i``; ``u`` is a tuple of the input's length (its values
+        unused); the measurement of tick ``j`` goes to row ``j - i0`` of ``Y``. Returns
+        ``(x, i, k, status)``: status :data:`DONE`: ``x`` the state at tick ``i = i_end``
+        (step ``k``); :data:`LEFT_BOX` / :data:`NONFINITE`: tick ``i`` is recorded and its
+        steps reached step ``k`` with the state ``x`` outside the box / not finite (before
+        the plant's hooks); :data:`BAD_COMMAND`: the command of tick ``i`` is not finite (tick
+        ``i`` not recorded, ``x`` its state). ``cnt`` counts the ticks and entries clipped by
+        ``sat``."""
+        nx = len(x)
+        nu = len(u)
         k = i * ratio
-        t = k / rate
-        for j in range(nx):
-            X[i, j] = x[j]
-        y = Y[i - i0]
-        meas(t, x, y, *ma)
-        ctl(t, y, out, *ca)
-        s = 0.0
-        for j in range(nu):
-            s += out[u_row, j]
-        if not math.isfinite(s):
-            return x, i, k, BAD_COMMAND
-        for j in range(nu):
-            UC[i, j] = out[u_row, j]
-        n = sat(out[u_row], U[i], *sa)
-        if n:
-            cnt[0] += 1
-            cnt[1] += n
-        for j in range(nu):
-            u = _with_item(u, j, U[i, j])
-        for r in range(LOG.shape[0]):
-            for j in range(LOG.shape[2]):
-                LOG[r, i, j] = out[r, j]
-        tru(t, x, u, TR[i], *ta)
-        k1 = k + ratio
-        if k1 > n_steps:
-            k1 = n_steps
-        xn, k, status = run(f, fa, buf, x, u, k, k1, rate, h, box, stage, update)
-        if status:
-            return xn, i, k, status
-        x = xn
-        i += 1
-    return x, i, k, DONE
+        while i < i_end:
+            k = i * ratio
+            t = k / rate
+            for j in range(nx):
+                X[i, j] = x[j]
+            y = Y[i - i0]
+            meas(t, x, y, *ma)
+            ctl(t, y, out, *ca)
+            s = 0.0
+            for j in range(nu):
+                s += out[u_row, j]
+            if not math.isfinite(s):
+                return x, i, k, BAD_COMMAND
+            for j in range(nu):
+                UC[i, j] = out[u_row, j]
+            n = sat(out[u_row], U[i], *sa)
+            if n:
+                cnt[0] += 1
+                cnt[1] += n
+            for j in range(nu):
+                u = _with_item(u, j, U[i, j])
+            for r in range(LOG.shape[0]):
+                for j in range(LOG.shape[2]):
+                    LOG[r, i, j] = out[r, j]
+            tru(t, x, u, TR[i], *ta)
+            k1 = k + ratio
+            if k1 > n_steps:
+                k1 = n_steps
+            xn, k, status = _rk4_run(f, fa, buf, x, u, k, k1, rate, h, box, _rk4_stage,
+                                     _rk4_update)
+            if status:
+                return xn, i, k, status
+            x = xn
+            i += 1
+        return x, i, k, DONE
+
+    return tick_run
 
 
-_KERNEL: dict = {}
+_LOOPS: dict = {}
 
 
-def _kernel(typed: bool = True):
-    """:func:`_tick_run` compiled: ``typed``, for parts typed by their signatures
-    (:class:`~hydrobs._jit.Fn`), cached on disk like any kernel; else for parts typed as the
-    dispatchers they are (compiled once per process: numba cannot key a disk cache on a
-    dispatcher)."""
-    if typed not in _KERNEL:
-        _KERNEL[typed] = kernel(_tick_run, cache=typed)
-    return _KERNEL[typed]
-
-
-class _Untyped(Exception):
-    """Why the parts keep the dispatcher typing."""
-
-
-def _typed_parts(parts, x: tuple, u: tuple, Y, out, U, TR):
-    """The compiled functions among ``parts`` (the tick loop's arguments after ``u``, up to
-    the recorder's arrays) typed by the signatures of their calls in :func:`_tick_run` and
-    :func:`~hydrobs.sim.integrators._rk4_run` (:func:`~hydrobs._jit.fn_arg`). Raises
-    :class:`_Untyped` when that cannot give a loop keyed by value: a part's arguments hold a
-    compiled function as a dispatcher, or the right-hand side does not return the state's
-    type (a tuple of nx floats)."""
-    (ratio, n_steps, rate, h, run, f, fa, buf, box, stage, update, meas, ma, ctl, ca, sat, sa,
-     tru, ta) = parts
-    for name, args in (("right-hand side", fa), ("measure", ma), ("controller step", ca),
-                       ("saturate", sa), ("truth", ta)):
-        if any(names_a_dispatcher(arg_type(f, a)) for a in args):
-            raise _Untyped(f"the {name}'s arguments hold a compiled function that is not typed "
-                           "by its signature (pass it as hydrobs._jit.fn_arg(...))")
-    f_t = fn_arg(f, 0.0, x, u, *fa)
-    if f_t.type.signature.return_type != arg_type(f, x):
-        raise _Untyped("the right-hand side does not return a tuple of the state's type")
-    stage_t = fn_arg(stage, buf, 1, x, 0.5)
-    update_t = fn_arg(update, buf, x, 0.5, 0.5)
-    k = ratio * 0
-    run_t = fn_arg(_kernels()["_rk4_run_typed"], f_t, fa, buf, x, u, k, k, rate, h, box,
-                   stage_t, update_t)
-    return (ratio, n_steps, rate, h, run_t, f_t, fa, buf, box, stage_t, update_t,
-            fn_arg(meas, 0.0, x, Y[0], *ma), ma, fn_arg(ctl, 0.0, Y[0], out, *ca), ca,
-            fn_arg(sat, out[0], U[0], *sa), sa, fn_arg(tru, 0.0, x, u, TR[0], *ta), ta)
+def _loop_kernel(parts: tuple, cache: bool):
+    """The compiled :func:`make_tick_run` over ``parts`` (plain functions), one per process
+    (and per ``cache``)."""
+    key = (parts, cache)
+    k = _LOOPS.get(key)
+    if k is None:
+        _kernels()                  # registers _rk4_run and its stage kernels as laws
+        k = _LOOPS[key] = kernel(make_tick_run(*parts), cache=cache)
+    return k
 
 
 class TickLoop:
@@ -174,7 +150,7 @@ class TickLoop:
 
     def __init__(self, plant, step: CompiledStep, stepper, rec, clock, inputs, layout) -> None:
         self.stepper, self.rec, self.inputs, self.layout = stepper, rec, inputs, layout
-        f, fa, box, stage, update = stepper._run_args
+        f, fa, box, _, _ = stepper._run_args
         meas, ma = plant.compiled_measure
         sat, sa = plant.compiled_saturate
         tru, ta = plant.compiled_truth
@@ -185,42 +161,45 @@ class TickLoop:
         self.out = np.zeros(step.out_shape)
         self.cnt = np.zeros(2, dtype=np.int64)
         self.u_row = int(step.u_row)
-        self._parts = (clock.ratio, clock.n_steps, clock.rate, clock.dt_plant,
-                       _kernels()["_rk4_run"], f, fa, stepper.buf, box, stage, update,
-                       meas, tuple(ma), step.fn, tuple(step.args), sat, tuple(sa), tru,
-                       tuple(ta))
+        #: the parts' plain functions, in make_tick_run's order
+        self.laws = tuple(law(p) for p in (f, meas, step.fn, sat, tru))
+        self._head = (clock.ratio, clock.n_steps, clock.rate, clock.dt_plant, fa, stepper.buf,
+                      box, tuple(ma), tuple(step.args), tuple(sa), tuple(ta))
         # a controller without logs writes none (an empty block of log rows)
         LOG = rec.LOG if rec.LOG is not None else np.zeros((0, 1, step.out_shape[1]))
         self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, LOG, rec.TR, self.cnt)
         self._ep = None
-        #: how the parts are typed once bound: "signature" (the loop is cached on disk) or
-        #: "dispatcher: <why>"
-        self.typing = None
+        #: where the compiled loop is kept once bound: "disk" (a new process loads it) or
+        #: "process: <why not on disk>"
+        self.caching = None
+
+    def _why_not_cached(self) -> str | None:
+        """None if this loop may be cached on disk, else why not (module docstring)."""
+        why = why_not_cached(self.laws)
+        if why is not None:
+            return f"a part's code: {why}"
+        typer = _kernels()["_store"]
+        names = ("right-hand side", "measure", "controller step", "saturate", "truth")
+        fa, ma, ca, sa, ta = (self._head[4],) + self._head[7:]
+        for name, args in zip(names, (fa, ma, ca, sa, ta)):
+            if any(names_a_dispatcher(arg_type(typer, a)) for a in args):
+                return (f"the {name}'s arguments hold a compiled function (typed as a "
+                        "dispatcher, which no disk cache can key on)")
+        return None
 
     def _bind(self, x: tuple, u: tuple) -> None:
-        """The entry point of :func:`_tick_run` for this run's types: the parts typed by their
-        signatures (cached kernel; each block's call then unboxes every function, some
-        hundred microseconds), else as dispatchers (a kernel compiled in this process)."""
-        rec = self.rec
-        why = ""
-        try:
-            typed = _typed_parts(self._parts, x, u, self.Y, self.out, rec.U, rec.TR)
-        except _Untyped as exc:
-            typed, why = None, str(exc)
-        except Exception as exc:      # a part numba cannot type so: the dispatchers then
-            typed, why = None, f"typing the parts by signature raised {exc!r}"[:300]
-        parts = typed if typed is not None else self._parts
-        self.typing = "signature" if typed is not None else f"dispatcher: {why}"
-        self._ep = entry_point(_kernel(typed is not None),
-                               *((0, 0, 0, x, u) + parts + self._tail))
-        self._values = values(parts)
+        """The entry point of the loop for this run's types."""
+        why = self._why_not_cached()
+        self.caching = "disk" if why is None else f"process: {why}"
+        self._ep = entry_point(_loop_kernel(self.laws, why is None),
+                               *((0, 0, 0, x, u) + self._head + self._tail))
 
     def run(self, x: tuple, u: tuple, i: int, i_end: int):
         """Ticks ``i`` to ``i_end - 1`` (at most :attr:`block`) from the state ``x`` at tick
         ``i`` (``u`` the last held input, for its length): ``(x, i, k, status)`` as
-        :func:`_tick_run`, the measurements of the ticks run copied into the record and the
-        plant stepper's count of steps updated. The caller counts the controller calls and
-        hands a status other than DONE on as the Python loop would."""
+        :func:`make_tick_run`'s loop, the measurements of the ticks run copied into the record
+        and the plant stepper's count of steps updated. The caller counts the controller calls
+        and hands a status other than DONE on as the Python loop would."""
         rec, stepper = self.rec, self.stepper
         rec.flush()                 # the Python ticks' pending rows first
         if x is not stepper._x:
@@ -228,7 +207,7 @@ class TickLoop:
         stepper._x = None
         if self._ep is None:
             self._bind(x, u)
-        args = (i, i_end, i, x, u) + self._values + self._tail
+        args = (i, i_end, i, x, u) + self._head + self._tail
         self.cnt[:] = 0
         xo, i1, k, status = self._ep(*args)
         n_y = i1 - i + (1 if status in (LEFT_BOX, NONFINITE) else 0)

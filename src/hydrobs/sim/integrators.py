@@ -427,17 +427,16 @@ def _kernels() -> dict[str, Callable]:
                 return tuple_setitem(tup, i, v)
             return impl
 
+        # laws other kernels call: the compiled tick loop calls _rk4_run with the stage and
+        # update functions (hydrobs.sim.compiled_loop)
         for fn in (_rk4_step, _step_status, _store, _held, _zero_held, _prk4_sub,
-                   _first_crossing, _prk4_step):
+                   _first_crossing, _prk4_step, _rk4_run, _rk4_stage, _rk4_update):
             register_jitable(fn)
     ks = {f.__name__: kernel(f) for f in (_store, _rk4_stage, _rk4_update, _rk_stage,
                                            _rk_error)}
     # compiled per process: its argument f is a compiled function, a type numba cannot key a
     # disk cache on (each process would add an entry)
     ks["_rk4_run"] = kernel(_rk4_run, cache=False)
-    # the same run for f, stage and update typed by their signatures (hydrobs._jit.Fn), as the
-    # compiled tick loop calls it: cached
-    ks["_rk4_run_typed"] = kernel(_rk4_run)
     ks["_prk4_run"] = kernel(_prk4_run, cache=False)
     return ks
 
