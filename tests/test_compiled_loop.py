@@ -417,3 +417,64 @@ def test_a_dispatcher_among_the_arguments_keeps_the_loop_in_the_process(robot, c
     assert fast.counters["tick_loop"] == "compiled"
     _same_runs(fast, slow)
     assert np.allclose(fast.u_cmd, [0.2, -0.1])
+
+
+def _osc_rhs(t, x, u, w):
+    """A toy plant: x = (position, velocity), unit mass on a spring of stiffness w^2."""
+    return (x[1], u[0] - w * w * x[0])
+
+
+def _osc_measure(t, x, y):
+    y[0] = x[0]
+    y[1] = x[1]
+
+
+def _osc_step(t, y, out, kp, kd):
+    """Logs (the error), then u: PD to the set point 1."""
+    out[0, 0] = 1.0 - y[0]
+    out[1, 0] = kp * (1.0 - y[0]) - kd * y[1]
+
+
+def _osc_saturate(u_cmd, u, u_max):
+    u[0] = min(max(u_cmd[0], -u_max), u_max)
+    return int(u[0] != u_cmd[0])
+
+
+def _osc_truth(t, x, u, tr):
+    tr[0] = x[0] * x[0] + x[1] * x[1]
+
+
+def test_make_tick_run_compiled_equals_its_python_form():
+    """The loop of make_tick_run is a plain Python function over plain parts: run as Python
+    and compiled (kernel), every array it writes and what it returns are the same bits,
+    saturated ticks counted alike; a state leaving the box stops it at that step."""
+    from hydrobs._jit import law
+
+    def run(loop, box_hi, n=40, ratio=10):
+        buf = np.zeros((4, 2))
+        x = (0.0, 0.0)
+        buf[0] = x
+        arrays = dict(X=np.zeros((n, 2)), Y=np.zeros((n, 2)), U=np.zeros((n, 1)),
+                      UC=np.zeros((n, 1)), out=np.zeros((2, 1)), LOG=np.zeros((1, n, 1)),
+                      TR=np.zeros((n, 1)), cnt=np.zeros(2, dtype=np.int64))
+        box = np.array([[-10.0, box_hi], [-100.0, 100.0]])
+        a = arrays
+        res = loop(0, n, 0, x, (0.0,), ratio, n * ratio, 1e4, 1e-4, (30.0,), buf, box, (),
+                   (200.0, 5.0), (150.0,), (), a["X"], a["Y"], a["U"], a["UC"], a["out"], 1,
+                   a["LOG"], a["TR"], a["cnt"])
+        return res, arrays
+
+    parts = tuple(law(f) for f in (_osc_rhs, _osc_measure, _osc_step, _osc_saturate,
+                                   _osc_truth))
+    py = compiled_loop.make_tick_run(*parts)
+    nb = kernel(compiled_loop.make_tick_run(*parts), cache=False)
+    for box_hi in (10.0, 0.1):
+        (xp, ip, kp_, sp), ap = run(py, box_hi)
+        (xn, i_n, kn, sn), an = run(nb, box_hi)
+        assert (xp, ip, kp_, sp) == (xn, i_n, kn, sn)
+        for k in ap:
+            assert np.array_equal(ap[k], an[k]), k
+        if box_hi == 10.0:
+            assert sp == compiled_loop.DONE and ip == 40 and ap["cnt"][0] > 0
+        else:                      # the position passes 0.1 on its way to 200 / 1100
+            assert sp == compiled_loop.LEFT_BOX and 0 < ip < 40 and xp[0] > 0.1

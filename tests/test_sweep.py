@@ -150,7 +150,8 @@ def test_spec_with_a_typo_fails_before_any_run(tmp_path):
         SweepSpec.from_dict(d)
     msg = str(ei.value)
     assert "unknown parameter 'kk' in [random]" in msg and "did you mean 'k'" in msg
-    assert "valid names: c, fail, hang_file, k, kd, kp, m, noise, r, sleep_s, t_end" in msg
+    assert ("valid names: c, fail, gate_file, gate_kp, hang_file, k, kd, kp, m, noise, r, "
+            "sleep_s, t_end") in msg
     assert "\n" not in msg
 
 

@@ -173,9 +173,15 @@ def _rows(db: Path) -> int:
                                                               marks=pytest.mark.slow)],
                          ids=["SIGINT", "SIGKILL"])
 def test_stopped_sweep_resumes_with_each_run_once(tmp_path, sig):
+    """Stopped after 3 rows are stored, the sweep keeps them and stops; run again it runs each
+    of the others once. The runs of kp > 300 wait for a gate that opens only before the
+    second sweep, so the stop always lands mid-way (a sweep that raced to its end under load
+    once made the stop miss)."""
+    gate = tmp_path / "gate"
     spec = tmp_path / "spec.toml"
     spec.write_text('[sweep]\nname = "stop"\nbuilder = "test_sweep_toy:build"\nseed = 2\n'
-                    '[parameters]\nt_end = 0.05\nsleep_s = 0.25\n'
+                    f'[parameters]\nt_end = 0.05\nsleep_s = 0.25\ngate_kp = 300.0\n'
+                    f'gate_file = "{gate.as_posix()}"\n'
                     '[grid]\nkp = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0]\n'
                     'c = [1.0, 2.0]\n')
     out, db = tmp_path / "out", tmp_path / "out" / "sweep.sqlite"
@@ -191,10 +197,11 @@ def test_stopped_sweep_resumes_with_each_run_once(tmp_path, sig):
     # the rows stored when it stopped and both streams, to diagnose a stop that did not act
     assert proc.returncode == (130 if sig == signal.SIGINT else -signal.SIGKILL), (
         proc.returncode, first, stdout[-2000:], stderr[-2000:])
-    assert 3 <= first < 16
+    assert 3 <= first <= 6                      # the gated runs never ran
     c = sqlite3.connect(str(db))
     assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     c.close()
+    gate.write_text("open")
     r = subprocess.run(_sweep_cmd(spec, out), capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     c = sqlite3.connect(str(db))

@@ -9,7 +9,9 @@ bound and the run diverges (non-finite state) before ``t_end``.
 Test hooks: ``sleep_s`` makes the build sleep (a slow run, to interrupt a sweep mid-way);
 ``hang_file``: on the first attempt (the file does not exist yet) the worker writes its pid
 into it and sleeps 120 s, to be killed by the test; the retried attempt finds the file and runs
-normally. ``fail`` raises in the build (a failing run).
+normally. ``gate_file``: a run whose ``kp`` exceeds ``gate_kp`` waits in the build until that
+file exists (at most 120 s), so that a sweep can be stopped mid-way whatever the machine's
+load. ``fail`` raises in the build (a failing run).
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ class PD(Controller):
           "t_end": Param(0.2, "float", "s", "horizon", 1e-3, 100.0),
           "sleep_s": Param(0.0, "float", "s", "sleep in the build", 0.0, 600.0),
           "hang_file": Param("", "str", doc="kill-me file (module docstring)"),
+          "gate_file": Param("", "str", doc="gate of the runs above gate_kp (module docstring)"),
+          "gate_kp": Param(0.0, "float", "N/m", "the runs above it wait for the gate", -1e12,
+                           1e12),
           "fail": Param(False, "bool", doc="raise in the build")},
          name="oscillator")
 def build(params, seed=0):
@@ -78,6 +83,10 @@ def build(params, seed=0):
             f.write(str(os.getpid()))
         os.replace(p["hang_file"] + ".tmp", p["hang_file"])
         time.sleep(120.0)
+    if p["gate_file"] and p["kp"] > p["gate_kp"]:
+        deadline = time.time() + 120.0
+        while not os.path.exists(p["gate_file"]) and time.time() < deadline:
+            time.sleep(0.02)
     if p["sleep_s"]:
         time.sleep(p["sleep_s"])
     plant = Oscillator(p["m"], p["k"], p["c"])

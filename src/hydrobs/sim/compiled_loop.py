@@ -75,7 +75,9 @@ def make_tick_run(f, meas, ctl, sat, tru):
     """The tick loop over these parts (plain functions numba compiles into it): the right-hand
     side ``f(t, x, u, *fa)``, ``meas(t, x, y, *ma)``, the controller step
     ``ctl(t, y, out, *ca)``, ``sat(u_cmd, u, *sa)`` and ``tru(t, x, u, tr, *ta)`` (module
-    docstring)."""
+    docstring). The loop is a plain Python function; compiled (``kernel``) it is the compiled
+    tick loop."""
+    _kernels()                      # registers _rk4_run, its stage functions and _with_item
 
     def tick_run(i, i_end, i0, x, u, ratio, n_steps, rate, h, fa, buf, box, ma, ca, sa, ta, X,
                  Y, U, UC, out, u_row, LOG, TR, cnt):
@@ -139,7 +141,6 @@ def _loop_kernel(parts: tuple, cache: bool):
     key = (parts, cache)
     k = _LOOPS.get(key)
     if k is None:
-        _kernels()                  # registers _rk4_run and its stage kernels as laws
         k = _LOOPS[key] = kernel(make_tick_run(*parts), cache=cache)
     return k
 
