@@ -43,8 +43,12 @@ install: $(STAMP)
 demo: $(DEMO_STAMP)
 	$(VENV)/bin/hydrobs reproduce all --out out $(if $(JOBS),--jobs $(JOBS))
 
+# `make test` runs the tests on TEST_JOBS processes (pytest-xdist, each test file on one of
+# them; default: the cores, at most 4); TEST_JOBS=0 runs them all in one process.
+TEST_JOBS ?= $(shell $(PYTHON) -c "import os; print(min(4, len(os.sched_getaffinity(0))))")
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ""
