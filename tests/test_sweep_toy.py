@@ -105,12 +105,14 @@ def test_toy_converges_and_the_negative_gain_diverges():
     from hydrobs.errors import SimulationDivergedError
     plant, ctrl, x0, opts = build({"m": 1.0, "k": 100.0, "c": 1.0, "kp": 400.0, "kd": 40.0,
                                    "r": 1.0, "noise": 0.0, "t_end": 1.0, "sleep_s": 0.0,
-                                   "hang_file": "", "fail": False})
+                                   "hang_file": "", "gate_file": "", "gate_kp": 0.0,
+                                   "fail": False})
     res = simulate(plant, ctrl, x0=x0, **opts)
     assert abs(res.x_final[0] - 400.0 / 500.0) < 1e-3       # static gain kp / (k + kp)
     plant, ctrl, x0, opts = build({"m": 1.0, "k": 100.0, "c": 1.0, "kp": -1e6, "kd": 0.0,
                                    "r": 1.0, "noise": 0.0, "t_end": 1.0, "sleep_s": 0.0,
-                                   "hang_file": "", "fail": False})
+                                   "hang_file": "", "gate_file": "", "gate_kp": 0.0,
+                                   "fail": False})
     with pytest.raises(SimulationDivergedError) as ei:
         simulate(plant, ctrl, x0=x0, **opts)
     assert 0.0 < ei.value.time < 1.0
