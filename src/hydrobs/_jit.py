@@ -257,7 +257,7 @@ def why_not_cached(cells) -> str | None:
                 mod = obj.__module__ or ""
                 # numba's own functions (its pickler's among them) change with its version,
                 # which numba's cache index checks
-                if not any(mod == top or mod.startswith(top + ".") for top in ("hydrobs", "numba")):
+                if mod.split(".")[0] not in ("hydrobs", "numba"):
                     raise _Refuse(f"{obj.__qualname__!r} of module {mod!r} is not hydrobs's "
                                   "own code (the cache would not see an edit of it)")
             return super().reducer_override(obj)

@@ -164,8 +164,13 @@ class TickLoop:
         self.u_row = int(step.u_row)
         #: the parts' plain functions, in make_tick_run's order
         self.laws = tuple(law(p) for p in (f, meas, step.fn, sat, tru))
+        #: each part's own arguments, by the part's name
+        self.part_args = {"right-hand side": fa, "measure": tuple(ma),
+                          "controller step": tuple(step.args), "saturate": tuple(sa),
+                          "truth": tuple(ta)}
+        a = self.part_args
         self._head = (clock.ratio, clock.n_steps, clock.rate, clock.dt_plant, fa, stepper.buf,
-                      box, tuple(ma), tuple(step.args), tuple(sa), tuple(ta))
+                      box, a["measure"], a["controller step"], a["saturate"], a["truth"])
         # a controller without logs writes none (an empty block of log rows)
         LOG = rec.LOG if rec.LOG is not None else np.zeros((0, 1, step.out_shape[1]))
         self._tail = (rec.X, self.Y, rec.U, rec.UC, self.out, self.u_row, LOG, rec.TR, self.cnt)
@@ -180,9 +185,7 @@ class TickLoop:
         if why is not None:
             return f"a part's code: {why}"
         typer = _kernels()["_store"]
-        names = ("right-hand side", "measure", "controller step", "saturate", "truth")
-        fa, ma, ca, sa, ta = (self._head[4],) + self._head[7:]
-        for name, args in zip(names, (fa, ma, ca, sa, ta)):
+        for name, args in self.part_args.items():
             if any(names_a_dispatcher(arg_type(typer, a)) for a in args):
                 return (f"the {name}'s arguments hold a compiled function (typed as a "
                         "dispatcher, which no disk cache can key on)")
