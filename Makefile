@@ -45,13 +45,14 @@ demo: $(DEMO_STAMP)
 
 # `make test` runs the tests on TEST_JOBS processes (pytest-xdist, each test file on one of
 # them; default: the cores, at most 4); TEST_JOBS=0 runs them all in one process.
-TEST_JOBS ?= $(shell $(PYTHON) -c "import os; print(min(4, len(os.sched_getaffinity(0))))")
+TEST_JOBS ?= $(shell $(PYTHON) -c "import os; a = getattr(os, 'sched_getaffinity', None); \
+  print(min(4, len(a(0)) if a else os.cpu_count() or 1))")
 
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m ""
+	$(PY) -m pytest -q -m "" -n $(TEST_JOBS) --dist loadfile
 
 bench: $(STAMP)
 	$(PY) bench/bench_leg.py
