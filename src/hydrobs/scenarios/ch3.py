@@ -109,12 +109,16 @@ hands the report the numbers (and, for the figure case, the run decimated to
 short horizon; the leakage is exactly 0 before its onset): the calibration is the table run's
 BC2 over its first 9 s, the figure runs are the table runs up to 15 s, and FTC is BC2 until
 its first detection (about 40 s into the 100 s runs). That is 143 of the 708 s (20 %): 18 s of
-calibration, 45 s of figure runs, 80 s of FTC. Reusing them needs a simulation that resumes
-from a checkpoint (plant state, a copy of the controller, the recorded prefix; FTC also a copy
-of a BC2 controller switched to FTC), which :func:`hydrobs.sim.simulate` does not offer, so
-every run starts at t = 0. The one reuse possible without it, the thresholds from the table
-run's BC2 record, saves 18 s (2.5 %) but makes each FTC run wait for a whole 100 s BC2 run
-(a chain of 200 simulated seconds instead of 109): not done.
+calibration, 45 s of figure runs, 80 s of FTC. Every run starts at t = 0 all the same: at
+about 0.11 CPU s per simulated second (the compiled tick loop) reuse would save about 16 CPU
+s, 8 s of wall on two cores, while each resumed run would need a checkpoint carrying its
+prefix's 10 kHz record, since its metrics span the prefix (the FTC table metrics use 10-40 s,
+which is BC2's prefix): 60-260 MB per checkpoint passed between processes (about 650 bytes per
+tick), plus a simulation that resumes from one (plant state, a copy of the controller; FTC
+also a BC2 controller switched to FTC), which :func:`hydrobs.sim.simulate` does not offer. The
+one reuse possible without it, the thresholds from the table run's BC2 record, saves 18 s
+(2.5 %) but makes each FTC run wait for a whole 100 s BC2 run (a chain of 200 simulated
+seconds instead of 109): not done either.
 
 Where our numbers differ from the thesis's
 ------------------------------------------
