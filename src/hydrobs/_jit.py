@@ -210,7 +210,8 @@ def _compiled_for(k, example_args):
                     f"{ts}")
 
 
-_LAWS: set = set()
+#: the functions marked by :func:`law`, by id (held, so that an id is never reused)
+_LAWS: dict = {}
 
 
 def law(fn: Callable) -> Callable:
@@ -219,9 +220,9 @@ def law(fn: Callable) -> Callable:
     into its own code: how a kernel built around given parts (a closure over them, such as
     the compiled tick loop) calls them."""
     f = getattr(fn, "py_func", fn)
-    if id(f) not in _LAWS and _numba() is not None:
+    if _LAWS.get(id(f)) is not f and _numba() is not None:
         jitable(f)
-        _LAWS.add(id(f))
+        _LAWS[id(f)] = f
     return f
 
 
