@@ -347,11 +347,10 @@ def _queue_emit(msg: tuple) -> None:
             pass
 
 
-def _release_memory(above_mb: float | None = None) -> None:
+def _release_memory() -> None:
     """Before a job: a full garbage collection, then, when the process holds more than
-    ``above_mb`` [MB] resident (default :data:`TRIM_ABOVE_MB`), glibc's ``malloc_trim(0)``
-    gives back the heap pages earlier jobs freed, so that a worker's footprint does not grow
-    from job to job (skipped where there is no glibc or no ``/proc``). Below the limit the
+    :data:`TRIM_ABOVE_MB` resident, glibc's ``malloc_trim(0)`` gives back the heap pages
+    earlier jobs freed, so that a worker's footprint does not grow from job to job (skipped where there is no glibc or no ``/proc``). Below the limit the
     freed pages are kept for the next job: giving them back costs page faults when it
     allocates again, about 1 CPU s per GB."""
     gc.collect()
@@ -362,8 +361,7 @@ def _release_memory(above_mb: float | None = None) -> None:
             _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
         except (OSError, AttributeError):
             _TRIM = False
-    limit = TRIM_ABOVE_MB if above_mb is None else above_mb
-    if _TRIM and _rss_mb() > limit:
+    if _TRIM and _rss_mb() > TRIM_ABOVE_MB:
         _TRIM(0)
 
 
